@@ -1,0 +1,5 @@
+"""Allow `python -m slipcli`."""
+
+from slipcli.cli import main
+
+main()

@@ -1,0 +1,75 @@
+"""The data types passed along the pipeline: a read Log, and the Aligned arrays the estimator eats.
+
+Plain named numpy arrays in SI units, motor side; no IO here. Readers build a `Log`,
+`logs.align` turns it into `Aligned`, the estimator and metrics consume `Aligned`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+
+@dataclass(frozen=True)
+class VoTrack:
+    """Visual odometry poses at their own (sparse) times."""
+
+    time_s: np.ndarray
+    x_m: np.ndarray
+    y_m: np.ndarray
+    yaw_rad: np.ndarray
+
+    def along_track_m(self) -> np.ndarray:
+        """Positions projected on the direction of travel in the frame of the first pose."""
+        dx = self.x_m - self.x_m[0]
+        dy = self.y_m - self.y_m[0]
+        yaw0 = self.yaw_rad[0] if np.isfinite(self.yaw_rad[0]) else 0.0
+        return dx * np.cos(yaw0) + dy * np.sin(yaw0)
+
+
+@dataclass(frozen=True)
+class Truth:
+    """Ground truth at its own times; any of the signals may be absent (None)."""
+
+    time_s: np.ndarray
+    x_m: np.ndarray | None = None
+    v_mps: np.ndarray | None = None
+    slip_l: np.ndarray | None = None
+    slip_r: np.ndarray | None = None
+    fdr_n: np.ndarray | None = None
+
+
+@dataclass(frozen=True)
+class Log:
+    """A log as read: own (possibly irregular) time stamps, motor-side SI units."""
+
+    source: str
+    time_s: np.ndarray
+    torque_l_nm: np.ndarray
+    torque_r_nm: np.ndarray
+    angle_l_rad: np.ndarray
+    angle_r_rad: np.ndarray
+    vo: VoTrack | None = None
+    truth: Truth | None = None
+    warnings: tuple[str, ...] = field(default=())
+
+
+@dataclass(frozen=True)
+class Aligned:
+    """A log on the estimator's uniform time base; VO and truth stay sparse."""
+
+    source: str
+    time_s: np.ndarray
+    dt_s: float
+    torque_l_nm: np.ndarray
+    torque_r_nm: np.ndarray
+    angle_l_rad: np.ndarray
+    angle_r_rad: np.ndarray
+    vo: VoTrack | None = None
+    truth: Truth | None = None
+    warnings: tuple[str, ...] = field(default=())
+
+    @property
+    def n(self) -> int:
+        return int(self.time_s.size)

@@ -1,0 +1,25 @@
+"""The one exception family of slipcli; the CLI turns it into `Error: ...` and an exit code."""
+
+from __future__ import annotations
+
+
+class SlipError(Exception):
+    """Base of every error a user can act on. `exit_code` is what the CLI exits with."""
+
+    exit_code = 1
+
+
+class ConfigError(SlipError, ValueError):
+    """Bad usage or configuration: robot file, options (exit code 2)."""
+
+    exit_code = 2
+
+
+class LogFormatError(SlipError, ValueError):
+    """A log that cannot be read or makes no sense as slipcli input (exit code 1)."""
+
+
+class OutputError(SlipError, OSError):
+    """An output that cannot be written (exit code 2: the user chose the place)."""
+
+    exit_code = 2

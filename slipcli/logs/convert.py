@@ -1,0 +1,96 @@
+"""From raw columns in the log's units to a `Log` in SI units, motor side.
+
+Every reader ends here, so wheel-side joints, motor currents, encoder counts, angular
+velocities, wrapped angles and time units are handled once, the same way for all formats.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from slipcli.data import Log, Truth, VoTrack
+from slipcli.errors import LogFormatError
+from slipcli.robot import Robot
+
+_TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+
+
+def check_time(time_s: np.ndarray, source: str, what: str = "time") -> None:
+    """Refuse decreasing or repeated time stamps, naming the first offending sample."""
+    if time_s.size < 2:
+        raise LogFormatError(f"{source}: only {time_s.size} sample(s); need at least 2")
+    steps = np.diff(time_s)
+    bad = np.flatnonzero(steps <= 0)
+    if bad.size:
+        i = int(bad[0]) + 1
+        kind = "repeated" if steps[bad[0]] == 0 else "decreasing"
+        raise LogFormatError(
+            f"{source}: {kind} {what} at sample {i + 1}: {time_s[i - 1]!r} then {time_s[i]!r}"
+            f" ({bad.size} such samples; time stamps must increase)"
+        )
+
+
+def motor_angle_rad(raw: np.ndarray, time_s: np.ndarray, robot: Robot) -> np.ndarray:
+    """Encoder reading -> cumulative motor-side angle, unwrapped."""
+    m = robot.log
+    if m.encoder_input == "velocity_rad_s":
+        steps = 0.5 * (raw[1:] + raw[:-1]) * np.diff(time_s)
+        angle = np.concatenate(([0.0], np.cumsum(steps)))
+    elif m.encoder_input == "counts":
+        angle = np.unwrap(raw * (2.0 * np.pi / m.counts_per_rev))
+    else:
+        angle = np.unwrap(raw)
+    if m.encoder_side == "wheel":
+        angle = angle * robot.plant.gear_ratio
+    return angle
+
+
+def motor_torque_nm(raw: np.ndarray, robot: Robot) -> np.ndarray:
+    """Torque or current reading -> motor-side torque."""
+    m = robot.log
+    torque = raw * m.torque_constant_nm_per_a if m.torque_input == "current" else raw
+    if m.torque_side == "wheel":
+        torque = torque / robot.plant.gear_ratio
+    return torque
+
+
+def build_log(
+    source: str,
+    robot: Robot,
+    required: dict[str, np.ndarray],
+    optional: dict[str, np.ndarray],
+) -> Log:
+    """Assemble a Log from columns named as in `robot.log` (optional ones may be absent)."""
+    m = robot.log
+    time_s = required[m.time] * _TIME_SCALE[m.time_unit]
+    check_time(time_s, source)
+    vo = None
+    if m.vo_x in optional:
+        rows = np.isfinite(optional[m.vo_x])
+        if rows.any():
+            vy = optional.get(m.vo_y, np.zeros_like(time_s))[rows]
+            yaw = optional.get(m.vo_yaw, np.zeros_like(time_s))[rows]
+            vo = VoTrack(time_s[rows], optional[m.vo_x][rows], np.nan_to_num(vy), yaw)
+    truth = None
+    names = {
+        "x_m": m.truth_x,
+        "v_mps": m.truth_v,
+        "slip_l": "gt_slip_l",
+        "slip_r": "gt_slip_r",
+        "fdr_n": "gt_fdr",
+    }
+    present = {
+        k: optional[c] for k, c in names.items() if c in optional and np.isfinite(optional[c]).any()
+    }
+    if "x_m" in present or "v_mps" in present:
+        truth = Truth(time_s=time_s, **present)
+    return Log(
+        source=source,
+        time_s=time_s,
+        torque_l_nm=motor_torque_nm(required[m.torque_left], robot),
+        torque_r_nm=motor_torque_nm(required[m.torque_right], robot),
+        angle_l_rad=motor_angle_rad(required[m.encoder_left], time_s, robot),
+        angle_r_rad=motor_angle_rad(required[m.encoder_right], time_s, robot),
+        vo=vo,
+        truth=truth,
+    )

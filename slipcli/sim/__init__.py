@@ -1,0 +1,1 @@
+"""Simulated logs with known truth (eqs. (1)-(5))."""
