@@ -56,7 +56,7 @@ def error_map(
     """
     cols = []
     for dv0, df0 in ((1.0, 0.0), (0.0, 1.0)):
-        true_v, true_f = 0.0, 10.0
+        true_v, true_f = 0.0, 1000.0  # far from the F_dr >= 0 clip: the linear map
         dx = dv0 * interval_s - direction * df0 * interval_s**2 / (2 * mass_kg)
         v_end = true_v + dv0 - direction * df0 * interval_s / mass_kg
         out = iso_update(dx, v_end, true_f + df0, interval_s, mass_kg, gamma_1, gamma_2, direction)

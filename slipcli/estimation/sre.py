@@ -184,7 +184,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 v = 0.0
         else:
             v_wheels = []
-            for omega, omega_dot in zip(omegas, omega_dots):
+            for omega, omega_dot in zip(omegas, omega_dots, strict=True):
                 v_w_prev, v_w = c * omega[k - 1], c * omega[k]
                 usable = s * v_w_prev > eps and s * v_w > eps and s * v_prev > eps
                 if not usable:
@@ -270,8 +270,9 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
             threshold = fdr * dt
             event = _first_true(lambda a, b, t=threshold: np.abs(drive[a:b]) > t, k + 1, end)
         else:
-            kk, vv, ss, ff = k, v, s, fdr
-            event = _first_true(lambda a, b: ss * v_slice(a, b, kk, vv, ss, ff) <= 0.0, k + 1, end)
+            event = _first_true(
+                lambda a, b, k=k, v=v, s=s, f=fdr: s * v_slice(a, b, k, v, s, f) <= 0.0, k + 1, end
+            )
         stop_at = end if event < 0 else event
         x_prev = (x if stop_at - 1 == k else x_at(stop_at - 1, k, v, x, s, fdr)) if s else x
         if event < 0:

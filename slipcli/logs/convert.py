@@ -25,9 +25,31 @@ def check_time(time_s: np.ndarray, source: str, what: str = "time") -> None:
         i = int(bad[0]) + 1
         kind = "repeated" if steps[bad[0]] == 0 else "decreasing"
         raise LogFormatError(
-            f"{source}: {kind} {what} at sample {i + 1}: {time_s[i - 1]!r} then {time_s[i]!r}"
+            f"{source}: {kind} {what} at sample {i + 1}: {float(time_s[i - 1]):.9g} then"
+            f" {float(time_s[i]):.9g}"
             f" ({bad.size} such samples; time stamps must increase)"
         )
+
+
+def _unwrap(raw: np.ndarray, period: float) -> np.ndarray:
+    """Undo wrapping, but only for a reading confined to one period that jumps by about it.
+
+    A cumulative reading (or one in the wrong unit, such as degrees) is left alone, so
+    the unit check downstream still sees it as it is.
+    """
+    if raw.size < 2 or np.ptp(raw) > period * (1 + 1e-9):
+        return raw
+    if np.max(np.abs(np.diff(raw))) <= period / 2:
+        return raw
+    return np.unwrap(raw, period=period)
+
+
+def _counter_period(raw: np.ndarray, counts_per_rev: float) -> float:
+    """Counts wrap once per revolution, or at a power-of-two counter size."""
+    span = float(np.ptp(raw))
+    if span <= counts_per_rev:
+        return counts_per_rev
+    return float(2 ** int(np.ceil(np.log2(span + 1))))
 
 
 def motor_angle_rad(raw: np.ndarray, time_s: np.ndarray, robot: Robot) -> np.ndarray:
@@ -37,9 +59,10 @@ def motor_angle_rad(raw: np.ndarray, time_s: np.ndarray, robot: Robot) -> np.nda
         steps = 0.5 * (raw[1:] + raw[:-1]) * np.diff(time_s)
         angle = np.concatenate(([0.0], np.cumsum(steps)))
     elif m.encoder_input == "counts":
-        angle = np.unwrap(raw * (2.0 * np.pi / m.counts_per_rev))
+        counts = _unwrap(raw, _counter_period(raw, m.counts_per_rev))
+        angle = counts * (2.0 * np.pi / m.counts_per_rev)
     else:
-        angle = np.unwrap(raw)
+        angle = _unwrap(raw, 2.0 * np.pi)
     if m.encoder_side == "wheel":
         angle = angle * robot.plant.gear_ratio
     return angle
@@ -54,14 +77,29 @@ def motor_torque_nm(raw: np.ndarray, robot: Robot) -> np.ndarray:
     return torque
 
 
-def build_log(
-    source: str,
-    robot: Robot,
-    required: dict[str, np.ndarray],
-    optional: dict[str, np.ndarray],
-) -> Log:
-    """Assemble a Log from columns named as in `robot.log` (optional ones may be absent)."""
+EXTRA_TRUTH_COLUMNS = ("gt_slip_l", "gt_slip_r", "gt_fdr")
+
+
+def required_columns(robot: Robot) -> list[str]:
     m = robot.log
+    return [m.time, m.torque_left, m.torque_right, m.encoder_left, m.encoder_right]
+
+
+def optional_columns(robot: Robot) -> list[str]:
+    m = robot.log
+    return [m.vo_x, m.vo_y, m.vo_yaw, m.truth_x, m.truth_v, *EXTRA_TRUTH_COLUMNS]
+
+
+def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) -> Log:
+    """Assemble a Log from float columns named as in `robot.log` (optional ones may be absent).
+
+    Required columns must be present and finite (readers check and say where they are not).
+    """
+    m = robot.log
+    required = {c: np.asarray(columns[c], dtype=float) for c in required_columns(robot)}
+    optional = {
+        c: np.asarray(columns[c], dtype=float) for c in optional_columns(robot) if c in columns
+    }
     time_s = required[m.time] * _TIME_SCALE[m.time_unit]
     check_time(time_s, source)
     vo = None

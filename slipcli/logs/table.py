@@ -1,4 +1,4 @@
-"""Tabular logs: CSV, CSV.gz and Parquet with one row per sample, columns named by the robot file."""
+"""Tabular logs: CSV, CSV.gz and Parquet, one row per sample, columns named by the robot file."""
 
 from __future__ import annotations
 
@@ -10,7 +10,7 @@ import pyarrow as pa
 
 from slipcli.data import Log
 from slipcli.errors import LogFormatError
-from slipcli.logs.convert import build_log
+from slipcli.logs.convert import log_from_columns, optional_columns, required_columns
 from slipcli.robot import Robot
 
 TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq")
@@ -66,8 +66,7 @@ def read_table(path: str | Path, robot: Robot) -> Log:
             f"{path}: no data rows (columns: {', '.join(map(str, frame.columns))})"
         )
     frame.columns = [str(c).strip() for c in frame.columns]
-    m = robot.log
-    required = [m.time, m.torque_left, m.torque_right, m.encoder_left, m.encoder_right]
+    required = required_columns(robot)
     missing = [c for c in required if c not in frame.columns]
     if missing:
         raise LogFormatError(
@@ -75,8 +74,7 @@ def read_table(path: str | Path, robot: Robot) -> Log:
             f" {', '.join(frame.columns)} (map names in the robot file's 'log' section)"
         )
     cols = {c: _numeric(frame, c, path, required=True) for c in required}
-    optional = {}
-    for c in (m.vo_x, m.vo_y, m.vo_yaw, m.truth_x, m.truth_v, "gt_slip_l", "gt_slip_r", "gt_fdr"):
+    for c in optional_columns(robot):
         if c in frame.columns:
-            optional[c] = _numeric(frame, c, path, required=False)
-    return build_log(str(path), robot, cols, optional)
+            cols[c] = _numeric(frame, c, path, required=False)
+    return log_from_columns(str(path), robot, cols)

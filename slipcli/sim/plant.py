@@ -156,7 +156,18 @@ def simulate(cfg: SimConfig) -> dict[str, np.ndarray]:
     out.update(_vo(t, cols["gt_x"], cfg, rng))
     for key in ("gt_x", "gt_v", "gt_slip_l", "gt_slip_r", "gt_fdr"):
         out[key] = cols[key]
-    return out
+    # Written with the precision a logger would use: 1 us, 1 uN m, 1 nrad, 10 um, 1e-6.
+    decimals = {
+        "t": 6,
+        "torque_l": 6,
+        "torque_r": 6,
+        "enc_l": 9,
+        "enc_r": 9,
+        "vo_x": 5,
+        "vo_y": 5,
+        "vo_yaw": 5,
+    }
+    return {k: np.round(v, decimals.get(k, 6)) for k, v in out.items()}
 
 
 def _vo(t: np.ndarray, x: np.ndarray, cfg: SimConfig, rng: np.random.Generator) -> dict:

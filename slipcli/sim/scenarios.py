@@ -56,13 +56,13 @@ def _stop_and_go() -> Scenario:
 def _long(seed: int, duration_s: float) -> Scenario:
     rng = np.random.default_rng(seed + 1000)
     knots = [(0.0, 0.0), (1.0, 0.0)]
-    t, speed = 1.0, 0.0
+    t = 1.0
     while t < duration_s - 12.0:
         hold = float(rng.uniform(4.0, 12.0))
         new = float(rng.choice([0.0, 0.05, 0.1, 0.15, 0.2, 0.25, 0.3]))
         ramp = STEP_S if rng.random() < 0.3 else float(rng.uniform(0.5, 2.0))
         knots += [(t + ramp, new), (t + ramp + hold, new)]
-        t, speed = t + ramp + hold, new
+        t = t + ramp + hold
     knots += [(t + 1.0, 0.0), (duration_s, 0.0)]
     return Scenario("long", "random cruise speeds, steps and stops", duration_s, tuple(knots))
 

@@ -1,0 +1,303 @@
+"""The command line: a thin click layer over `slipcli.pipeline`.
+
+This is the one place where a SlipError becomes `Error: ...` and an exit code
+(2 for usage and configuration, 1 for data); `--debug` shows the traceback instead.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import sys
+from pathlib import Path
+from typing import Any
+
+import click
+
+from slipcli import __version__
+from slipcli.errors import ConfigError, SlipError
+from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate
+from slipcli.report.files import table_format, to_json
+from slipcli.robot import load_robot, render_robot
+from slipcli.sim.plant import TERRAINS
+from slipcli.sim.scenarios import SCENARIOS
+
+LONG_LOG_BYTES = 20_000_000  # show a progress bar for logs bigger than this (on a terminal)
+
+
+class _Failure(click.ClickException):
+    def __init__(self, message: str, exit_code: int):
+        super().__init__(message)
+        self.exit_code = exit_code
+
+
+class SlipGroup(click.Group):
+    """Turns library errors into one-line messages with the documented exit codes."""
+
+    def invoke(self, ctx: click.Context) -> Any:
+        debug = bool(ctx.params.get("debug"))
+        try:
+            return super().invoke(ctx)
+        except SlipError as exc:
+            if debug:
+                raise
+            raise _Failure(str(exc), exc.exit_code) from None
+        except (click.ClickException, click.exceptions.Exit, click.Abort):
+            raise
+        except KeyboardInterrupt:
+            raise _Failure("interrupted; no partial output was left", 130) from None
+        except Exception as exc:
+            if debug:
+                raise
+            raise _Failure(
+                f"internal error: {type(exc).__name__}: {exc} (rerun with --debug for details)", 1
+            ) from None
+
+
+robot_option = click.option(
+    "--robot",
+    "robot_path",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Robot file (YAML). Default: the built-in paper robot (Table I).",
+)
+
+
+@click.group(cls=SlipGroup, context_settings={"help_option_names": ["-h", "--help"]})
+@click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
+@click.version_option(__version__, prog_name="slipcli")
+def cli(debug: bool) -> None:
+    """Localize wheeled robots from motor torque and encoder logs by slip ratio estimation."""
+
+
+def _warn(lines) -> None:
+    for line in lines:
+        click.echo(f"Warning: {line}", err=True)
+
+
+@contextlib.contextmanager
+def _progress(log_path: Path):
+    """A stage progress bar on a terminal for long logs; silent otherwise."""
+    stages = ["reading", "estimating", "evaluating", "writing", "plotting"]
+    big = log_path.is_file() and log_path.stat().st_size > LONG_LOG_BYTES
+    if not (big and sys.stderr.isatty()):
+        yield lambda stage: None
+        return
+    with click.progressbar(length=len(stages), label="slipcli", file=sys.stderr) as bar:
+        yield lambda stage: (bar.update(1), setattr(bar, "label", stage))
+
+
+def _summary(report: dict[str, Any], out_dir: Path) -> str:
+    def num(value, fmt="{:.4f}"):
+        return "n/a" if value is None else fmt.format(value)
+
+    lines = [
+        f"{report['log']}: Estimation {report['method']}, {report['duration_s']:.1f} s,"
+        f" {report['samples']} samples, {report['distance_m']:.3f} m travelled",
+    ]
+    blocks = [("position", "vs truth", "m"), ("vo_intervals", "drift per VO interval", "m")]
+    for key, title, _ in blocks:
+        block = report.get(key)
+        if not block:
+            continue
+        lines.append(f"  {title:<28} {'estimate':>12} {'wheel odom.':>12}")
+        for metric, value in block["estimate"].items():
+            lines.append(
+                f"  {metric:<28} {num(value):>12} {num(block['wheel_odometry'][metric]):>12}"
+            )
+    if report.get("velocity"):
+        v = report["velocity"]
+        lines.append(
+            f"  {'velocity rmse_mps':<28} {num(v['estimate']['rmse_mps']):>12}"
+            f" {num(v['wheel_odometry']['rmse_mps']):>12}"
+        )
+    f = report["fdr"]
+    lines.append(
+        f"  F_dr_hat: {f['initial_n']:.3g} N -> {f['final_n']:.4g} N"
+        f" (mean after updates {num(f['mean_after_updates_n'], '{:.4g}')} N;"
+        f" {f['full_updates']}/{f['vo_updates']} VO updates corrected F_dr)"
+    )
+    lines.append(f"  wrote {out_dir}/ (trajectory.csv, report.json, report.md, overview.png)")
+    return "\n".join(lines)
+
+
+@cli.command()
+@click.argument("log", type=click.Path(path_type=Path))
+@robot_option
+@click.option(
+    "--method",
+    type=click.Choice(["A", "B"]),
+    default=None,
+    help="A: constant F_dr; B: with VO updates. Default: B if the log has VO, else A.",
+)
+@click.option(
+    "--fdr",
+    "fdr_n",
+    type=float,
+    default=None,
+    help="Driving resistance F_dr_hat [N] (initial value for B); overrides the robot file.",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output folder. Default: next to the log, LOG_NAME.slipcli/.",
+)
+@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option(
+    "--json", "as_json", is_flag=True, help="Print the report as JSON instead of a summary."
+)
+def estimate(log: Path, robot_path, method, fdr_n, out_dir, force, as_json) -> None:
+    """Estimate position, velocity, slip and F_dr from LOG and write a report.
+
+    Writes trajectory.csv, report.json, report.md and overview.png into the output folder.
+
+    Example:
+
+        slipcli estimate sample_logs/paper.csv --method B --fdr 14
+    """
+    with _progress(log) as progress:
+        run = run_estimate(
+            log,
+            robot_path,
+            method=method,
+            fdr_n=fdr_n,
+            out_dir=out_dir,
+            force=force,
+            progress=progress,
+        )
+    _warn(run.report["warnings"])
+    click.echo(
+        to_json(run.report) if as_json else _summary(run.report, run.out_dir), nl=not as_json
+    )
+
+
+@cli.command()
+@click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
+@click.option(
+    "--scenario",
+    type=click.Choice(SCENARIOS),
+    default="paper",
+    show_default=True,
+    help="paper: Sec. V run; stop_and_go: five drive-stop cycles; long: random drive.",
+)
+@click.option(
+    "--seed", type=int, default=0, show_default=True, help="Random seed (VO noise, profile)."
+)
+@click.option(
+    "--terrain", type=click.Choice(sorted(TERRAINS)), default="alumina", show_default=True
+)
+@click.option(
+    "--fdr",
+    "fdr_n",
+    type=float,
+    default=16.0,
+    show_default=True,
+    help="Mean driving resistance [N].",
+)
+@click.option(
+    "--fdr-amplitude",
+    type=float,
+    default=0.5,
+    show_default=True,
+    help="Amplitude of F_dr's slow variation around its mean [N].",
+)
+@click.option(
+    "--fdr-speed-coeff",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Speed-dependent resistance: F_dr += coeff * |V| [N s/m].",
+)
+@click.option("--duration", type=float, default=None, help="Duration of the long scenario [s].")
+@click.option("--vo-rate", type=float, default=1.0, show_default=True, help="VO poses per second.")
+@click.option("--vo-noise", type=float, default=0.003, show_default=True, help="VO noise [m].")
+@click.option(
+    "--vo-dropout",
+    type=float,
+    default=0.0,
+    show_default=True,
+    help="Probability that a VO pose is missing.",
+)
+@robot_option
+@click.option("--force", is_flag=True, help="Replace an existing output file.")
+def simulate(
+    out: Path,
+    scenario,
+    seed,
+    terrain,
+    fdr_n,
+    fdr_amplitude,
+    fdr_speed_coeff,
+    duration,
+    vo_rate,
+    vo_noise,
+    vo_dropout,
+    robot_path,
+    force,
+) -> None:
+    """Simulate a log with known truth (the plant of eqs. (1)-(5)) into OUT.
+
+    OUT ends in .csv, .csv.gz or .parquet. Truth columns: gt_x, gt_v, gt_slip_l, gt_slip_r, gt_fdr.
+
+    Example:
+
+        slipcli simulate run.csv --scenario paper --seed 1
+    """
+    table_format(out)
+    for name, value in (("--fdr", fdr_n), ("--vo-rate", vo_rate), ("--vo-noise", vo_noise)):
+        if value < 0:
+            raise ConfigError(f"{name} must be >= 0, got {value:g}")
+    if not 0 <= vo_dropout < 1:
+        raise ConfigError(f"--vo-dropout must be in [0, 1), got {vo_dropout:g}")
+    if duration is not None and duration < 15:
+        raise ConfigError(f"--duration must be at least 15 s, got {duration:g}")
+    opts = SimulateOptions(
+        scenario,
+        seed,
+        terrain,
+        fdr_n,
+        fdr_amplitude,
+        fdr_speed_coeff,
+        duration,
+        vo_rate,
+        vo_noise,
+        vo_dropout,
+    )
+    robot = load_robot(robot_path) if robot_path else None
+    cols = run_simulate(out, opts, robot, force)
+    click.echo(f"wrote {out}: {cols['t'].size} samples, {cols['t'][-1]:.1f} s, scenario {scenario}")
+
+
+@cli.group()
+def robot() -> None:
+    """Robot files: show the effective parameters, check a file."""
+
+
+@robot.command("show")
+@robot_option
+def robot_show(robot_path) -> None:
+    """Print the effective robot file (defaults filled in) as YAML.
+
+    Example:
+
+        slipcli robot show > my_robot.yaml
+    """
+    click.echo(render_robot(load_robot(robot_path)), nl=False)
+
+
+@robot.command("check")
+@click.argument("file", type=click.Path(path_type=Path))
+def robot_check(file: Path) -> None:
+    """Validate a robot file; prints OK or the first problem with its line.
+
+    Example:
+
+        slipcli robot check my_robot.yaml
+    """
+    loaded = load_robot(file)
+    click.echo(f"{file}: OK ({loaded.name})")
+
+
+def main() -> None:
+    cli(prog_name="slipcli")

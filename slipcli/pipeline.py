@@ -1,0 +1,157 @@
+"""One library function per command: read -> align -> estimate -> metrics -> report files.
+
+The CLI calls these and prints; they compute, and raise SlipError for what a user can fix.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slipcli.data import Aligned
+from slipcli.estimation.run import Estimate, Method, estimate
+from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
+from slipcli.logs import SUPPORTED, open_log
+from slipcli.logs.align import align
+from slipcli.report.files import (
+    atomic_dir,
+    atomic_file,
+    report_markdown,
+    table_format,
+    to_json,
+    write_table,
+)
+from slipcli.report.plots import overview_figure
+from slipcli.robot import Plant, Robot, load_robot, render_robot, with_overrides
+from slipcli.sim.plant import TERRAINS, SimConfig, simulate
+from slipcli.sim.scenarios import scenario
+
+Progress = Callable[[str], None]
+
+
+def _quiet(_: str) -> None:
+    pass
+
+
+def log_stem(path: Path) -> str:
+    name = path.name
+    for suffix in sorted(SUPPORTED, key=len, reverse=True):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return path.stem
+
+
+def default_out_dir(log_path: Path) -> Path:
+    """Results go next to the log, named after it: run.csv -> run.slipcli/."""
+    return log_path.parent / f"{log_stem(log_path)}.slipcli"
+
+
+@dataclass(frozen=True)
+class EstimateRun:
+    report: dict[str, Any]
+    estimate: Estimate
+    aligned: Aligned
+    out_dir: Path
+
+
+def trajectory_columns(est: Estimate, truth: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    cols = {
+        "t": est.time_s,
+        "x": est.x_m,
+        "v": est.v_mps,
+        "slip_l": est.slip_l,
+        "slip_r": est.slip_r,
+        "fdr": est.fdr_n,
+        "moving": est.moving.astype(np.int8),
+        "x_wo": est.x_wo_m,
+        "v_wo": est.v_wo_mps,
+    }
+    if "x_m" in truth:
+        cols.update(
+            gt_x=truth["x_m"], err_x=est.x_m - truth["x_m"], err_x_wo=est.x_wo_m - truth["x_m"]
+        )
+    if "v_mps" in truth:
+        cols.update(gt_v=truth["v_mps"], err_v=est.v_mps - truth["v_mps"])
+    return cols
+
+
+def run_estimate(
+    log_path: str | Path,
+    robot_path: str | Path | None = None,
+    *,
+    method: Method | str | None = None,
+    fdr_n: float | None = None,
+    out_dir: str | Path | None = None,
+    force: bool = False,
+    progress: Progress = _quiet,
+) -> EstimateRun:
+    """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder."""
+    log_path = Path(log_path)
+    robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
+    with atomic_dir(out, force) as tmp:
+        progress("reading")
+        aligned = align(open_log(log_path, robot), robot)
+        progress("estimating")
+        est = estimate(aligned, robot, None if method is None else Method(method))
+        progress("evaluating")
+        report = compute_metrics(est, aligned)
+        report = {"log": str(log_path), **report, "warnings": list(aligned.warnings)}
+        report["robot_yaml"] = render_robot(robot)
+        truth = truth_on_grid(est, aligned)
+        progress("writing")
+        write_table(trajectory_columns(est, truth), tmp / "trajectory.csv")
+        (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
+        (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
+        progress("plotting")
+        overview_figure(est, aligned, truth, vo_interval_errors(est, aligned), tmp / "overview.png")
+    return EstimateRun(report, est, aligned, out)
+
+
+@dataclass(frozen=True)
+class SimulateOptions:
+    scenario: str = "paper"
+    seed: int = 0
+    terrain: str = "alumina"
+    fdr_n: float = 16.0
+    fdr_amplitude_n: float = 0.5
+    fdr_speed_coeff_ns_per_m: float = 0.0
+    duration_s: float | None = None
+    vo_rate_hz: float = 1.0
+    vo_noise_m: float = 0.003
+    vo_dropout: float = 0.0
+
+
+def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[str, np.ndarray]:
+    """Simulate a scenario; returns the log's columns (canonical names, with truth)."""
+    sc = scenario(opts.scenario, opts.seed, opts.duration_s)
+    cfg = SimConfig(
+        plant=plant or Plant(),
+        terrain=TERRAINS[opts.terrain],
+        speed_ref_mps=sc.speed_ref(),
+        duration_s=sc.duration_s,
+        fdr_mean_n=opts.fdr_n,
+        fdr_amplitude_n=opts.fdr_amplitude_n,
+        fdr_speed_coeff_ns_per_m=opts.fdr_speed_coeff_ns_per_m,
+        vo_rate_hz=opts.vo_rate_hz,
+        vo_noise_m=opts.vo_noise_m,
+        vo_dropout=opts.vo_dropout,
+        seed=opts.seed,
+    )
+    return simulate(cfg)
+
+
+def run_simulate(
+    out_path: str | Path, opts: SimulateOptions, robot: Robot | None = None, force: bool = False
+) -> dict[str, np.ndarray]:
+    """`slipcli simulate`: write a simulated log (CSV, CSV.gz or Parquet) with truth columns."""
+    out_path = Path(out_path)
+    table_format(out_path)
+    with atomic_file(out_path, force) as tmp:
+        cols = simulate_columns(opts, robot.plant if robot else None)
+        write_table(cols, tmp)
+    return cols

@@ -1,0 +1,175 @@
+"""Output files, written atomically: tables (CSV, CSV.gz, Parquet), JSON and Markdown reports.
+
+A result directory is built in a temporary sibling and renamed into place when complete, so
+an interrupted or failed run leaves no partial report; a single file goes through a
+temporary file and `os.replace`.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import math
+import os
+import shutil
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
+
+from slipcli.errors import OutputError
+
+TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
+
+
+def table_format(path: Path) -> str:
+    name = path.name.lower()
+    for suffix in (".csv.gz", ".csv", ".parquet"):
+        if name.endswith(suffix):
+            return suffix
+    raise OutputError(f"{path}: unknown table type; use one of {', '.join(TABLE_FORMATS)}")
+
+
+def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
+    """Write named columns to `path` (type from its name); NaN becomes an empty CSV cell."""
+    kind = table_format(path)
+    table = pa.table({k: pa.array(v, from_pandas=True) for k, v in columns.items()})
+    if kind == ".parquet":
+        pq.write_table(table, path, compression="zstd")
+    elif kind == ".csv.gz":
+        with pa.CompressedOutputStream(str(path), "gzip") as stream:
+            pacsv.write_csv(table, stream)
+    else:
+        pacsv.write_csv(table, path)
+
+
+def _clean(value: Any) -> Any:
+    """JSON has no NaN: write null."""
+    if isinstance(value, dict):
+        return {k: _clean(v) for k, v in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_clean(v) for v in value]
+    if isinstance(value, float) and not math.isfinite(value):
+        return None
+    if isinstance(value, np.generic):
+        return _clean(value.item())
+    return value
+
+
+def to_json(report: dict[str, Any]) -> str:
+    return json.dumps(_clean(report), indent=2) + "\n"
+
+
+def _umask_mode(mode: int) -> int:
+    """`mode` less the process umask, as a plain open() or mkdir() would give."""
+    mask = os.umask(0)
+    os.umask(mask)
+    return mode & ~mask
+
+
+def _check_target(target: Path, force: bool) -> None:
+    if target.exists() and not force:
+        raise OutputError(f"{target}: already exists; use --force to replace it")
+    parent = target.parent
+    if not parent.exists():
+        raise OutputError(f"{target}: folder {parent} does not exist")
+    if not os.access(parent, os.W_OK):
+        raise OutputError(f"{target}: cannot write in {parent} (permission denied)")
+
+
+@contextlib.contextmanager
+def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
+    """Yield a temporary folder that replaces `target` only if the block completes."""
+    target = Path(target)
+    _check_target(target, force)
+    try:
+        tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
+    except OSError as exc:
+        raise OutputError(f"{target}: cannot create output folder: {exc.strerror}") from None
+    try:
+        yield tmp
+        os.chmod(tmp, _umask_mode(0o777))
+        old = None
+        if target.exists():
+            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+            os.replace(target, old / "previous")
+        os.replace(tmp, target)
+        if old is not None:
+            shutil.rmtree(old, ignore_errors=True)
+    except BaseException:
+        shutil.rmtree(tmp, ignore_errors=True)
+        raise
+
+
+@contextlib.contextmanager
+def atomic_file(target: Path, force: bool = False) -> Iterator[Path]:
+    """Yield a temporary path (same suffix) that replaces `target` if the block completes."""
+    target = Path(target)
+    _check_target(target, force)
+    suffix = "".join(target.suffixes[-2:]) if target.name.lower().endswith(".gz") else target.suffix
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    os.close(fd)
+    tmp = Path(name)
+    try:
+        yield tmp
+        os.chmod(tmp, _umask_mode(0o666))
+        os.replace(tmp, target)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+
+
+def _fmt(value: Any, digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def report_markdown(report: dict[str, Any]) -> str:
+    """A human-readable report.md from the report dictionary."""
+    lines = [
+        f"# slipcli report: {report['log']}",
+        "",
+        f"- method: Estimation {report['method']}",
+        f"- duration: {_fmt(report['duration_s'])} s, {report['samples']} samples",
+        f"- distance travelled: {_fmt(report['distance_m'])} m",
+        f"- reference: {report['reference'] or 'none'}",
+        f"- F_dr_hat: initial {_fmt(report['fdr']['initial_n'])} N,"
+        f" final {_fmt(report['fdr']['final_n'])} N,"
+        f" mean after updates {_fmt(report['fdr']['mean_after_updates_n'])} N"
+        f" ({report['fdr']['full_updates']} of {report['fdr']['vo_updates']} VO updates"
+        " corrected F_dr)",
+        "",
+    ]
+    for title, key in (
+        ("Position error vs truth", "position"),
+        ("Velocity error vs truth", "velocity"),
+        ("Drift between VO poses", "vo_intervals"),
+    ):
+        block = report.get(key)
+        if not block:
+            continue
+        est, wo = block["estimate"], block["wheel_odometry"]
+        lines += [f"## {title}", "", "| metric | estimate | wheel odometry |", "|---|---|---|"]
+        for metric in est:
+            lines.append(f"| {metric} | {_fmt(est[metric])} | {_fmt(wo[metric])} |")
+        lines.append("")
+    if report.get("slip"):
+        lines += ["## Slip ratio error vs truth (while moving)", "", "| wheel | rmse | max |"]
+        lines.append("|---|---|---|")
+        for side, stats in report["slip"].items():
+            lines.append(
+                f"| {side} | {_fmt(stats['rmse_ratio'])} | {_fmt(stats['max_error_ratio'])} |"
+            )
+        lines.append("")
+    if report.get("warnings"):
+        lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
+    lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
+    return "\n".join(lines)

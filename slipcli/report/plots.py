@@ -1,0 +1,107 @@
+"""Plots like the paper's Figs. 7-9: one function per panel, each drawing on a given `ax`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+
+from slipcli.data import Aligned  # noqa: E402
+from slipcli.estimation.run import Estimate  # noqa: E402
+
+MAX_POINTS = 20_000  # a long log is decimated for drawing only
+
+
+def _stride(n: int) -> int:
+    return max(1, n // MAX_POINTS)
+
+
+def plot_velocity(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
+    s = slice(None, None, _stride(est.time_s.size))
+    t = est.time_s[s]
+    ax.plot(t, est.v_wo_mps[s], color="tab:red", lw=0.8, label="wheel odometry V_w")
+    ax.plot(t, est.v_mps[s], color="tab:blue", lw=1.0, label=f"estimate ({est.method.value})")
+    if "v_mps" in truth:
+        ax.plot(t, truth["v_mps"][s], color="k", lw=0.8, ls="--", label="truth")
+    ax.set_ylabel("velocity [m/s]")
+
+
+def plot_slip(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
+    s = slice(None, None, _stride(est.time_s.size))
+    t = est.time_s[s]
+    ax.plot(t, est.slip_l[s], color="tab:blue", lw=0.8, label="estimate left")
+    ax.plot(t, est.slip_r[s], color="tab:cyan", lw=0.8, label="estimate right")
+    if "slip_l" in truth:
+        ax.plot(t, truth["slip_l"][s], color="k", lw=0.8, ls="--", label="truth left")
+    ax.set_ylim(-1.05, 1.05)
+    ax.set_ylabel("slip ratio [-]")
+
+
+def plot_position(ax, est: Estimate, truth: dict[str, np.ndarray], aligned: Aligned) -> None:
+    s = slice(None, None, _stride(est.time_s.size))
+    t = est.time_s[s]
+    ax.plot(t, est.x_wo_m[s], color="tab:red", lw=0.8, label="wheel odometry")
+    ax.plot(t, est.x_m[s], color="tab:blue", lw=1.0, label="estimate")
+    if "x_m" in truth:
+        ax.plot(t, truth["x_m"][s], color="k", lw=0.8, ls="--", label="truth")
+    vo = aligned.vo
+    if vo is not None and vo.time_s.size:
+        k0 = est.start_index
+        anchor = (
+            np.interp(vo.time_s[0], est.time_s, est.x_m) if vo.time_s[0] >= est.time_s[k0] else 0
+        )
+        ax.plot(vo.time_s, vo.along_track_m() + anchor, "g.", ms=3, label="VO")
+    ax.set_ylabel("position [m]")
+
+
+def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict) -> None:
+    if "x_m" in truth:
+        s = slice(None, None, _stride(est.time_s.size))
+        t = est.time_s[s]
+        ax.plot(t, (est.x_wo_m - truth["x_m"])[s], color="tab:red", lw=0.8, label="wheel odometry")
+        ax.plot(t, (est.x_m - truth["x_m"])[s], color="tab:blue", lw=1.0, label="estimate")
+        ax.set_ylabel("position error [m]")
+    elif intervals:
+        ax.plot(
+            intervals["time_s"], intervals["wheel_odometry"], "r.", ms=3, label="wheel odometry"
+        )
+        ax.plot(intervals["time_s"], intervals["estimate"], "b.", ms=3, label="estimate")
+        ax.set_ylabel("drift per VO interval [m]")
+    else:
+        ax.text(0.5, 0.5, "no truth or VO to compare with", ha="center", transform=ax.transAxes)
+    ax.axhline(0.0, color="0.6", lw=0.5)
+
+
+def plot_fdr(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
+    s = slice(None, None, _stride(est.time_s.size))
+    ax.plot(est.time_s[s], est.fdr_n[s], color="tab:blue", lw=1.0, label="F_dr_hat")
+    if "fdr_n" in truth:
+        ax.plot(est.time_s[s], truth["fdr_n"][s], color="k", lw=0.6, ls="--", label="truth")
+    ax.set_ylabel("F_dr [N]")
+    ax.set_xlabel("time [s]")
+
+
+def overview_figure(
+    est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray], intervals: dict, path: Path
+) -> None:
+    """Five stacked panels (velocity, slip, position, error, F_dr), saved as PNG."""
+    fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
+    try:
+        plot_velocity(axes[0], est, truth)
+        plot_slip(axes[1], est, truth)
+        plot_position(axes[2], est, truth, aligned)
+        plot_error(axes[3], est, truth, intervals)
+        plot_fdr(axes[4], est, truth)
+        for ax in axes:
+            ax.grid(True, lw=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="best", fontsize=7)
+        axes[0].set_title(f"{Path(aligned.source).name}: Estimation {est.method.value}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)

@@ -1,0 +1,197 @@
+"""The paper's claims, shown on simulated logs with known truth, and fast == reference."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import SAMPLE_LOGS, aligned_from, robot_with_fdr, simulated
+
+from slipcli.estimation import sre
+from slipcli.estimation.iso import IsoResult, error_map
+from slipcli.estimation.run import Method, estimate
+from slipcli.evaluation.metrics import truth_on_grid
+from slipcli.logs import open_log
+from slipcli.logs.align import align
+from slipcli.robot import Robot
+
+
+def _errors(est, aligned):
+    truth = truth_on_grid(est, aligned)
+    return est.x_m - truth["x_m"], est.x_wo_m - truth["x_m"]
+
+
+# --- fast path against the literal reference --------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["paper.csv", "stop_and_go.csv.gz", "long.parquet"])
+@pytest.mark.parametrize("method", [Method.A, Method.B])
+def test_fast_path_matches_reference_on_sample_logs(name, method):
+    robot = Robot()
+    aligned = align(open_log(SAMPLE_LOGS / name, robot), robot)
+    fast = estimate(aligned, robot, method)
+    ref = estimate(aligned, robot, method, reference=True)
+    assert np.max(np.abs(fast.x_m - ref.x_m)) < 1e-3
+    assert np.max(np.abs(fast.v_mps - ref.v_mps)) < 2e-3
+    np.testing.assert_array_equal(fast.moving, ref.moving)
+    np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, atol=0.05)
+
+
+def test_reference_lambda_form_and_velocity_form_converge_with_step():
+    """The two discretisations differ at O(T_2^2): halving the step quarters the gap."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.0)
+    gaps = []
+    for dt in (2e-3, 1e-3):
+        robot = Robot()
+        robot = robot.__class__(
+            plant=robot.plant,
+            estimator=robot.estimator.__class__(sample_time_s=dt),
+            log=robot.log,
+        )
+        aligned = aligned_from(cols, robot)
+        fast = estimate(aligned, robot, Method.A)
+        ref = estimate(aligned, robot, Method.A, reference=True)
+        gaps.append(np.max(np.abs(fast.v_mps - ref.v_mps)))
+    assert gaps[1] < gaps[0] / 3
+
+
+# --- Estimation A --------------------------------------------------------------------------
+
+
+def test_estimation_a_true_fdr_beats_wheel_odometry():
+    """Fig. 7: with the true mean F_dr, far smaller error than wheel odometry in heavy slip."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, robot_with_fdr(16.0), Method.A)
+    err, err_wo = _errors(est, aligned)
+    assert abs(err_wo[-1]) > 0.2  # heavy slip: wheel odometry is 15 % long
+    assert abs(err[-1]) < 0.1 * abs(err_wo[-1])
+    assert np.sqrt(np.mean(err**2)) < 0.1 * np.sqrt(np.mean(err_wo**2))
+
+
+def test_estimation_a_low_fdr_error_grows_with_time():
+    """Fig. 8: F_dr_hat 2 N low, the error accumulates while the robot moves."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, robot_with_fdr(14.0), Method.A)
+    err, _ = _errors(est, aligned)
+    t = est.time_s
+    samples = [err[np.searchsorted(t, s)] for s in (3.0, 5.0, 7.0, 9.0, 11.0)]
+    assert all(b > a > 0 for a, b in zip(samples, samples[1:], strict=False))
+    # about dF t^2 / (2M) while moving: more than a metre by the end
+    assert err[-1] > 1.0
+
+
+# --- Estimation B --------------------------------------------------------------------------
+
+
+def test_estimation_b_dead_beat_with_noiseless_vo():
+    """Fig. 9 without noise: F_dr_hat0 = 14 N, truth 16 N, gamma = 0.5 -> two updates."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.0)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, robot_with_fdr(14.0), Method.B)
+    fdr = est.update_fdr_n[est.update_full]
+    assert abs(fdr[0] - 16.0) > 0.1  # one update is not enough ...
+    assert abs(fdr[1] - 16.0) < 0.01  # ... two are
+    # Later intervals hold the sudden step, where the observer's F_x_hat lags the spin-up.
+    assert np.all(np.abs(fdr[1:] - 16.0) < 0.1)
+    err, err_wo = _errors(est, aligned)
+    after = est.time_s >= est.update_time_s[est.update_full][1]
+    assert np.max(np.abs(err[after])) < 0.005
+
+
+def test_estimation_b_with_vo_noise_converges_within_2_percent():
+    cols = simulated(scenario="stop_and_go", seed=2)  # the sample logs' VO noise and F_dr
+    aligned = aligned_from(cols)
+    est = estimate(aligned, robot_with_fdr(14.0), Method.B)
+    full = est.update_full
+    settled = est.update_fdr_n[full][2:]
+    true_mean = float(np.mean(cols["gt_fdr"]))
+    assert abs(np.mean(settled) - true_mean) < 0.02 * true_mean
+    err, err_wo = _errors(est, aligned)
+    after = est.time_s >= est.update_time_s[full][1]
+    rmse = np.sqrt(np.mean(err[after] ** 2))
+    assert rmse < 4 * 0.003  # a few times the VO noise
+    assert rmse < 0.1 * np.sqrt(np.mean(err_wo[after] ** 2))
+
+
+def test_printed_sign_of_eq_23_diverges(monkeypatch):
+    """NOTES.md: with the sign of eq. (23) as printed, the observer does not converge."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.0)
+    aligned = aligned_from(cols)
+    robot = robot_with_fdr(14.0)
+
+    def printed(dx, v, fdr, interval, mass, g1, g2, s):
+        dv = g1 * dx / interval
+        dfdr = -s * 2 * mass * g2 * dx / interval**2
+        return IsoResult(v - dv - s * interval / mass * dfdr, max(0.0, fdr - dfdr))
+
+    monkeypatch.setattr(sre, "iso_update", printed)
+    bad = estimate(aligned, robot, Method.B)
+    monkeypatch.undo()
+    good = estimate(aligned, robot, Method.B)
+    bad_err = np.abs(bad.update_fdr_n[bad.update_full] - 16.0)
+    good_err = np.abs(good.update_fdr_n[good.update_full] - 16.0)
+    assert bad_err[-1] > 10 * good_err[-1] and bad_err[-1] > 1.0
+
+
+@pytest.mark.parametrize(("g1", "g2"), [(0.5, 0.5), (0.3, 0.7), (0.8, 0.2)])
+@pytest.mark.parametrize("direction", [1, -1])
+def test_update_eigenvalues_match_matrix_25(g1, g2, direction):
+    matrix = np.array(error_map(1.0, 30.6, g1, g2, direction))
+    # eigenvalues are the roots of l^2 - trace l + det: {0, g1 - g2} iff det = 0
+    assert np.trace(matrix) == pytest.approx(g1 - g2, abs=1e-12)
+    assert abs(np.linalg.det(matrix)) < 1e-10
+    eig = np.sort(np.linalg.eigvals(matrix).real)
+    np.testing.assert_allclose(eig, np.sort([0.0, g1 - g2]), atol=1e-6)  # defective at 0.5
+    if g1 == g2:
+        np.testing.assert_allclose(matrix @ matrix, 0.0, atol=1e-9)  # dead-beat: two updates
+
+
+# --- real-run behaviour: rest, restart, reverse -------------------------------------------
+
+
+def test_parked_robot_stays_put_and_no_fdr_update_at_rest():
+    cols = simulated(scenario="stop_and_go", seed=2)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, Robot(), Method.B)
+    parked = np.abs(cols["gt_v"]) < 1e-3
+    parked &= np.convolve(parked, np.ones(501), "same") == 501  # well inside a stop
+    assert parked.sum() > 5000
+    assert np.all(est.v_mps[parked] == 0.0) and not est.moving[parked].any()
+    # an update after an interval that contained rest corrects only x
+    for t_upd, full in zip(est.update_time_s, est.update_full, strict=True):
+        interval = (est.time_s > t_upd - 1.0) & (est.time_s <= t_upd)
+        if not est.moving[interval].all():
+            assert not full
+
+
+def test_reversing_run_tracks_sign():
+    cols = simulated(scenario="stop_and_go", seed=2)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, Robot(), Method.A)
+    reverse = cols["gt_v"] < -0.1
+    assert np.all(est.v_mps[reverse] < 0)
+    err, err_wo = _errors(est, aligned)
+    assert abs(err[-1]) < abs(err_wo[-1])
+
+
+def test_start_at_paper_wheel_speed():
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    robot = Robot()
+    robot = robot.__class__(
+        plant=robot.plant, estimator=robot.estimator.__class__(start="wheel_speed"), log=robot.log
+    )
+    aligned = aligned_from(cols, robot)
+    est = estimate(aligned, robot, Method.A)
+    k0 = est.start_index
+    assert est.v_wo_mps[k0] >= 0.15 > est.v_wo_mps[k0 - 1]
+    np.testing.assert_array_equal(est.x_m[:k0], est.x_wo_m[:k0])
+
+
+def test_inputs_not_modified():
+    cols = simulated(scenario="paper")
+    aligned = aligned_from(cols)
+    before = aligned.angle_l_rad.copy(), aligned.torque_l_nm.copy()
+    estimate(aligned, Robot(), Method.B)
+    np.testing.assert_array_equal(aligned.angle_l_rad, before[0])
+    np.testing.assert_array_equal(aligned.torque_l_nm, before[1])
