@@ -43,14 +43,19 @@ def driving_force(
     """Estimate one wheel's driving force F_x from its motor torque and encoder angle."""
     omega_raw = backward_difference(angle_rad, dt_s)
     omega = lowpass(omega_raw, dt_s, tau_s)
-    omega_dot = (omega_raw - omega) / tau_s
-    torque = lowpass(torque_nm, dt_s, tau_s)
-    residual = torque - plant.inertia_kgm2 * omega_dot - plant.viscous_nms_per_rad * omega
-    still = np.abs(plant.r_over_g_m * omega) < WHEEL_STILL_MPS
-    coulomb = np.where(
-        still,
-        np.clip(residual, -plant.coulomb_nm, plant.coulomb_nm),
-        plant.coulomb_nm * np.sign(omega),
-    )
-    force = (residual - coulomb) / plant.r_over_g_m
+    omega_dot = omega_raw  # reuse the buffer: omega_raw is not needed past this line
+    omega_dot -= omega
+    omega_dot *= 1.0 / tau_s
+    # In place from here: these arrays are as long as the log (3.6 M samples an hour).
+    force = lowpass(torque_nm, dt_s, tau_s)
+    scratch = np.multiply(omega_dot, plant.inertia_kgm2)
+    force -= scratch
+    np.multiply(omega, plant.viscous_nms_per_rad, out=scratch)
+    force -= scratch  # force holds the residual torque LPF[T] - J omega_dot - B omega
+    np.sign(omega, out=scratch)
+    scratch *= plant.coulomb_nm
+    still = np.flatnonzero(np.abs(omega) < WHEEL_STILL_MPS / plant.r_over_g_m)
+    scratch[still] = np.clip(force[still], -plant.coulomb_nm, plant.coulomb_nm)
+    force -= scratch
+    force *= 1.0 / plant.r_over_g_m
     return WheelSignals(omega, omega_dot, force)

@@ -26,7 +26,8 @@ def lowpass(u: np.ndarray, dt_s: float, tau_s: float) -> np.ndarray:
 
 def backward_difference(angle: np.ndarray, dt_s: float) -> np.ndarray:
     """Raw angular velocity (theta[k] - theta[k-1]) / dt, the first sample repeating the second."""
-    rate = np.empty_like(angle)
-    rate[1:] = np.diff(angle) / dt_s
+    rate = np.empty_like(angle, dtype=np.float64)
+    np.subtract(angle[1:], angle[:-1], out=rate[1:])
+    rate[1:] *= 1.0 / dt_s
     rate[0] = rate[1] if angle.size > 1 else 0.0
     return rate

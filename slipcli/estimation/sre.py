@@ -271,7 +271,9 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
             event = _first_true(lambda a, b, t=threshold: np.abs(drive[a:b]) > t, k + 1, end)
         else:
             event = _first_true(
-                lambda a, b, k=k, v=v, s=s, f=fdr: s * v_slice(a, b, k, v, s, f) <= 0.0, k + 1, end
+                lambda a, b, k=k, v=v, s=s, f=fdr: s * v_slice(a, b, k, v, s, f) <= 0.0,
+                k + 1,
+                end,
             )
         stop_at = end if event < 0 else event
         x_prev = (x if stop_at - 1 == k else x_at(stop_at - 1, k, v, x, s, fdr)) if s else x
@@ -300,21 +302,29 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
 
 
 def _fill(p: MotionProblem, starts, seg, big_p, big_r, updates) -> MotionResult:
-    """Evaluate every segment's closed form on its samples at once."""
+    """Evaluate each segment's closed form on its own slice (no log-long temporaries)."""
     n, dt, m, k0 = p.n, p.dt_s, p.mass_kg, p.start_index
-    starts_arr = np.array(starts, dtype=np.int64)
-    params = np.array(seg, dtype=float)
-    lengths = np.diff(np.append(starts_arr, n))
-    which = np.repeat(np.arange(starts_arr.size), lengths)
-    i = np.arange(k0, n)
-    k = starts_arr[which]
-    v0, x0, s, fdr = (params[which, col] for col in range(4))
-    tau = (i - k) * dt
-    v = v0 + (big_p[i] - big_p[k] - s * fdr * tau) / m
-    x = x0 + v0 * tau + (big_r[i] - big_r[k] - big_p[k] * tau) / m - s * fdr * tau * tau / (2 * m)
-    v = np.where(s == 0, 0.0, v)
-    x = np.where(s == 0, x0, x)
     out_v, out_x, out_f = np.zeros(n), np.zeros(n), np.zeros(n)
     moving = np.zeros(n, dtype=bool)
-    out_v[k0:], out_x[k0:], out_f[k0:], moving[k0:] = v, x, fdr, s != 0
+    ends = [*starts[1:], n]
+    for k, end, (v0, x0, s, fdr) in zip(starts, ends, seg, strict=True):
+        out_f[k:end] = fdr
+        if s == 0:
+            out_x[k:end] = x0
+            continue
+        moving[k:end] = True
+        tau = np.arange(end - k) * dt
+        v = out_v[k:end]
+        np.subtract(big_p[k:end], big_p[k], out=v)
+        v -= s * fdr * tau
+        v *= 1.0 / m
+        v += v0
+        x = out_x[k:end]
+        np.subtract(big_r[k:end], big_r[k], out=x)
+        x -= big_p[k] * tau
+        x -= (s * fdr / 2) * tau * tau
+        x *= 1.0 / m
+        x += v0 * tau
+        x += x0
+    out_f[:k0] = p.fdr0_n
     return MotionResult(out_v, out_x, out_f, moving, *updates.arrays())

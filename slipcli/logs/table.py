@@ -1,4 +1,7 @@
-"""Tabular logs: CSV, CSV.gz and Parquet, one row per sample, columns named by the robot file."""
+"""Tabular logs: CSV, CSV.gz and Parquet, one row per sample, columns named by the robot file.
+
+Read with pyarrow, only the columns slipcli uses (a one-hour 1 kHz CSV is ~450 MB).
+"""
 
 from __future__ import annotations
 
@@ -7,6 +10,8 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 import pyarrow as pa
+import pyarrow.csv as pacsv
+import pyarrow.parquet as pq
 
 from slipcli.data import Log
 from slipcli.errors import LogFormatError
@@ -16,27 +21,44 @@ from slipcli.robot import Robot
 TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq")
 
 
-def _read_frame(path: Path) -> pd.DataFrame:
-    name = path.name.lower()
+def _is_parquet(path: Path) -> bool:
+    return path.name.lower().endswith((".parquet", ".pq"))
+
+
+def _first_line(exc: Exception) -> str:
+    text = str(exc).strip()
+    return text.splitlines()[0] if text else type(exc).__name__
+
+
+def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
+    """The columns of `wanted` that the file has (all of its columns are listed on error)."""
+    kind = "Parquet" if _is_parquet(path) else "CSV"
     try:
-        if name.endswith((".parquet", ".pq")):
-            return pd.read_parquet(path)
-        return pd.read_csv(path, engine="pyarrow")
-    except pd.errors.EmptyDataError:
-        raise LogFormatError(f"{path}: file is empty") from None
-    except (UnicodeDecodeError, pa.ArrowInvalid, pa.ArrowException, ValueError) as exc:
-        first = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
-        if "Empty CSV file" in first:
+        if _is_parquet(path):
+            names = pq.read_schema(path).names
+            return pq.read_table(path, columns=[c for c in wanted if c in names]), names
+        with pacsv.open_csv(path) as reader:
+            names = reader.schema.names
+        include = [c for c in wanted if c in names]
+        options = pacsv.ConvertOptions(include_columns=include)
+        return pacsv.read_csv(path, convert_options=options), names
+    except (pa.ArrowInvalid, pa.ArrowException, UnicodeDecodeError, EOFError) as exc:
+        message = _first_line(exc)
+        if "Empty CSV file" in message:
             raise LogFormatError(f"{path}: file is empty") from None
-        kind = "Parquet" if name.endswith((".parquet", ".pq")) else "CSV"
-        raise LogFormatError(f"{path}: not a readable {kind} file ({first})") from None
+        raise LogFormatError(f"{path}: not a readable {kind} file ({message})") from None
     except OSError as exc:
         raise LogFormatError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
-def _numeric(frame: pd.DataFrame, column: str, path: Path, required: bool) -> np.ndarray:
-    series = frame[column]
-    if pd.api.types.is_bool_dtype(series) or not pd.api.types.is_numeric_dtype(series):
+def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.ndarray:
+    data = table.column(column)
+    if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
+        values = data.to_numpy().astype(np.float64, copy=False)
+    elif pa.types.is_null(data.type):
+        values = np.full(len(data), np.nan)
+    else:
+        series = data.to_pandas()
         as_number = pd.to_numeric(series, errors="coerce")
         bad = as_number.isna() & series.notna() & (series.astype(str).str.strip() != "")
         if bad.any():
@@ -44,8 +66,7 @@ def _numeric(frame: pd.DataFrame, column: str, path: Path, required: bool) -> np
             raise LogFormatError(
                 f"{path}: line {row + 2}, column '{column}': not a number: {series.iloc[row]!r}"
             )
-        series = as_number
-    values = series.to_numpy(dtype=np.float64, na_value=np.nan)
+        values = as_number.to_numpy(dtype=np.float64, na_value=np.nan)
     if required:
         bad_rows = np.flatnonzero(~np.isfinite(values))
         if bad_rows.size:
@@ -60,21 +81,19 @@ def _numeric(frame: pd.DataFrame, column: str, path: Path, required: bool) -> np
 def read_table(path: str | Path, robot: Robot) -> Log:
     """Read a CSV/CSV.gz/Parquet log, mapping columns by `robot.log`."""
     path = Path(path)
-    frame = _read_frame(path)
-    if frame.shape[0] == 0:
-        raise LogFormatError(
-            f"{path}: no data rows (columns: {', '.join(map(str, frame.columns))})"
-        )
-    frame.columns = [str(c).strip() for c in frame.columns]
     required = required_columns(robot)
-    missing = [c for c in required if c not in frame.columns]
+    optional = optional_columns(robot)
+    table, names = _read_arrow(path, required + [c for c in optional if c not in required])
+    missing = [c for c in required if c not in names]
     if missing:
         raise LogFormatError(
             f"{path}: missing required column(s) {', '.join(missing)}; columns are:"
-            f" {', '.join(frame.columns)} (map names in the robot file's 'log' section)"
+            f" {', '.join(names)} (map names in the robot file's 'log' section)"
         )
-    cols = {c: _numeric(frame, c, path, required=True) for c in required}
-    for c in optional_columns(robot):
-        if c in frame.columns:
-            cols[c] = _numeric(frame, c, path, required=False)
+    if table.num_rows == 0:
+        raise LogFormatError(f"{path}: no data rows (columns: {', '.join(names)})")
+    cols = {c: _numeric(table, c, path, required=True) for c in required}
+    for c in optional:
+        if c in table.column_names and c not in cols:
+            cols[c] = _numeric(table, c, path, required=False)
     return log_from_columns(str(path), robot, cols)

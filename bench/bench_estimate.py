@@ -1,0 +1,81 @@
+"""Benchmark of issue 3: estimator core throughput (A and B), ratio to the literal
+reference, and `slipcli estimate` end to end on a one-hour 1 kHz CSV (time, peak memory).
+
+Run: python bench/bench_estimate.py [--repeat 5] [--skip-e2e]
+Prints medians; the machine is shared and noisy.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from hour_log import hour_columns, hour_csv  # noqa: E402
+
+from slipcli.estimation.run import Method, build_problem  # noqa: E402
+from slipcli.estimation.sre import integrate_fast, integrate_reference  # noqa: E402
+from slipcli.logs.align import align  # noqa: E402
+from slipcli.logs.convert import log_from_columns  # noqa: E402
+from slipcli.robot import Robot  # noqa: E402
+
+
+def _median_time(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - start)
+    return statistics.median(times)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--skip-e2e", action="store_true")
+    args = parser.parse_args()
+    robot = Robot()
+    cols = hour_columns()
+    aligned = align(log_from_columns("hour", robot, cols), robot)
+    n = aligned.n
+    print(f"log: {n} samples ({n / 1000 / 3600:.2f} h at 1 kHz), "
+          f"{int(aligned.vo.time_s.size)} VO poses")
+    for method in (Method.A, Method.B):
+        core = _median_time(lambda m=method: integrate_fast(build_problem(aligned, robot, m)[0]),
+                            args.repeat)
+        # The literal reference on the first 120 s of the same arrays (it is slow).
+        short = align(log_from_columns("short", robot, {k: v[:120_001] for k, v in cols.items()}),
+                      robot)
+        problem_short = build_problem(short, robot, method)[0]
+        fast_short = _median_time(lambda p=problem_short: integrate_fast(p), args.repeat)
+        ref_short = _median_time(lambda p=problem_short: integrate_reference(p), 1)
+        print(f"Estimation {method.value}: core (observer + SRE{' + ISO' if method is Method.B else ''})"
+              f" {n / core / 1e6:.1f} M samples/s ({core:.3f} s for 1 h);"
+              f" integrator alone vs literal reference on 120 s: fast"
+              f" {short.n / fast_short / 1e6:.1f} M/s, reference {short.n / ref_short / 1e3:.0f} k/s,"
+              f" ratio {ref_short / fast_short:.0f}x")
+    if args.skip_e2e:
+        return
+    with tempfile.TemporaryDirectory() as tmp:
+        csv = hour_csv(Path(tmp) / "hour.csv")
+        print(f"CSV: {csv.stat().st_size / 1e6:.0f} MB")
+        walls = []
+        for i in range(max(1, min(args.repeat, 3))):
+            start = time.perf_counter()
+            subprocess.run([sys.executable, "-m", "slipcli", "estimate", str(csv), "--out",
+                            str(Path(tmp) / f"out{i}")], check=True, stdout=subprocess.DEVNULL)
+            walls.append(time.perf_counter() - start)
+        peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        print(f"slipcli estimate end to end on the 1 h CSV: median {statistics.median(walls):.1f} s"
+              f" (runs: {', '.join(f'{w:.1f}' for w in walls)}), peak RSS {peak_mb:.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
