@@ -45,22 +45,32 @@ def main() -> None:
     cols = hour_columns()
     aligned = align(log_from_columns("hour", robot, cols), robot)
     n = aligned.n
-    print(f"log: {n} samples ({n / 1000 / 3600:.2f} h at 1 kHz), "
-          f"{int(aligned.vo.time_s.size)} VO poses")
+    print(
+        f"log: {n} samples ({n / 1000 / 3600:.2f} h at 1 kHz), "
+        f"{int(aligned.vo.time_s.size)} VO poses"
+    )
+    short = align(
+        log_from_columns("short", robot, {k: v[:120_001] for k, v in cols.items()}), robot
+    )
     for method in (Method.A, Method.B):
-        core = _median_time(lambda m=method: integrate_fast(build_problem(aligned, robot, m)[0]),
-                            args.repeat)
-        # The literal reference on the first 120 s of the same arrays (it is slow).
-        short = align(log_from_columns("short", robot, {k: v[:120_001] for k, v in cols.items()}),
-                      robot)
+        observer = _median_time(lambda m=method: build_problem(aligned, robot, m), args.repeat)
+        problem = build_problem(aligned, robot, method)[0]
+        integrator = _median_time(lambda p=problem: integrate_fast(p), args.repeat)
+        # The literal reference runs on the first 120 s of the same arrays (it is slow).
         problem_short = build_problem(short, robot, method)[0]
         fast_short = _median_time(lambda p=problem_short: integrate_fast(p), args.repeat)
         ref_short = _median_time(lambda p=problem_short: integrate_reference(p), 1)
-        print(f"Estimation {method.value}: core (observer + SRE{' + ISO' if method is Method.B else ''})"
-              f" {n / core / 1e6:.1f} M samples/s ({core:.3f} s for 1 h);"
-              f" integrator alone vs literal reference on 120 s: fast"
-              f" {short.n / fast_short / 1e6:.1f} M/s, reference {short.n / ref_short / 1e3:.0f} k/s,"
-              f" ratio {ref_short / fast_short:.0f}x")
+        total = observer + integrator
+        print(
+            f"Estimation {method.value}: SRE{'+ISO' if method is Method.B else ''} integrator"
+            f" {n / integrator / 1e6:.1f} M samples/s ({integrator:.3f} s);"
+            f" observer (both wheels) {n / observer / 1e6:.1f} M/s ({observer:.3f} s);"
+            f" core total {n / total / 1e6:.1f} M/s ({total:.3f} s for 1 h)"
+        )
+        print(
+            f"  literal reference on 120 s: {short.n / ref_short / 1e3:.0f} k samples/s;"
+            f" fast path {short.n / fast_short / 1e6:.1f} M/s there: {ref_short / fast_short:.0f}x"
+        )
     if args.skip_e2e:
         return
     with tempfile.TemporaryDirectory() as tmp:
@@ -69,12 +79,25 @@ def main() -> None:
         walls = []
         for i in range(max(1, min(args.repeat, 3))):
             start = time.perf_counter()
-            subprocess.run([sys.executable, "-m", "slipcli", "estimate", str(csv), "--out",
-                            str(Path(tmp) / f"out{i}")], check=True, stdout=subprocess.DEVNULL)
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "slipcli",
+                    "estimate",
+                    str(csv),
+                    "--out",
+                    str(Path(tmp) / f"out{i}"),
+                ],
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
             walls.append(time.perf_counter() - start)
         peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
-        print(f"slipcli estimate end to end on the 1 h CSV: median {statistics.median(walls):.1f} s"
-              f" (runs: {', '.join(f'{w:.1f}' for w in walls)}), peak RSS {peak_mb:.0f} MB")
+        print(
+            f"slipcli estimate end to end on the 1 h CSV: median {statistics.median(walls):.1f} s"
+            f" (runs: {', '.join(f'{w:.1f}' for w in walls)}), peak RSS {peak_mb:.0f} MB"
+        )
 
 
 if __name__ == "__main__":

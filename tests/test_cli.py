@@ -42,7 +42,11 @@ def test_estimate_writes_all_outputs(paper_log):
     assert result.exit_code == 0, result.output
     out = paper_log.parent / "paper.slipcli"
     assert sorted(p.name for p in out.iterdir()) == [
-        "overview.png", "report.json", "report.md", "trajectory.csv"]
+        "overview.png",
+        "report.json",
+        "report.md",
+        "trajectory.csv",
+    ]
     traj = pd.read_csv(out / "trajectory.csv")
     for col in ("t", "x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo", "gt_x", "err_x"):
         assert col in traj.columns
@@ -56,8 +60,9 @@ def test_estimate_writes_all_outputs(paper_log):
 
 
 def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
-    result = run("estimate", paper_log, "--method", "A", "--fdr", "14", "--json",
-                 "--out", tmp_path / "a")
+    result = run(
+        "estimate", paper_log, "--method", "A", "--fdr", "14", "--json", "--out", tmp_path / "a"
+    )
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
     assert report["method"] == "A" and report["fdr"]["final_n"] == 14.0
@@ -66,7 +71,8 @@ def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
 
 def test_estimate_without_truth_reports_vo_intervals(tmp_path):
     frame = pd.read_csv(SAMPLE_LOGS / "paper.csv").drop(
-        columns=["gt_x", "gt_v", "gt_slip_l", "gt_slip_r", "gt_fdr"])
+        columns=["gt_x", "gt_v", "gt_slip_l", "gt_slip_r", "gt_fdr"]
+    )
     frame.to_csv(tmp_path / "notruth.csv", index=False)
     result = run("estimate", tmp_path / "notruth.csv", "--json")
     report = json.loads(result.output)
@@ -81,8 +87,11 @@ def test_existing_output_needs_force(paper_log):
 
 
 def test_unwritable_output_location(paper_log, tmp_path):
-    _one_line_error(run("estimate", paper_log, "--out", tmp_path / "no" / "such" / "dir"), 2,
-                    r"folder .* does not exist")
+    _one_line_error(
+        run("estimate", paper_log, "--out", tmp_path / "no" / "such" / "dir"),
+        2,
+        r"folder .* does not exist",
+    )
 
 
 def test_failure_mid_way_leaves_nothing(paper_log, monkeypatch):
@@ -113,7 +122,11 @@ def test_internal_error_is_one_line_unless_debug(paper_log, monkeypatch):
         (["estimate", "missing.csv"], 1, r"missing.csv: no such file"),
         (["estimate", "."], 1, r"is a directory"),
         (["estimate", "log.txt"], 1, r"unknown log type"),
-        (["estimate", "{log}", "--robot", "bad.yaml"], 2, r"bad.yaml:2: robot.mass_kg: must be > 0"),
+        (
+            ["estimate", "{log}", "--robot", "bad.yaml"],
+            2,
+            r"bad.yaml:2: robot.mass_kg: must be > 0",
+        ),
         (["estimate", "{log}", "--fdr", "-1"], 2, r"--fdr must be >= 0 N"),
         (["estimate", "{novo}", "--method", "B"], 2, r"method B needs VO poses"),
         (["simulate", "x.txt"], 2, r"unknown table type"),
@@ -161,6 +174,7 @@ def test_every_command_has_help_with_example():
 
 
 def test_python_dash_m(tmp_path):
-    result = subprocess.run([sys.executable, "-m", "slipcli", "--version"], capture_output=True,
-                            text=True, check=False)
+    result = subprocess.run(
+        [sys.executable, "-m", "slipcli", "--version"], capture_output=True, text=True, check=False
+    )
     assert result.returncode == 0 and "slipcli" in result.stdout

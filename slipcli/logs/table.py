@@ -54,7 +54,8 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
 def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.ndarray:
     data = table.column(column)
     if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
-        values = data.to_numpy().astype(np.float64, copy=False)
+        # A copy, so the arrow buffers can be released (a zero-copy view would pin them).
+        values = data.to_numpy().astype(np.float64, copy=True)
     elif pa.types.is_null(data.type):
         values = np.full(len(data), np.nan)
     else:
@@ -96,4 +97,7 @@ def read_table(path: str | Path, robot: Robot) -> Log:
     for c in optional:
         if c in table.column_names and c not in cols:
             cols[c] = _numeric(table, c, path, required=False)
+    del table
+    # The CSV parser's buffers are about twice the file; hand them back to the OS now.
+    pa.default_memory_pool().release_unused()
     return log_from_columns(str(path), robot, cols)
