@@ -11,8 +11,8 @@ import numpy as np
 import pandas as pd
 import pytest
 from click.testing import CliRunner
-
 from conftest import SAMPLE_LOGS
+
 from slipcli.cli import cli
 
 
