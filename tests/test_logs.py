@@ -302,3 +302,16 @@ def test_unreadable_file(tmp_path):
         pytest.skip("running as a user who can read mode-000 files")
     with pytest.raises(LogFormatError, match=r"permission denied"):
         open_log(path, Robot())
+
+
+def test_invalid_utf8_cell(tmp_path):
+    path = tmp_path / "bytes.csv"
+    path.write_bytes(HEADER.encode() + b"0,0,0,0,0\n0.001,0,\xc6\xff,0,0\n")
+    with pytest.raises(LogFormatError, match=r"line 3, column 'torque_r': not text"):
+        open_log(path, Robot())
+
+
+def test_absurd_magnitude_is_refused(tmp_path):
+    path = _csv(tmp_path, HEADER + "0,0,0,0,0\n0.001,0,0,1e300,0\n0.002,0,0,0,0\n")
+    with pytest.raises(LogFormatError, match=r"encoder 'enc_l' at sample 2 is 1e\+300, beyond"):
+        open_log(path, Robot())

@@ -90,6 +90,19 @@ def optional_columns(robot: Robot) -> list[str]:
     return [m.vo_x, m.vo_y, m.vo_yaw, m.truth_x, m.truth_v, *EXTRA_TRUTH_COLUMNS]
 
 
+# Beyond these magnitudes a value is corrupt, not physics (and products would overflow).
+_LIMITS = {"time": 1e11, "torque": 1e6, "angle": 1e12, "vo": 1e9}
+
+
+def _check_magnitude(values: np.ndarray, limit: float, source: str, what: str) -> None:
+    big = np.flatnonzero(np.abs(values) > limit)
+    if big.size:
+        raise LogFormatError(
+            f"{source}: {what} at sample {int(big[0]) + 1} is {float(values[big[0]]):.6g},"
+            f" beyond any plausible value (|{what}| <= {limit:g}); is the log corrupt?"
+        )
+
+
 def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) -> Log:
     """Assemble a Log from float columns named as in `robot.log` (optional ones may be absent).
 
@@ -101,7 +114,15 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
         c: np.asarray(columns[c], dtype=float) for c in optional_columns(robot) if c in columns
     }
     time_s = required[m.time] * _TIME_SCALE[m.time_unit]
+    _check_magnitude(time_s, _LIMITS["time"], source, f"time '{m.time}' [s]")
     check_time(time_s, source)
+    for key in (m.torque_left, m.torque_right):
+        _check_magnitude(required[key], _LIMITS["torque"], source, f"torque '{key}'")
+    for key in (m.encoder_left, m.encoder_right):
+        _check_magnitude(required[key], _LIMITS["angle"], source, f"encoder '{key}'")
+    for key in (m.vo_x, m.vo_y):
+        if key in optional:
+            _check_magnitude(np.nan_to_num(optional[key]), _LIMITS["vo"], source, f"VO '{key}'")
     vo = None
     if m.vo_x in optional:
         rows = np.isfinite(optional[m.vo_x])

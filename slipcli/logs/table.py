@@ -58,6 +58,16 @@ def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.nda
         values = data.to_numpy().astype(np.float64, copy=True)
     elif pa.types.is_null(data.type):
         values = np.full(len(data), np.nan)
+    elif pa.types.is_binary(data.type) or pa.types.is_large_binary(data.type):
+        for row, cell in enumerate(data.to_pylist()):
+            try:
+                if cell is not None:
+                    cell.decode("utf-8")
+            except UnicodeDecodeError:
+                raise LogFormatError(
+                    f"{path}: line {row + 2}, column '{column}': not text (invalid UTF-8 bytes)"
+                ) from None
+        raise LogFormatError(f"{path}: column '{column}': not numbers")
     else:
         series = data.to_pandas()
         as_number = pd.to_numeric(series, errors="coerce")
