@@ -76,11 +76,29 @@ class LogMapping:
 
 
 @dataclass(frozen=True)
+class McapMapping:
+    """Where slipcli's inputs live in an MCAP file or ROS 2 bag."""
+
+    joint_topic: str = "/joint_states"
+    left_joint: str = "left_wheel_joint"
+    right_joint: str = "right_wheel_joint"
+    joint_side: Side = "wheel"
+    torque_topic: str = ""
+    torque_side: Side = "wheel"
+    vo_topic: str = "/vo/odom"
+    truth_topic: str = ""
+    truth_joint: str = ""
+    truth_wheel_radius_m: float = 0.0
+    time_source: Literal["header", "log"] = "header"
+
+
+@dataclass(frozen=True)
 class Robot:
     name: str = "paper-table-1"
     plant: Plant = Plant()
     estimator: EstimatorSettings = EstimatorSettings()
     log: LogMapping = LogMapping()
+    mcap: McapMapping = McapMapping()
     source: str = "<built-in>"
 
 
@@ -156,6 +174,35 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "vo_yaw": _Key("visual odometry yaw column [rad]"),
             "truth_x": _Key("ground-truth position column [m] (optional)"),
             "truth_v": _Key("ground-truth velocity column [m/s] (optional)"),
+        },
+    ),
+    "mcap": (
+        "mcap",
+        {
+            "joint_topic": _Key("JointState topic with the wheel encoders (and effort = torque)"),
+            "left_joint": _Key("joint name of the left driven wheel"),
+            "right_joint": _Key("joint name of the right driven wheel"),
+            "joint_side": _Key(
+                "JointState position/effort at the wheel (ROS convention) or at the motor",
+                choices=("motor", "wheel"),
+            ),
+            "torque_topic": _Key(
+                "optional commanded torque topic, Float64MultiArray [left, right];"
+                " empty: JointState effort"
+            ),
+            "torque_side": _Key(
+                "torque_topic values at the wheel or motor", choices=("motor", "wheel")
+            ),
+            "vo_topic": _Key("VO topic: Odometry, PoseStamped or PoseWithCovarianceStamped"),
+            "truth_topic": _Key(
+                "optional truth topic: Odometry, or JointState of an undriven wheel"
+            ),
+            "truth_joint": _Key("joint name of the undriven truth wheel (JointState truth)"),
+            "truth_wheel_radius_m": _Key("radius of the undriven truth wheel [m]", "nonneg"),
+            "time_source": _Key(
+                "header: message header.stamp (default); log: the recorder's log time",
+                choices=("header", "log"),
+            ),
         },
     ),
 }

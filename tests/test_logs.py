@@ -313,5 +313,5 @@ def test_invalid_utf8_cell(tmp_path):
 
 def test_absurd_magnitude_is_refused(tmp_path):
     path = _csv(tmp_path, HEADER + "0,0,0,0,0\n0.001,0,0,1e300,0\n0.002,0,0,0,0\n")
-    with pytest.raises(LogFormatError, match=r"encoder 'enc_l' at sample 2 is 1e\+300, beyond"):
+    with pytest.raises(LogFormatError, match=r"left encoder at sample 2 is 1e\+300, beyond"):
         open_log(path, Robot())

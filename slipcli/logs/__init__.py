@@ -7,14 +7,20 @@ from pathlib import Path
 
 from slipcli.data import Log
 from slipcli.errors import LogFormatError
+from slipcli.logs.bag import read_bag
 from slipcli.logs.table import TABLE_SUFFIXES, read_table
 from slipcli.robot import Robot
 
-SUPPORTED = TABLE_SUFFIXES
+SUPPORTED = (*TABLE_SUFFIXES, ".mcap")
+
+
+def is_bag_dir(path: Path) -> bool:
+    """A ROS 2 bag: a folder with metadata.yaml."""
+    return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
 def is_log_file(path: Path) -> bool:
-    return path.is_file() and path.name.lower().endswith(SUPPORTED)
+    return (path.is_file() and path.name.lower().endswith(SUPPORTED)) or is_bag_dir(path)
 
 
 def open_log(path: str | Path, robot: Robot) -> Log:
@@ -22,9 +28,12 @@ def open_log(path: str | Path, robot: Robot) -> Log:
     path = Path(path)
     if not path.exists():
         raise LogFormatError(f"{path}: no such file")
+    if is_bag_dir(path):
+        return read_bag(path, robot)
     if path.is_dir():
         raise LogFormatError(
-            f"{path}: is a directory, expected a log file ({', '.join(SUPPORTED)})"
+            f"{path}: is a directory without metadata.yaml, expected a log file"
+            f" ({', '.join(SUPPORTED)}) or a ROS 2 bag folder"
         )
     if not os.access(path, os.R_OK):
         raise LogFormatError(f"{path}: permission denied")
@@ -35,4 +44,6 @@ def open_log(path: str | Path, robot: Robot) -> Log:
             f"{path}: unknown log type '{''.join(path.suffixes) or path.name}';"
             f" supported: {', '.join(SUPPORTED)}"
         )
+    if path.name.lower().endswith(".mcap"):
+        return read_bag(path, robot)
     return read_table(path, robot)

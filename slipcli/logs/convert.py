@@ -103,6 +103,38 @@ def _check_magnitude(values: np.ndarray, limit: float, source: str, what: str) -
         )
 
 
+def log_from_arrays(
+    source: str,
+    robot: Robot,
+    time_s: np.ndarray,
+    torque: tuple[np.ndarray, np.ndarray],
+    encoder: tuple[np.ndarray, np.ndarray],
+    vo: VoTrack | None = None,
+    truth: Truth | None = None,
+    warnings: tuple[str, ...] = (),
+) -> Log:
+    """A Log from raw (left, right) torque and encoder readings in the units `robot.log` names."""
+    _check_magnitude(time_s, _LIMITS["time"], source, "time [s]")
+    check_time(time_s, source)
+    for side, values in zip(("left", "right"), torque, strict=True):
+        _check_magnitude(values, _LIMITS["torque"], source, f"{side} torque")
+    for side, values in zip(("left", "right"), encoder, strict=True):
+        _check_magnitude(values, _LIMITS["angle"], source, f"{side} encoder")
+    if vo is not None:
+        _check_magnitude(np.concatenate([vo.x_m, vo.y_m]), _LIMITS["vo"], source, "VO position")
+    return Log(
+        source=source,
+        time_s=time_s,
+        torque_l_nm=motor_torque_nm(torque[0], robot),
+        torque_r_nm=motor_torque_nm(torque[1], robot),
+        angle_l_rad=motor_angle_rad(encoder[0], time_s, robot),
+        angle_r_rad=motor_angle_rad(encoder[1], time_s, robot),
+        vo=vo,
+        truth=truth,
+        warnings=tuple(warnings),
+    )
+
+
 def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) -> Log:
     """Assemble a Log from float columns named as in `robot.log` (optional ones may be absent).
 
@@ -114,15 +146,6 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
         c: np.asarray(columns[c], dtype=float) for c in optional_columns(robot) if c in columns
     }
     time_s = required[m.time] * _TIME_SCALE[m.time_unit]
-    _check_magnitude(time_s, _LIMITS["time"], source, f"time '{m.time}' [s]")
-    check_time(time_s, source)
-    for key in (m.torque_left, m.torque_right):
-        _check_magnitude(required[key], _LIMITS["torque"], source, f"torque '{key}'")
-    for key in (m.encoder_left, m.encoder_right):
-        _check_magnitude(required[key], _LIMITS["angle"], source, f"encoder '{key}'")
-    for key in (m.vo_x, m.vo_y):
-        if key in optional:
-            _check_magnitude(np.nan_to_num(optional[key]), _LIMITS["vo"], source, f"VO '{key}'")
     vo = None
     if m.vo_x in optional:
         rows = np.isfinite(optional[m.vo_x])
@@ -131,25 +154,19 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
             yaw = optional.get(m.vo_yaw, np.zeros_like(time_s))[rows]
             vo = VoTrack(time_s[rows], optional[m.vo_x][rows], np.nan_to_num(vy), yaw)
     truth = None
-    names = {
-        "x_m": m.truth_x,
-        "v_mps": m.truth_v,
-        "slip_l": "gt_slip_l",
-        "slip_r": "gt_slip_r",
-        "fdr_n": "gt_fdr",
-    }
+    names = {"x_m": m.truth_x, "v_mps": m.truth_v}
+    names.update(zip(("slip_l", "slip_r", "fdr_n"), EXTRA_TRUTH_COLUMNS, strict=True))
     present = {
         k: optional[c] for k, c in names.items() if c in optional and np.isfinite(optional[c]).any()
     }
     if "x_m" in present or "v_mps" in present:
         truth = Truth(time_s=time_s, **present)
-    return Log(
-        source=source,
-        time_s=time_s,
-        torque_l_nm=motor_torque_nm(required[m.torque_left], robot),
-        torque_r_nm=motor_torque_nm(required[m.torque_right], robot),
-        angle_l_rad=motor_angle_rad(required[m.encoder_left], time_s, robot),
-        angle_r_rad=motor_angle_rad(required[m.encoder_right], time_s, robot),
-        vo=vo,
-        truth=truth,
+    return log_from_arrays(
+        source,
+        robot,
+        time_s,
+        (required[m.torque_left], required[m.torque_right]),
+        (required[m.encoder_left], required[m.encoder_right]),
+        vo,
+        truth,
     )

@@ -1,0 +1,157 @@
+"""Benchmark of issue 4: reading a ROS 2 JointState topic from MCAP, slipcli's fast path vs
+mcap_ros2's iter_decoded_messages on the same file (values compared), and `slipcli estimate`
+end to end on a one-hour 1 kHz bag.
+
+Run: python bench/bench_bag.py [--minutes 10] [--repeat 3] [--skip-e2e]
+Files are written once into a temporary folder by the real mcap writer, with CDR payloads
+built from one mcap_ros2-serialised template message.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import Writer
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+
+from bagtools import joint_msg, msgdef, odom_msg  # noqa: E402
+from hour_log import hour_columns  # noqa: E402
+
+from slipcli.logs.bag import decode_joint_states, joint_layout, scan  # noqa: E402
+
+JOINTS = ["left_wheel_joint", "right_wheel_joint"]
+
+
+def write_bag(path: Path, cols: dict) -> int:
+    """JointState at every sample and Odometry at VO rows, zstd chunks of 1 MiB."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    js_def = msgdef("sensor_msgs/msg/JointState")
+    od_def = msgdef("nav_msgs/msg/Odometry")
+    encode_js = serialize_dynamic("sensor_msgs/msg/JointState", js_def)[
+        "sensor_msgs/msg/JointState"
+    ]
+    encode_od = serialize_dynamic("nav_msgs/msg/Odometry", od_def)["nav_msgs/msg/Odometry"]
+    template = np.frombuffer(encode_js(joint_msg(0.0, cols, 0)), dtype=np.uint8)
+    layout = joint_layout(template.tobytes())
+    n = cols["t"].size
+    payload = np.tile(template, (n, 1))
+    ns = np.round(cols["t"] * 1e9).astype(np.int64)
+    payload[:, 4:8] = (ns // 10**9).astype("<i4").view(np.uint8).reshape(n, 4)
+    payload[:, 8:12] = (ns % 10**9).astype("<u4").view(np.uint8).reshape(n, 4)
+    for i, (pos_col, eff_col, scale) in enumerate(
+        (("enc_l", "torque_l", 31.0), ("enc_r", "torque_r", 31.0))
+    ):
+        at = layout.position[0] + 8 * i
+        payload[:, at : at + 8] = (cols[pos_col] / scale).astype("<f8").view(np.uint8).reshape(n, 8)
+        at = layout.effort[0] + 8 * i
+        payload[:, at : at + 8] = (cols[eff_col] * scale).astype("<f8").view(np.uint8).reshape(n, 8)
+    vo_rows = np.flatnonzero(np.isfinite(cols["vo_x"]))
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=1 << 20)
+        w.start(profile="ros2", library="slipcli-bench")
+        sj = w.register_schema("sensor_msgs/msg/JointState", "ros2msg", js_def.encode())
+        so = w.register_schema("nav_msgs/msg/Odometry", "ros2msg", od_def.encode())
+        cj = w.register_channel("/joint_states", "cdr", sj)
+        co = w.register_channel("/vo/odom", "cdr", so)
+        vo_set = set(vo_rows.tolist())
+        for k in range(n):
+            w.add_message(cj, int(ns[k]), payload[k].tobytes(), int(ns[k]))
+            if k in vo_set:
+                t = float(cols["t"][k])
+                data = encode_od(odom_msg(t, cols["vo_x"][k], cols["vo_y"][k]))
+                w.add_message(co, int(ns[k]), data, int(ns[k]))
+        w.finish()
+    return n
+
+
+def ours(path: Path):
+    sc = scan(path, {"/joint_states"})
+    ch = sc.by_topic("/joint_states")
+    return decode_joint_states(ch, sc.messages[ch.id], JOINTS)
+
+
+def theirs(path: Path):
+    from mcap.reader import make_reader
+    from mcap_ros2.decoder import DecoderFactory
+
+    left, stamps = [], []
+    with open(path, "rb") as f:
+        reader = make_reader(f, decoder_factories=[DecoderFactory()])
+        for item in reader.iter_decoded_messages(topics=["/joint_states"]):
+            msg = item.decoded_message
+            left.append(msg.position[0])
+            stamps.append(msg.header.stamp.sec * 10**9 + msg.header.stamp.nanosec)
+    return np.array(left), np.array(stamps)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--minutes", type=float, default=10.0)
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--skip-e2e", action="store_true")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        cols = hour_columns(args.minutes * 60)
+        small = Path(tmp) / "small.mcap"
+        n = write_bag(small, cols)
+        print(f"bag: {n} JointState messages ({small.stat().st_size / 1e6:.0f} MB, zstd)")
+        times = []
+        for _ in range(args.repeat):
+            start = time.perf_counter()
+            series = ours(small)
+            times.append(time.perf_counter() - start)
+        fast = statistics.median(times)
+        start = time.perf_counter()
+        left, stamps = theirs(small)
+        slow = time.perf_counter() - start
+        same = np.array_equal(series.position["left_wheel_joint"], left) and np.array_equal(
+            series.stamp_ns, stamps
+        )
+        print(
+            f"slipcli fast path: {n / fast / 1e6:.2f} M msg/s (median {fast:.2f} s,"
+            f" {series.fast_count} of {n} on the fast path)"
+        )
+        print(f"mcap_ros2 iter_decoded_messages: {n / slow / 1e3:.0f} k msg/s ({slow:.1f} s)")
+        print(f"ratio {slow / fast:.0f}x; values identical: {same}")
+        if args.skip_e2e:
+            return
+        hour = Path(tmp) / "hour.mcap"
+        write_bag(hour, hour_columns(3600.0))
+        walls = []
+        for i in range(args.repeat):
+            start = time.perf_counter()
+            subprocess.run(
+                [
+                    sys.executable,
+                    "-m",
+                    "slipcli",
+                    "estimate",
+                    str(hour),
+                    "--out",
+                    str(Path(tmp) / f"out{i}"),
+                ],
+                check=True,
+                stdout=subprocess.DEVNULL,
+            )
+            walls.append(time.perf_counter() - start)
+        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        print(
+            f"slipcli estimate on the 1 h bag ({hour.stat().st_size / 1e6:.0f} MB): median"
+            f" {statistics.median(walls):.1f} s (runs {', '.join(f'{w:.1f}' for w in walls)}),"
+            f" peak RSS {peak:.0f} MB"
+        )
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,127 @@
+"""Write test MCAP files and ROS 2 bags with the real writer libraries."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+from mcap.writer import CompressionType
+from mcap.writer import Writer as McapWriter
+from mcap_ros2.writer import Writer as Ros2Writer
+from rosbags.typesys import Stores, get_typestore
+
+G = 31.0
+TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
+
+
+def msgdef(name: str) -> str:
+    return TYPESTORE.generate_msgdef(name, ros_version=2)[0]
+
+
+def stamp(t: float) -> dict:
+    ns = int(round(t * 1e9))
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def joint_msg(t, cols, k, side="wheel", names=("left_wheel_joint", "right_wheel_joint"),
+              frame="base_link"):
+    scale = 1 / G if side == "wheel" else 1.0
+    return {
+        "header": {"stamp": stamp(t), "frame_id": frame},
+        "name": list(names),
+        "position": [cols["enc_l"][k] * scale, cols["enc_r"][k] * scale],
+        "velocity": [],
+        "effort": [cols["torque_l"][k] / scale, cols["torque_r"][k] / scale],
+    }
+
+
+def odom_msg(t, x, y, yaw=0.0):
+    return {
+        "header": {"stamp": stamp(t), "frame_id": "odom"},
+        "child_frame_id": "base_link",
+        "pose": {"pose": {"position": {"x": x, "y": y, "z": 0.0},
+                          "orientation": {"x": 0.0, "y": 0.0, "z": float(np.sin(yaw / 2)),
+                                          "w": float(np.cos(yaw / 2))}},
+                 "covariance": [0.0] * 36},
+        "twist": {"twist": {"linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+                            "angular": {"x": 0.0, "y": 0.0, "z": 0.0}},
+                  "covariance": [0.0] * 36},
+    }
+
+
+def write_ros2_mcap(path: Path, cols: dict, *, side="wheel", compression=CompressionType.ZSTD,
+                    chunk_size=1 << 20, joint_msgs=None, torque_topic=False, log_jitter_ns=0):
+    """JointState on /joint_states at every sample, Odometry on /vo/odom at VO rows."""
+    with open(path, "wb") as f:
+        writer = Ros2Writer(f, chunk_size=chunk_size, compression=compression)
+        js = writer.register_msgdef("sensor_msgs/msg/JointState", msgdef("sensor_msgs/msg/JointState"))
+        od = writer.register_msgdef("nav_msgs/msg/Odometry", msgdef("nav_msgs/msg/Odometry"))
+        fa = writer.register_msgdef("std_msgs/msg/Float64MultiArray",
+                                    msgdef("std_msgs/msg/Float64MultiArray"))
+        vo_rows = set(np.flatnonzero(np.isfinite(cols["vo_x"])).tolist())
+        rng = np.random.default_rng(0)
+        for k, t in enumerate(cols["t"].tolist()):
+            log_ns = int(round(t * 1e9)) + int(rng.integers(0, log_jitter_ns + 1))
+            msg = joint_msgs(t, cols, k) if joint_msgs else joint_msg(t, cols, k, side)
+            writer.write_message("/joint_states", js, msg, log_time=log_ns, publish_time=log_ns)
+            if torque_topic:
+                data = {"layout": {"dim": [], "data_offset": 0},
+                        "data": [cols["torque_l"][k] / G ** 0, cols["torque_r"][k]]}
+                writer.write_message("/wheel_torque_cmd", fa, data, log_time=log_ns,
+                                     publish_time=log_ns)
+            if k in vo_rows:
+                writer.write_message("/vo/odom", od,
+                                     odom_msg(t, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k]),
+                                     log_time=log_ns, publish_time=log_ns)
+        writer.finish()
+    return path
+
+
+def write_json_mcap(path: Path, cols: dict, compression=CompressionType.LZ4):
+    """foxglove.JointStates and foxglove.PoseInFrame as JSON (motor side joints)."""
+    with open(path, "wb") as f:
+        writer = McapWriter(f, compression=compression)
+        writer.start()
+        sj = writer.register_schema("foxglove.JointStates", "jsonschema", b"{}")
+        sp = writer.register_schema("foxglove.PoseInFrame", "jsonschema", b"{}")
+        cj = writer.register_channel("/joint_states", "json", sj)
+        cp = writer.register_channel("/vo/odom", "json", sp)
+        for k, t in enumerate(cols["t"].tolist()):
+            ns = int(round(t * 1e9))
+            ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
+            obj = {"timestamp": ts, "joints": [
+                {"name": "left_wheel_joint", "position": cols["enc_l"][k] / G,
+                 "effort": cols["torque_l"][k] * G},
+                {"name": "right_wheel_joint", "position": cols["enc_r"][k] / G,
+                 "effort": cols["torque_r"][k] * G}]}
+            writer.add_message(cj, ns, json.dumps(obj).encode(), ns)
+            if np.isfinite(cols["vo_x"][k]):
+                pose = {"timestamp": ts, "frame_id": "odom", "pose": {
+                    "position": {"x": cols["vo_x"][k], "y": cols["vo_y"][k], "z": 0},
+                    "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}}
+                writer.add_message(cp, ns, json.dumps(pose).encode(), ns)
+        writer.finish()
+    return path
+
+
+def write_rosbag2(folder: Path, cols: dict):
+    """A ROS 2 bag folder (metadata.yaml + .mcap) written by rosbags."""
+    from rosbags.rosbag2 import StoragePlugin, Writer
+
+    JointState = TYPESTORE.types["sensor_msgs/msg/JointState"]
+    Header = TYPESTORE.types["std_msgs/msg/Header"]
+    Time = TYPESTORE.types["builtin_interfaces/msg/Time"]
+    with Writer(folder, version=9, storage_plugin=StoragePlugin.MCAP) as writer:
+        conn = writer.add_connection("/joint_states", JointState.__msgtype__, typestore=TYPESTORE)
+        for k, t in enumerate(cols["t"].tolist()):
+            st = stamp(t)
+            msg = JointState(
+                header=Header(stamp=Time(sec=st["sec"], nanosec=st["nanosec"]), frame_id="base"),
+                name=["left_wheel_joint", "right_wheel_joint"],
+                position=np.array([cols["enc_l"][k] / G, cols["enc_r"][k] / G]),
+                velocity=np.array([], dtype=np.float64),
+                effort=np.array([cols["torque_l"][k] * G, cols["torque_r"][k] * G]),
+            )
+            writer.write(conn, int(round(t * 1e9)), TYPESTORE.serialize_cdr(msg, JointState.__msgtype__))
+    return folder
