@@ -15,6 +15,7 @@ import click
 
 from slipcli import __version__
 from slipcli.errors import ConfigError, SlipError
+from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate
 from slipcli.report.files import table_format, to_json
 from slipcli.robot import load_robot, render_robot
@@ -143,14 +144,30 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     default=None,
     help="Output folder. Default: next to the log, LOG_NAME.slipcli/.",
 )
-@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option("--force", is_flag=True, help="Replace existing outputs.")
+@click.option(
+    "--mcap-out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the result as MCAP (Foxglove: pose and state time series).",
+)
+@click.option(
+    "--tum",
+    "tum_out",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
+)
 @click.option(
     "--json", "as_json", is_flag=True, help="Print the report as JSON instead of a summary."
 )
-def estimate(log: Path, robot_path, method, fdr_n, out_dir, force, as_json) -> None:
+def estimate(
+    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, as_json
+) -> None:
     """Estimate position, velocity, slip and F_dr from LOG and write a report.
 
-    Writes trajectory.csv, report.json, report.md and overview.png into the output folder.
+    LOG is a CSV, CSV.gz, Parquet or MCAP file, or a ROS 2 bag folder. Writes
+    trajectory.csv, report.json, report.md and overview.png into the output folder.
 
     Example:
 
@@ -164,6 +181,8 @@ def estimate(log: Path, robot_path, method, fdr_n, out_dir, force, as_json) -> N
             fdr_n=fdr_n,
             out_dir=out_dir,
             force=force,
+            mcap_out=mcap_out,
+            tum_out=tum_out,
             progress=progress,
         )
     _warn(run.report["warnings"])
@@ -267,6 +286,23 @@ def simulate(
     robot = load_robot(robot_path) if robot_path else None
     cols = run_simulate(out, opts, robot, force)
     click.echo(f"wrote {out}: {cols['t'].size} samples, {cols['t'][-1]:.1f} s, scenario {scenario}")
+
+
+@cli.command()
+@click.argument("log", type=click.Path(path_type=Path))
+@robot_option
+@click.option("--json", "as_json", is_flag=True, help="Print as JSON.")
+def info(log: Path, robot_path, as_json) -> None:
+    """Describe LOG: duration, topics or columns, and what feeds each slipcli input.
+
+    For MCAP files and ROS 2 bags this reads only the summary (instant on large files).
+
+    Example:
+
+        slipcli info run.mcap --robot my_robot.yaml
+    """
+    described = log_info(log, load_robot(robot_path))
+    click.echo(to_json(described) if as_json else format_info(described), nl=not as_json)
 
 
 @cli.group()

@@ -17,9 +17,11 @@ from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
+from slipcli.report.export import write_mcap, write_tum
 from slipcli.report.files import (
     atomic_dir,
     atomic_file,
+    check_target,
     report_markdown,
     table_format,
     to_json,
@@ -87,12 +89,20 @@ def run_estimate(
     fdr_n: float | None = None,
     out_dir: str | Path | None = None,
     force: bool = False,
+    mcap_out: str | Path | None = None,
+    tum_out: str | Path | None = None,
     progress: Progress = _quiet,
 ) -> EstimateRun:
-    """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder."""
+    """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
+
+    `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove) and TUM (for evo).
+    """
     log_path = Path(log_path)
     robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
+    extras = [Path(p) for p in (mcap_out, tum_out) if p is not None]
+    for extra in extras:
+        check_target(extra, force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
         aligned = align(open_log(log_path, robot), robot)
@@ -109,6 +119,12 @@ def run_estimate(
         (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
         progress("plotting")
         overview_figure(est, aligned, truth, vo_interval_errors(est, aligned), tmp / "overview.png")
+        if mcap_out is not None:
+            with atomic_file(Path(mcap_out), force) as part:
+                write_mcap(est, part)
+        if tum_out is not None:
+            with atomic_file(Path(tum_out), force) as part:
+                write_tum(est, part)
     return EstimateRun(report, est, aligned, out)
 
 

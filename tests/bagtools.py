@@ -24,8 +24,9 @@ def stamp(t: float) -> dict:
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def joint_msg(t, cols, k, side="wheel", names=("left_wheel_joint", "right_wheel_joint"),
-              frame="base_link"):
+def joint_msg(
+    t, cols, k, side="wheel", names=("left_wheel_joint", "right_wheel_joint"), frame="base_link"
+):
     scale = 1 / G if side == "wheel" else 1.0
     return {
         "header": {"stamp": stamp(t), "frame_id": frame},
@@ -40,25 +41,49 @@ def odom_msg(t, x, y, yaw=0.0):
     return {
         "header": {"stamp": stamp(t), "frame_id": "odom"},
         "child_frame_id": "base_link",
-        "pose": {"pose": {"position": {"x": x, "y": y, "z": 0.0},
-                          "orientation": {"x": 0.0, "y": 0.0, "z": float(np.sin(yaw / 2)),
-                                          "w": float(np.cos(yaw / 2))}},
-                 "covariance": [0.0] * 36},
-        "twist": {"twist": {"linear": {"x": 0.0, "y": 0.0, "z": 0.0},
-                            "angular": {"x": 0.0, "y": 0.0, "z": 0.0}},
-                  "covariance": [0.0] * 36},
+        "pose": {
+            "pose": {
+                "position": {"x": x, "y": y, "z": 0.0},
+                "orientation": {
+                    "x": 0.0,
+                    "y": 0.0,
+                    "z": float(np.sin(yaw / 2)),
+                    "w": float(np.cos(yaw / 2)),
+                },
+            },
+            "covariance": [0.0] * 36,
+        },
+        "twist": {
+            "twist": {
+                "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
+                "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
+            },
+            "covariance": [0.0] * 36,
+        },
     }
 
 
-def write_ros2_mcap(path: Path, cols: dict, *, side="wheel", compression=CompressionType.ZSTD,
-                    chunk_size=1 << 20, joint_msgs=None, torque_topic=False, log_jitter_ns=0):
+def write_ros2_mcap(
+    path: Path,
+    cols: dict,
+    *,
+    side="wheel",
+    compression=CompressionType.ZSTD,
+    chunk_size=1 << 20,
+    joint_msgs=None,
+    torque_topic=False,
+    log_jitter_ns=0,
+):
     """JointState on /joint_states at every sample, Odometry on /vo/odom at VO rows."""
     with open(path, "wb") as f:
         writer = Ros2Writer(f, chunk_size=chunk_size, compression=compression)
-        js = writer.register_msgdef("sensor_msgs/msg/JointState", msgdef("sensor_msgs/msg/JointState"))
+        js = writer.register_msgdef(
+            "sensor_msgs/msg/JointState", msgdef("sensor_msgs/msg/JointState")
+        )
         od = writer.register_msgdef("nav_msgs/msg/Odometry", msgdef("nav_msgs/msg/Odometry"))
-        fa = writer.register_msgdef("std_msgs/msg/Float64MultiArray",
-                                    msgdef("std_msgs/msg/Float64MultiArray"))
+        fa = writer.register_msgdef(
+            "std_msgs/msg/Float64MultiArray", msgdef("std_msgs/msg/Float64MultiArray")
+        )
         vo_rows = set(np.flatnonzero(np.isfinite(cols["vo_x"])).tolist())
         rng = np.random.default_rng(0)
         for k, t in enumerate(cols["t"].tolist()):
@@ -66,14 +91,21 @@ def write_ros2_mcap(path: Path, cols: dict, *, side="wheel", compression=Compres
             msg = joint_msgs(t, cols, k) if joint_msgs else joint_msg(t, cols, k, side)
             writer.write_message("/joint_states", js, msg, log_time=log_ns, publish_time=log_ns)
             if torque_topic:
-                data = {"layout": {"dim": [], "data_offset": 0},
-                        "data": [cols["torque_l"][k] / G ** 0, cols["torque_r"][k]]}
-                writer.write_message("/wheel_torque_cmd", fa, data, log_time=log_ns,
-                                     publish_time=log_ns)
+                data = {
+                    "layout": {"dim": [], "data_offset": 0},
+                    "data": [cols["torque_l"][k] / G**0, cols["torque_r"][k]],
+                }
+                writer.write_message(
+                    "/wheel_torque_cmd", fa, data, log_time=log_ns, publish_time=log_ns
+                )
             if k in vo_rows:
-                writer.write_message("/vo/odom", od,
-                                     odom_msg(t, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k]),
-                                     log_time=log_ns, publish_time=log_ns)
+                writer.write_message(
+                    "/vo/odom",
+                    od,
+                    odom_msg(t, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k]),
+                    log_time=log_ns,
+                    publish_time=log_ns,
+                )
         writer.finish()
     return path
 
@@ -90,16 +122,31 @@ def write_json_mcap(path: Path, cols: dict, compression=CompressionType.LZ4):
         for k, t in enumerate(cols["t"].tolist()):
             ns = int(round(t * 1e9))
             ts = {"sec": ns // 1_000_000_000, "nsec": ns % 1_000_000_000}
-            obj = {"timestamp": ts, "joints": [
-                {"name": "left_wheel_joint", "position": cols["enc_l"][k] / G,
-                 "effort": cols["torque_l"][k] * G},
-                {"name": "right_wheel_joint", "position": cols["enc_r"][k] / G,
-                 "effort": cols["torque_r"][k] * G}]}
+            obj = {
+                "timestamp": ts,
+                "joints": [
+                    {
+                        "name": "left_wheel_joint",
+                        "position": cols["enc_l"][k] / G,
+                        "effort": cols["torque_l"][k] * G,
+                    },
+                    {
+                        "name": "right_wheel_joint",
+                        "position": cols["enc_r"][k] / G,
+                        "effort": cols["torque_r"][k] * G,
+                    },
+                ],
+            }
             writer.add_message(cj, ns, json.dumps(obj).encode(), ns)
             if np.isfinite(cols["vo_x"][k]):
-                pose = {"timestamp": ts, "frame_id": "odom", "pose": {
-                    "position": {"x": cols["vo_x"][k], "y": cols["vo_y"][k], "z": 0},
-                    "orientation": {"x": 0, "y": 0, "z": 0, "w": 1}}}
+                pose = {
+                    "timestamp": ts,
+                    "frame_id": "odom",
+                    "pose": {
+                        "position": {"x": cols["vo_x"][k], "y": cols["vo_y"][k], "z": 0},
+                        "orientation": {"x": 0, "y": 0, "z": 0, "w": 1},
+                    },
+                }
                 writer.add_message(cp, ns, json.dumps(pose).encode(), ns)
         writer.finish()
     return path
@@ -123,5 +170,7 @@ def write_rosbag2(folder: Path, cols: dict):
                 velocity=np.array([], dtype=np.float64),
                 effort=np.array([cols["torque_l"][k] * G, cols["torque_r"][k] * G]),
             )
-            writer.write(conn, int(round(t * 1e9)), TYPESTORE.serialize_cdr(msg, JointState.__msgtype__))
+            writer.write(
+                conn, int(round(t * 1e9)), TYPESTORE.serialize_cdr(msg, JointState.__msgtype__)
+            )
     return folder

@@ -5,9 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from bagtools import joint_msg, write_json_mcap, write_ros2_mcap, write_rosbag2
+from conftest import aligned_from, simulated
 from mcap.writer import CompressionType
 
-from conftest import aligned_from, simulated
 from slipcli.errors import LogFormatError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
@@ -39,8 +39,9 @@ def _same(a, b, atol=1e-9):
     np.testing.assert_allclose(a.update_fdr_n, b.update_fdr_n, atol=1e-6)
 
 
-@pytest.mark.parametrize("compression", [CompressionType.ZSTD, CompressionType.LZ4,
-                                         CompressionType.NONE])
+@pytest.mark.parametrize(
+    "compression", [CompressionType.ZSTD, CompressionType.LZ4, CompressionType.NONE]
+)
 def test_ros2_mcap_matches_csv(tmp_path, cols, csv_estimate, compression):
     path = write_ros2_mcap(tmp_path / "run.mcap", cols, compression=compression)
     _same(_estimate(path), csv_estimate)
@@ -78,20 +79,33 @@ def test_fast_path_values_identical_to_mcap_ros2(tmp_path, cols):
     series = decode_joint_states(ch, sc.messages[ch.id], ["left_wheel_joint", "right_wheel_joint"])
     assert series.fast_count == cols["t"].size  # every message took the fast path
     with open(path, "rb") as f:
-        decoded = [m.decoded_message for m in make_reader(
-            f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(topics=["/joint_states"])]
-    np.testing.assert_array_equal(series.position["left_wheel_joint"],
-                                  [m.position[0] for m in decoded])
-    np.testing.assert_array_equal(series.effort["right_wheel_joint"], [m.effort[1] for m in decoded])
+        decoded = [
+            m.decoded_message
+            for m in make_reader(f, decoder_factories=[DecoderFactory()]).iter_decoded_messages(
+                topics=["/joint_states"]
+            )
+        ]
     np.testing.assert_array_equal(
-        series.stamp_ns, [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in decoded])
+        series.position["left_wheel_joint"], [m.position[0] for m in decoded]
+    )
+    np.testing.assert_array_equal(
+        series.effort["right_wheel_joint"], [m.effort[1] for m in decoded]
+    )
+    np.testing.assert_array_equal(
+        series.stamp_ns, [m.header.stamp.sec * 10**9 + m.header.stamp.nanosec for m in decoded]
+    )
 
 
 def test_two_layouts_fast_path_refuses_the_other(tmp_path, cols):
     def mixed(t, c, k):
         if k % 7 == 3:  # another layout: a longer frame_id and an extra joint first
-            msg = joint_msg(t, c, k, names=("caster", "left_wheel_joint", "right_wheel_joint"),
-                            frame="base_footprint_long")
+            msg = joint_msg(
+                t,
+                c,
+                k,
+                names=("caster", "left_wheel_joint", "right_wheel_joint"),
+                frame="base_footprint_long",
+            )
             msg["position"] = [0.5, *msg["position"]]
             msg["effort"] = [0.0, *msg["effort"]]
             return msg
@@ -103,8 +117,9 @@ def test_two_layouts_fast_path_refuses_the_other(tmp_path, cols):
     series = decode_joint_states(ch, sc.messages[ch.id], ["left_wheel_joint", "right_wheel_joint"])
     n = cols["t"].size
     assert series.fast_count == n - len(range(3, n, 7))
-    slow = decode_joint_states(ch, sc.messages[ch.id], ["left_wheel_joint", "right_wheel_joint"],
-                               fast=False)
+    slow = decode_joint_states(
+        ch, sc.messages[ch.id], ["left_wheel_joint", "right_wheel_joint"], fast=False
+    )
     assert slow.fast_count == 0
     for joint in ("left_wheel_joint", "right_wheel_joint"):
         np.testing.assert_array_equal(series.position[joint], slow.position[joint])
@@ -120,8 +135,10 @@ def test_torque_from_its_own_topic(tmp_path, cols, csv_estimate):
 
     path = write_ros2_mcap(tmp_path / "cmd.mcap", cols, joint_msgs=no_effort, torque_topic=True)
     robot_file = tmp_path / "robot.yaml"
-    robot_file.write_text("mcap:\n  joint_side: motor\n  torque_topic: /wheel_torque_cmd\n"
-                          "  torque_side: motor\n  time_source: log\n")
+    robot_file.write_text(
+        "mcap:\n  joint_side: motor\n  torque_topic: /wheel_torque_cmd\n"
+        "  torque_side: motor\n  time_source: log\n"
+    )
     _same(_estimate(path, load_robot(robot_file)), csv_estimate, atol=1e-9)
 
 
@@ -149,9 +166,12 @@ def test_missing_topic_lists_topics(tmp_path, cols):
     path = write_ros2_mcap(tmp_path / "run.mcap", cols)
     robot_file = tmp_path / "robot.yaml"
     robot_file.write_text("mcap:\n  joint_topic: /wheels\n")
-    with pytest.raises(LogFormatError, match=r"topic '/wheels' not found .* topics are:"
-                       r" /joint_states \(sensor_msgs/msg/JointState, cdr, 6001 msgs\);"
-                       r" /vo/odom \(nav_msgs/msg/Odometry, cdr, 7 msgs\)"):
+    with pytest.raises(
+        LogFormatError,
+        match=r"topic '/wheels' not found .* topics are:"
+        r" /joint_states \(sensor_msgs/msg/JointState, cdr, 6001 msgs\);"
+        r" /vo/odom \(nav_msgs/msg/Odometry, cdr, 7 msgs\)",
+    ):
         open_log(path, load_robot(robot_file))
 
 
@@ -159,8 +179,11 @@ def test_wrong_joint_names_list_the_names(tmp_path, cols):
     path = write_ros2_mcap(tmp_path / "run.mcap", cols)
     robot_file = tmp_path / "robot.yaml"
     robot_file.write_text("mcap:\n  left_joint: wheel_left\n")
-    with pytest.raises(LogFormatError, match=r"joint\(s\) 'wheel_left' not in /joint_states .*"
-                       r" joint names are: left_wheel_joint, right_wheel_joint"):
+    with pytest.raises(
+        LogFormatError,
+        match=r"joint\(s\) 'wheel_left' not in /joint_states .*"
+        r" joint names are: left_wheel_joint, right_wheel_joint",
+    ):
         open_log(path, load_robot(robot_file))
 
 
@@ -180,8 +203,11 @@ def test_empty_joint_arrays(tmp_path, cols):
 def test_out_of_order_messages_are_sorted(tmp_path, cols):
     order = np.arange(cols["t"].size)
     order[[50, 51]] = order[[51, 50]]
-    path = write_ros2_mcap(tmp_path / "ooo.mcap", cols,
-                           joint_msgs=lambda t, c, k: joint_msg(c["t"][order[k]], c, order[k]))
+    path = write_ros2_mcap(
+        tmp_path / "ooo.mcap",
+        cols,
+        joint_msgs=lambda t, c, k: joint_msg(c["t"][order[k]], c, order[k]),
+    )
     log = open_log(path, Robot())
     assert any("out of time order; sorted" in w for w in log.warnings)
     np.testing.assert_allclose(log.time_s, cols["t"], atol=1e-9)
@@ -198,7 +224,9 @@ def test_unsupported_encoding(tmp_path):
         channel = w.register_channel("/joint_states", "protobuf", schema)
         w.add_message(channel, 1, b"\x00", 1)
         w.finish()
-    with pytest.raises(LogFormatError, match=r"message encoding 'protobuf' .* slipcli decodes: cdr"):
+    with pytest.raises(
+        LogFormatError, match=r"message encoding 'protobuf' .* slipcli decodes: cdr"
+    ):
         open_log(path, Robot())
 
 
@@ -212,3 +240,72 @@ def test_not_an_mcap(tmp_path):
 def test_folder_without_metadata(tmp_path):
     with pytest.raises(LogFormatError, match=r"without metadata.yaml"):
         open_log(tmp_path, Robot())
+
+
+def test_info_uses_summary_and_maps_inputs(tmp_path, cols):
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols)
+    result = CliRunner().invoke(cli, ["info", str(path), "--json"])
+    assert result.exit_code == 0, result.output
+    import json
+
+    info = json.loads(result.output)
+    assert info["topics"]["/joint_states"]["count"] == cols["t"].size
+    assert info["topics"]["/joint_states"]["type"] == "sensor_msgs/msg/JointState"
+    assert abs(info["topics"]["/joint_states"]["rate_hz"] - 1000) < 1
+    assert info["joint_names"] == ["left_wheel_joint", "right_wheel_joint"]
+    assert info["inputs"]["encoder_left"]["status"] == "ok"
+    (tmp_path / "r.yaml").write_text("mcap:\n  left_joint: nope\n")
+    text = CliRunner().invoke(cli, ["info", str(path), "--robot", str(tmp_path / "r.yaml")]).output
+    assert "MISSING joint; names are: left_wheel_joint, right_wheel_joint" in text
+
+
+def test_info_on_truncated_file_scans(tmp_path, cols):
+    from slipcli.logs.info import log_info
+
+    path = write_ros2_mcap(tmp_path / "full.mcap", cols, chunk_size=64 * 1024)
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    info = log_info(cut, Robot())
+    assert "no summary" in info["note"]
+    assert 0 < info["topics"]["/joint_states"]["count"] < cols["t"].size
+
+
+def test_estimate_mcap_and_tum_outputs(tmp_path, cols):
+    from click.testing import CliRunner
+    from mcap.reader import make_reader
+
+    from slipcli.cli import cli
+
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols)
+    result = CliRunner().invoke(
+        cli,
+        [
+            "estimate",
+            str(path),
+            "--mcap-out",
+            str(tmp_path / "o.mcap"),
+            "--tum",
+            str(tmp_path / "o.tum"),
+            "--json",
+        ],
+    )
+    assert result.exit_code == 0, result.output
+    tum = np.loadtxt(tmp_path / "o.tum")
+    assert tum.shape == (cols["t"].size, 8)
+    np.testing.assert_allclose(tum[:, 0], cols["t"], atol=1e-6)
+    with open(tmp_path / "o.mcap", "rb") as f:
+        reader = make_reader(f)
+        topics = {c.topic: c for c in reader.get_summary().channels.values()}
+        assert set(topics) == {"/slipcli/pose", "/slipcli/state"}
+        times = [m.log_time for _, c, m in reader.iter_messages(topics=["/slipcli/pose"])]
+    input_ns = set(np.round(cols["t"] * 1e9).astype(np.int64).tolist())
+    assert len(times) > 100 and set(times) <= input_ns  # the input's own time stamps
+    # an existing output is not overwritten without --force
+    again = CliRunner().invoke(
+        cli, ["estimate", str(path), "--tum", str(tmp_path / "o.tum"), "--out", str(tmp_path / "x")]
+    )
+    assert again.exit_code == 2 and "o.tum: already exists" in again.output

@@ -98,7 +98,8 @@ def _umask_mode(mode: int) -> int:
     return mode & ~mask
 
 
-def _check_target(target: Path, force: bool) -> None:
+def check_target(target: Path, force: bool) -> None:
+    """Refuse an existing target without `force`, or a place that cannot be written."""
     if target.exists() and not force:
         raise OutputError(f"{target}: already exists; use --force to replace it")
     parent = target.parent
@@ -112,7 +113,7 @@ def _check_target(target: Path, force: bool) -> None:
 def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
     """Yield a temporary folder that replaces `target` only if the block completes."""
     target = Path(target)
-    _check_target(target, force)
+    check_target(target, force)
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     except OSError as exc:
@@ -136,7 +137,7 @@ def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
 def atomic_file(target: Path, force: bool = False) -> Iterator[Path]:
     """Yield a temporary path (same suffix) that replaces `target` if the block completes."""
     target = Path(target)
-    _check_target(target, force)
+    check_target(target, force)
     suffix = "".join(target.suffixes[-2:]) if target.name.lower().endswith(".gz") else target.suffix
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
     os.close(fd)

@@ -1,0 +1,248 @@
+"""`slipcli info`: what a log holds and which part of it feeds each slipcli input.
+
+For MCAP the summary section answers at once (no chunk is read but the first one of the
+joint topic, to list its joint names); a file without a summary is scanned.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slipcli.errors import LogFormatError
+from slipcli.logs.bag import MAGIC, Channel, Messages, decode_joint_states, mcap_files, scan
+from slipcli.logs.convert import optional_columns, required_columns
+from slipcli.robot import Robot
+
+
+def _mcap_summary(file: Path) -> dict[str, Any] | None:
+    from mcap.reader import make_reader
+
+    with open(file, "rb") as f:
+        if f.read(len(MAGIC)) != MAGIC:
+            raise LogFormatError(f"{file}: not an MCAP file (no MCAP magic bytes at the start)")
+        f.seek(0)
+        try:
+            summary = make_reader(f).get_summary()
+        except Exception:
+            return None
+    if summary is None or summary.statistics is None:
+        return None
+    stats = summary.statistics
+    topics = {}
+    for cid, ch in summary.channels.items():
+        schema = summary.schemas.get(ch.schema_id)
+        topics[ch.topic] = {
+            "type": schema.name if schema else "",
+            "encoding": ch.message_encoding,
+            "count": int(stats.channel_message_counts.get(cid, 0)),
+        }
+    return {
+        "start_ns": stats.message_start_time,
+        "end_ns": stats.message_end_time,
+        "topics": topics,
+    }
+
+
+def _joint_names(path: Path, robot: Robot) -> tuple[str, ...]:
+    """Joint names of the joint topic, from its first message only."""
+    from mcap.reader import make_reader
+
+    for file in mcap_files(path):
+        with open(file, "rb") as f:
+            for schema, channel, message in make_reader(f).iter_messages(
+                topics=[robot.mcap.joint_topic]
+            ):
+                ch = Channel(
+                    channel.id,
+                    channel.topic,
+                    channel.message_encoding,
+                    schema.name if schema else "",
+                    schema.encoding if schema else "",
+                    schema.data if schema else b"",
+                    channel.schema_id,
+                )
+                data = np.frombuffer(message.data, dtype=np.uint8)
+                one = Messages(
+                    [(data, np.array([0]), np.array([data.size]))],
+                    [np.array([message.log_time], dtype=np.int64)],
+                )
+                return decode_joint_states(ch, one, []).names_seen
+    return ()
+
+
+def bag_info(path: Path, robot: Robot) -> dict[str, Any]:
+    files = mcap_files(path)
+    summaries = [_mcap_summary(f) for f in files]
+    note = None
+    if all(s is not None for s in summaries):
+        topics: dict[str, dict[str, Any]] = {}
+        for s in summaries:
+            for name, t in s["topics"].items():
+                entry = topics.setdefault(name, {**t, "count": 0})
+                entry["count"] += t["count"]
+        start = min(s["start_ns"] for s in summaries)
+        end = max(s["end_ns"] for s in summaries)
+        names = _joint_names(path, robot) if robot.mcap.joint_topic in topics else ()
+    else:
+        note = "no summary section (recording cut off?): scanned the whole file"
+        sc = scan(path, None)
+        topics = {
+            c.topic: {
+                "type": c.schema_name,
+                "encoding": c.message_encoding,
+                "count": sc.counts.get(c.id, 0),
+            }
+            for c in sc.channels.values()
+        }
+        logs = [np.concatenate(m.log_time_ns) for m in sc.messages.values() if m.log_time_ns]
+        start = int(min(x.min() for x in logs)) if logs else 0
+        end = int(max(x.max() for x in logs)) if logs else 0
+        ch = sc.by_topic(robot.mcap.joint_topic)
+        names = (
+            decode_joint_states(ch, sc.messages[ch.id], []).names_seen
+            if ch is not None and ch.id in sc.messages
+            else ()
+        )
+    duration = max(0.0, (end - start) * 1e-9)
+    for t in topics.values():
+        t["rate_hz"] = t["count"] / duration if duration > 0 else 0.0
+    mm = robot.mcap
+    inputs = {}
+
+    def feed(name: str, topic: str, detail: str, required: bool) -> None:
+        if not topic:
+            inputs[name] = {"source": None, "status": "not configured"}
+            return
+        present = topic in topics
+        status = "ok" if present else ("MISSING" if required else "absent (optional)")
+        inputs[name] = {"source": f"{topic} {detail}".strip(), "status": status}
+
+    for side, joint in (("left", mm.left_joint), ("right", mm.right_joint)):
+        feed(f"encoder_{side}", mm.joint_topic, f"position['{joint}'] ({mm.joint_side} side)", True)
+        if mm.joint_topic in topics and names and joint not in names:
+            inputs[f"encoder_{side}"]["status"] = f"MISSING joint; names are: {', '.join(names)}"
+        if mm.torque_topic:
+            feed(
+                f"torque_{side}",
+                mm.torque_topic,
+                f"data[{0 if side == 'left' else 1}] ({mm.torque_side} side)",
+                True,
+            )
+        else:
+            feed(
+                f"torque_{side}", mm.joint_topic, f"effort['{joint}'] ({mm.joint_side} side)", True
+            )
+    feed("vo", mm.vo_topic, "pose (projected on the direction of travel)", False)
+    feed("truth", mm.truth_topic, "", False)
+    return {
+        "log": str(path),
+        "kind": "ROS 2 bag" if path.is_dir() else "MCAP",
+        "files": [str(f) for f in files],
+        "start_s": start * 1e-9,
+        "end_s": end * 1e-9,
+        "duration_s": duration,
+        "topics": topics,
+        "joint_names": list(names),
+        "inputs": inputs,
+        "time_source": f"{mm.time_source} (robot file mcap.time_source)",
+        "note": note,
+    }
+
+
+def table_info(path: Path, robot: Robot) -> dict[str, Any]:
+    import pyarrow.csv as pacsv
+    import pyarrow.parquet as pq
+
+    if path.name.lower().endswith((".parquet", ".pq")):
+        meta = pq.read_metadata(path)
+        columns, rows = meta.schema.names, meta.num_rows
+        time_col = (
+            pq.read_table(path, columns=[robot.log.time]) if robot.log.time in columns else None
+        )
+    else:
+        with pacsv.open_csv(path) as reader:
+            columns = reader.schema.names
+        options = pacsv.ConvertOptions(include_columns=[robot.log.time])
+        time_col = (
+            pacsv.read_csv(path, convert_options=options) if robot.log.time in columns else None
+        )
+        rows = time_col.num_rows if time_col is not None else None
+    info: dict[str, Any] = {"log": str(path), "kind": "table", "columns": columns, "rows": rows}
+    if time_col is not None and time_col.num_rows > 1:
+        t = time_col.column(0).to_numpy()
+        info.update(
+            start_s=float(t[0]),
+            end_s=float(t[-1]),
+            duration_s=float(t[-1] - t[0]),
+            rate_hz=float(1 / np.median(np.diff(t))) if t.size > 1 else 0.0,
+        )
+    m = robot.log
+    names = dict(
+        zip(
+            ("time", "torque_left", "torque_right", "encoder_left", "encoder_right"),
+            required_columns(robot),
+            strict=True,
+        )
+    )
+    inputs = {
+        k: {"source": c, "status": "ok" if c in columns else "MISSING"} for k, c in names.items()
+    }
+    for key, col in zip(
+        ("vo_x", "vo_y", "vo_yaw", "truth_x", "truth_v"), optional_columns(robot), strict=False
+    ):
+        inputs[key] = {"source": col, "status": "ok" if col in columns else "absent (optional)"}
+    info["inputs"] = inputs
+    info["units"] = (
+        f"torque: {m.torque_input}, {m.torque_side} side; encoder: {m.encoder_input},"
+        f" {m.encoder_side} side; time in {m.time_unit}"
+    )
+    return info
+
+
+def log_info(path: Path, robot: Robot) -> dict[str, Any]:
+    """A description of the log and of how the robot file maps it onto slipcli's inputs."""
+    from slipcli.logs import SUPPORTED, is_bag_dir
+
+    path = Path(path)
+    if not path.exists():
+        raise LogFormatError(f"{path}: no such file")
+    if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
+        return bag_info(path, robot)
+    if path.is_dir() or not path.name.lower().endswith(SUPPORTED):
+        raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
+    try:
+        return table_info(path, robot)
+    except (OSError, ValueError) as exc:
+        raise LogFormatError(f"{path}: cannot read: {str(exc).splitlines()[0]}") from None
+
+
+def format_info(info: dict[str, Any]) -> str:
+    lines = [f"{info['log']} ({info['kind']})"]
+    if "duration_s" in info:
+        lines.append(
+            f"  duration {info['duration_s']:.3f} s  (start {info['start_s']:.6f},"
+            f" end {info['end_s']:.6f})"
+        )
+    if info.get("note"):
+        lines.append(f"  note: {info['note']}")
+    if "topics" in info:
+        lines.append(f"  {'topic':<32} {'type':<36} {'encoding':<8} {'count':>9} {'rate Hz':>9}")
+        for name, t in sorted(info["topics"].items()):
+            lines.append(
+                f"  {name:<32} {t['type']:<36} {t['encoding']:<8} {t['count']:>9}"
+                f" {t['rate_hz']:>9.1f}"
+            )
+        if info.get("joint_names"):
+            lines.append(f"  joints: {', '.join(info['joint_names'])}")
+    else:
+        lines.append(f"  {info['rows']} rows; columns: {', '.join(info['columns'])}")
+        if "rate_hz" in info:
+            lines.append(f"  sample rate {info['rate_hz']:.1f} Hz (median)")
+        lines.append(f"  units: {info['units']}")
+    lines.append("  slipcli inputs:")
+    for name, feed in info["inputs"].items():
+        lines.append(f"    {name:<14} <- {feed['source'] or '-'}  [{feed['status']}]")
+    return "\n".join(lines)

@@ -1,0 +1,106 @@
+"""Results for other tools: an MCAP that opens in Foxglove beside the robot's own data, and a
+TUM trajectory (`t x y z qx qy qz qw`) for evo and other evaluation tools.
+
+The estimate is a distance along the direction of travel; both exports place it on the x
+axis of a frame `slipcli` whose origin is where the estimate starts.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pyarrow as pa
+import pyarrow.csv as pacsv
+
+from slipcli.estimation.run import Estimate
+
+POSE_SCHEMA = {
+    "title": "foxglove.PoseInFrame",
+    "type": "object",
+    "properties": {
+        "timestamp": {
+            "type": "object",
+            "properties": {"sec": {"type": "integer"}, "nsec": {"type": "integer"}},
+        },
+        "frame_id": {"type": "string"},
+        "pose": {"type": "object"},
+    },
+}
+STATE_FIELDS = ("x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo")
+DEFAULT_MCAP_RATE_HZ = 50.0
+
+
+def _stride(est: Estimate, rate_hz: float) -> int:
+    dt = float(est.time_s[1] - est.time_s[0]) if est.time_s.size > 1 else 1.0
+    return max(1, int(round(1.0 / (rate_hz * dt))))
+
+
+def write_mcap(est: Estimate, path: Path, rate_hz: float = DEFAULT_MCAP_RATE_HZ) -> int:
+    """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
+    every n-th sample for `rate_hz`; returns the number of samples written."""
+    from mcap.writer import CompressionType, Writer
+
+    rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
+    ns = np.round(est.time_s[rows] * 1e9).astype(np.int64)
+    series = {
+        "x": est.x_m,
+        "v": est.v_mps,
+        "slip_l": est.slip_l,
+        "slip_r": est.slip_r,
+        "fdr": est.fdr_n,
+        "x_wo": est.x_wo_m,
+        "v_wo": est.v_wo_mps,
+    }
+    values = {k: np.round(v[rows], 6).tolist() for k, v in series.items()}
+    with open(path, "wb") as f:
+        writer = Writer(f, compression=CompressionType.ZSTD)
+        writer.start(profile="", library="slipcli")
+        pose_schema = writer.register_schema(
+            "foxglove.PoseInFrame", "jsonschema", json.dumps(POSE_SCHEMA).encode()
+        )
+        state_schema = writer.register_schema(
+            "slipcli.State",
+            "jsonschema",
+            json.dumps(
+                {"type": "object", "properties": {k: {"type": "number"} for k in STATE_FIELDS}}
+            ).encode(),
+        )
+        pose_ch = writer.register_channel("/slipcli/pose", "json", pose_schema)
+        state_ch = writer.register_channel("/slipcli/state", "json", state_schema)
+        for i, t_ns in enumerate(ns.tolist()):
+            stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+            pose = {
+                "timestamp": stamp,
+                "frame_id": "slipcli",
+                "pose": {
+                    "position": {"x": values["x"][i], "y": 0.0, "z": 0.0},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                },
+            }
+            writer.add_message(pose_ch, t_ns, json.dumps(pose).encode(), t_ns)
+            state = {k: values[k][i] for k in STATE_FIELDS}
+            writer.add_message(state_ch, t_ns, json.dumps(state).encode(), t_ns)
+        writer.finish()
+    return int(rows.size)
+
+
+def write_tum(est: Estimate, path: Path) -> None:
+    """Every sample as `t x y z qx qy qz qw` (space separated, no header)."""
+    n = est.time_s.size
+    zeros, ones = np.zeros(n), np.ones(n)
+    table = pa.table(
+        {
+            "t": np.round(est.time_s, 6),
+            "x": np.round(est.x_m, 6),
+            "y": zeros,
+            "z": zeros,
+            "qx": zeros,
+            "qy": zeros,
+            "qz": zeros,
+            "qw": ones,
+        }
+    )
+    options = pacsv.WriteOptions(include_header=False, delimiter=" ", quoting_style="none")
+    pacsv.write_csv(table, path, write_options=options)
