@@ -14,6 +14,7 @@ from typing import Any
 import click
 
 from slipcli import __version__
+from slipcli.batch import run_batch
 from slipcli.errors import ConfigError, SlipError
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate
@@ -303,6 +304,145 @@ def info(log: Path, robot_path, as_json) -> None:
     """
     described = log_info(log, load_robot(robot_path))
     click.echo(to_json(described) if as_json else format_info(described), nl=not as_json)
+
+
+@cli.command()
+@click.argument("folder", type=click.Path(path_type=Path))
+@robot_option
+@click.option(
+    "--method",
+    type=click.Choice(["A", "B", "both"]),
+    default="B",
+    show_default=True,
+    help="both: A and B for each run (B skipped for runs without VO).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Output folder. Default: FOLDER/slipcli-batch.",
+)
+@click.option(
+    "--jobs",
+    type=click.IntRange(min=1),
+    default=None,
+    help="Parallel processes. Default: all cores.",
+)
+@click.option(
+    "--junit",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write JUnit XML: one testcase per run.",
+)
+@click.option(
+    "--fail-if",
+    "gates",
+    multiple=True,
+    metavar="EXPR",
+    help="Gate on a summary metric, e.g. 'rmse_m > 0.05'. Repeatable.",
+)
+@click.option(
+    "--baseline",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="A previous summary.json: flag runs whose rmse regressed.",
+)
+@click.option(
+    "--tolerance",
+    type=float,
+    default=0.1,
+    show_default=True,
+    help="Relative regression allowed against --baseline.",
+)
+@click.option(
+    "--scheduler",
+    default=None,
+    metavar="ADDRESS",
+    help="Run on an existing Dask distributed cluster (pip install 'slipcli[dask]').",
+)
+@click.option("--force", is_flag=True, help="Replace an existing output folder.")
+@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+def batch(
+    folder,
+    robot_path,
+    method,
+    out_dir,
+    jobs,
+    junit,
+    gates,
+    baseline,
+    tolerance,
+    scheduler,
+    force,
+    as_json,
+) -> None:
+    """Estimate every log under FOLDER and gate the results, e.g. in CI.
+
+    Finds CSV, CSV.gz, Parquet and MCAP files and ROS 2 bag folders; a `run.yaml` beside
+    `run.mcap`, or a `robot.yaml` in its folder, overrides --robot for that run. Exit code:
+    0 all runs pass, 1 a gate failed or a run errored, 2 bad usage.
+
+    Example:
+
+        slipcli batch runs/ --fail-if 'rmse_m > 0.05' --junit report.xml
+    """
+    bar = None
+
+    def progress(total: int, _: int):
+        nonlocal bar
+        if not sys.stderr.isatty():
+            return lambda n: None
+        bar = click.progressbar(length=total, label="slipcli batch", file=sys.stderr)
+        bar.__enter__()
+        return bar.update
+
+    try:
+        result = run_batch(
+            folder,
+            robot_path,
+            method=method,
+            out_dir=out_dir,
+            jobs=jobs,
+            gates=gates,
+            baseline=baseline,
+            tolerance=tolerance,
+            junit=junit,
+            scheduler=scheduler,
+            force=force,
+            progress=progress,
+        )
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+    if as_json:
+        click.echo(to_json({"runs": result.rows, "aggregates": result.aggregates}), nl=False)
+    else:
+        click.echo(_batch_summary(result))
+    if not result.passed:
+        raise _Failure("some runs failed a gate or errored (see above)", 1)
+
+
+def _batch_summary(result) -> str:
+    def num(v):
+        return "n/a" if v is None else f"{v:.4g}"
+
+    lines = [
+        f"{'run':<36} {'method':<6} {'status':<7} {'rmse_m':>9} {'wo_rmse_m':>10}"
+        f" {'improve':>8} {'drift%':>8}"
+    ]
+    for r in [*result.rows, *result.aggregates]:
+        lines.append(
+            f"{r['run']:<36} {r['method']:<6} {r['status']:<7} {num(r['rmse_m']):>9}"
+            f" {num(r['wo_rmse_m']):>10} {num(r['improvement']):>8}"
+            f" {num(r['drift_pct']):>8}"
+        )
+        if r.get("message"):
+            lines.append(f"    {r['message']}")
+    lines.append(
+        f"wrote {result.out_dir}/ (summary.csv, summary.json, summary.md, one folder per run)"
+    )
+    return "\n".join(lines)
 
 
 @cli.group()

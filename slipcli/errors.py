@@ -23,3 +23,7 @@ class OutputError(SlipError, OSError):
     """An output that cannot be written (exit code 2: the user chose the place)."""
 
     exit_code = 2
+
+
+class NoVoError(ConfigError):
+    """Estimation B asked for on a log without VO poses."""

@@ -13,7 +13,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slipcli.data import Aligned
-from slipcli.errors import ConfigError, LogFormatError
+from slipcli.errors import LogFormatError, NoVoError
 from slipcli.estimation.dfo import driving_force
 from slipcli.estimation.sre import (
     MotionProblem,
@@ -97,7 +97,7 @@ def build_problem(
     if method is Method.B:
         vo = aligned.vo
         if vo is None or vo.time_s.size < 2:
-            raise ConfigError(
+            raise NoVoError(
                 f"{aligned.source}: method B needs VO poses and the log has"
                 f" {0 if vo is None else vo.time_s.size}; use --method A"
             )

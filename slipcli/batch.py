@@ -1,0 +1,424 @@
+"""`slipcli batch`: every run in a folder through the `estimate` pipeline, one summary, CI gates.
+
+Runs go to a process pool (or a Dask cluster) one task each; a broken run becomes an error
+row and never stops the batch. Rows come back in the stable order of discovery.
+"""
+
+from __future__ import annotations
+
+import math
+import operator
+import os
+import re
+import statistics
+from collections.abc import Callable, Iterable
+from concurrent.futures import ProcessPoolExecutor
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+from xml.etree import ElementTree
+
+from slipcli.errors import ConfigError, NoVoError, SlipError
+from slipcli.logs import SUPPORTED, is_bag_dir
+
+# Summary columns: identification, then metrics (the names gates use), then status.
+METRICS = (
+    "duration_s",
+    "distance_m",
+    "rmse_m",
+    "final_error_m",
+    "max_error_m",
+    "drift_pct",
+    "wo_rmse_m",
+    "wo_final_error_m",
+    "wo_max_error_m",
+    "wo_drift_pct",
+    "improvement",
+    "fdr_final_n",
+    "fdr_mean_n",
+    "vo_drift_rmse_m",
+    "wo_vo_drift_rmse_m",
+)
+LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct"))} - {"distance_m"}
+COLUMNS = ("run", "method", *METRICS, "status", "message")
+_OPS = {
+    ">": operator.gt,
+    ">=": operator.ge,
+    "<": operator.lt,
+    "<=": operator.le,
+    "==": operator.eq,
+    "!=": operator.ne,
+}
+
+
+@dataclass(frozen=True)
+class Job:
+    log: str
+    name: str  # path relative to the batch folder: the run's id in every summary
+    robot: str | None
+    method: str
+    out_dir: str
+    optional: bool = False  # B within --method both: skipped, not an error, without VO
+
+
+def discover(folder: Path, exclude: Path | None = None) -> list[Path]:
+    """Logs under `folder` in a stable order: files by suffix and ROS 2 bag folders."""
+    found: list[Path] = []
+    for root, dirs, files in os.walk(folder):
+        here = Path(root)
+        keep = []
+        for d in sorted(dirs):
+            sub = here / d
+            if d.startswith(".") or d.endswith(".slipcli") or (exclude and sub == exclude):
+                continue
+            if is_bag_dir(sub):
+                found.append(sub)
+            else:
+                keep.append(d)
+        dirs[:] = keep
+        found += [here / f for f in files if f.lower().endswith(SUPPORTED)]
+    return sorted(found, key=lambda p: p.relative_to(folder).as_posix())
+
+
+def robot_for(log: Path, default: Path | None) -> Path | None:
+    """`run.yaml` beside `run.mcap`, else `robot.yaml` in its folder, else the global one."""
+    from slipcli.pipeline import log_stem
+
+    beside = log.parent / f"{log_stem(log)}.yaml"
+    if beside.is_file():
+        return beside
+    folder = log.parent / "robot.yaml"
+    return folder if folder.is_file() else default
+
+
+def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = "") -> dict:
+    row: dict[str, Any] = {"run": job.name, "method": job.method}
+    row.update({m: None for m in METRICS})
+    if report is not None:
+        row.update(
+            duration_s=report["duration_s"],
+            distance_m=report["distance_m"],
+            fdr_final_n=report["fdr"]["final_n"],
+            fdr_mean_n=report["fdr"]["mean_after_updates_n"],
+        )
+        pos = report.get("position")
+        if pos:
+            est, wo = pos["estimate"], pos["wheel_odometry"]
+            for key in ("rmse_m", "final_error_m", "max_error_m", "drift_pct"):
+                row[key], row[f"wo_{key}"] = est[key], wo[key]
+            if est["rmse_m"] > 0:
+                row["improvement"] = wo["rmse_m"] / est["rmse_m"]
+        vo = report.get("vo_intervals")
+        if vo:
+            row["vo_drift_rmse_m"] = vo["estimate"]["rmse_m"]
+            row["wo_vo_drift_rmse_m"] = vo["wheel_odometry"]["rmse_m"]
+            if not pos and vo["estimate"]["rmse_m"] > 0:
+                row["improvement"] = vo["wheel_odometry"]["rmse_m"] / vo["estimate"]["rmse_m"]
+    row.update(status=status, message=message)
+    return row
+
+
+def run_job(job: Job) -> dict[str, Any]:
+    """One run through the estimate pipeline; never raises (errors become rows)."""
+    from slipcli.pipeline import run_estimate
+
+    try:
+        Path(job.out_dir).parent.mkdir(parents=True, exist_ok=True)
+        run = run_estimate(job.log, job.robot, method=job.method, out_dir=job.out_dir, force=True)
+    except NoVoError as exc:
+        return _row(job, None, "skipped" if job.optional else "error", str(exc))
+    except SlipError as exc:
+        return _row(job, None, "error", str(exc))
+    except Exception as exc:  # a bug, but one run must not stop the batch
+        return _row(job, None, "error", f"internal error: {type(exc).__name__}: {exc}")
+    return _row(job, run.report, "ok")
+
+
+@dataclass(frozen=True)
+class Gate:
+    text: str
+    metric: str
+    op: str
+    value: float
+
+    def failed(self, row: dict) -> bool:
+        """`--fail-if 'rmse_m > 0.05'` fails a run whose rmse_m is above 0.05, or missing."""
+        got = row.get(self.metric)
+        missing = got is None or (isinstance(got, float) and math.isnan(got))
+        return missing or _OPS[self.op](got, self.value)
+
+
+def parse_gate(text: str) -> Gate:
+    match = re.fullmatch(r"\s*([a-z_]+)\s*(>=|<=|==|!=|>|<)\s*([-+0-9.eE]+)\s*", text)
+    if not match:
+        raise ConfigError(f"--fail-if '{text}': expected METRIC OP NUMBER, e.g. 'rmse_m > 0.05'")
+    metric, op, value = match.groups()
+    if metric not in METRICS:
+        raise ConfigError(
+            f"--fail-if '{text}': unknown metric '{metric}'; metrics are: {', '.join(METRICS)}"
+        )
+    try:
+        number = float(value)
+    except ValueError:
+        raise ConfigError(f"--fail-if '{text}': '{value}' is not a number") from None
+    return Gate(text.strip(), metric, op, number)
+
+
+def load_baseline(path: Path) -> dict[tuple[str, str], dict]:
+    import json
+
+    try:
+        data = json.loads(Path(path).read_text())
+        return {(r["run"], r["method"]): r for r in data["runs"]}
+    except FileNotFoundError:
+        raise ConfigError(f"--baseline {path}: no such file") from None
+    except (ValueError, KeyError, TypeError):
+        raise ConfigError(f"--baseline {path}: not a slipcli summary.json") from None
+
+
+def apply_checks(
+    rows: list[dict], gates: list[Gate], baseline: dict | None, tolerance: float
+) -> None:
+    """Mark rows that fail a gate or regress against the baseline (status 'fail')."""
+    for row in rows:
+        if row["status"] != "ok":
+            continue
+        problems = [f"{g.text} (got {_num(row.get(g.metric))})" for g in gates if g.failed(row)]
+        old = (baseline or {}).get((row["run"], row["method"]))
+        if old:
+            for metric in ("rmse_m", "vo_drift_rmse_m"):
+                before, now = old.get(metric), row.get(metric)
+                if before is not None and now is not None and now > before * (1 + tolerance) + 1e-4:
+                    problems.append(
+                        f"{metric} regressed: {_num(before)} -> {_num(now)}"
+                        f" (tolerance {tolerance:.0%})"
+                    )
+        if problems:
+            row["status"], row["message"] = "fail", "; ".join(problems)
+
+
+def _num(value: Any) -> str:
+    return "n/a" if value is None else f"{value:.4g}"
+
+
+def aggregates(rows: list[dict]) -> list[dict]:
+    ok = [r for r in rows if r["status"] in ("ok", "fail")]
+    out = []
+    for label in ("mean", "median", "worst"):
+        agg: dict[str, Any] = {"run": label, "method": "", "status": "", "message": ""}
+        for m in METRICS:
+            values = [r[m] for r in ok if r[m] is not None and not math.isnan(r[m])]
+            if not values:
+                agg[m] = None
+            elif label == "mean":
+                agg[m] = statistics.fmean(values)
+            elif label == "median":
+                agg[m] = statistics.median(values)
+            elif m == "improvement":
+                agg[m] = min(values)
+            else:
+                agg[m] = max(values, key=abs) if m in LOWER_IS_BETTER else None
+        out.append(agg)
+    return out
+
+
+def junit_xml(rows: list[dict]) -> str:
+    suite = ElementTree.Element(
+        "testsuite",
+        name="slipcli batch",
+        tests=str(len(rows)),
+        failures=str(sum(r["status"] == "fail" for r in rows)),
+        errors=str(sum(r["status"] == "error" for r in rows)),
+    )
+    for row in rows:
+        case = ElementTree.SubElement(
+            suite, "testcase", classname="slipcli.batch", name=f"{row['run']} [{row['method']}]"
+        )
+        numbers = ", ".join(
+            f"{m}={_num(row[m])}"
+            for m in (
+                "rmse_m",
+                "final_error_m",
+                "drift_pct",
+                "wo_rmse_m",
+                "improvement",
+                "vo_drift_rmse_m",
+            )
+            if row[m] is not None
+        )
+        if row["status"] == "fail":
+            ElementTree.SubElement(case, "failure", message=row["message"]).text = numbers
+        elif row["status"] == "error":
+            ElementTree.SubElement(case, "error", message=row["message"]).text = row["message"]
+        else:
+            ElementTree.SubElement(case, "system-out").text = numbers
+    return ElementTree.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"
+
+
+def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
+    cols = (
+        "run",
+        "method",
+        "status",
+        "duration_s",
+        "distance_m",
+        "rmse_m",
+        "wo_rmse_m",
+        "improvement",
+        "final_error_m",
+        "drift_pct",
+        "wo_drift_pct",
+        "fdr_final_n",
+        "vo_drift_rmse_m",
+    )
+    lines = [
+        "# slipcli batch summary",
+        "",
+        "| " + " | ".join(cols) + " |",
+        "|" + "---|" * len(cols),
+    ]
+    for row in [*rows, *aggs]:
+        cells = [row[c] if isinstance(row[c], str) else _num(row[c]) for c in cols]
+        lines.append("| " + " | ".join(cells) + " |")
+    problems = [r for r in rows if r["message"]]
+    if problems:
+        lines += ["", "## Problems", ""] + [
+            f"- {r['run']} [{r['method']}]: {r['message']}" for r in problems
+        ]
+    return "\n".join(lines) + "\n"
+
+
+def make_jobs(
+    folder: Path, logs: Iterable[Path], robot: Path | None, method: str, out: Path
+) -> list[Job]:
+    from slipcli.pipeline import log_stem
+
+    jobs = []
+    for log in logs:
+        rel = log.relative_to(folder)
+        name = rel.as_posix()
+        robot_file = robot_for(log, robot)
+        methods = ("A", "B") if method == "both" else (method,)
+        for m in methods:
+            target = out / rel.parent / log_stem(log)
+            if method == "both":
+                target = target / m
+            jobs.append(
+                Job(
+                    str(log),
+                    name,
+                    str(robot_file) if robot_file else None,
+                    m,
+                    str(target),
+                    optional=method == "both" and m == "B",
+                )
+            )
+    return jobs
+
+
+def execute(
+    jobs: list[Job],
+    jobs_n: int,
+    scheduler: str | None,
+    progress: Callable[[int], None] = lambda _: None,
+) -> list[dict]:
+    """Run every job; rows in the jobs' order."""
+    if scheduler:
+        try:
+            from dask.distributed import Client
+        except ImportError:
+            raise ConfigError("--scheduler needs Dask: pip install 'slipcli[dask]'") from None
+        try:
+            client = Client(scheduler, timeout="10s")
+        except OSError as exc:
+            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
+        with client:
+            futures = client.map(run_job, jobs, pure=False)
+            rows = []
+            for future in futures:
+                rows.append(future.result())
+                progress(1)
+            return rows
+    if jobs_n <= 1 or len(jobs) <= 1:
+        rows = []
+        for job in jobs:
+            rows.append(run_job(job))
+            progress(1)
+        return rows
+    with ProcessPoolExecutor(max_workers=jobs_n) as pool:
+        rows = []
+        for row in pool.map(run_job, jobs):
+            rows.append(row)
+            progress(1)
+        return rows
+
+
+@dataclass(frozen=True)
+class BatchResult:
+    rows: list[dict]
+    aggregates: list[dict]
+    out_dir: Path
+
+    @property
+    def passed(self) -> bool:
+        return all(r["status"] in ("ok", "skipped") for r in self.rows)
+
+
+def run_batch(
+    folder: str | Path,
+    robot: str | Path | None = None,
+    *,
+    method: str = "B",
+    out_dir: str | Path | None = None,
+    jobs: int | None = None,
+    gates: Iterable[str] = (),
+    baseline: str | Path | None = None,
+    tolerance: float = 0.1,
+    junit: str | Path | None = None,
+    scheduler: str | None = None,
+    force: bool = False,
+    progress: Callable[[int, int], Callable[[int], None]] | None = None,
+) -> BatchResult:
+    """`slipcli batch`: estimate every run under `folder`, write the summary, apply gates."""
+    import shutil
+
+    import pandas as pd
+
+    from slipcli.report.files import atomic_file, check_target, to_json
+
+    folder = Path(folder)
+    if not folder.is_dir():
+        raise ConfigError(f"{folder}: not a folder")
+    if method not in ("A", "B", "both"):
+        raise ConfigError(f"--method must be A, B or both, got '{method}'")
+    parsed = [parse_gate(g) for g in gates]
+    base = load_baseline(Path(baseline)) if baseline else None
+    out = Path(out_dir) if out_dir else folder / "slipcli-batch"
+    check_target(out, force)
+    if out.exists():
+        if not (out / "summary.json").is_file() or folder.resolve().is_relative_to(out.resolve()):
+            raise ConfigError(f"{out}: exists and is not a slipcli batch output; not replacing it")
+        shutil.rmtree(out)
+    if junit:
+        check_target(Path(junit), force)
+    logs = discover(folder, exclude=out)
+    if not logs:
+        raise ConfigError(f"{folder}: no logs found ({', '.join(SUPPORTED)} or ROS 2 bags)")
+    out.mkdir(exist_ok=True)
+    job_list = make_jobs(folder, logs, Path(robot) if robot else None, method, out)
+    tick = progress(len(job_list), 0) if progress else (lambda _: None)
+    rows = execute(job_list, jobs or os.cpu_count() or 1, scheduler, tick)
+    apply_checks(rows, parsed, base, tolerance)
+    aggs = aggregates(rows)
+    with atomic_file(out / "summary.csv", True) as part:
+        pd.DataFrame([*rows, *aggs], columns=list(COLUMNS)).to_csv(part, index=False)
+    with atomic_file(out / "summary.json", True) as part:
+        part.write_text(
+            to_json({"runs": rows, "aggregates": aggs, "gates": [g.text for g in parsed]})
+        )
+    with atomic_file(out / "summary.md", True) as part:
+        part.write_text(summary_markdown(rows, aggs))
+    if junit:
+        with atomic_file(Path(junit), True) as part:
+            part.write_text(junit_xml(rows))
+    return BatchResult(rows, aggs, out)
