@@ -1,0 +1,47 @@
+"""Benchmark of issue 6: `slipcli batch` throughput with --jobs 2 against --jobs 1 on 20
+one-minute logs (simulated once into a temporary folder).
+
+Run: python bench/bench_batch.py [--runs 20] [--repeat 3]
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import tempfile
+import time
+from pathlib import Path
+
+from slipcli.batch import run_batch
+from slipcli.pipeline import SimulateOptions, run_simulate
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--runs", type=int, default=20)
+    parser.add_argument("--repeat", type=int, default=3)
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        folder = Path(tmp) / "runs"
+        folder.mkdir()
+        for i in range(args.runs):
+            opts = SimulateOptions(scenario="long", seed=i, duration_s=60.0)
+            run_simulate(folder / f"run{i:02d}.csv", opts)
+        times = {}
+        for jobs in (1, 2):
+            walls = []
+            for r in range(args.repeat):
+                start = time.perf_counter()
+                result = run_batch(folder, out_dir=Path(tmp) / f"out{jobs}_{r}", jobs=jobs)
+                walls.append(time.perf_counter() - start)
+                assert result.passed
+            times[jobs] = statistics.median(walls)
+            print(
+                f"--jobs {jobs}: median {times[jobs]:.1f} s for {args.runs} one-minute runs"
+                f" ({', '.join(f'{w:.1f}' for w in walls)})"
+            )
+        print(f"throughput --jobs 2 / --jobs 1: {times[1] / times[2]:.2f}x")
+
+
+if __name__ == "__main__":
+    main()
