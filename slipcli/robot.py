@@ -35,6 +35,7 @@ class Plant:
     gear_ratio: float = 31.0
     mass_kg: float = 30.6
     driving_resistance_n: float = 16.0
+    driving_resistance_speed_ns_per_m: float = 0.0
 
     @property
     def r_over_g_m(self) -> float:
@@ -121,6 +122,10 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "gear_ratio": _Key("G, motor turns per wheel turn [-]", "pos"),
             "mass_kg": _Key("M, robot mass [kg]", "pos"),
             "driving_resistance_n": _Key("F_dr, mean driving resistance [N]", "nonneg"),
+            "driving_resistance_speed_ns_per_m": _Key(
+                "b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]",
+                "nonneg",
+            ),
         },
     ),
     "estimator": (

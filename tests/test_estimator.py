@@ -195,3 +195,21 @@ def test_inputs_not_modified():
     estimate(aligned, Robot(), Method.B)
     np.testing.assert_array_equal(aligned.angle_l_rad, before[0])
     np.testing.assert_array_equal(aligned.torque_l_nm, before[1])
+
+
+def test_speed_dependent_resistance_fast_matches_reference():
+    cols = simulated(scenario="stop_and_go", seed=2, fdr_speed_coeff_ns_per_m=20.0, fdr_n=12.0)
+    robot = Robot()
+    robot = robot.__class__(
+        plant=robot.plant.__class__(driving_resistance_n=12.0,
+                                    driving_resistance_speed_ns_per_m=20.0),
+        estimator=robot.estimator, log=robot.log,
+    )
+    aligned = aligned_from(cols, robot)
+    for method in (Method.A, Method.B):
+        fast = estimate(aligned, robot, method)
+        ref = estimate(aligned, robot, method, reference=True)
+        assert np.max(np.abs(fast.x_m - ref.x_m)) < 1e-6
+        np.testing.assert_array_equal(fast.moving, ref.moving)
+    err, err_wo = _errors(estimate(aligned, robot, Method.A), aligned)
+    assert abs(err[-1]) < 0.5 * abs(err_wo[-1])

@@ -128,6 +128,7 @@ def build_problem(
         v0_mps=v0,
         x0_m=float(x_wo[k0]),
         fdr0_n=plant.driving_resistance_n,
+        fdr_speed_ns_per_m=plant.driving_resistance_speed_ns_per_m,
         vo_index=vo_index,
         vo_weight=vo_weight,
         vo_time_s=vo_time,

@@ -27,6 +27,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from scipy import signal
 
 from slipcli.estimation.iso import iso_update
 
@@ -57,6 +58,7 @@ class MotionProblem:
     vo_weight: np.ndarray  # (t_vo - t[k-1]) / dt, to interpolate x_hat at t_vo
     vo_time_s: np.ndarray
     vo_x_m: np.ndarray  # along-track VO position relative to the first pose
+    fdr_speed_ns_per_m: float = 0.0  # b of F_dr = F_dr_hat + b |V| (0: the paper's constant)
 
     @property
     def n(self) -> int:
@@ -154,9 +156,12 @@ def slip_ratio(v_w: np.ndarray, v: np.ndarray, epsilon: float) -> np.ndarray:
 
 
 def integrate_reference(p: MotionProblem) -> MotionResult:
-    """Literal per-sample loop over the paper's discrete equations (slow; for tests)."""
+    """Literal per-sample loop over the paper's discrete equations (slow; for tests).
+
+    With a speed-dependent resistance (b != 0, not in the paper) it steps the velocity form.
+    """
     n, dt, h, m, eps, c = p.n, p.dt_s, p.dt_s / 2, p.mass_kg, p.epsilon_mps, p.r_over_g_m
-    force = p.force_sum_n
+    force, b_v = p.force_sum_n, p.fdr_speed_ns_per_m
     omegas = (p.omega_l_rad_s, p.omega_r_rad_s)
     omega_dots = (p.omega_dot_l_rad_s2, p.omega_dot_r_rad_s2)
     v_out = np.zeros(n)
@@ -179,7 +184,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
             drive = h * (force[k] + force[k - 1])
             if abs(drive) > fdr * dt:
                 s = _sign(drive)
-                v = (drive - s * fdr * dt) / m
+                v = (drive - s * fdr * dt) / m / (1 + h * b_v / m)
             else:
                 v = 0.0
         else:
@@ -187,8 +192,10 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
             for omega, omega_dot in zip(omegas, omega_dots, strict=True):
                 v_w_prev, v_w = c * omega[k - 1], c * omega[k]
                 usable = s * v_w_prev > eps and s * v_w > eps and s * v_prev > eps
-                if not usable:
-                    v_wheels.append(v_prev + h * (force[k] + force[k - 1] - 2 * s * fdr) / m)
+                if not usable or b_v != 0.0:
+                    # velocity form; with F_dr = F_dr_hat + b |V| the implicit trapezoid in V
+                    drive = h * (force[k] + force[k - 1] - 2 * s * fdr)
+                    v_wheels.append((v_prev * (1 - h * b_v / m) + drive / m) / (1 + h * b_v / m))
                     continue
                 lam_prev = float(slip_ratio(np.array(v_w_prev), np.array(v_prev), eps))
                 a_prev, a = omega_dot[k - 1] / omega[k - 1], omega_dot[k] / omega[k]
@@ -210,49 +217,55 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     return MotionResult(v_out, x_out, fdr_out, moving, *updates.arrays())
 
 
-def _first_true(test, lo: int, hi: int) -> int:
-    """Smallest i in [lo, hi] with test(i0, i1)[i - i0] true, or -1; searches growing windows."""
-    width = 1024
-    while lo <= hi:
-        top = min(hi, lo + width - 1)
-        hits = test(lo, top + 1)
-        if hits.any():
-            return lo + int(np.argmax(hits))
-        lo, width = top + 1, width * 2
-    return -1
+class _Dynamics:
+    """M dV/dt = force_sum - s (F_dr + b |V|) by the trapezoid, vectorised over a stretch.
+
+    While moving (s = sign V, so s |V| = V) the implicit trapezoid is linear in V:
+        V[i] (1 + h b / M) = V[i-1] (1 - h b / M) + (drive[i] - s F_dr dt) / M,
+    drive[i] = h (force_sum[i] + force_sum[i-1]). With b = 0 that is a running sum (prefix
+    sums P of drive); otherwise a first-order recurrence (one lfilter call per stretch).
+    """
+
+    def __init__(self, p: MotionProblem):
+        self.dt, self.h, self.m = p.dt_s, p.dt_s / 2, p.mass_kg
+        force = p.force_sum_n
+        self.drive = np.zeros(p.n)
+        self.drive[1:] = self.h * (force[1:] + force[:-1])
+        self.b = p.fdr_speed_ns_per_m
+        gain = 1.0 + self.h * self.b / self.m
+        self.alpha, self.gain = (1.0 - self.h * self.b / self.m) / gain, 1.0 / gain
+        self.prefix = np.cumsum(self.drive) if self.b == 0 else None
+
+    def start_speed(self, i: int, s: int, fdr: float) -> float:
+        """V[i] of the step that leaves rest in direction s."""
+        return self.gain * (self.drive[i] - s * fdr * self.dt) / self.m
+
+    def speeds(self, k: int, hi: int, v: float, s: int, fdr: float) -> np.ndarray:
+        """V[k+1 .. hi] moving from V[k] = v in direction s."""
+        steps = np.arange(1, hi - k + 1)
+        if self.prefix is not None:
+            out = self.prefix[k + 1 : hi + 1] - self.prefix[k]
+            out -= (s * fdr * self.dt) * steps
+            out *= 1.0 / self.m
+            out += v
+            return out
+        u = (self.drive[k + 1 : hi + 1] - s * fdr * self.dt) * (self.gain / self.m)
+        out, _ = signal.lfilter([1.0], [1.0, -self.alpha], u, zi=[self.alpha * v])
+        return out
 
 
 def integrate_fast(p: MotionProblem) -> MotionResult:
-    """Production path: trapezoid of M dV/dt = force_sum - s F_dr in closed form per segment.
+    """Production path: the trapezoid of the velocity form, vectorised between events.
 
-    Within a segment (constant s and F_dr, starting at sample k with V, x):
-        V[i] = V + (P[i] - P[k] - s F_dr (i - k) dt) / M
-        x[i] = x + V tau + (R[i] - R[k] - P[k] tau) / M - s F_dr tau^2 / (2M),  tau = (i - k) dt
-    with P the running trapezoid of force_sum and R the running trapezoid of P: exactly the
-    sums eq. (17) forms sample by sample.
+    The loop visits only events (VO updates, stops, starts) and growing stretches of
+    samples in between; each stretch is one vectorised evaluation of `_Dynamics.speeds`
+    and a cumulative trapezoid (17) for x. Equivalent, sample for sample, to the velocity
+    form of `integrate_reference`.
     """
-    n, dt, h, m = p.n, p.dt_s, p.dt_s / 2, p.mass_kg
-    force = p.force_sum_n
-    drive = np.zeros(n)
-    drive[1:] = h * (force[1:] + force[:-1])
-    big_p = np.cumsum(drive)
-    step_r = np.zeros(n)
-    step_r[1:] = h * (big_p[1:] + big_p[:-1])
-    big_r = np.cumsum(step_r)
-    index = np.arange(n, dtype=float)
-
-    def v_at(i, k, v, s, fdr):
-        return v + (big_p[i] - big_p[k] - s * fdr * (i - k) * dt) / m
-
-    def v_slice(a, b, k, v, s, fdr):
-        return v + (big_p[a:b] - big_p[k] - s * fdr * dt * (index[a:b] - k)) / m
-
-    def x_at(i, k, v, x, s, fdr):
-        tau = (i - k) * dt
-        return (
-            x + v * tau + (big_r[i] - big_r[k] - big_p[k] * tau) / m - s * fdr * tau * tau / (2 * m)
-        )
-
+    n, dt, h = p.n, p.dt_s, p.dt_s / 2
+    dyn = _Dynamics(p)
+    v_out, x_out, f_out = np.zeros(n), np.zeros(n), np.zeros(n)
+    moving = np.zeros(n, dtype=bool)
     k0 = p.start_index
     k, v, x, fdr = k0, p.v0_mps, p.x0_m, p.fdr0_n
     s = _sign(v)
@@ -261,70 +274,54 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     while j < p.vo_index.size and p.vo_index[j] == k0:
         x, v, fdr, s = updates.apply(j, x, x, v, fdr, s)
         j += 1
-    starts = [k]
-    seg = [(v, x, s, fdr)]
-    n_vo = p.vo_index.size
+    v_out[k0], x_out[k0], f_out[k0], moving[k0] = v, x, fdr, s != 0
+    n_vo, width = p.vo_index.size, 1024
     while k < n - 1:
         end = int(p.vo_index[j]) if j < n_vo else n - 1
+        hi = min(end, k + width)
         if s == 0:
-            threshold = fdr * dt
-            event = _first_true(lambda a, b, t=threshold: np.abs(drive[a:b]) > t, k + 1, end)
-        else:
-            event = _first_true(
-                lambda a, b, k=k, v=v, s=s, f=fdr: s * v_slice(a, b, k, v, s, f) <= 0.0,
-                k + 1,
-                end,
-            )
-        stop_at = end if event < 0 else event
-        x_prev = (x if stop_at - 1 == k else x_at(stop_at - 1, k, v, x, s, fdr)) if s else x
-        if event < 0:
-            if s:
-                v_new, x_new = v_at(stop_at, k, v, s, fdr), x_at(stop_at, k, v, x, s, fdr)
+            starts = np.flatnonzero(np.abs(dyn.drive[k + 1 : hi + 1]) > fdr * dt)
+            stop = int(starts[0]) if starts.size else hi - k  # samples at rest before hi
+            v_out[k + 1 : k + 1 + stop] = 0.0
+            x_out[k + 1 : k + 1 + stop] = x
+            f_out[k + 1 : k + 1 + stop] = fdr
+            x_prev = x
+            if starts.size:
+                k += stop + 1
+                s = _sign(dyn.drive[k])
+                v = dyn.start_speed(k, s, fdr)
+                x = x + h * v
+                updates.rested = True
             else:
-                v_new, x_new = 0.0, x
-            s_new = s
-        elif s == 0:
-            s_new = _sign(drive[event])
-            v_new = (drive[event] - s_new * fdr * dt) / m
-            x_new = x + h * v_new
-            updates.rested = True
+                k = hi
         else:
-            v_prev = v if event - 1 == k else v_at(event - 1, k, v, s, fdr)
-            v_new, s_new, x_new = 0.0, 0, x_prev + h * v_prev
-            updates.rested = True
-        k, v, x, s = stop_at, v_new, x_new, s_new
-        while j < n_vo and p.vo_index[j] == k:
-            x, v, fdr, s = updates.apply(j, x_prev, x, v, fdr, s)
-            j += 1
-        starts.append(k)
-        seg.append((v, x, s, fdr))
-    return _fill(p, starts, seg, big_p, big_r, updates)
-
-
-def _fill(p: MotionProblem, starts, seg, big_p, big_r, updates) -> MotionResult:
-    """Evaluate each segment's closed form on its own slice (no log-long temporaries)."""
-    n, dt, m, k0 = p.n, p.dt_s, p.mass_kg, p.start_index
-    out_v, out_x, out_f = np.zeros(n), np.zeros(n), np.zeros(n)
-    moving = np.zeros(n, dtype=bool)
-    ends = [*starts[1:], n]
-    for k, end, (v0, x0, s, fdr) in zip(starts, ends, seg, strict=True):
-        out_f[k:end] = fdr
-        if s == 0:
-            out_x[k:end] = x0
+            speeds = dyn.speeds(k, hi, v, s, fdr)
+            crossed = np.flatnonzero(s * speeds <= 0.0)
+            last = int(crossed[0]) if crossed.size else speeds.size  # samples still moving
+            run = speeds[:last]
+            xs = x + np.cumsum(h * (run + np.concatenate(([v], run[:-1])))) if last else run
+            v_out[k + 1 : k + 1 + last] = run
+            x_out[k + 1 : k + 1 + last] = xs
+            f_out[k + 1 : k + 1 + last] = fdr
+            moving[k + 1 : k + 1 + last] = True
+            v_prev = run[-1] if last else v
+            x_prev = xs[-1] if last else x
+            if crossed.size:  # a step that would reverse the velocity stops the robot
+                k += last + 1
+                v, s, x = 0.0, 0, x_prev + h * v_prev
+                updates.rested = True
+            else:
+                k, v, x = hi, v_prev, x_prev
+                if last:
+                    x_prev = xs[-2] if last > 1 else x_out[k - 1]
+        if k == hi and hi < end:
+            width *= 2
+            v_out[k], x_out[k], f_out[k], moving[k] = v, x, fdr, s != 0
             continue
-        moving[k:end] = True
-        tau = np.arange(end - k) * dt
-        v = out_v[k:end]
-        np.subtract(big_p[k:end], big_p[k], out=v)
-        v -= s * fdr * tau
-        v *= 1.0 / m
-        v += v0
-        x = out_x[k:end]
-        np.subtract(big_r[k:end], big_r[k], out=x)
-        x -= big_p[k] * tau
-        x -= (s * fdr / 2) * tau * tau
-        x *= 1.0 / m
-        x += v0 * tau
-        x += x0
-    out_f[:k0] = p.fdr0_n
-    return MotionResult(out_v, out_x, out_f, moving, *updates.arrays())
+        width = 1024
+        while j < n_vo and p.vo_index[j] == k:
+            x, v, fdr, s = updates.apply(j, x_prev if k > k0 else x, x, v, fdr, s)
+            j += 1
+        v_out[k], x_out[k], f_out[k], moving[k] = v, x, fdr, s != 0
+    f_out[:k0] = p.fdr0_n
+    return MotionResult(v_out, x_out, f_out, moving, *updates.arrays())
