@@ -17,7 +17,7 @@ from slipcli import __version__
 from slipcli.batch import run_batch
 from slipcli.errors import ConfigError, SlipError
 from slipcli.logs.info import format_info, log_info
-from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate
+from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import table_format, to_json
 from slipcli.robot import load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
@@ -443,6 +443,79 @@ def _batch_summary(result) -> str:
         f"wrote {result.out_dir}/ (summary.csv, summary.json, summary.md, one folder per run)"
     )
     return "\n".join(lines)
+
+
+@cli.command("tune-fdr")
+@click.argument("logs", nargs=-1, required=True, type=click.Path(path_type=Path))
+@robot_option
+@click.option(
+    "--reference",
+    type=click.Choice(["truth", "vo"]),
+    default=None,
+    help="Position reference. Default: truth columns if present, else VO poses.",
+)
+@click.option(
+    "--model",
+    type=click.Choice(["constant", "linear"]),
+    default="constant",
+    show_default=True,
+    help="linear: F_dr = a + b |V|.",
+)
+@click.option(
+    "--write",
+    type=click.Path(dir_okay=False, path_type=Path),
+    default=None,
+    help="Write a robot file with the fitted value (keeps your file's comments).",
+)
+@click.option(
+    "--out",
+    "out_dir",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    help="Folder for tune.json and tune.png. Default: FIRST_LOG.tune.slipcli/.",
+)
+@click.option("--force", is_flag=True, help="Replace existing outputs.")
+@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json) -> None:
+    """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
+
+    Several logs are fitted together (one terrain, one robot) and one by one.
+
+    Example:
+
+        slipcli tune-fdr run1.csv run2.mcap --robot my_robot.yaml --write tuned.yaml
+    """
+    result = run_tune(
+        list(logs),
+        robot_path,
+        reference=reference,
+        model=model,
+        write=write,
+        out_dir=out_dir,
+        force=force,
+    )
+    if as_json:
+        click.echo(to_json(result.report), nl=False)
+        return
+    r = result.report
+    lines = [f"F_dr fit ({r['model']}) against {r['reference']}, {len(r['runs'])} run(s):"]
+    for name, f in r["fit"].items():
+        lines.append(
+            f"  {name} = {f['value']:.4g}  (95 % {f['low_95']:.4g} .. {f['high_95']:.4g};"
+            f" started from {r['initial'][name]:.4g})"
+        )
+    for run_ in r["runs"]:
+        cross = run_["estimation_b_mean_fdr_n"]
+        lines.append(
+            f"  {run_['log']}: fit {', '.join(f'{v:.4g}' for v in run_['fit'].values())};"
+            f" rmse {run_['rmse_before_m']:.4g} -> {run_['rmse_after_m']:.4g} m"
+            + (f"; Estimation B settles at {cross:.4g} N" if cross is not None else "")
+        )
+    lines.append(
+        f"  wrote {result.out_dir}/ (tune.json, tune.png)"
+        + (f" and {result.written}" if result.written else "")
+    )
+    click.echo("\n".join(lines))
 
 
 @cli.group()

@@ -13,6 +13,7 @@ from typing import Any
 import numpy as np
 
 from slipcli.data import Aligned
+from slipcli.errors import ConfigError
 from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
 from slipcli.logs import SUPPORTED, open_log
@@ -28,7 +29,14 @@ from slipcli.report.files import (
     write_table,
 )
 from slipcli.report.plots import overview_figure
-from slipcli.robot import Plant, Robot, load_robot, render_robot, with_overrides
+from slipcli.robot import (
+    Plant,
+    Robot,
+    load_robot,
+    render_robot,
+    set_plant_values,
+    with_overrides,
+)
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
 from slipcli.sim.scenarios import scenario
 
@@ -171,3 +179,101 @@ def run_simulate(
         cols = simulate_columns(opts, robot.plant if robot else None)
         write_table(cols, tmp)
     return cols
+
+
+@dataclass(frozen=True)
+class TuneRun:
+    report: dict[str, Any]
+    out_dir: Path
+    written: Path | None
+
+
+def run_tune(
+    log_paths: list[str | Path],
+    robot_path: str | Path | None = None,
+    *,
+    reference: str | None = None,
+    model: str = "constant",
+    write: str | Path | None = None,
+    out_dir: str | Path | None = None,
+    force: bool = False,
+    progress: Progress = _quiet,
+) -> TuneRun:
+    """`slipcli tune-fdr`: fit F_dr (or a + b|V|) to logs with a position reference."""
+    from slipcli.evaluation.tune import error_curve, fit, prepare
+    from slipcli.report.plots import tune_figure
+
+    if not log_paths:
+        raise ConfigError("tune-fdr needs at least one log")
+    if model not in ("constant", "linear"):
+        raise ConfigError(f"--model must be constant or linear, got '{model}'")
+    paths = [Path(p) for p in log_paths]
+    robot = load_robot(robot_path)
+    out = Path(out_dir) if out_dir else default_out_dir(paths[0]).with_suffix(".tune.slipcli")
+    if write is not None:
+        check_target(Path(write), force)
+    with atomic_dir(out, force) as tmp:
+        progress("reading")
+        aligned = [align(open_log(p, robot), robot) for p in paths]
+        runs = [prepare(str(p), a, robot, reference) for p, a in zip(paths, aligned, strict=True)]
+        start = np.array([robot.plant.driving_resistance_n])
+        if model == "linear":
+            start = np.append(start, robot.plant.driving_resistance_speed_ns_per_m)
+        progress("fitting")
+        together = fit(runs, start)
+        per_run = [fit([r], start) for r in runs] if len(runs) > 1 else [together]
+        names = ["fdr_n"] if model == "constant" else ["fdr_n", "speed_coeff_ns_per_m"]
+        cross = []
+        for a in aligned:
+            if a.vo is not None and a.vo.time_s.size >= 3:
+                b = estimate(a, robot, Method.B)
+                full = b.update_full
+                cross.append(float(np.mean(b.update_fdr_n[full])) if full.any() else None)
+            else:
+                cross.append(None)
+        report = {
+            "logs": [str(p) for p in paths],
+            "model": model,
+            "reference": "vo" if runs[0].relative else "truth",
+            "fit": {
+                n: {
+                    "value": float(together.params[i]),
+                    "low_95": float(together.low[i]),
+                    "high_95": float(together.high[i]),
+                }
+                for i, n in enumerate(names)
+            },
+            "initial": {n: float(start[i]) for i, n in enumerate(names)},
+            "runs": [
+                {
+                    "log": r.name,
+                    "fit": {n: float(f.params[i]) for i, n in enumerate(names)},
+                    "low_95": {n: float(f.low[i]) for i, n in enumerate(names)},
+                    "high_95": {n: float(f.high[i]) for i, n in enumerate(names)},
+                    "rmse_before_m": together.rmse_before_m[k],
+                    "rmse_after_m": together.rmse_after_m[k],
+                    "estimation_b_mean_fdr_n": cross[k],
+                }
+                for k, (r, f) in enumerate(zip(runs, per_run, strict=True))
+            ],
+            "evaluations": together.evaluations,
+        }
+        progress("plotting")
+        width = float(together.high[0] - together.low[0])
+        span = max(0.3, 4 * width) if np.isfinite(width) else 2.0
+        curve = error_curve(runs, together.params.copy(), span_n=span)
+        errors = [(r.time_s, r.residual(together.params), r.name) for r in runs]
+        tune_figure(curve, together, errors, tmp / "tune.png")
+        (tmp / "tune.json").write_text(to_json(report), encoding="utf-8")
+        written = None
+        if write is not None:
+            text = (
+                Path(robot_path).read_text(encoding="utf-8") if robot_path else render_robot(robot)
+            )
+            values = {"driving_resistance_n": together.params[0]}
+            if model == "linear":
+                values["driving_resistance_speed_ns_per_m"] = together.params[1]
+            with atomic_file(Path(write), force) as part:
+                part.write_text(set_plant_values(text, values, str(write)), encoding="utf-8")
+            written = Path(write)
+    return TuneRun(report, out, written)

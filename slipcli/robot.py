@@ -369,3 +369,37 @@ def with_overrides(robot: Robot, *, driving_resistance_n: float | None = None) -
         raise ConfigError(f"--fdr must be >= 0 N, got {driving_resistance_n:g}")
     plant = dataclasses.replace(robot.plant, driving_resistance_n=float(driving_resistance_n))
     return dataclasses.replace(robot, plant=plant)
+
+
+def set_plant_values(text: str, values: dict[str, float], source: str = "<robot file>") -> str:
+    """`text` (a robot file) with `robot:` keys set to `values`, everything else untouched.
+
+    Edits only the value on each key's line, so the user's comments and layout survive;
+    a missing key is added under the `robot:` section (added too if missing).
+    """
+    lines = text.splitlines()
+    where = _line_map(text) if text.strip() else {}
+    for key, value in values.items():
+        rendered = _yaml_scalar(float(value))
+        line = where.get(("robot", key))
+        if line is not None:
+            old = lines[line - 1]
+            head, _, rest = old.partition(":")
+            comment = rest[rest.index("#") :] if "#" in rest else ""
+            lines[line - 1] = f"{head}: {rendered}" + (f"  {comment}" if comment else "")
+            continue
+        section = where.get(("robot",))
+        if section is None:
+            lines += ["robot:", f"  {key}: {rendered}"]
+            where = _line_map("\n".join(lines) + "\n")
+            continue
+        children = [n for path, n in where.items() if path[:1] == ("robot",) and len(path) == 2]
+        indent = "  "
+        if children:
+            first = lines[min(children) - 1]
+            indent = first[: len(first) - len(first.lstrip())]
+        lines.insert(section, f"{indent}{key}: {rendered}")
+        where = _line_map("\n".join(lines) + "\n")
+    out = "\n".join(lines) + "\n"
+    robot_from_mapping(yaml.safe_load(out), source, _line_map(out))  # still a valid file
+    return out

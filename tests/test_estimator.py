@@ -201,9 +201,11 @@ def test_speed_dependent_resistance_fast_matches_reference():
     cols = simulated(scenario="stop_and_go", seed=2, fdr_speed_coeff_ns_per_m=20.0, fdr_n=12.0)
     robot = Robot()
     robot = robot.__class__(
-        plant=robot.plant.__class__(driving_resistance_n=12.0,
-                                    driving_resistance_speed_ns_per_m=20.0),
-        estimator=robot.estimator, log=robot.log,
+        plant=robot.plant.__class__(
+            driving_resistance_n=12.0, driving_resistance_speed_ns_per_m=20.0
+        ),
+        estimator=robot.estimator,
+        log=robot.log,
     )
     aligned = aligned_from(cols, robot)
     for method in (Method.A, Method.B):

@@ -105,3 +105,28 @@ def overview_figure(
         fig.savefig(path, dpi=90)
     finally:
         plt.close(fig)
+
+
+def tune_figure(curve, fitted, errors, path: Path) -> None:
+    """Error vs F_dr around the optimum, and each run's position error with the fitted value."""
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7))
+    try:
+        values, rmse = curve
+        top.plot(values, rmse, "b.-", lw=1)
+        top.axvline(fitted.params[0], color="k", lw=0.8)
+        top.axvspan(fitted.low[0], fitted.high[0], color="0.85", label="95 % interval")
+        top.set_xlabel("F_dr [N]" if fitted.params.size == 1 else "a of F_dr = a + b|V| [N]")
+        top.set_ylabel("position RMSE, all runs [m]")
+        top.legend(fontsize=7)
+        for t, err, name in errors:
+            bottom.plot(t, err, lw=0.8, label=Path(name).name)
+        bottom.axhline(0.0, color="0.6", lw=0.5)
+        bottom.set_xlabel("time [s]")
+        bottom.set_ylabel("position error with fit [m]")
+        bottom.legend(fontsize=7)
+        for ax in (top, bottom):
+            ax.grid(True, lw=0.3)
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)
