@@ -10,9 +10,7 @@ built from one mcap_ros2-serialised template message.
 from __future__ import annotations
 
 import argparse
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -25,7 +23,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 
 from bagtools import joint_msg, msgdef, odom_msg  # noqa: E402
-from hour_log import hour_columns  # noqa: E402
+from hour_log import hour_columns, time_estimate  # noqa: E402
 
 from slipcli.logs.bag import decode_joint_states, joint_layout, scan  # noqa: E402
 
@@ -128,28 +126,10 @@ def main() -> None:
             return
         hour = Path(tmp) / "hour.mcap"
         write_bag(hour, hour_columns(3600.0))
-        walls = []
-        for i in range(args.repeat):
-            start = time.perf_counter()
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "slipcli",
-                    "estimate",
-                    str(hour),
-                    "--out",
-                    str(Path(tmp) / f"out{i}"),
-                ],
-                check=True,
-                stdout=subprocess.DEVNULL,
-            )
-            walls.append(time.perf_counter() - start)
-        peak = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+        size = hour.stat().st_size / 1e6
         print(
-            f"slipcli estimate on the 1 h bag ({hour.stat().st_size / 1e6:.0f} MB): median"
-            f" {statistics.median(walls):.1f} s (runs {', '.join(f'{w:.1f}' for w in walls)}),"
-            f" peak RSS {peak:.0f} MB"
+            f"slipcli estimate on the 1 h bag ({size:.0f} MB): "
+            + time_estimate(hour, Path(tmp), args.repeat)
         )
 
 

@@ -8,9 +8,7 @@ Prints medians; the machine is shared and noisy.
 from __future__ import annotations
 
 import argparse
-import resource
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -18,7 +16,7 @@ from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
-from hour_log import hour_columns, hour_csv  # noqa: E402
+from hour_log import hour_columns, hour_csv, time_estimate  # noqa: E402
 
 from slipcli.estimation.run import Method, build_problem  # noqa: E402
 from slipcli.estimation.sre import integrate_fast, integrate_reference  # noqa: E402
@@ -76,27 +74,9 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as tmp:
         csv = hour_csv(Path(tmp) / "hour.csv")
         print(f"CSV: {csv.stat().st_size / 1e6:.0f} MB")
-        walls = []
-        for i in range(max(1, min(args.repeat, 3))):
-            start = time.perf_counter()
-            subprocess.run(
-                [
-                    sys.executable,
-                    "-m",
-                    "slipcli",
-                    "estimate",
-                    str(csv),
-                    "--out",
-                    str(Path(tmp) / f"out{i}"),
-                ],
-                check=True,
-                stdout=subprocess.DEVNULL,
-            )
-            walls.append(time.perf_counter() - start)
-        peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
         print(
-            f"slipcli estimate end to end on the 1 h CSV: median {statistics.median(walls):.1f} s"
-            f" (runs: {', '.join(f'{w:.1f}' for w in walls)}), peak RSS {peak_mb:.0f} MB"
+            "slipcli estimate end to end on the 1 h CSV: "
+            + time_estimate(csv, Path(tmp), max(1, min(args.repeat, 3)))
         )
 
 

@@ -41,3 +41,33 @@ def hour_csv(path: Path, duration_s: float = 3600.0) -> Path:
     if not path.exists():
         write_table(hour_columns(duration_s), path)
     return path
+
+
+def time_estimate(log: Path, out_root: Path, repeat: int) -> str:
+    """Run `slipcli estimate LOG` end to end `repeat` times in fresh processes; a summary line
+    with the median wall time and the children's peak RSS."""
+    import resource
+    import statistics
+    import subprocess
+    import sys
+    import time
+
+    walls = []
+    for i in range(repeat):
+        start = time.perf_counter()
+        command = [
+            sys.executable,
+            "-m",
+            "slipcli",
+            "estimate",
+            str(log),
+            "--out",
+            str(out_root / f"out{i}"),
+        ]
+        subprocess.run(command, check=True, stdout=subprocess.DEVNULL)
+        walls.append(time.perf_counter() - start)
+    peak_mb = resource.getrusage(resource.RUSAGE_CHILDREN).ru_maxrss / 1024
+    return (
+        f"median {statistics.median(walls):.1f} s (runs: {', '.join(f'{w:.1f}' for w in walls)}),"
+        f" peak RSS {peak_mb:.0f} MB"
+    )

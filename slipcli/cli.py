@@ -55,6 +55,23 @@ class SlipGroup(click.Group):
             ) from None
 
 
+force_option = click.option("--force", is_flag=True, help="Replace existing outputs.")
+
+
+def json_option(what: str):
+    return click.option("--json", "as_json", is_flag=True, help=f"Print {what} as JSON.")
+
+
+def out_option(default_help: str):
+    return click.option(
+        "--out",
+        "out_dir",
+        type=click.Path(file_okay=False, path_type=Path),
+        default=None,
+        help=f"Output folder. Default: {default_help}.",
+    )
+
+
 robot_option = click.option(
     "--robot",
     "robot_path",
@@ -138,14 +155,8 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     default=None,
     help="Driving resistance F_dr_hat [N] (initial value for B); overrides the robot file.",
 )
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Output folder. Default: next to the log, LOG_NAME.slipcli/.",
-)
-@click.option("--force", is_flag=True, help="Replace existing outputs.")
+@out_option("next to the log, LOG_NAME.slipcli/")
+@force_option
 @click.option(
     "--mcap-out",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -159,9 +170,7 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     default=None,
     help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
 )
-@click.option(
-    "--json", "as_json", is_flag=True, help="Print the report as JSON instead of a summary."
-)
+@json_option("the report")
 def estimate(
     log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, as_json
 ) -> None:
@@ -240,7 +249,7 @@ def estimate(
     help="Probability that a VO pose is missing.",
 )
 @robot_option
-@click.option("--force", is_flag=True, help="Replace an existing output file.")
+@force_option
 def simulate(
     out: Path,
     scenario,
@@ -292,7 +301,7 @@ def simulate(
 @cli.command()
 @click.argument("log", type=click.Path(path_type=Path))
 @robot_option
-@click.option("--json", "as_json", is_flag=True, help="Print as JSON.")
+@json_option("the description")
 def info(log: Path, robot_path, as_json) -> None:
     """Describe LOG: duration, topics or columns, and what feeds each slipcli input.
 
@@ -316,13 +325,7 @@ def info(log: Path, robot_path, as_json) -> None:
     show_default=True,
     help="both: A and B for each run (B skipped for runs without VO).",
 )
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Output folder. Default: FOLDER/slipcli-batch.",
-)
+@out_option("FOLDER/slipcli-batch")
 @click.option(
     "--jobs",
     type=click.IntRange(min=1),
@@ -361,8 +364,8 @@ def info(log: Path, robot_path, as_json) -> None:
     metavar="ADDRESS",
     help="Run on an existing Dask distributed cluster (pip install 'slipcli[dask]').",
 )
-@click.option("--force", is_flag=True, help="Replace an existing output folder.")
-@click.option("--json", "as_json", is_flag=True, help="Print the summary as JSON.")
+@force_option
+@json_option("the summary")
 def batch(
     folder,
     robot_path,
@@ -467,15 +470,9 @@ def _batch_summary(result) -> str:
     default=None,
     help="Write a robot file with the fitted value (keeps your file's comments).",
 )
-@click.option(
-    "--out",
-    "out_dir",
-    type=click.Path(file_okay=False, path_type=Path),
-    default=None,
-    help="Folder for tune.json and tune.png. Default: FIRST_LOG.tune.slipcli/.",
-)
-@click.option("--force", is_flag=True, help="Replace existing outputs.")
-@click.option("--json", "as_json", is_flag=True, help="Print the result as JSON.")
+@out_option("FIRST_LOG.tune.slipcli/ (tune.json, tune.png)")
+@force_option
+@json_option("the result")
 def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json) -> None:
     """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
 

@@ -49,6 +49,19 @@ class Channel:
     schema_data: bytes
     schema_id: int
 
+    @classmethod
+    def from_records(cls, channel: Any, schema: Any | None) -> Channel:
+        """From mcap's Channel and Schema records (schema None for schemaless channels)."""
+        return cls(
+            channel.id,
+            channel.topic,
+            channel.message_encoding,
+            schema.name if schema else "",
+            schema.encoding if schema else "",
+            schema.data if schema else b"",
+            channel.schema_id,
+        )
+
 
 @dataclass
 class Messages:
@@ -233,16 +246,7 @@ def scan(path: Path, topics: set[str] | None) -> Scan:
     warnings: list[str] = []
 
     def add_channel(rec) -> None:
-        schema = schemas.get(rec.schema_id)
-        channels[rec.id] = Channel(
-            rec.id,
-            rec.topic,
-            rec.message_encoding,
-            schema.name if schema else "",
-            schema.encoding if schema else "",
-            schema.data if schema else b"",
-            rec.schema_id,
-        )
+        channels[rec.id] = Channel.from_records(rec, schemas.get(rec.schema_id))
 
     def wanted(channel_id: int) -> bool:
         ch = channels.get(channel_id)

@@ -55,15 +55,7 @@ def _joint_names(path: Path, robot: Robot) -> tuple[str, ...]:
             for schema, channel, message in make_reader(f).iter_messages(
                 topics=[robot.mcap.joint_topic]
             ):
-                ch = Channel(
-                    channel.id,
-                    channel.topic,
-                    channel.message_encoding,
-                    schema.name if schema else "",
-                    schema.encoding if schema else "",
-                    schema.data if schema else b"",
-                    channel.schema_id,
-                )
+                ch = Channel.from_records(channel, schema)
                 data = np.frombuffer(message.data, dtype=np.uint8)
                 one = Messages(
                     [(data, np.array([0]), np.array([data.size]))],
