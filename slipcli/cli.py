@@ -267,13 +267,15 @@ def simulate(
 ) -> None:
     """Simulate a log with known truth (the plant of eqs. (1)-(5)) into OUT.
 
-    OUT ends in .csv, .csv.gz or .parquet. Truth columns: gt_x, gt_v, gt_slip_l, gt_slip_r, gt_fdr.
+    OUT ends in .csv, .csv.gz or .parquet (truth columns gt_x, gt_v, gt_slip_l, gt_slip_r,
+    gt_fdr), or .mcap (ROS 2: /joint_states, /vo/odom, truth on /ground_truth/odom).
 
     Example:
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
-    table_format(out)
+    if not out.name.lower().endswith(".mcap"):
+        table_format(out)
     for name, value in (("--fdr", fdr_n), ("--vo-rate", vo_rate), ("--vo-noise", vo_noise)):
         if value < 0:
             raise ConfigError(f"{name} must be >= 0, got {value:g}")

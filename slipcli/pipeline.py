@@ -18,7 +18,7 @@ from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
-from slipcli.report.export import write_mcap, write_tum
+from slipcli.report.export import write_log_mcap, write_mcap, write_tum
 from slipcli.report.files import (
     atomic_dir,
     atomic_file,
@@ -172,12 +172,18 @@ def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[
 def run_simulate(
     out_path: str | Path, opts: SimulateOptions, robot: Robot | None = None, force: bool = False
 ) -> dict[str, np.ndarray]:
-    """`slipcli simulate`: write a simulated log (CSV, CSV.gz or Parquet) with truth columns."""
+    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP)."""
     out_path = Path(out_path)
-    table_format(out_path)
+    as_mcap = out_path.name.lower().endswith(".mcap")
+    if not as_mcap:
+        table_format(out_path)
+    plant = robot.plant if robot else Plant()
     with atomic_file(out_path, force) as tmp:
-        cols = simulate_columns(opts, robot.plant if robot else None)
-        write_table(cols, tmp)
+        cols = simulate_columns(opts, plant)
+        if as_mcap:
+            write_log_mcap(cols, tmp, plant.gear_ratio)
+        else:
+            write_table(cols, tmp)
     return cols
 
 

@@ -87,7 +87,7 @@ class McapMapping:
     torque_topic: str = ""
     torque_side: Side = "wheel"
     vo_topic: str = "/vo/odom"
-    truth_topic: str = ""
+    truth_topic: str = "/ground_truth/odom"
     truth_joint: str = ""
     truth_wheel_radius_m: float = 0.0
     time_source: Literal["header", "log"] = "header"

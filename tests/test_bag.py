@@ -309,3 +309,22 @@ def test_estimate_mcap_and_tum_outputs(tmp_path, cols):
         cli, ["estimate", str(path), "--tum", str(tmp_path / "o.tum"), "--out", str(tmp_path / "x")]
     )
     assert again.exit_code == 2 and "o.tum: already exists" in again.output
+
+
+def test_simulate_to_mcap_round_trip(tmp_path):
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    for name in ("sim.mcap", "sim.csv"):
+        result = CliRunner().invoke(cli, ["simulate", str(tmp_path / name), "--seed", "4"])
+        assert result.exit_code == 0, result.output
+    robot = Robot()
+    from_mcap = open_log(tmp_path / "sim.mcap", robot)
+    from_csv = open_log(tmp_path / "sim.csv", robot)
+    assert from_mcap.truth is not None and from_mcap.truth.v_mps is not None
+    a = estimate(align(from_mcap, robot), robot, Method.B)
+    b = estimate(align(from_csv, robot), robot, Method.B)
+    np.testing.assert_allclose(a.x_m, b.x_m, atol=1e-6)
+    truth_end = np.interp(a.time_s[-1], from_mcap.truth.time_s, from_mcap.truth.x_m)
+    assert abs(truth_end - from_csv.truth.x_m[-1]) < 1e-3

@@ -825,6 +825,8 @@ def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str]) -> Truth | 
     if not mm.truth_topic:
         return None
     channel = sc.by_topic(mm.truth_topic)
+    if channel is None and mm.truth_topic == McapMapping().truth_topic:
+        return None  # the default truth topic is optional
     if channel is None:
         raise LogFormatError(
             f"{source}: topic '{mm.truth_topic}' not found (robot file: mcap.truth_topic);"

@@ -104,3 +104,74 @@ def write_tum(est: Estimate, path: Path) -> None:
     )
     options = pacsv.WriteOptions(include_header=False, delimiter=" ", quoting_style="none")
     pacsv.write_csv(table, path, write_options=options)
+
+
+TRUTH_TOPIC = "/ground_truth/odom"
+TRUTH_STRIDE = 10  # truth odometry at a tenth of the log rate
+
+
+def _stamp(ns: int) -> dict:
+    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+
+
+def _odometry(ns: int, x: float, y: float, yaw: float, v: float) -> dict:
+    return {
+        "header": {"stamp": _stamp(ns), "frame_id": "odom"},
+        "child_frame_id": "base_link",
+        "pose": {
+            "pose": {
+                "position": {"x": x, "y": y, "z": 0.0},
+                "orientation": {
+                    "x": 0.0,
+                    "y": 0.0,
+                    "z": float(np.sin(yaw / 2)),
+                    "w": float(np.cos(yaw / 2)),
+                },
+            },
+            "covariance": [0.0] * 36,
+        },
+        "twist": {
+            "twist": {
+                "linear": {"x": v, "y": 0.0, "z": 0.0},
+                "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
+            },
+            "covariance": [0.0] * 36,
+        },
+    }
+
+
+def write_log_mcap(
+    cols: dict[str, np.ndarray],
+    path: Path,
+    gear_ratio: float,
+    joints: tuple[str, str] = ("left_wheel_joint", "right_wheel_joint"),
+) -> None:
+    """A simulated log as a ROS 2 MCAP, the way a robot would record it: JointState on
+    /joint_states (wheel side: position = motor angle / G, effort = motor torque * G),
+    Odometry VO on /vo/odom and truth Odometry (pose and twist) on /ground_truth/odom."""
+    from mcap_ros2.writer import Writer
+
+    from slipcli.sim.rosmsg import JOINT_STATE, ODOMETRY
+
+    ns = np.round(cols["t"] * 1e9).astype(np.int64).tolist()
+    vo_rows = set(np.flatnonzero(np.isfinite(cols["vo_x"])).tolist())
+    with open(path, "wb") as f:
+        writer = Writer(f)
+        js = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
+        od = writer.register_msgdef("nav_msgs/msg/Odometry", ODOMETRY)
+        for k, t_ns in enumerate(ns):
+            msg = {
+                "header": {"stamp": _stamp(t_ns), "frame_id": "base_link"},
+                "name": list(joints),
+                "position": [cols["enc_l"][k] / gear_ratio, cols["enc_r"][k] / gear_ratio],
+                "velocity": [],
+                "effort": [cols["torque_l"][k] * gear_ratio, cols["torque_r"][k] * gear_ratio],
+            }
+            writer.write_message("/joint_states", js, msg, log_time=t_ns, publish_time=t_ns)
+            if k in vo_rows:
+                vo = _odometry(t_ns, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k], 0.0)
+                writer.write_message("/vo/odom", od, vo, log_time=t_ns, publish_time=t_ns)
+            if k % TRUTH_STRIDE == 0:
+                truth = _odometry(t_ns, cols["gt_x"][k], 0.0, 0.0, cols["gt_v"][k])
+                writer.write_message(TRUTH_TOPIC, od, truth, log_time=t_ns, publish_time=t_ns)
+        writer.finish()
