@@ -1,4 +1,4 @@
-"""Fuzz the log readers and the estimator: mutated CSV, CSV.gz and Parquet bytes must end in
+"""Fuzz the log readers and the estimator: mutated CSV, CSV.gz, Parquet and MCAP bytes must end in
 an estimate or a SlipError, never another exception. Prints the count of inputs tried.
 
 Run: python bench/fuzz_readers.py [--seconds 60] [--seed 0]
@@ -22,6 +22,7 @@ from slipcli.errors import SlipError
 from slipcli.estimation.run import estimate
 from slipcli.logs import open_log
 from slipcli.logs.align import align
+from slipcli.report.export import write_log_mcap
 from slipcli.robot import Robot
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs" / "paper.csv"
@@ -32,7 +33,16 @@ def seeds() -> dict[str, bytes]:
     csv = frame.to_csv(index=False).encode()
     parquet = io.BytesIO()
     frame.to_parquet(parquet)
-    return {".csv": csv, ".csv.gz": gzip.compress(csv), ".parquet": parquet.getvalue()}
+    columns = {c: frame[c].to_numpy() for c in frame.columns}
+    with tempfile.TemporaryDirectory() as tmp:
+        write_log_mcap(columns, Path(tmp) / "seed.mcap", gear_ratio=31.0)
+        mcap = (Path(tmp) / "seed.mcap").read_bytes()
+    return {
+        ".csv": csv,
+        ".csv.gz": gzip.compress(csv),
+        ".parquet": parquet.getvalue(),
+        ".mcap": mcap,
+    }
 
 
 def mutate(data: bytes, rng: np.random.Generator) -> bytes:

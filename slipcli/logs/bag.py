@@ -11,7 +11,9 @@ the check goes through the general decoder (mcap-ros2-support) instead.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import io
 import json
 import struct
 from collections import defaultdict
@@ -244,6 +246,7 @@ def scan(path: Path, topics: set[str] | None) -> Scan:
     messages: dict[int, Messages] = defaultdict(Messages)
     counts: dict[int, int] = defaultdict(int)
     warnings: list[str] = []
+    corrupt: list[tuple[int, str]] = []
 
     def add_channel(rec) -> None:
         channels[rec.id] = Channel.from_records(rec, schemas.get(rec.schema_id))
@@ -261,14 +264,25 @@ def scan(path: Path, topics: set[str] | None) -> Scan:
         try:
             for op, at, length in _top_records(data, size):
                 if op == _CHUNK_OP:
-                    _scan_chunk(data, at, file, schemas, add_channel, wanted, messages, counts)
+                    try:
+                        _scan_chunk(data, at, file, schemas, add_channel, wanted, messages, counts)
+                    except LogFormatError:
+                        raise
+                    except Exception as exc:  # corrupt chunk: skip it, say so below
+                        corrupt.append((at, f"{type(exc).__name__}: {exc}"))
                 elif op in (_SCHEMA_OP, _CHANNEL_OP):
                     record = ReadDataStream(io.BytesIO(data[at : at + length]))
-                    if op == _SCHEMA_OP:
-                        schema = Schema.read(record)
-                        schemas[schema.id] = schema
-                    else:
-                        add_channel(McapChannel.read(record))
+                    try:
+                        if op == _SCHEMA_OP:
+                            schema = Schema.read(record)
+                            schemas[schema.id] = schema
+                        else:
+                            add_channel(McapChannel.read(record))
+                    except Exception as exc:
+                        raise LogFormatError(
+                            f"{file}: corrupt {'Schema' if op == _SCHEMA_OP else 'Channel'}"
+                            f" record at byte {at} ({type(exc).__name__})"
+                        ) from None
                 elif op == _MESSAGE_OP:
                     channel_id = int.from_bytes(data[at : at + 2], "little")
                     counts[channel_id] += 1
@@ -292,6 +306,12 @@ def scan(path: Path, topics: set[str] | None) -> Scan:
             )
         finally:
             data.close()
+        if corrupt:
+            warnings.append(
+                f"{file}: {len(corrupt)} corrupt chunk(s) skipped, their messages lost (first"
+                f" at byte {corrupt[0][0]}: {corrupt[0][1][:80]})"
+            )
+            corrupt.clear()
     return Scan(path, channels, dict(messages), dict(counts), warnings)
 
 
@@ -433,7 +453,9 @@ def _general_decoder(channel: Channel):
         data=channel.schema_data,
     )
     try:
-        decode = DecoderFactory().decoder_for(channel.message_encoding, schema)
+        # mcap_ros2 prints schema parse problems; they reach the user as one error instead
+        with contextlib.redirect_stdout(io.StringIO()):
+            decode = DecoderFactory().decoder_for(channel.message_encoding, schema)
     except Exception as exc:
         raise LogFormatError(
             f"{channel.topic}: cannot build a decoder for schema '{channel.schema_name}': {exc}"
@@ -444,7 +466,17 @@ def _general_decoder(channel: Channel):
             f" with schema encoding '{channel.schema_encoding}'; slipcli decodes cdr (ros2msg)"
             " and json"
         )
-    return decode
+
+    def checked(data: bytes):
+        try:
+            return decode(data)
+        except Exception as exc:
+            raise LogFormatError(
+                f"topic '{channel.topic}': a message does not decode as"
+                f" {channel.schema_name or 'its schema'} ({type(exc).__name__}: {exc})"
+            ) from None
+
+    return checked
 
 
 def check_encoding(channel: Channel) -> None:
