@@ -328,3 +328,64 @@ def test_simulate_to_mcap_round_trip(tmp_path):
     np.testing.assert_allclose(a.x_m, b.x_m, atol=1e-6)
     truth_end = np.interp(a.time_s[-1], from_mcap.truth.time_s, from_mcap.truth.x_m)
     assert abs(truth_end - from_csv.truth.x_m[-1]) < 1e-3
+
+
+def test_posestamped_vo_and_jointstate_truth(tmp_path, cols):
+    """VO as geometry_msgs/PoseStamped, truth from the undriven wheel's JointState."""
+    from bagtools import msgdef, stamp
+    from mcap_ros2.writer import Writer
+
+    r_truth = 0.04
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        js = w.register_msgdef("sensor_msgs/msg/JointState", msgdef("sensor_msgs/msg/JointState"))
+        ps = w.register_msgdef(
+            "geometry_msgs/msg/PoseStamped", msgdef("geometry_msgs/msg/PoseStamped")
+        )
+        for k, t in enumerate(cols["t"].tolist()):
+            ns = int(round(t * 1e9))
+            w.write_message(
+                "/joint_states", js, joint_msg(t, cols, k), log_time=ns, publish_time=ns
+            )
+            w.write_message(
+                "/caster",
+                js,
+                {
+                    "header": {"stamp": stamp(t), "frame_id": ""},
+                    "name": ["caster_joint"],
+                    "position": [cols["gt_x"][k] / r_truth],
+                    "velocity": [],
+                    "effort": [],
+                },
+                log_time=ns,
+                publish_time=ns,
+            )
+            if np.isfinite(cols["vo_x"][k]):
+                w.write_message(
+                    "/cam/pose",
+                    ps,
+                    {
+                        "header": {"stamp": stamp(t), "frame_id": "map"},
+                        "pose": {
+                            "position": {"x": cols["vo_x"][k], "y": cols["vo_y"][k], "z": 0.0},
+                            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                        },
+                    },
+                    log_time=ns,
+                    publish_time=ns,
+                )
+        w.finish()
+    robot_file = tmp_path / "robot.yaml"
+    robot_file.write_text(
+        "mcap:\n  vo_topic: /cam/pose\n  truth_topic: /caster\n"
+        "  truth_joint: caster_joint\n  truth_wheel_radius_m: 0.04\n"
+    )
+    robot = load_robot(robot_file)
+    log = open_log(path, robot)
+    rows = np.isfinite(cols["vo_x"])
+    np.testing.assert_allclose(log.vo.x_m, cols["vo_x"][rows])
+    np.testing.assert_allclose(log.truth.x_m, cols["gt_x"] - cols["gt_x"][0], atol=1e-9)
+    est = estimate(align(log, robot), robot, Method.B)
+    expected = estimate(aligned_from(cols), Robot(), Method.B)
+    np.testing.assert_allclose(est.x_m, expected.x_m, atol=1e-9)
