@@ -102,7 +102,14 @@ def _progress(log_path: Path):
         yield lambda stage: None
         return
     with click.progressbar(length=len(stages), label="slipcli", file=sys.stderr) as bar:
-        yield lambda stage: (bar.update(1), setattr(bar, "label", stage))
+        started = []
+
+        def stage_started(stage: str) -> None:
+            bar.label = stage  # the bar counts finished stages
+            bar.update(1 if started else 0)
+            started.append(stage)
+
+        yield stage_started
 
 
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
