@@ -453,8 +453,7 @@ def _general_decoder(channel: Channel):
         data=channel.schema_data,
     )
     try:
-        # mcap_ros2 prints schema parse problems; they reach the user as one error instead
-        with contextlib.redirect_stdout(io.StringIO()):
+        with contextlib.redirect_stderr(io.StringIO()):
             decode = DecoderFactory().decoder_for(channel.message_encoding, schema)
     except Exception as exc:
         raise LogFormatError(
@@ -469,7 +468,10 @@ def _general_decoder(channel: Channel):
 
     def checked(data: bytes):
         try:
-            return decode(data)
+            # mcap_ros2 prints schema parse problems to stderr (it parses on first use);
+            # they reach the user as one error instead
+            with contextlib.redirect_stderr(io.StringIO()):
+                return decode(data)
         except Exception as exc:
             raise LogFormatError(
                 f"topic '{channel.topic}': a message does not decode as"
