@@ -18,7 +18,7 @@ from slipcli.batch import run_batch
 from slipcli.errors import ConfigError, SlipError
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
-from slipcli.report.files import table_format, to_json
+from slipcli.report.files import to_json
 from slipcli.robot import load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
 from slipcli.sim.scenarios import SCENARIOS
@@ -281,8 +281,6 @@ def simulate(
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
-    if not out.name.lower().endswith(".mcap"):
-        table_format(out)
     for name, value in (("--fdr", fdr_n), ("--vo-rate", vo_rate), ("--vo-noise", vo_noise)):
         if value < 0:
             raise ConfigError(f"{name} must be >= 0, got {value:g}")

@@ -13,18 +13,18 @@ from typing import Any
 import numpy as np
 
 from slipcli.data import Aligned
-from slipcli.errors import ConfigError
+from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
 from slipcli.report.files import (
+    TABLE_FORMATS,
     atomic_dir,
     atomic_file,
     check_target,
     report_markdown,
-    table_format,
     to_json,
     write_table,
 )
@@ -175,8 +175,10 @@ def run_simulate(
     """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP)."""
     out_path = Path(out_path)
     as_mcap = out_path.name.lower().endswith(".mcap")
-    if not as_mcap:
-        table_format(out_path)
+    if not as_mcap and not out_path.name.lower().endswith(TABLE_FORMATS):
+        raise OutputError(
+            f"{out_path}: unknown log type; use one of {', '.join(TABLE_FORMATS)}, .mcap"
+        )
     plant = robot.plant if robot else Plant()
     with atomic_file(out_path, force) as tmp:
         cols = simulate_columns(opts, plant)

@@ -11,6 +11,8 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2.writer import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
+from slipcli.report.export import odometry_msg, ros_stamp
+
 G = 31.0
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)
 
@@ -20,8 +22,7 @@ def msgdef(name: str) -> str:
 
 
 def stamp(t: float) -> dict:
-    ns = int(round(t * 1e9))
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+    return ros_stamp(int(round(t * 1e9)))
 
 
 def joint_msg(
@@ -38,29 +39,7 @@ def joint_msg(
 
 
 def odom_msg(t, x, y, yaw=0.0):
-    return {
-        "header": {"stamp": stamp(t), "frame_id": "odom"},
-        "child_frame_id": "base_link",
-        "pose": {
-            "pose": {
-                "position": {"x": x, "y": y, "z": 0.0},
-                "orientation": {
-                    "x": 0.0,
-                    "y": 0.0,
-                    "z": float(np.sin(yaw / 2)),
-                    "w": float(np.cos(yaw / 2)),
-                },
-            },
-            "covariance": [0.0] * 36,
-        },
-        "twist": {
-            "twist": {
-                "linear": {"x": 0.0, "y": 0.0, "z": 0.0},
-                "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
-            },
-            "covariance": [0.0] * 36,
-        },
-    }
+    return odometry_msg(int(round(t * 1e9)), x, y, yaw, 0.0)
 
 
 def write_ros2_mcap(

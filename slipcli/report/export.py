@@ -110,13 +110,15 @@ TRUTH_TOPIC = "/ground_truth/odom"
 TRUTH_STRIDE = 10  # truth odometry at a tenth of the log rate
 
 
-def _stamp(ns: int) -> dict:
+def ros_stamp(ns: int) -> dict:
+    """builtin_interfaces/Time from integer nanoseconds."""
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
-def _odometry(ns: int, x: float, y: float, yaw: float, v: float) -> dict:
+def odometry_msg(ns: int, x: float, y: float, yaw: float, v: float) -> dict:
+    """nav_msgs/Odometry as a dict for mcap_ros2: pose (x, y, yaw) and forward speed v."""
     return {
-        "header": {"stamp": _stamp(ns), "frame_id": "odom"},
+        "header": {"stamp": ros_stamp(ns), "frame_id": "odom"},
         "child_frame_id": "base_link",
         "pose": {
             "pose": {
@@ -161,7 +163,7 @@ def write_log_mcap(
         od = writer.register_msgdef("nav_msgs/msg/Odometry", ODOMETRY)
         for k, t_ns in enumerate(ns):
             msg = {
-                "header": {"stamp": _stamp(t_ns), "frame_id": "base_link"},
+                "header": {"stamp": ros_stamp(t_ns), "frame_id": "base_link"},
                 "name": list(joints),
                 "position": [cols["enc_l"][k] / gear_ratio, cols["enc_r"][k] / gear_ratio],
                 "velocity": [],
@@ -169,9 +171,9 @@ def write_log_mcap(
             }
             writer.write_message("/joint_states", js, msg, log_time=t_ns, publish_time=t_ns)
             if k in vo_rows:
-                vo = _odometry(t_ns, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k], 0.0)
+                vo = odometry_msg(t_ns, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k], 0.0)
                 writer.write_message("/vo/odom", od, vo, log_time=t_ns, publish_time=t_ns)
             if k % TRUTH_STRIDE == 0:
-                truth = _odometry(t_ns, cols["gt_x"][k], 0.0, 0.0, cols["gt_v"][k])
+                truth = odometry_msg(t_ns, cols["gt_x"][k], 0.0, 0.0, cols["gt_v"][k])
                 writer.write_message(TRUTH_TOPIC, od, truth, log_time=t_ns, publish_time=t_ns)
         writer.finish()
