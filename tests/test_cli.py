@@ -168,7 +168,15 @@ def test_robot_show_round_trip(tmp_path):
 
 
 def test_every_command_has_help_with_example():
-    for args in (["estimate"], ["simulate"], ["robot", "show"], ["robot", "check"]):
+    for args in (
+        ["estimate"],
+        ["simulate"],
+        ["info"],
+        ["batch"],
+        ["tune-fdr"],
+        ["robot", "show"],
+        ["robot", "check"],
+    ):
         result = run(*args, "--help")
         assert result.exit_code == 0 and "Example:" in result.output
 
