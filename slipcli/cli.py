@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import contextlib
 import sys
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -58,11 +59,11 @@ class SlipGroup(click.Group):
 force_option = click.option("--force", is_flag=True, help="Replace existing outputs.")
 
 
-def json_option(what: str):
+def json_option(what: str) -> Callable:
     return click.option("--json", "as_json", is_flag=True, help=f"Print {what} as JSON.")
 
 
-def out_option(default_help: str):
+def out_option(default_help: str) -> Callable:
     return click.option(
         "--out",
         "out_dir",

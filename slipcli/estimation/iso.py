@@ -48,7 +48,7 @@ def iso_update(
 
 def error_map(
     interval_s: float, mass_kg: float, gamma_1: float, gamma_2: float, direction: int = 1
-):
+) -> list[list[float]]:
     """The 2x2 map (dV, dF) -> (dV', dF') of one update, measured through `iso_update`.
 
     Built by applying `iso_update` to unit errors in an ideal interval (true force balance,
