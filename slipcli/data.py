@@ -42,7 +42,11 @@ class Truth:
 
 @dataclass(frozen=True)
 class Log:
-    """A log as read: own (possibly irregular) time stamps, motor-side SI units."""
+    """A log as read: own (possibly irregular) time stamps, motor-side SI units.
+
+    Times are seconds since the first sample; `start_ns` says when that was. Epoch stamps
+    (1.7e9 s) in float64 resolve only 0.24 us, enough to move a held torque by a sample.
+    """
 
     source: str
     time_s: np.ndarray
@@ -53,6 +57,7 @@ class Log:
     vo: VoTrack | None = None
     truth: Truth | None = None
     warnings: tuple[str, ...] = field(default=())
+    start_ns: int = 0  # absolute time of time_s == 0 (times are kept relative: precision)
 
 
 @dataclass(frozen=True)
@@ -69,6 +74,7 @@ class Aligned:
     vo: VoTrack | None = None
     truth: Truth | None = None
     warnings: tuple[str, ...] = field(default=())
+    start_ns: int = 0  # absolute time of time_s == 0
 
     @property
     def n(self) -> int:

@@ -68,9 +68,15 @@ class EstimateRun:
     out_dir: Path
 
 
-def trajectory_columns(est: Estimate, truth: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+def trajectory_columns(
+    est: Estimate, truth: dict[str, np.ndarray], start_ns: int = 0
+) -> dict[str, np.ndarray]:
+    """trajectory.csv: estimate, wheel odometry, truth and errors; rounded to 1 us, 1 um, 1e-6.
+
+    `t` is the log's own time (its first stamp plus the estimator's time).
+    """
     cols = {
-        "t": est.time_s,
+        "t": est.time_s + start_ns * 1e-9,
         "x": est.x_m,
         "v": est.v_mps,
         "slip_l": est.slip_l,
@@ -118,21 +124,26 @@ def run_estimate(
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
         report = compute_metrics(est, aligned)
-        report = {"log": str(log_path), **report, "warnings": list(aligned.warnings)}
+        report = {
+            "log": str(log_path),
+            "start_time_s": aligned.start_ns * 1e-9,
+            **report,
+            "warnings": list(aligned.warnings),
+        }
         report["robot_yaml"] = render_robot(robot)
         truth = truth_on_grid(est, aligned)
         progress("writing")
-        write_table(trajectory_columns(est, truth), tmp / "trajectory.csv")
+        write_table(trajectory_columns(est, truth, aligned.start_ns), tmp / "trajectory.csv")
         (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
         (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
         progress("plotting")
         overview_figure(est, aligned, truth, vo_interval_errors(est, aligned), tmp / "overview.png")
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force) as part:
-                write_mcap(est, part)
+                write_mcap(est, part, aligned.start_ns)
         if tum_out is not None:
             with atomic_file(Path(tum_out), force) as part:
-                write_tum(est, part)
+                write_tum(est, part, aligned.start_ns)
     return EstimateRun(report, est, aligned, out)
 
 

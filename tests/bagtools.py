@@ -52,8 +52,10 @@ def write_ros2_mcap(
     joint_msgs=None,
     torque_topic=False,
     log_jitter_ns=0,
+    offset_ns=0,
 ):
-    """JointState on /joint_states at every sample, Odometry on /vo/odom at VO rows."""
+    """JointState on /joint_states at every sample, Odometry on /vo/odom at VO rows;
+    `offset_ns` shifts every stamp (e.g. to epoch time)."""
     with open(path, "wb") as f:
         writer = Ros2Writer(f, chunk_size=chunk_size, compression=compression)
         js = writer.register_msgdef(
@@ -66,13 +68,16 @@ def write_ros2_mcap(
         vo_rows = set(np.flatnonzero(np.isfinite(cols["vo_x"])).tolist())
         rng = np.random.default_rng(0)
         for k, t in enumerate(cols["t"].tolist()):
-            log_ns = int(round(t * 1e9)) + int(rng.integers(0, log_jitter_ns + 1))
+            stamp_ns = int(round(t * 1e9)) + offset_ns
+            log_ns = stamp_ns + int(rng.integers(0, log_jitter_ns + 1))
             msg = joint_msgs(t, cols, k) if joint_msgs else joint_msg(t, cols, k, side)
+            if offset_ns:
+                msg["header"]["stamp"] = ros_stamp(stamp_ns)
             writer.write_message("/joint_states", js, msg, log_time=log_ns, publish_time=log_ns)
             if torque_topic:
                 data = {
                     "layout": {"dim": [], "data_offset": 0},
-                    "data": [cols["torque_l"][k] / G**0, cols["torque_r"][k]],
+                    "data": [cols["torque_l"][k], cols["torque_r"][k]],
                 }
                 writer.write_message(
                     "/wheel_torque_cmd", fa, data, log_time=log_ns, publish_time=log_ns
@@ -81,7 +86,9 @@ def write_ros2_mcap(
                 writer.write_message(
                     "/vo/odom",
                     od,
-                    odom_msg(t, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k]),
+                    odometry_msg(
+                        stamp_ns, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k], 0.0
+                    ),
                     log_time=log_ns,
                     publish_time=log_ns,
                 )

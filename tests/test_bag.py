@@ -389,3 +389,22 @@ def test_posestamped_vo_and_jointstate_truth(tmp_path, cols):
     est = estimate(align(log, robot), robot, Method.B)
     expected = estimate(aligned_from(cols), Robot(), Method.B)
     np.testing.assert_allclose(est.x_m, expected.x_m, atol=1e-9)
+
+
+def test_epoch_stamps_keep_precision(tmp_path, cols, csv_estimate):
+    """ROS stamps are epoch nanoseconds: times are kept relative, outputs absolute."""
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    epoch = 1_765_000_000 * 10**9
+    path = write_ros2_mcap(tmp_path / "epoch.mcap", cols, offset_ns=epoch)
+    log = open_log(path, Robot())
+    assert log.start_ns == epoch
+    _same(_estimate(path), csv_estimate)
+    result = CliRunner().invoke(
+        cli, ["estimate", str(path), "--tum", str(tmp_path / "o.tum"), "--out", str(tmp_path / "o")]
+    )
+    assert result.exit_code == 0, result.output
+    tum = np.loadtxt(tmp_path / "o.tum")
+    np.testing.assert_allclose(tum[:, 0] - epoch * 1e-9, cols["t"], atol=1e-6)

@@ -315,3 +315,15 @@ def test_absurd_magnitude_is_refused(tmp_path):
     path = _csv(tmp_path, HEADER + "0,0,0,0,0\n0.001,0,0,1e300,0\n0.002,0,0,0,0\n")
     with pytest.raises(LogFormatError, match=r"left encoder at sample 2 is 1e\+300, beyond"):
         open_log(path, Robot())
+
+
+def test_nanosecond_integer_time_column(tmp_path, paper):
+    frame = _frame(paper)
+    frame["t"] = np.round(paper["t"] * 1e9).astype(np.int64) + 1_700_000_000 * 10**9  # epoch ns
+    frame.to_parquet(tmp_path / "ns.parquet")
+    robot = _robot(tmp_path, "log:\n  time_unit: ns\n")
+    log = open_log(tmp_path / "ns.parquet", robot)
+    assert log.start_ns == 1_700_000_000 * 10**9
+    np.testing.assert_allclose(log.time_s, paper["t"], atol=1e-12)
+    x = estimate(align(log, robot), robot, Method.A).x_m
+    np.testing.assert_allclose(x, _estimate_x(paper), atol=1e-9)

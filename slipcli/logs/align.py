@@ -88,4 +88,5 @@ def align(log: Log, robot: Robot) -> Aligned:
         vo=log.vo,
         truth=log.truth,
         warnings=tuple(warnings),
+        start_ns=log.start_ns,
     )

@@ -725,9 +725,13 @@ def decode_float_arrays(channel: Channel, msgs: Messages) -> Series:
 # --- from a bag to a Log ------------------------------------------------------------------
 
 
-def _times(series_stamp: np.ndarray, series_log: np.ndarray, robot: Robot) -> np.ndarray:
+def _times(
+    series_stamp: np.ndarray, series_log: np.ndarray, robot: Robot, origin_ns: int
+) -> np.ndarray:
+    """Seconds since `origin_ns`, differenced in integer nanoseconds (epoch stamps keep
+    their precision)."""
     ns = series_log if robot.mcap.time_source == "log" else series_stamp
-    return ns.astype(np.float64) * 1e-9
+    return (ns - origin_ns).astype(np.float64) * 1e-9
 
 
 def _sorted_unique(time_s: np.ndarray, what: str, source: str, warnings: list[str]) -> np.ndarray:
@@ -776,7 +780,9 @@ def read_bag(path: Path, robot: Robot) -> Log:
         if js.stamp_ns.size < 2:
             raise LogFormatError(message)
         warnings.append(message + "; skipped")
-    time_s = _times(js.stamp_ns, js.log_ns, robot)
+    chosen = js.log_ns if mm.time_source == "log" else js.stamp_ns
+    origin = int(chosen.min())
+    time_s = _times(js.stamp_ns, js.log_ns, robot, origin)
     keep = _sorted_unique(time_s, mm.joint_topic, source, warnings)
     time_s = time_s[keep]
     angles = (js.position[mm.left_joint][keep], js.position[mm.right_joint][keep])
@@ -790,9 +796,9 @@ def read_bag(path: Path, robot: Robot) -> Log:
         tq = decode_float_arrays(torque_ch, sc.messages.get(torque_ch.id, Messages()))
         if tq.log_ns.size == 0:
             raise LogFormatError(f"{path}: no [left, right] values on {mm.torque_topic}")
-        t_tq = tq.log_ns * 1e-9
+        t_tq = (tq.log_ns - origin) * 1e-9
         order = _sorted_unique(t_tq, mm.torque_topic, source, warnings)
-        held = np.clip(np.searchsorted(t_tq[order], time_s, side="right") - 1, 0, None)
+        held = np.clip(np.searchsorted(t_tq[order], time_s + 1e-9, side="right") - 1, 0, None)
         torque = (tq.values["left"][order][held], tq.values["right"][order][held])
         torque_side = mm.torque_side
     else:
@@ -814,8 +820,8 @@ def read_bag(path: Path, robot: Robot) -> Log:
             f"{path}: {int(bad.sum())} {mm.joint_topic} sample(s) with NaN/inf position or"
             f" effort, first at t = {time_s[np.argmax(bad)]:.6f} s"
         )
-    vo = _vo(sc, robot, source, warnings)
-    truth = _truth(sc, robot, source, warnings)
+    vo = _vo(sc, robot, source, warnings, origin)
+    truth = _truth(sc, robot, source, warnings, origin)
     conv = dataclasses.replace(
         robot,
         log=dataclasses.replace(
@@ -825,7 +831,9 @@ def read_bag(path: Path, robot: Robot) -> Log:
             encoder_input="angle_rad",
         ),
     )
-    return log_from_arrays(source, conv, time_s, torque, angles, vo, truth, tuple(warnings))
+    return log_from_arrays(
+        source, conv, time_s, torque, angles, vo, truth, tuple(warnings), start_ns=origin
+    )
 
 
 def _pose_series(sc: Scan, topic: str, robot: Robot) -> Series | None:
@@ -838,7 +846,7 @@ def _pose_series(sc: Scan, topic: str, robot: Robot) -> Series | None:
     )
 
 
-def _vo(sc: Scan, robot: Robot, source: str, warnings: list[str]) -> VoTrack | None:
+def _vo(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int) -> VoTrack | None:
     series = _pose_series(sc, robot.mcap.vo_topic, robot)
     if series is None or series.stamp_ns.size == 0:
         if robot.mcap.vo_topic != McapMapping().vo_topic:
@@ -847,14 +855,14 @@ def _vo(sc: Scan, robot: Robot, source: str, warnings: list[str]) -> VoTrack | N
                 f" {sc.topic_list()}"
             )
         return None
-    t = _times(series.stamp_ns, series.log_ns, robot)
+    t = _times(series.stamp_ns, series.log_ns, robot, origin)
     keep = _sorted_unique(t, robot.mcap.vo_topic, source, warnings)
     v = series.values
     ok = keep[np.isfinite(v["x"][keep])]
     return VoTrack(t[ok], v["x"][ok], np.nan_to_num(v["y"][ok]), np.nan_to_num(v["yaw"][ok]))
 
 
-def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str]) -> Truth | None:
+def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int) -> Truth | None:
     mm = robot.mcap
     if not mm.truth_topic:
         return None
@@ -879,12 +887,12 @@ def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str]) -> Truth | 
                 f"{source}: joint '{mm.truth_joint}' not in {mm.truth_topic}; joint names are:"
                 f" {', '.join(js.names_seen)}"
             )
-        t = _times(js.stamp_ns, js.log_ns, robot)
+        t = _times(js.stamp_ns, js.log_ns, robot, origin)
         keep = _sorted_unique(t, mm.truth_topic, source, warnings)
         x = np.unwrap(js.position[mm.truth_joint][keep]) * mm.truth_wheel_radius_m
         return Truth(time_s=t[keep], x_m=x - x[0], v_mps=np.gradient(x, t[keep]))
     series = _pose_series(sc, mm.truth_topic, robot)
-    t = _times(series.stamp_ns, series.log_ns, robot)
+    t = _times(series.stamp_ns, series.log_ns, robot, origin)
     keep = _sorted_unique(t, mm.truth_topic, source, warnings)
     v = series.values
     track = VoTrack(t[keep], v["x"][keep], np.nan_to_num(v["y"][keep]), v["yaw"][keep])

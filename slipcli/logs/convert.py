@@ -13,6 +13,24 @@ from slipcli.errors import LogFormatError
 from slipcli.robot import Robot
 
 _TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+_UNIT_NS = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
+
+
+def relative_time(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int]:
+    """Seconds since the first stamp, and that stamp in integer nanoseconds.
+
+    The difference is taken before converting, in integers when the column is integer, so
+    epoch stamps in ns keep their full precision.
+    """
+    if raw.size == 0:
+        return raw.astype(float), 0
+    if np.issubdtype(raw.dtype, np.integer):
+        origin = int(raw[0])
+        return (raw - origin).astype(np.float64) * _TIME_SCALE[unit], origin * _UNIT_NS[unit]
+    origin = float(raw[0])
+    if not np.isfinite(origin):
+        return raw.astype(float), 0
+    return (raw - origin) * _TIME_SCALE[unit], int(round(origin * _UNIT_NS[unit]))
 
 
 def check_time(time_s: np.ndarray, source: str, what: str = "time") -> None:
@@ -112,8 +130,12 @@ def log_from_arrays(
     vo: VoTrack | None = None,
     truth: Truth | None = None,
     warnings: tuple[str, ...] = (),
+    start_ns: int = 0,
 ) -> Log:
-    """A Log from raw (left, right) torque and encoder readings in the units `robot.log` names."""
+    """A Log from raw (left, right) torque and encoder readings in the units `robot.log` names.
+
+    `time_s` counts from the first sample (`start_ns`).
+    """
     _check_magnitude(time_s, _LIMITS["time"], source, "time [s]")
     check_time(time_s, source)
     for side, values in zip(("left", "right"), torque, strict=True):
@@ -132,6 +154,7 @@ def log_from_arrays(
         vo=vo,
         truth=truth,
         warnings=tuple(warnings),
+        start_ns=start_ns,
     )
 
 
@@ -141,11 +164,14 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     Required columns must be present and finite (readers check and say where they are not).
     """
     m = robot.log
-    required = {c: np.asarray(columns[c], dtype=float) for c in required_columns(robot)}
+    required = {c: np.asarray(columns[c], dtype=float) for c in required_columns(robot)[1:]}
     optional = {
         c: np.asarray(columns[c], dtype=float) for c in optional_columns(robot) if c in columns
     }
-    time_s = required[m.time] * _TIME_SCALE[m.time_unit]
+    raw_time = np.asarray(columns[m.time])
+    if np.issubdtype(raw_time.dtype, np.integer):
+        _check_magnitude(raw_time * _TIME_SCALE[m.time_unit], _LIMITS["time"], source, "time [s]")
+    time_s, start_ns = relative_time(raw_time, m.time_unit)
     vo = None
     if m.vo_x in optional:
         rows = np.isfinite(optional[m.vo_x])
@@ -169,4 +195,5 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
         (required[m.encoder_left], required[m.encoder_right]),
         vo,
         truth,
+        start_ns=start_ns,
     )

@@ -103,7 +103,10 @@ def read_table(path: str | Path, robot: Robot) -> Log:
         )
     if table.num_rows == 0:
         raise LogFormatError(f"{path}: no data rows (columns: {', '.join(names)})")
+    time_data = table.column(robot.log.time)
     cols = {c: _numeric(table, c, path, required=True) for c in required}
+    if pa.types.is_integer(time_data.type) and time_data.null_count == 0:
+        cols[robot.log.time] = time_data.to_numpy().astype(np.int64)  # exact, e.g. epoch ns
     for c in optional:
         if c in table.column_names and c not in cols:
             cols[c] = _numeric(table, c, path, required=False)

@@ -37,13 +37,15 @@ def _stride(est: Estimate, rate_hz: float) -> int:
     return max(1, int(round(1.0 / (rate_hz * dt))))
 
 
-def write_mcap(est: Estimate, path: Path, rate_hz: float = DEFAULT_MCAP_RATE_HZ) -> int:
+def write_mcap(
+    est: Estimate, path: Path, start_ns: int = 0, rate_hz: float = DEFAULT_MCAP_RATE_HZ
+) -> int:
     """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
     every n-th sample for `rate_hz`; returns the number of samples written."""
     from mcap.writer import CompressionType, Writer
 
     rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
-    ns = np.round(est.time_s[rows] * 1e9).astype(np.int64)
+    ns = start_ns + np.round(est.time_s[rows] * 1e9).astype(np.int64)
     series = {
         "x": est.x_m,
         "v": est.v_mps,
@@ -86,13 +88,13 @@ def write_mcap(est: Estimate, path: Path, rate_hz: float = DEFAULT_MCAP_RATE_HZ)
     return int(rows.size)
 
 
-def write_tum(est: Estimate, path: Path) -> None:
+def write_tum(est: Estimate, path: Path, start_ns: int = 0) -> None:
     """Every sample as `t x y z qx qy qz qw` (space separated, no header)."""
     n = est.time_s.size
     zeros, ones = np.zeros(n), np.ones(n)
     table = pa.table(
         {
-            "t": np.round(est.time_s, 6),
+            "t": np.round(est.time_s + start_ns * 1e-9, 6),
             "x": np.round(est.x_m, 6),
             "y": zeros,
             "z": zeros,
