@@ -327,3 +327,13 @@ def test_nanosecond_integer_time_column(tmp_path, paper):
     np.testing.assert_allclose(log.time_s, paper["t"], atol=1e-12)
     x = estimate(align(log, robot), robot, Method.A).x_m
     np.testing.assert_allclose(x, _estimate_x(paper), atol=1e-9)
+
+
+def test_float_epoch_seconds(tmp_path, paper):
+    frame = _frame(paper)
+    frame["t"] = paper["t"] + 1_765_000_000.0  # epoch seconds as text: 0.24 us resolution
+    frame.to_csv(tmp_path / "epoch.csv", index=False)
+    log = open_log(tmp_path / "epoch.csv", Robot())
+    assert abs(log.start_ns - 1_765_000_000 * 10**9) < 1000
+    x = estimate(align(log, Robot()), Robot(), Method.A).x_m
+    assert np.max(np.abs(x - _estimate_x(paper))) < 1e-3

@@ -74,9 +74,10 @@ def align(log: Log, robot: Robot) -> Aligned:
     if n < 2:
         raise LogFormatError(f"{log.source}: log spans {t[-1] - t[0]:.3g} s, shorter than one step")
     grid = t[0] + dt * np.arange(n)
-    # A sample stamped within a nanosecond of a grid point counts as at it: stamps read as
-    # integer nanoseconds land a rounding error off the grid.
-    held = np.clip(np.searchsorted(t, grid + 1e-9, side="right") - 1, 0, t.size - 1)
+    # A sample stamped within rounding of a grid point counts as at it: the log's absolute
+    # stamps (e.g. epoch seconds as floats) resolve only so finely.
+    rounding = max(1e-9, 4 * float(np.spacing(log.start_ns * 1e-9)))
+    held = np.clip(np.searchsorted(t, grid + rounding, side="right") - 1, 0, t.size - 1)
     return Aligned(
         source=log.source,
         time_s=grid,
