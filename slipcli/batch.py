@@ -377,7 +377,7 @@ def run_batch(
     junit: str | Path | None = None,
     scheduler: str | None = None,
     force: bool = False,
-    progress: Callable[[int, int], Callable[[int], None]] | None = None,
+    progress: Callable[[int], Callable[[int], None]] | None = None,
 ) -> BatchResult:
     """`slipcli batch`: estimate every run under `folder`, write the summary, apply gates."""
     import shutil
@@ -406,7 +406,7 @@ def run_batch(
         raise ConfigError(f"{folder}: no logs found ({', '.join(SUPPORTED)} or ROS 2 bags)")
     out.mkdir(exist_ok=True)
     job_list = make_jobs(folder, logs, Path(robot) if robot else None, method, out)
-    tick = progress(len(job_list), 0) if progress else (lambda _: None)
+    tick = progress(len(job_list)) if progress else (lambda _: None)
     rows = execute(job_list, jobs or os.cpu_count() or 1, scheduler, tick)
     apply_checks(rows, parsed, base, tolerance)
     aggs = aggregates(rows)

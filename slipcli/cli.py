@@ -16,7 +16,7 @@ import click
 
 from slipcli import __version__
 from slipcli.batch import run_batch
-from slipcli.errors import ConfigError, SlipError
+from slipcli.errors import SlipError
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
@@ -234,6 +234,7 @@ def estimate(
 )
 @click.option(
     "--fdr-amplitude",
+    "fdr_amplitude_n",
     type=float,
     default=0.5,
     show_default=True,
@@ -241,14 +242,26 @@ def estimate(
 )
 @click.option(
     "--fdr-speed-coeff",
+    "fdr_speed_coeff_ns_per_m",
     type=float,
     default=0.0,
     show_default=True,
     help="Speed-dependent resistance: F_dr += coeff * |V| [N s/m].",
 )
-@click.option("--duration", type=float, default=None, help="Duration of the long scenario [s].")
-@click.option("--vo-rate", type=float, default=1.0, show_default=True, help="VO poses per second.")
-@click.option("--vo-noise", type=float, default=0.003, show_default=True, help="VO noise [m].")
+@click.option(
+    "--duration", "duration_s", type=float, default=None, help="Duration of the long scenario [s]."
+)
+@click.option(
+    "--vo-rate",
+    "vo_rate_hz",
+    type=float,
+    default=1.0,
+    show_default=True,
+    help="VO poses per second.",
+)
+@click.option(
+    "--vo-noise", "vo_noise_m", type=float, default=0.003, show_default=True, help="VO noise [m]."
+)
 @click.option(
     "--vo-dropout",
     type=float,
@@ -258,21 +271,7 @@ def estimate(
 )
 @robot_option
 @force_option
-def simulate(
-    out: Path,
-    scenario,
-    seed,
-    terrain,
-    fdr_n,
-    fdr_amplitude,
-    fdr_speed_coeff,
-    duration,
-    vo_rate,
-    vo_noise,
-    vo_dropout,
-    robot_path,
-    force,
-) -> None:
+def simulate(out: Path, robot_path, force, **options) -> None:
     """Simulate a log with known truth (the plant of eqs. (1)-(5)) into OUT.
 
     OUT ends in .csv, .csv.gz or .parquet (truth columns gt_x, gt_v, gt_slip_l, gt_slip_r,
@@ -282,28 +281,10 @@ def simulate(
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
-    for name, value in (("--fdr", fdr_n), ("--vo-rate", vo_rate), ("--vo-noise", vo_noise)):
-        if value < 0:
-            raise ConfigError(f"{name} must be >= 0, got {value:g}")
-    if not 0 <= vo_dropout < 1:
-        raise ConfigError(f"--vo-dropout must be in [0, 1), got {vo_dropout:g}")
-    if duration is not None and duration < 15:
-        raise ConfigError(f"--duration must be at least 15 s, got {duration:g}")
-    opts = SimulateOptions(
-        scenario,
-        seed,
-        terrain,
-        fdr_n,
-        fdr_amplitude,
-        fdr_speed_coeff,
-        duration,
-        vo_rate,
-        vo_noise,
-        vo_dropout,
-    )
     robot = load_robot(robot_path) if robot_path else None
-    cols = run_simulate(out, opts, robot, force)
-    click.echo(f"wrote {out}: {cols['t'].size} samples, {cols['t'][-1]:.1f} s, scenario {scenario}")
+    cols = run_simulate(out, SimulateOptions(**options), robot, force)
+    seconds = cols["t"][-1] - cols["t"][0]
+    click.echo(f"wrote {out}: {cols['t'].size} samples, {seconds:.1f} s, {options['scenario']}")
 
 
 @cli.command()
@@ -400,7 +381,7 @@ def batch(
     """
     bar = None
 
-    def progress(total: int, _: int):
+    def progress(total: int):
         nonlocal bar
         if not sys.stderr.isatty():
             return lambda n: None

@@ -160,6 +160,20 @@ class SimulateOptions:
     vo_noise_m: float = 0.003
     vo_dropout: float = 0.0
 
+    def check(self) -> None:
+        """Refuse options the simulator cannot honour (named as on the command line)."""
+        for name, value in (
+            ("--fdr", self.fdr_n),
+            ("--vo-rate", self.vo_rate_hz),
+            ("--vo-noise", self.vo_noise_m),
+        ):
+            if value < 0:
+                raise ConfigError(f"{name} must be >= 0, got {value:g}")
+        if not 0 <= self.vo_dropout < 1:
+            raise ConfigError(f"--vo-dropout must be in [0, 1), got {self.vo_dropout:g}")
+        if self.duration_s is not None and self.duration_s < 15:
+            raise ConfigError(f"--duration must be at least 15 s, got {self.duration_s:g}")
+
 
 def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[str, np.ndarray]:
     """Simulate a scenario; returns the log's columns (canonical names, with truth)."""
@@ -190,6 +204,7 @@ def run_simulate(
         raise OutputError(
             f"{out_path}: unknown log type; use one of {', '.join(TABLE_FORMATS)}, .mcap"
         )
+    opts.check()
     plant = robot.plant if robot else Plant()
     with atomic_file(out_path, force) as tmp:
         cols = simulate_columns(opts, plant)

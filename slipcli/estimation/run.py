@@ -58,7 +58,7 @@ def default_method(aligned: Aligned) -> Method:
     return Method.B if aligned.vo is not None and aligned.vo.time_s.size >= 2 else Method.A
 
 
-def _start(v_wo: np.ndarray, x_wo: np.ndarray, robot: Robot, source: str) -> tuple[int, float]:
+def _start(v_wo: np.ndarray, robot: Robot, source: str) -> tuple[int, float]:
     est = robot.estimator
     mode = est.start
     if mode == "auto":
@@ -86,11 +86,11 @@ def build_problem(
     left = driving_force(aligned.torque_l_nm, aligned.angle_l_rad, dt, tau, plant)
     right = driving_force(aligned.torque_r_nm, aligned.angle_r_rad, dt, tau, plant)
     c = plant.r_over_g_m
-    v_w_l, v_w_r = c * left.omega_rad_s, c * right.omega_rad_s
+    v_w_l, v_w_r = left.wheel_speed_mps(plant), right.wheel_speed_mps(plant)
     v_wo = 0.5 * (v_w_l + v_w_r)
     mean_angle = 0.5 * (aligned.angle_l_rad + aligned.angle_r_rad)
     x_wo = c * (mean_angle - mean_angle[0])
-    k0, v0 = _start(v_wo, x_wo, robot, aligned.source)
+    k0, v0 = _start(v_wo, robot, aligned.source)
     t = aligned.time_s
     empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
     vo_index, vo_weight, vo_time, vo_x = empty_i, empty_f, empty_f, empty_f

@@ -39,7 +39,7 @@ class RunProblem:
     index: np.ndarray  # samples at which the reference is compared
     ref_x_m: np.ndarray
     relative: bool  # VO: compare displacements from the first pose (VO's frame is its own)
-    block: np.ndarray  # bootstrap block of each reference point
+    block: np.ndarray  # window (of up to BLOCK_S) of each reference point, for the interval
     time_s: np.ndarray
 
     def positions(self, params: np.ndarray) -> np.ndarray:
@@ -94,7 +94,7 @@ def prepare(name: str, aligned: Aligned, robot: Robot, reference: Reference | No
             f" {reference}): nothing to fit F_dr from"
         )
     span = float(t[index[-1]] - t[index[0]])
-    block_s = max(1.0, min(BLOCK_S, span / 10))  # at least ~10 blocks to resample
+    block_s = max(1.0, min(BLOCK_S, span / 10))  # at least ~10 windows per run
     block = np.floor((t[index] - t[index[0]]) / block_s).astype(int)
     return RunProblem(name, problem, index, ref, relative, block, t[index])
 
@@ -131,12 +131,7 @@ def _weighted_normal(base, jac, weights) -> tuple[np.ndarray, np.ndarray]:
     return a, g
 
 
-def fit(
-    runs: list[RunProblem],
-    start: np.ndarray,
-    rng: np.random.Generator | None = None,
-    bootstrap: int = 400,
-) -> Fit:
+def fit(runs: list[RunProblem], start: np.ndarray) -> Fit:
     """Fit params (length 1: constant F_dr; 2: a + b|V|) to all runs together."""
     start = np.asarray(start, dtype=float)
     steps = np.array([0.5, 5.0])[: start.size]
@@ -168,15 +163,15 @@ def fit(
             options={"maxiter": 30},
         )
         best = res.x
-    evaluations += int(res.nfev)
+    evaluations += int(res.nfev)  # integrations of every run: Jacobian plus refinement
     low, high = _window_interval(runs, best)
     return Fit(
         params=best,
         low=low,
         high=high,
-        rmse_before_m=[float(np.sqrt(np.mean(r.residual(start) ** 2))) for r in runs],
+        rmse_before_m=[float(np.sqrt(np.mean(b**2))) for b in base],  # residuals at start
         rmse_after_m=[float(np.sqrt(np.mean(r.residual(best) ** 2))) for r in runs],
-        evaluations=evaluations + len(runs) * 2,
+        evaluations=evaluations,
     )
 
 

@@ -19,10 +19,6 @@ def is_bag_dir(path: Path) -> bool:
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
-def is_log_file(path: Path) -> bool:
-    return (path.is_file() and path.name.lower().endswith(SUPPORTED)) or is_bag_dir(path)
-
-
 def open_log(path: str | Path, robot: Robot) -> Log:
     """Read any supported log; every failure is a LogFormatError naming the file."""
     path = Path(path)

@@ -72,16 +72,11 @@ class Messages:
     groups: list[tuple[np.ndarray, np.ndarray, np.ndarray]] = field(default_factory=list)
     log_time_ns: list[np.ndarray] = field(default_factory=list)
 
-    @property
-    def count(self) -> int:
-        return int(sum(o.size for _, o, _ in self.groups))
-
     def payloads(self):
         """Every payload as bytes (the slow path)."""
         for buf, offs, lens in self.groups:
-            raw = buf.tobytes() if isinstance(buf, np.ndarray) else buf
             for o, n in zip(offs.tolist(), lens.tolist(), strict=True):
-                yield raw[o : o + n]
+                yield buf[o : o + n].tobytes()  # one message, not the whole chunk
 
 
 @dataclass
@@ -537,11 +532,10 @@ def decode_joint_states(
 
     for (buf, offs, lens), group_logs in zip(msgs.groups, msgs.log_time_ns, strict=True):
         if channel.message_encoding == "json":
-            raw = buf.tobytes()
             for o, n, lg in zip(offs.tolist(), lens.tolist(), group_logs.tolist(), strict=True):
                 current = number
                 number += 1
-                obj = _json_object(raw[o : o + n], channel)
+                obj = _json_object(buf[o : o + n].tobytes(), channel)
                 if "joints" in obj:
                     js = obj["joints"]
                     names = [d.get("name", "") for d in js]
