@@ -197,12 +197,13 @@ def test_inputs_not_modified():
     np.testing.assert_array_equal(aligned.torque_l_nm, before[1])
 
 
-def test_speed_dependent_resistance_fast_matches_reference():
+@pytest.mark.parametrize("b_ns_per_m", [20.0, 1e-6])  # 1e-6: as L-BFGS-B probes near b = 0
+def test_speed_dependent_resistance_fast_matches_reference(b_ns_per_m):
     cols = simulated(scenario="stop_and_go", seed=2, fdr_speed_coeff_ns_per_m=20.0, fdr_n=12.0)
     robot = Robot()
     robot = robot.__class__(
         plant=robot.plant.__class__(
-            driving_resistance_n=12.0, driving_resistance_speed_ns_per_m=20.0
+            driving_resistance_n=12.0, driving_resistance_speed_ns_per_m=b_ns_per_m
         ),
         estimator=robot.estimator,
         log=robot.log,
@@ -213,5 +214,6 @@ def test_speed_dependent_resistance_fast_matches_reference():
         ref = estimate(aligned, robot, method, reference=True)
         assert np.max(np.abs(fast.x_m - ref.x_m)) < 1e-6
         np.testing.assert_array_equal(fast.moving, ref.moving)
-    err, err_wo = _errors(estimate(aligned, robot, Method.A), aligned)
-    assert abs(err[-1]) < 0.5 * abs(err_wo[-1])
+    if b_ns_per_m == 20.0:  # the simulated truth: the model then beats wheel odometry
+        err, err_wo = _errors(estimate(aligned, robot, Method.A), aligned)
+        assert abs(err[-1]) < 0.5 * abs(err_wo[-1])

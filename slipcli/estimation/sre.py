@@ -217,111 +217,231 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     return MotionResult(v_out, x_out, fdr_out, moving, *updates.arrays())
 
 
-class _Dynamics:
-    """M dV/dt = force_sum - s (F_dr + b |V|) by the trapezoid, vectorised over a stretch.
+# The event loop checks its closed-form bounds at least this often (samples), so that a
+# stop is found without scanning: 1024 keeps the bound tight and the loop short.
+CHUNK_STEPS = 4096
 
-    While moving (s = sign V, so s |V| = V) the implicit trapezoid is linear in V:
-        V[i] (1 + h b / M) = V[i-1] (1 - h b / M) + (drive[i] - s F_dr dt) / M,
-    drive[i] = h (force_sum[i] + force_sum[i-1]). With b = 0 that is a running sum (prefix
-    sums P of drive); otherwise a first-order recurrence (one lfilter call per stretch).
+
+@dataclass(frozen=True)
+class _Segment:
+    """Samples from `start` on follow one motion: at rest (s = 0), or moving in direction s
+    from speed `v_mps` at sample `anchor` (start or start - 1) against resistance `fdr_n`."""
+
+    start: int
+    anchor: int
+    v_mps: float
+    s: int
+    fdr_n: float
+
+
+class _ConstantResistance:
+    """M dV/dt = force_sum - s F_dr (the paper): closed form from one prefix sum.
+
+    With a[i] = drive[i] / M, drive[i] = h (force_sum[i] + force_sum[i-1]) and g = F_dr dt / M,
+    the trapezoid moving from V[k] in direction s is V[i] = V[k] + sum_{l=k+1..i} (a[l] - s g).
+    D = cumsum(a - g_ref) is detrended by the starting resistance, so that while F_dr_hat stays
+    near it, V[i] = V[k] + (D[i] - D[k]) - dg (i - k) with a small dg = s g - g_ref, and the
+    extremes of D over a chunk bound V there: a chunk without a stop costs O(1).
     """
 
-    def __init__(self, p: MotionProblem):
-        self.dt, self.h, self.m = p.dt_s, p.dt_s / 2, p.mass_kg
-        force = p.force_sum_n
-        self.drive = np.zeros(p.n)
-        self.drive[1:] = self.h * (force[1:] + force[:-1])
-        self.b = p.fdr_speed_ns_per_m
-        gain = 1.0 + self.h * self.b / self.m
-        self.alpha, self.gain = (1.0 - self.h * self.b / self.m) / gain, 1.0 / gain
-        self.prefix = np.cumsum(self.drive) if self.b == 0 else None
+    def __init__(self, p: MotionProblem, a: np.ndarray, ends: np.ndarray):
+        self.dt_per_m = p.dt_s / p.mass_kg
+        self.g_ref = p.fdr0_n * self.dt_per_m
+        self.d = np.cumsum(a - self.g_ref)
+        starts = np.concatenate(([p.start_index + 1], ends[:-1] + 1))
+        self.d_end = self.d[ends].tolist()
+        self.d_lo = np.minimum.reduceat(self.d, starts).tolist()
+        self.d_hi = np.maximum.reduceat(self.d, starts).tolist()
+        self.d_sum = np.add.reduceat(self.d, starts).tolist()
+        self.d_k0 = float(self.d[p.start_index])
+        self.a_end = a[ends].tolist()
 
-    def start_speed(self, i: int, s: int, fdr: float) -> float:
-        """V[i] of the step that leaves rest in direction s."""
-        return self.gain * (self.drive[i] - s * fdr * self.dt) / self.m
-
-    def speeds(self, k: int, hi: int, v: float, s: int, fdr: float) -> np.ndarray:
-        """V[k+1 .. hi] moving from V[k] = v in direction s."""
-        steps = np.arange(1, hi - k + 1)
-        if self.prefix is not None:
-            out = self.prefix[k + 1 : hi + 1] - self.prefix[k]
-            out -= (s * fdr * self.dt) * steps
-            out *= 1.0 / self.m
-            out += v
-            return out
-        u = (self.drive[k + 1 : hi + 1] - s * fdr * self.dt) * (self.gain / self.m)
-        out, _ = signal.lfilter([1.0], [1.0, -self.alpha], u, zi=[self.alpha * v])
+    def speeds(self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int) -> np.ndarray:
+        """V[lo:hi] moving from V[k] = v_k."""
+        dg = s * fdr * self.dt_per_m - self.g_ref
+        out = self.d[lo:hi] - dg * np.arange(lo - k, hi - k)
+        out += v_k - self.d[k]
         return out
+
+    def start_speed(self, a_q: float, s: int, fdr: float) -> float:
+        """V of the step that leaves rest in direction s."""
+        return a_q - s * fdr * self.dt_per_m
+
+    def coast(self, c: int, k: int, e: int, v: float, s: int, fdr: float, x: float, h: float):
+        """(V[e], x[e], x[e-1]) if chunk c = (k, e] surely has no stop, else None."""
+        dg = s * fdr * self.dt_per_m - self.g_ref
+        d_k = self.d_end[c - 1] if c else self.d_k0
+        steps = e - k
+        extreme = self.d_lo[c] if s > 0 else self.d_hi[c]
+        if s * v + s * (extreme - d_k) - max(s * dg, 0.0) * steps <= 0.0:
+            return None
+        v_e = v + (self.d_end[c] - d_k) - dg * steps
+        sum_v = steps * (v - d_k) + self.d_sum[c] - dg * steps * (steps + 1) / 2
+        x_e = x + h * (2.0 * sum_v - v_e + v)
+        v_before = v_e - (self.a_end[c] - self.g_ref) + dg
+        return v_e, x_e, x_e - h * (v_e + v_before)
+
+
+class _SpeedResistance:
+    """M dV/dt = force_sum - s (F_dr + b |V|) (`fdr_speed_ns_per_m` = b, not in the paper).
+
+    While moving (s |V| = V) the implicit trapezoid is V[i] = alpha V[i-1] + gain (a[i] - s g),
+    alpha = (1 - hb/M) / (1 + hb/M), gain = 1 / (1 + hb/M): one lfilter call per stretch
+    (a closed form through 1 / (1 - alpha) would lose all precision for small b). There is
+    no cheap bound, so every chunk is scanned.
+    """
+
+    def __init__(self, p: MotionProblem, a: np.ndarray):
+        hb_m = p.dt_s / 2 * p.fdr_speed_ns_per_m / p.mass_kg
+        self.alpha, self.gain = (1.0 - hb_m) / (1.0 + hb_m), 1.0 / (1.0 + hb_m)
+        self.a, self.dt_per_m = a, p.dt_s / p.mass_kg
+
+    def start_speed(self, a_q: float, s: int, fdr: float) -> float:
+        return self.gain * (a_q - s * fdr * self.dt_per_m)
+
+    def speeds(self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int) -> np.ndarray:
+        """V[lo:hi] moving from V[k] = v_k (lo is k or k + 1)."""
+        u = self.a[k + 1 : hi] - s * fdr * self.dt_per_m
+        u *= self.gain
+        out, _ = signal.lfilter([1.0], [1.0, -self.alpha], u, zi=[self.alpha * v_k])
+        return np.concatenate(([v_k], out)) if lo == k else out
+
+    def coast(self, *_):
+        return None
+
+
+class _Sweep:
+    """The event loop of `integrate_fast`: walks chunks, records segments and x jumps."""
+
+    def __init__(self, p: MotionProblem, a: np.ndarray, dyn):
+        self.p, self.a, self.dyn = p, a, dyn
+        self.h = p.dt_s / 2
+        self.segments: list[_Segment] = []
+        self.stopped = False  # the robot was at rest somewhere in the current chunk
+
+    def begin(self, k: int, v: float, s: int, fdr: float) -> None:
+        if s == 0:
+            self.segments.append(_Segment(k, k, 0.0, 0, fdr))
+        else:
+            self.segments.append(_Segment(k, k, v, s, fdr))
+
+    def scan(self, k: int, e: int, v: float, s: int, fdr: float, x: float):
+        """Step (k, e] exactly: stops and starts found by vectorised scans of the chunk.
+
+        Returns (V[e], s, x[e], x[e-1]).
+        """
+        h, a, dyn = self.h, self.a, self.dyn
+        x_before = x
+        while k < e:
+            if s == 0:
+                g = fdr * self.p.dt_s / self.p.mass_kg
+                leave = np.flatnonzero(np.abs(a[k + 1 : e + 1]) > g)
+                self.stopped = True
+                if not leave.size:
+                    return 0.0, 0, x, x
+                q = k + 1 + int(leave[0])
+                s = 1 if a[q] > 0 else -1
+                self.segments.append(_Segment(q, q - 1, 0.0, s, fdr))
+                v = dyn.start_speed(float(a[q]), s, fdr)
+                x_before, x, k = x, x + h * v, q
+                continue
+            speeds = dyn.speeds(k, v, s, fdr, k + 1, e + 1)
+            if (speeds.min() > 0.0) if s > 0 else (speeds.max() < 0.0):
+                x_e = x + h * (2.0 * float(speeds.sum()) - speeds[-1] + v)
+                v_before = speeds[-2] if speeds.size > 1 else v
+                return float(speeds[-1]), s, x_e, x_e - h * (speeds[-1] + v_before)
+            crossed = int(np.argmax(s * speeds <= 0.0))
+            run = speeds[:crossed]  # still moving up to the stop sample q
+            q = k + 1 + crossed
+            total = float(run.sum())
+            x_before = x + h * (2.0 * total - run[-1] + v) if run.size else x
+            x = x + h * (2.0 * total + v)  # the stop step: V[q] = 0
+            self.segments.append(_Segment(q, q, 0.0, 0, fdr))
+            v, s, k = 0.0, 0, q
+            self.stopped = True
+        return v, s, x, x_before
 
 
 def integrate_fast(p: MotionProblem) -> MotionResult:
-    """Production path: the trapezoid of the velocity form, vectorised between events.
+    """Production path: the velocity form of `integrate_reference`, sample for sample.
 
-    The loop visits only events (VO updates, stops, starts) and growing stretches of
-    samples in between; each stretch is one vectorised evaluation of `_Dynamics.speeds`
-    and a cumulative trapezoid (17) for x. Equivalent, sample for sample, to the velocity
-    form of `integrate_reference`.
+    An event loop walks chunks of at most CHUNK_STEPS samples ending at each VO pose. A chunk
+    the closed form shows free of stops and starts costs O(1) (`coast`); others are scanned
+    vectorised (`_Sweep.scan`). The loop records where the motion changes (segments) and the
+    x corrections of VO updates; V, x, F_dr and `moving` are then built in a few array passes.
     """
-    n, dt, h = p.n, p.dt_s, p.dt_s / 2
-    dyn = _Dynamics(p)
-    v_out, x_out, f_out = np.zeros(n), np.zeros(n), np.zeros(n)
-    moving = np.zeros(n, dtype=bool)
-    k0 = p.start_index
-    k, v, x, fdr = k0, p.v0_mps, p.x0_m, p.fdr0_n
-    s = _sign(v)
+    n, h, k0 = p.n, p.dt_s / 2, p.start_index
+    force = p.force_sum_n
+    a = np.zeros(n)
+    a[1:] = force[1:] + force[:-1]
+    a *= h / p.mass_kg  # drive / M
+    vo = p.vo_index
+    j = int(np.searchsorted(vo, k0, side="left"))
     updates = _Updates(p)
-    j = int(np.searchsorted(p.vo_index, k0, side="left"))
-    while j < p.vo_index.size and p.vo_index[j] == k0:
+    v, x, fdr = p.v0_mps, p.x0_m, p.fdr0_n
+    s = _sign(v)
+    while j < vo.size and vo[j] == k0:
         x, v, fdr, s = updates.apply(j, x, x, v, fdr, s)
         j += 1
-    v_out[k0], x_out[k0], f_out[k0], moving[k0] = v, x, fdr, s != 0
-    n_vo, width = p.vo_index.size, 1024
-    while k < n - 1:
-        end = int(p.vo_index[j]) if j < n_vo else n - 1
-        hi = min(end, k + width)
-        if s == 0:
-            starts = np.flatnonzero(np.abs(dyn.drive[k + 1 : hi + 1]) > fdr * dt)
-            stop = int(starts[0]) if starts.size else hi - k  # samples at rest before hi
-            v_out[k + 1 : k + 1 + stop] = 0.0
-            x_out[k + 1 : k + 1 + stop] = x
-            f_out[k + 1 : k + 1 + stop] = fdr
-            x_prev = x
-            if starts.size:
-                k += stop + 1
-                s = _sign(dyn.drive[k])
-                v = dyn.start_speed(k, s, fdr)
-                x = x + h * v
-                updates.rested = True
-            else:
-                k = hi
+    x_start = x
+    ends = np.union1d(vo[j:], np.arange(k0 + CHUNK_STEPS, n - 1, CHUNK_STEPS))
+    ends = np.union1d(ends, [n - 1]) if n - 1 > k0 else ends[:0]
+    if p.fdr_speed_ns_per_m == 0.0:
+        dyn = _ConstantResistance(p, a, ends) if ends.size else None
+    else:
+        dyn = _SpeedResistance(p, a)
+    sweep = _Sweep(p, a, dyn)
+    sweep.begin(k0, v, s, fdr)
+    starts_at_rest = None
+    if ends.size:
+        # Largest |a| per chunk: a chunk at rest whose drive never exceeds F_dr dt stays at rest.
+        first = np.concatenate(([k0 + 1], ends[:-1] + 1))
+        starts_at_rest = np.maximum.reduceat(np.abs(a), first).tolist()
+    jump_at, jump_x = [], []
+    vo_list, n_vo, k = vo.tolist(), vo.size, k0
+    for c, e in enumerate(ends.tolist()):
+        coasted = dyn.coast(c, k, e, v, s, fdr, x, h) if s != 0 else None
+        if coasted is not None:
+            v, x, x_before = coasted
+        elif s == 0 and starts_at_rest[c] <= fdr * p.dt_s / p.mass_kg:
+            x_before = x
+            sweep.stopped = True
         else:
-            speeds = dyn.speeds(k, hi, v, s, fdr)
-            crossed = np.flatnonzero(s * speeds <= 0.0)
-            last = int(crossed[0]) if crossed.size else speeds.size  # samples still moving
-            run = speeds[:last]
-            xs = x + np.cumsum(h * (run + np.concatenate(([v], run[:-1])))) if last else run
-            v_out[k + 1 : k + 1 + last] = run
-            x_out[k + 1 : k + 1 + last] = xs
-            f_out[k + 1 : k + 1 + last] = fdr
-            moving[k + 1 : k + 1 + last] = True
-            v_prev = run[-1] if last else v
-            x_prev = xs[-1] if last else x
-            if crossed.size:  # a step that would reverse the velocity stops the robot
-                k += last + 1
-                v, s, x = 0.0, 0, x_prev + h * v_prev
-                updates.rested = True
-            else:
-                k, v, x = hi, v_prev, x_prev
-                if last:
-                    x_prev = xs[-2] if last > 1 else x_out[k - 1]
-        if k == hi and hi < end:
-            width *= 2
-            v_out[k], x_out[k], f_out[k], moving[k] = v, x, fdr, s != 0
-            continue
-        width = 1024
-        while j < n_vo and p.vo_index[j] == k:
-            x, v, fdr, s = updates.apply(j, x_prev if k > k0 else x, x, v, fdr, s)
-            j += 1
-        v_out[k], x_out[k], f_out[k], moving[k] = v, x, fdr, s != 0
+            v, s, x, x_before = sweep.scan(k, e, v, s, fdr, x)
+        k = e
+        if sweep.stopped:
+            updates.rested = True
+            sweep.stopped = False
+        if j < n_vo and vo_list[j] == e:
+            v_pre, x_pre, s_pre, fdr_pre = v, x, s, fdr
+            while j < n_vo and vo_list[j] == e:
+                x, v, fdr, s = updates.apply(j, x_before, x, v, fdr, s)
+                j += 1
+            jump_at.append(e)
+            jump_x.append(x - x_pre + h * (v_pre - v))
+            if (v, s, fdr) != (v_pre, s_pre, fdr_pre):
+                sweep.begin(e, v, s, fdr)
+    return _assemble(p, sweep.segments, dyn, x_start, jump_at, jump_x, updates)
+
+
+def _assemble(p, segments, dyn, x_start, jump_at, jump_x, updates) -> MotionResult:
+    """V, x, F_dr and `moving` on the whole time base from the sweep's segments."""
+    n, h, k0 = p.n, p.dt_s / 2, p.start_index
+    v_out, x_out, f_out = np.zeros(n), np.zeros(n), np.empty(n)
+    moving = np.zeros(n, dtype=bool)
     f_out[:k0] = p.fdr0_n
+    bounds = [seg.start for seg in segments[1:]] + [n]
+    for seg, hi in zip(segments, bounds, strict=True):
+        f_out[seg.start : hi] = seg.fdr_n
+        if seg.s != 0:
+            v_out[seg.start : hi] = dyn.speeds(
+                seg.anchor, seg.v_mps, seg.s, seg.fdr_n, seg.start, hi
+            )
+            moving[seg.start : hi] = True
+    step = v_out[k0 + 1 :] + v_out[k0:-1]  # x increments by eq. (17)
+    step *= h
+    np.add.at(step, np.asarray(jump_at, dtype=np.int64) - (k0 + 1), jump_x)
+    x_out[k0] = x_start
+    np.cumsum(step, out=x_out[k0 + 1 :])
+    x_out[k0 + 1 :] += x_start
     return MotionResult(v_out, x_out, f_out, moving, *updates.arrays())
