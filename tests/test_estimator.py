@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from conftest import SAMPLE_LOGS, aligned_from, robot_with_fdr, simulated
 
-from slipcli.estimation import sre
+from slipcli.estimation import filters, sre
+from slipcli.estimation.dfo import WHEEL_STILL_MPS, driving_force, driving_force_reference
 from slipcli.estimation.iso import IsoResult, error_map
 from slipcli.estimation.run import Method, estimate
 from slipcli.evaluation.metrics import truth_on_grid
@@ -34,6 +35,34 @@ def test_fast_path_matches_reference_on_sample_logs(name, method):
     assert np.max(np.abs(fast.v_mps - ref.v_mps)) < 2e-3
     np.testing.assert_array_equal(fast.moving, ref.moving)
     np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, atol=0.05)
+
+
+@pytest.mark.parametrize("block", [filters.BLOCK_SAMPLES, 999])
+def test_observer_blocks_match_literal_loop(block, monkeypatch):
+    """The block-wise observer equals the per-sample loop of Fig. 4 (filter state carried
+    across blocks; the first block's start and standstill friction included)."""
+    monkeypatch.setattr(filters, "BLOCK_SAMPLES", block)
+    robot = Robot()
+    aligned = align(open_log(SAMPLE_LOGS / "stop_and_go.csv.gz", robot), robot)
+    assert aligned.n > block  # more than one block
+    args = (aligned.torque_l_nm, aligned.angle_l_rad, aligned.dt_s, 0.01, robot.plant)
+    fast, ref = driving_force(*args), driving_force_reference(*args)
+    np.testing.assert_allclose(fast.wheel_speed_mps, ref.wheel_speed_mps, rtol=0, atol=1e-12)
+    np.testing.assert_allclose(fast.force_n, ref.force_n, rtol=0, atol=1e-9)
+    still = np.abs(ref.wheel_speed_mps) < WHEEL_STILL_MPS
+    assert 0 < np.count_nonzero(still) < still.size
+
+
+def test_slip_ratio_arrays_match_eq_4_per_sample():
+    rng = np.random.default_rng(3)
+    n = filters.BLOCK_SAMPLES + 1000
+    v_w = rng.normal(0, 0.2, n)
+    v = np.where(rng.random(n) < 0.2, 0.0, rng.normal(0, 0.2, n))
+    v_w[:50] = 0.0
+    v_w[50:60], v[50:60] = 1e-4, 0.0  # below epsilon
+    fast = sre.slip_ratio(v_w, v, 0.01)
+    ref = [sre.slip_at(float(a), float(b), 0.01) for a, b in zip(v_w, v, strict=True)]
+    np.testing.assert_allclose(fast, ref, rtol=1e-15, atol=0)
 
 
 def test_reference_lambda_form_and_velocity_form_converge_with_step():

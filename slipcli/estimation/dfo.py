@@ -5,11 +5,17 @@ Symbols: T motor torque, omega motor speed, J, B, T_fr of Table I (motor side), 
     F_x_hat = (G/r) * (LPF[T] - J d/dt LPF[omega] - B LPF[omega] - T_fr sgn(LPF[omega]))
 
 One first-order low-pass of time constant tau on every input, so all terms share a phase;
-LPF[omega] is the pseudo-derivative s/(tau s + 1) of the encoder angle.
+LPF[omega] is the pseudo-derivative s/(tau s + 1) of the encoder angle, and by the Tustin
+identity (filters.py) d/dt LPF[omega] = (omega_raw - LPF[omega]) / tau, with omega_raw the
+backward difference of the angle (the first sample repeating the second).
 
 At standstill sgn(omega) is undefined: the Coulomb term is then static friction of unknown
 size up to T_fr. While the wheel is still (|V_w| < WHEEL_STILL_MPS) the observer takes the
 smallest force consistent with the data: static friction absorbs up to T_fr of the torque.
+
+`driving_force` is the production path (block by block, see filters.py);
+`driving_force_reference` is a literal per-sample loop of the same equations, for tests and
+for `estimate(..., reference=True)`.
 """
 
 from __future__ import annotations
@@ -18,7 +24,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slipcli.estimation.filters import backward_difference, lowpass
+from slipcli.estimation.filters import Lowpass, blocks, tustin_lowpass
 from slipcli.robot import Plant
 
 WHEEL_STILL_MPS = 1e-3  # below this wheel surface speed the wheel counts as not turning
@@ -29,33 +35,65 @@ class WheelSignals:
     """Observer outputs for one wheel, on the estimator's time base."""
 
     omega_rad_s: np.ndarray  # LPF[omega], motor side
-    omega_dot_rad_s2: np.ndarray  # d/dt LPF[omega]
+    wheel_speed_mps: np.ndarray  # V_w = (r/G) LPF[omega], eq. (3)
     force_n: np.ndarray  # F_x_hat, eq. (1) solved for F_x
-
-    def wheel_speed_mps(self, plant: Plant) -> np.ndarray:
-        """V_w = (r/G) omega, eq. (3)."""
-        return plant.r_over_g_m * self.omega_rad_s
+    r_over_g_m: float
+    omega_dot_rad_s2: np.ndarray | None = None  # d/dt LPF[omega] (reference path only)
 
 
 def driving_force(
     torque_nm: np.ndarray, angle_rad: np.ndarray, dt_s: float, tau_s: float, plant: Plant
 ) -> WheelSignals:
-    """Estimate one wheel's driving force F_x from its motor torque and encoder angle."""
-    omega_raw = backward_difference(angle_rad, dt_s)
-    omega = lowpass(omega_raw, dt_s, tau_s)
-    omega_dot = omega_raw  # reuse the buffer: omega_raw is not needed past this line
-    omega_dot -= omega
-    omega_dot *= 1.0 / tau_s
-    # In place from here: these arrays are as long as the log (3.6 M samples an hour).
-    force = lowpass(torque_nm, dt_s, tau_s)
-    scratch = np.multiply(omega_dot, plant.inertia_kgm2)
-    force -= scratch
-    np.multiply(omega, plant.viscous_nms_per_rad, out=scratch)
-    force -= scratch  # force holds the residual torque LPF[T] - J omega_dot - B omega
-    np.sign(omega, out=scratch)
-    scratch *= plant.coulomb_nm
-    still = np.flatnonzero(np.abs(omega) < WHEEL_STILL_MPS / plant.r_over_g_m)
-    scratch[still] = np.clip(force[still], -plant.coulomb_nm, plant.coulomb_nm)
-    force -= scratch
-    force *= 1.0 / plant.r_over_g_m
-    return WheelSignals(omega, omega_dot, force)
+    """Estimate one wheel's driving force F_x from its motor torque and encoder angle.
+
+    The residual torque LPF[T] - J omega_dot - B omega is computed as
+    LPF[T] + (J/tau - B) omega - (J/tau) omega_raw (the Tustin identity above).
+    """
+    n = angle_rad.size
+    omega_out, speed_out, force_out = np.empty(n), np.empty(n), np.empty(n)
+    speed_filter = Lowpass(dt_s, tau_s, gain=1.0 / dt_s)  # fed angle differences
+    torque_filter = Lowpass(dt_s, tau_s)
+    k_omega = plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad
+    k_step = plant.inertia_kgm2 / (tau_s * dt_s)
+    coulomb, still_rad_s = plant.coulomb_nm, WHEEL_STILL_MPS / plant.r_over_g_m
+    for lo, hi in blocks(n):
+        step = np.diff(angle_rad[lo - 1 if lo else 0 : hi])
+        if lo == 0:  # omega_raw[0] repeats omega_raw[1]
+            step = np.concatenate((step[:1], step)) if step.size else np.zeros(1)
+        omega = speed_filter(step)
+        residual = torque_filter(torque_nm[lo:hi])
+        residual += k_omega * omega
+        residual -= k_step * step
+        friction = np.copysign(coulomb, omega)
+        still = np.abs(omega) < still_rad_s
+        np.copyto(friction, np.clip(residual, -coulomb, coulomb), where=still)
+        residual -= friction
+        np.multiply(residual, 1.0 / plant.r_over_g_m, out=force_out[lo:hi])
+        omega_out[lo:hi] = omega
+        np.multiply(omega, plant.r_over_g_m, out=speed_out[lo:hi])
+    return WheelSignals(omega_out, speed_out, force_out, plant.r_over_g_m)
+
+
+def driving_force_reference(
+    torque_nm: np.ndarray, angle_rad: np.ndarray, dt_s: float, tau_s: float, plant: Plant
+) -> WheelSignals:
+    """Literal per-sample loop of Fig. 4 (slow; for tests and the reference estimate)."""
+    n = angle_rad.size
+    alpha, beta = tustin_lowpass(dt_s, tau_s)
+    omega, omega_dot, force = np.zeros(n), np.zeros(n), np.zeros(n)
+    raw_prev = (angle_rad[1] - angle_rad[0]) / dt_s if n > 1 else 0.0
+    w, lt, torque_prev = raw_prev, float(torque_nm[0]), float(torque_nm[0])
+    for k in range(n):
+        raw = (angle_rad[k] - angle_rad[k - 1]) / dt_s if k else raw_prev
+        w = alpha * w + beta * (raw + raw_prev)  # LPF[omega_raw]
+        lt = alpha * lt + beta * (torque_nm[k] + torque_prev)  # LPF[T]
+        w_dot = (raw - w) / tau_s
+        residual = lt - plant.inertia_kgm2 * w_dot - plant.viscous_nms_per_rad * w
+        if abs(w) < WHEEL_STILL_MPS / plant.r_over_g_m:
+            friction = min(max(residual, -plant.coulomb_nm), plant.coulomb_nm)
+        else:
+            friction = plant.coulomb_nm * (1.0 if w > 0 else -1.0)
+        omega[k], omega_dot[k] = w, w_dot
+        force[k] = (residual - friction) / plant.r_over_g_m
+        raw_prev, torque_prev = raw, float(torque_nm[k])
+    return WheelSignals(omega, plant.r_over_g_m * omega, force, plant.r_over_g_m, omega_dot)

@@ -29,6 +29,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy import signal
 
+from slipcli.estimation.filters import blocks
 from slipcli.estimation.iso import iso_update
 
 # Shortest VO interval, in estimator steps, from which V and F_dr are corrected.
@@ -48,8 +49,8 @@ class MotionProblem:
     force_sum_n: np.ndarray
     omega_l_rad_s: np.ndarray
     omega_r_rad_s: np.ndarray
-    omega_dot_l_rad_s2: np.ndarray
-    omega_dot_r_rad_s2: np.ndarray
+    omega_dot_l_rad_s2: np.ndarray | None  # the lambda form needs these: reference only
+    omega_dot_r_rad_s2: np.ndarray | None
     start_index: int
     v0_mps: float
     x0_m: float
@@ -149,10 +150,26 @@ def _lambda_step(
     return v_w / (1.0 + lam)  # eq. (15)
 
 
+def slip_at(v_w: float, v: float, epsilon: float) -> float:
+    """Eq. (4) for one sample, sign-symmetric for reversing: positive when the wheel outruns
+    the body. The direction is that of V, else of V_w when the body is still."""
+    direction = _sign(v) or _sign(v_w) or 1
+    return direction * (v_w - v) / max(abs(v_w), abs(v), epsilon)
+
+
 def slip_ratio(v_w: np.ndarray, v: np.ndarray, epsilon: float) -> np.ndarray:
-    """Eq. (4), sign-symmetric for reversing: positive when the wheel outruns the body."""
-    direction = np.where(v != 0, np.sign(v), np.where(v_w != 0, np.sign(v_w), 1.0))
-    return direction * (v_w - v) / np.maximum(np.maximum(np.abs(v_w), np.abs(v)), epsilon)
+    """`slip_at` over arrays, block by block (where V = 0 it is |V_w| / max(|V_w|, epsilon))."""
+    out = np.empty(v.size)
+    for lo, hi in blocks(v.size):
+        wheel, body = v_w[lo:hi], v[lo:hi]
+        wheel_speed = np.abs(wheel)
+        scale = np.maximum(wheel_speed, np.abs(body))
+        np.maximum(scale, epsilon, out=scale)
+        ratio = wheel - body
+        ratio *= np.copysign(1.0, body)
+        np.copyto(ratio, wheel_speed, where=body == 0.0)
+        np.divide(ratio, scale, out=out[lo:hi])
+    return out
 
 
 def integrate_reference(p: MotionProblem) -> MotionResult:
@@ -160,6 +177,8 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
 
     With a speed-dependent resistance (b != 0, not in the paper) it steps the velocity form.
     """
+    if p.omega_dot_l_rad_s2 is None or p.omega_dot_r_rad_s2 is None:
+        raise ValueError("integrate_reference needs the reference observer's omega_dot")
     n, dt, h, m, eps, c = p.n, p.dt_s, p.dt_s / 2, p.mass_kg, p.epsilon_mps, p.r_over_g_m
     force, b_v = p.force_sum_n, p.fdr_speed_ns_per_m
     omegas = (p.omega_l_rad_s, p.omega_r_rad_s)
@@ -197,7 +216,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     drive = h * (force[k] + force[k - 1] - 2 * s * fdr)
                     v_wheels.append((v_prev * (1 - h * b_v / m) + drive / m) / (1 + h * b_v / m))
                     continue
-                lam_prev = float(slip_ratio(np.array(v_w_prev), np.array(v_prev), eps))
+                lam_prev = slip_at(v_w_prev, v_prev, eps)
                 a_prev, a = omega_dot[k - 1] / omega[k - 1], omega_dot[k] / omega[k]
                 b_prev = (force[k - 1] - s * fdr) / (m * c * omega[k - 1])
                 b = (force[k] - s * fdr) / (m * c * omega[k])

@@ -62,7 +62,7 @@ def prepare(name: str, aligned: Aligned, robot: Robot, reference: Reference | No
     truth = aligned.truth
     if reference is None:
         reference = "truth" if truth is not None and truth.x_m is not None else "vo"
-    problem, _ = build_problem(aligned, robot, Method.A)
+    problem = build_problem(aligned, robot, Method.A)
     t = aligned.time_s
     k0 = problem.start_index
     if reference == "truth":
