@@ -24,12 +24,13 @@ V_hat and F_dr_hat (eqs. 20-23) only after an interval spent moving throughout.
 
 from __future__ import annotations
 
+from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 from scipy import signal
 
-from slipcli.estimation.filters import blocks
+from slipcli.estimation.filters import blocks, prefix_sum
 from slipcli.estimation.iso import iso_update
 
 # Shortest VO interval, in estimator steps, from which V and F_dr are corrected.
@@ -87,18 +88,21 @@ class _Updates:
         self.last_time = None
         self.rested = False
         self.rows: list[tuple[float, float, float, bool]] = []
+        # Python floats: numpy scalars would make every later sum in the loops a numpy call.
+        self.weight, self.time_s = p.vo_weight.tolist(), p.vo_time_s.tolist()
+        self.x_m = p.vo_x_m.tolist()
 
     def apply(self, j: int, x_prev: float, x_now: float, v: float, fdr: float, s: int):
         """Pose j arrives; returns the corrected (x, v, fdr, s)."""
         p = self.p
-        w = p.vo_weight[j]
+        w = self.weight[j]
         x_at = x_now if w >= 1.0 else x_prev + w * (x_now - x_prev)
-        t_vo = float(p.vo_time_s[j])
+        t_vo = self.time_s[j]
         if self.last_time is None:
-            self.offset = x_at - p.vo_x_m[j]
+            self.offset = x_at - self.x_m[j]
             self.last_time, self.rested = t_vo, s == 0
             return x_now, v, fdr, s
-        dx = x_at - (p.vo_x_m[j] + self.offset)
+        dx = x_at - (self.x_m[j] + self.offset)
         interval = t_vo - self.last_time
         full = not self.rested and s != 0 and interval >= MIN_UPDATE_STEPS * p.dt_s
         if full:
@@ -263,22 +267,29 @@ class _ConstantResistance:
     extremes of D over a chunk bound V there: a chunk without a stop costs O(1).
     """
 
-    def __init__(self, p: MotionProblem, a: np.ndarray, ends: np.ndarray):
+    def __init__(self, p: MotionProblem, a: np.ndarray, ends: np.ndarray, pool: Executor):
         self.dt_per_m = p.dt_s / p.mass_kg
         self.g_ref = p.fdr0_n * self.dt_per_m
-        self.d = np.cumsum(a - self.g_ref)
+        self.d = np.subtract(a, self.g_ref)
+        ramp = pool.submit(np.arange, p.n + 1, dtype=float)
+        prefix_sum(self.d, self.d, pool)
         starts = np.concatenate(([p.start_index + 1], ends[:-1] + 1))
         self.d_end = self.d[ends].tolist()
-        self.d_lo = np.minimum.reduceat(self.d, starts).tolist()
+        low = pool.submit(np.minimum.reduceat, self.d, starts)
         self.d_hi = np.maximum.reduceat(self.d, starts).tolist()
         self.d_sum = np.add.reduceat(self.d, starts).tolist()
+        self.d_lo = low.result().tolist()
+        self.ramp = ramp.result()
         self.d_k0 = float(self.d[p.start_index])
         self.a_end = a[ends].tolist()
 
-    def speeds(self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int) -> np.ndarray:
-        """V[lo:hi] moving from V[k] = v_k."""
+    def speeds(
+        self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int, out=None
+    ) -> np.ndarray:
+        """V[lo:hi] moving from V[k] = v_k (into `out` if given)."""
         dg = s * fdr * self.dt_per_m - self.g_ref
-        out = self.d[lo:hi] - dg * np.arange(lo - k, hi - k)
+        out = np.multiply(self.ramp[lo - k : hi - k], -dg, out=out)
+        out += self.d[lo:hi]
         out += v_k - self.d[k]
         return out
 
@@ -293,7 +304,12 @@ class _ConstantResistance:
         steps = e - k
         extreme = self.d_lo[c] if s > 0 else self.d_hi[c]
         if s * v + s * (extreme - d_k) - max(s * dg, 0.0) * steps <= 0.0:
-            return None
+            # The bound is loose (reversing, or F_dr_hat far from g_ref): take the extreme.
+            drift = self.ramp[1 : steps + 1] * -dg
+            drift += self.d[k + 1 : e + 1]
+            extreme = drift.min() if s > 0 else drift.max()
+            if s * (v - d_k + extreme) <= 0.0:
+                return None
         v_e = v + (self.d_end[c] - d_k) - dg * steps
         sum_v = steps * (v - d_k) + self.d_sum[c] - dg * steps * (steps + 1) / 2
         x_e = x + h * (2.0 * sum_v - v_e + v)
@@ -318,12 +334,18 @@ class _SpeedResistance:
     def start_speed(self, a_q: float, s: int, fdr: float) -> float:
         return self.gain * (a_q - s * fdr * self.dt_per_m)
 
-    def speeds(self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int) -> np.ndarray:
-        """V[lo:hi] moving from V[k] = v_k (lo is k or k + 1)."""
+    def speeds(
+        self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int, out=None
+    ) -> np.ndarray:
+        """V[lo:hi] moving from V[k] = v_k (lo is k or k + 1; into `out` if given)."""
         u = self.a[k + 1 : hi] - s * fdr * self.dt_per_m
         u *= self.gain
-        out, _ = signal.lfilter([1.0], [1.0, -self.alpha], u, zi=[self.alpha * v_k])
-        return np.concatenate(([v_k], out)) if lo == k else out
+        speeds, _ = signal.lfilter([1.0], [1.0, -self.alpha], u, zi=[self.alpha * v_k])
+        speeds = np.concatenate(([v_k], speeds)) if lo == k else speeds
+        if out is None:
+            return speeds
+        out[:] = speeds
+        return out
 
     def coast(self, *_):
         return None
@@ -354,31 +376,48 @@ class _Sweep:
         while k < e:
             if s == 0:
                 g = fdr * self.p.dt_s / self.p.mass_kg
-                leave = np.flatnonzero(np.abs(a[k + 1 : e + 1]) > g)
+                leave = np.abs(a[k + 1 : e + 1]) > g
+                first = int(leave.argmax())
                 self.stopped = True
-                if not leave.size:
+                if not leave[first]:
                     return 0.0, 0, x, x
-                q = k + 1 + int(leave[0])
-                s = 1 if a[q] > 0 else -1
+                q = k + 1 + first
+                a_q = float(a[q])
+                s = 1 if a_q > 0 else -1
                 self.segments.append(_Segment(q, q - 1, 0.0, s, fdr))
-                v = dyn.start_speed(float(a[q]), s, fdr)
+                v = dyn.start_speed(a_q, s, fdr)
                 x_before, x, k = x, x + h * v, q
                 continue
             speeds = dyn.speeds(k, v, s, fdr, k + 1, e + 1)
-            if (speeds.min() > 0.0) if s > 0 else (speeds.max() < 0.0):
-                x_e = x + h * (2.0 * float(speeds.sum()) - speeds[-1] + v)
-                v_before = speeds[-2] if speeds.size > 1 else v
-                return float(speeds[-1]), s, x_e, x_e - h * (speeds[-1] + v_before)
-            crossed = int(np.argmax(s * speeds <= 0.0))
+            stop = speeds <= 0.0 if s > 0 else speeds >= 0.0
+            crossed = int(stop.argmax())
+            if not stop[crossed]:
+                last = float(speeds[-1])
+                v_before = float(speeds[-2]) if speeds.size > 1 else v
+                x_e = x + h * (2.0 * float(speeds.sum()) - last + v)
+                return last, s, x_e, x_e - h * (last + v_before)
             run = speeds[:crossed]  # still moving up to the stop sample q
             q = k + 1 + crossed
             total = float(run.sum())
-            x_before = x + h * (2.0 * total - run[-1] + v) if run.size else x
+            x_before = x + h * (2.0 * total - float(run[-1]) + v) if run.size else x
             x = x + h * (2.0 * total + v)  # the stop step: V[q] = 0
             self.segments.append(_Segment(q, q, 0.0, 0, fdr))
             v, s, k = 0.0, 0, q
             self.stopped = True
         return v, s, x, x_before
+
+
+def _chunk_ends(k0: int, n: int, events: np.ndarray) -> np.ndarray:
+    """Last samples of the chunks after k0: each event (VO pose) ends one, as does n - 1,
+    and gaps longer than CHUNK_STEPS between them are split evenly."""
+    if n - 1 <= k0:
+        return np.zeros(0, dtype=np.int64)
+    bounds = np.unique(np.concatenate(([k0], events, [n - 1])))
+    pieces = -(-np.diff(bounds) // CHUNK_STEPS)  # ceil: chunks per gap
+    first = np.repeat(bounds[:-1], pieces)
+    step = np.repeat(np.diff(bounds) / pieces, pieces)
+    within = np.arange(first.size) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 1
+    return first + np.round(within * step).astype(np.int64)
 
 
 def integrate_fast(p: MotionProblem) -> MotionResult:
@@ -391,8 +430,9 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     """
     n, h, k0 = p.n, p.dt_s / 2, p.start_index
     force = p.force_sum_n
-    a = np.zeros(n)
-    a[1:] = force[1:] + force[:-1]
+    a = np.empty(n)
+    a[0] = 0.0
+    np.add(force[1:], force[:-1], out=a[1:])
     a *= h / p.mass_kg  # drive / M
     vo = p.vo_index
     j = int(np.searchsorted(vo, k0, side="left"))
@@ -402,11 +442,17 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     while j < vo.size and vo[j] == k0:
         x, v, fdr, s = updates.apply(j, x, x, v, fdr, s)
         j += 1
+    ends = _chunk_ends(k0, n, vo[j:])
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        return _sweep(p, a, ends, pool, updates, j, x, v, fdr, s)
+
+
+def _sweep(p, a, ends, pool, updates, j, x, v, fdr, s) -> MotionResult:
+    """The event loop over the chunks `ends`, from the state after the start's VO poses."""
+    h, k0, vo = p.dt_s / 2, p.start_index, p.vo_index
     x_start = x
-    ends = np.union1d(vo[j:], np.arange(k0 + CHUNK_STEPS, n - 1, CHUNK_STEPS))
-    ends = np.union1d(ends, [n - 1]) if n - 1 > k0 else ends[:0]
     if p.fdr_speed_ns_per_m == 0.0:
-        dyn = _ConstantResistance(p, a, ends) if ends.size else None
+        dyn = _ConstantResistance(p, a, ends, pool) if ends.size else None
     else:
         dyn = _SpeedResistance(p, a)
     sweep = _Sweep(p, a, dyn)
@@ -440,27 +486,35 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
             jump_x.append(x - x_pre + h * (v_pre - v))
             if (v, s, fdr) != (v_pre, s_pre, fdr_pre):
                 sweep.begin(e, v, s, fdr)
-    return _assemble(p, sweep.segments, dyn, x_start, jump_at, jump_x, updates)
+    return _assemble(p, sweep.segments, dyn, x_start, jump_at, jump_x, updates, pool)
 
 
-def _assemble(p, segments, dyn, x_start, jump_at, jump_x, updates) -> MotionResult:
+def _piecewise(p: MotionProblem, segments: list[_Segment]) -> tuple[np.ndarray, np.ndarray]:
+    """F_dr_hat and `moving`, constant over each segment."""
+    n, k0 = p.n, p.start_index
+    lengths = np.diff([seg.start for seg in segments] + [n])
+    f_out, moving = np.empty(n), np.zeros(n, dtype=bool)
+    f_out[:k0] = p.fdr0_n
+    f_out[k0:] = np.repeat([seg.fdr_n for seg in segments], lengths)
+    moving[k0:] = np.repeat([seg.s != 0 for seg in segments], lengths)
+    return f_out, moving
+
+
+def _assemble(p, segments, dyn, x_start, jump_at, jump_x, updates, pool) -> MotionResult:
     """V, x, F_dr and `moving` on the whole time base from the sweep's segments."""
     n, h, k0 = p.n, p.dt_s / 2, p.start_index
-    v_out, x_out, f_out = np.zeros(n), np.zeros(n), np.empty(n)
-    moving = np.zeros(n, dtype=bool)
-    f_out[:k0] = p.fdr0_n
-    bounds = [seg.start for seg in segments[1:]] + [n]
-    for seg, hi in zip(segments, bounds, strict=True):
-        f_out[seg.start : hi] = seg.fdr_n
+    piecewise = pool.submit(_piecewise, p, segments)
+    v_out, x_out = np.zeros(n), np.zeros(n)
+    starts = [seg.start for seg in segments]
+    for seg, hi in zip(segments, starts[1:] + [n], strict=True):
         if seg.s != 0:
-            v_out[seg.start : hi] = dyn.speeds(
-                seg.anchor, seg.v_mps, seg.s, seg.fdr_n, seg.start, hi
+            dyn.speeds(
+                seg.anchor, seg.v_mps, seg.s, seg.fdr_n, seg.start, hi, out=v_out[seg.start : hi]
             )
-            moving[seg.start : hi] = True
     step = v_out[k0 + 1 :] + v_out[k0:-1]  # x increments by eq. (17)
     step *= h
     np.add.at(step, np.asarray(jump_at, dtype=np.int64) - (k0 + 1), jump_x)
     x_out[k0] = x_start
-    np.cumsum(step, out=x_out[k0 + 1 :])
+    prefix_sum(step, x_out[k0 + 1 :], pool)
     x_out[k0 + 1 :] += x_start
-    return MotionResult(v_out, x_out, f_out, moving, *updates.arrays())
+    return MotionResult(v_out, x_out, *piecewise.result(), *updates.arrays())
