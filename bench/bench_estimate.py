@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hour_log import hour_columns, hour_csv, time_estimate  # noqa: E402
 
-from slipcli.estimation.run import Method, build_problem  # noqa: E402
+from slipcli.estimation.run import Method, build_problem, estimate, observe  # noqa: E402
 from slipcli.estimation.sre import integrate_fast, integrate_reference  # noqa: E402
 from slipcli.logs.align import align  # noqa: E402
 from slipcli.logs.convert import log_from_columns  # noqa: E402
@@ -50,24 +50,27 @@ def main() -> None:
     short = align(
         log_from_columns("short", robot, {k: v[:120_001] for k, v in cols.items()}), robot
     )
+    observer = _median_time(lambda: observe(aligned, robot), args.repeat)
+    print(f"observer, both wheels: {n / observer / 1e6:.1f} M samples/s ({observer:.3f} s)")
+    wheels = observe(aligned, robot)
     for method in (Method.A, Method.B):
-        observer = _median_time(lambda m=method: build_problem(aligned, robot, m), args.repeat)
-        problem = build_problem(aligned, robot, method)[0]
+        problem = build_problem(aligned, robot, method, wheels)
         integrator = _median_time(lambda p=problem: integrate_fast(p), args.repeat)
-        # The literal reference runs on the first 120 s of the same arrays (it is slow).
-        problem_short = build_problem(short, robot, method)[0]
+        core = _median_time(lambda m=method: estimate(aligned, robot, m), args.repeat)
+        # The literal references run on the first 120 s of the same arrays (they are slow).
+        problem_short = build_problem(short, robot, method, observe(short, robot, reference=True))
         fast_short = _median_time(lambda p=problem_short: integrate_fast(p), args.repeat)
         ref_short = _median_time(lambda p=problem_short: integrate_reference(p), 1)
-        total = observer + integrator
+        core_short = _median_time(lambda m=method: estimate(short, robot, m), args.repeat)
+        core_ref_short = _median_time(lambda m=method: estimate(short, robot, m, reference=True), 1)
+        label = "SRE+ISO" if method is Method.B else "SRE"
         print(
-            f"Estimation {method.value}: SRE{'+ISO' if method is Method.B else ''} integrator"
-            f" {n / integrator / 1e6:.1f} M samples/s ({integrator:.3f} s);"
-            f" observer (both wheels) {n / observer / 1e6:.1f} M/s ({observer:.3f} s);"
-            f" core total {n / total / 1e6:.1f} M/s ({total:.3f} s for 1 h)"
-        )
-        print(
-            f"  literal reference on 120 s: {short.n / ref_short / 1e3:.0f} k samples/s;"
-            f" fast path {short.n / fast_short / 1e6:.1f} M/s there: {ref_short / fast_short:.0f}x"
+            f"Estimation {method.value}: {label} integrator {n / integrator / 1e6:.1f} M samples/s"
+            f" ({integrator:.3f} s), {ref_short / fast_short:.0f}x its literal reference"
+            f" ({short.n / ref_short / 1e3:.0f} k samples/s);"
+            f" whole core (observer + integrator + slip + odometry)"
+            f" {n / core / 1e6:.1f} M samples/s ({core:.3f} s),"
+            f" {core_ref_short / core_short:.0f}x the literal reference of both"
         )
     if args.skip_e2e:
         return
