@@ -8,6 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from slipcli.errors import SlipError
+from slipcli.estimation import filters, sre
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
 from slipcli.logs.align import align
@@ -78,6 +79,38 @@ def test_valid_random_logs_give_finite_estimates(columns, start):
             assert np.all(np.isfinite(values)), name
         assert np.all(np.abs(est.slip_l) <= 2.0 + 1e-9)
         assert np.all(est.fdr_n >= 0)
+
+
+@SETTINGS
+@given(random_logs(), st.sampled_from(["rest", "moving"]), st.integers(3, 400), st.integers(7, 700))
+def test_fast_path_equals_velocity_form_of_reference(monkeypatch, columns, start, chunk, block):
+    """With epsilon above any speed, the reference steps the velocity form at every sample:
+    the same discrete model as the fast path, so they agree to rounding, stops, starts,
+    reversals and VO updates included. Small chunks and blocks put many boundaries in play."""
+    monkeypatch.setattr(sre, "CHUNK_STEPS", chunk)
+    monkeypatch.setattr(filters, "BLOCK_SAMPLES", block)
+    fdr = columns.pop("fdr")
+    robot = Robot()
+    robot = robot.__class__(
+        plant=robot.plant.__class__(driving_resistance_n=fdr),
+        estimator=robot.estimator.__class__(start=start, epsilon_mps=1e9),
+        log=robot.log,
+    )
+    try:
+        aligned = align(log_from_columns("random", robot, columns), robot)
+    except SlipError:
+        return
+    for method in (Method.A, Method.B) if aligned.vo is not None else (Method.A,):
+        try:
+            fast = estimate(aligned, robot, method)
+        except SlipError:
+            continue
+        ref = estimate(aligned, robot, method, reference=True)
+        np.testing.assert_array_equal(fast.moving, ref.moving)
+        np.testing.assert_allclose(fast.v_mps, ref.v_mps, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(fast.x_m, ref.x_m, rtol=1e-9, atol=1e-9)
+        np.testing.assert_allclose(fast.fdr_n, ref.fdr_n, rtol=1e-9, atol=1e-9)
+        np.testing.assert_array_equal(fast.update_full, ref.update_full)
 
 
 VALID_CSV = b"t,torque_l,torque_r,enc_l,enc_r,vo_x\n" + b"".join(
