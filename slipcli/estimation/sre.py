@@ -12,8 +12,9 @@ Two implementations of one discrete model, which tests check against each other:
   against the motion, the lambda form is singular and it steps the equivalent velocity form.
 - `integrate_fast`: the production path. As NOTES.md shows, eqs. (6)/(7) and (11)/(12) are
   eq. (2) rewritten through (4), so it integrates M dV/dt = force_sum - s F_dr by the same
-  trapezoid, in closed form from prefix sums, looping only over events (VO updates, stops,
-  starts). It agrees with the reference to O(T_2^2).
+  trapezoid, in closed form from prefix sums: an event loop over chunks ending at VO poses,
+  scanning samples only where the robot stops or starts. It agrees with the reference to
+  O(T_2^2), and with the reference's velocity form to rounding.
 
 Both share the motion model for real runs: resistance opposes motion (s = sign of motion);
 at rest the robot stays put while the trapezoid of the driving force does not exceed F_dr;
@@ -240,8 +241,8 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     return MotionResult(v_out, x_out, fdr_out, moving, *updates.arrays())
 
 
-# The event loop checks its closed-form bounds at least this often (samples), so that a
-# stop is found without scanning: 1024 keeps the bound tight and the loop short.
+# Longest chunk of the event loop (samples). Each chunk costs one O(1) bound check unless the
+# robot stops or starts in it; 4096 measured fastest on the bench's hour (1024: 8 % slower).
 CHUNK_STEPS = 4096
 
 
