@@ -352,8 +352,8 @@ class _SpeedResistance:
         return None
 
 
-class _Sweep:
-    """The event loop of `integrate_fast`: walks chunks, records segments and x jumps."""
+class _Motion:
+    """The motion as the event loop finds it: its segments, and exact scans of chunks."""
 
     def __init__(self, p: MotionProblem, a: np.ndarray, dyn):
         self.p, self.a, self.dyn = p, a, dyn
@@ -362,10 +362,8 @@ class _Sweep:
         self.stopped = False  # the robot was at rest somewhere in the current chunk
 
     def begin(self, k: int, v: float, s: int, fdr: float) -> None:
-        if s == 0:
-            self.segments.append(_Segment(k, k, 0.0, 0, fdr))
-        else:
-            self.segments.append(_Segment(k, k, v, s, fdr))
+        """A new segment from sample k, whose (post-update) state is v, s, fdr."""
+        self.segments.append(_Segment(k, k, v if s else 0.0, s, fdr))
 
     def scan(self, k: int, e: int, v: float, s: int, fdr: float, x: float):
         """Step (k, e] exactly: stops and starts found by vectorised scans of the chunk.
@@ -426,7 +424,7 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
 
     An event loop walks chunks of at most CHUNK_STEPS samples ending at each VO pose. A chunk
     the closed form shows free of stops and starts costs O(1) (`coast`); others are scanned
-    vectorised (`_Sweep.scan`). The loop records where the motion changes (segments) and the
+    vectorised (`_Motion.scan`). The loop records where the motion changes (segments) and the
     x corrections of VO updates; V, x, F_dr and `moving` are then built in a few array passes.
     """
     n, h, k0 = p.n, p.dt_s / 2, p.start_index
@@ -449,15 +447,16 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
 
 
 def _sweep(p, a, ends, pool, updates, j, x, v, fdr, s) -> MotionResult:
-    """The event loop over the chunks `ends`, from the state after the start's VO poses."""
+    """The event loop over the chunks `ends`, from the state after the start's VO poses;
+    records the segments and the x jumps of VO updates, then assembles the arrays."""
     h, k0, vo = p.dt_s / 2, p.start_index, p.vo_index
     x_start = x
     if p.fdr_speed_ns_per_m == 0.0:
         dyn = _ConstantResistance(p, a, ends, pool) if ends.size else None
     else:
         dyn = _SpeedResistance(p, a)
-    sweep = _Sweep(p, a, dyn)
-    sweep.begin(k0, v, s, fdr)
+    motion = _Motion(p, a, dyn)
+    motion.begin(k0, v, s, fdr)
     starts_at_rest = None
     if ends.size:
         # Largest |a| per chunk: a chunk at rest whose drive never exceeds F_dr dt stays at rest.
@@ -471,13 +470,13 @@ def _sweep(p, a, ends, pool, updates, j, x, v, fdr, s) -> MotionResult:
             v, x, x_before = coasted
         elif s == 0 and starts_at_rest[c] <= fdr * p.dt_s / p.mass_kg:
             x_before = x
-            sweep.stopped = True
+            motion.stopped = True
         else:
-            v, s, x, x_before = sweep.scan(k, e, v, s, fdr, x)
+            v, s, x, x_before = motion.scan(k, e, v, s, fdr, x)
         k = e
-        if sweep.stopped:
+        if motion.stopped:
             updates.rested = True
-            sweep.stopped = False
+            motion.stopped = False
         if j < n_vo and vo_list[j] == e:
             v_pre, x_pre, s_pre, fdr_pre = v, x, s, fdr
             while j < n_vo and vo_list[j] == e:
@@ -486,8 +485,8 @@ def _sweep(p, a, ends, pool, updates, j, x, v, fdr, s) -> MotionResult:
             jump_at.append(e)
             jump_x.append(x - x_pre + h * (v_pre - v))
             if (v, s, fdr) != (v_pre, s_pre, fdr_pre):
-                sweep.begin(e, v, s, fdr)
-    return _assemble(p, sweep.segments, dyn, x_start, jump_at, jump_x, updates, pool)
+                motion.begin(e, v, s, fdr)
+    return _assemble(p, motion.segments, dyn, x_start, jump_at, jump_x, updates, pool)
 
 
 def _piecewise(p: MotionProblem, segments: list[_Segment]) -> tuple[np.ndarray, np.ndarray]:
@@ -502,7 +501,7 @@ def _piecewise(p: MotionProblem, segments: list[_Segment]) -> tuple[np.ndarray, 
 
 
 def _assemble(p, segments, dyn, x_start, jump_at, jump_x, updates, pool) -> MotionResult:
-    """V, x, F_dr and `moving` on the whole time base from the sweep's segments."""
+    """V, x, F_dr and `moving` on the whole time base from the event loop's segments."""
     n, h, k0 = p.n, p.dt_s / 2, p.start_index
     piecewise = pool.submit(_piecewise, p, segments)
     v_out, x_out = np.zeros(n), np.zeros(n)
