@@ -34,11 +34,12 @@ WHEEL_STILL_MPS = 1e-3  # below this wheel surface speed the wheel counts as not
 class WheelSignals:
     """Observer outputs for one wheel, on the estimator's time base."""
 
-    omega_rad_s: np.ndarray  # LPF[omega], motor side
     wheel_speed_mps: np.ndarray  # V_w = (r/G) LPF[omega], eq. (3)
     force_n: np.ndarray  # F_x_hat, eq. (1) solved for F_x
     r_over_g_m: float
-    omega_dot_rad_s2: np.ndarray | None = None  # d/dt LPF[omega] (reference path only)
+    # The lambda form of the reference integrator needs these; the production path has none.
+    omega_rad_s: np.ndarray | None = None  # LPF[omega], motor side
+    omega_dot_rad_s2: np.ndarray | None = None  # d/dt LPF[omega]
 
 
 def driving_force(
@@ -50,7 +51,7 @@ def driving_force(
     LPF[T] + (J/tau - B) omega - (J/tau) omega_raw (the Tustin identity above).
     """
     n = angle_rad.size
-    omega_out, speed_out, force_out = np.empty(n), np.empty(n), np.empty(n)
+    speed_out, force_out = np.empty(n), np.empty(n)
     speed_filter = Lowpass(dt_s, tau_s, gain=1.0 / dt_s)  # fed angle differences
     torque_filter = Lowpass(dt_s, tau_s)
     k_omega = plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad
@@ -69,9 +70,8 @@ def driving_force(
         np.copyto(friction, np.clip(residual, -coulomb, coulomb), where=still)
         residual -= friction
         np.multiply(residual, 1.0 / plant.r_over_g_m, out=force_out[lo:hi])
-        omega_out[lo:hi] = omega
         np.multiply(omega, plant.r_over_g_m, out=speed_out[lo:hi])
-    return WheelSignals(omega_out, speed_out, force_out, plant.r_over_g_m)
+    return WheelSignals(speed_out, force_out, plant.r_over_g_m)
 
 
 def driving_force_reference(
@@ -96,4 +96,4 @@ def driving_force_reference(
         omega[k], omega_dot[k] = w, w_dot
         force[k] = (residual - friction) / plant.r_over_g_m
         raw_prev, torque_prev = raw, float(torque_nm[k])
-    return WheelSignals(omega, plant.r_over_g_m * omega, force, plant.r_over_g_m, omega_dot)
+    return WheelSignals(plant.r_over_g_m * omega, force, plant.r_over_g_m, omega, omega_dot)

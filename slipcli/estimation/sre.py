@@ -49,9 +49,9 @@ class MotionProblem:
     gamma_1: float
     gamma_2: float
     force_sum_n: np.ndarray
-    omega_l_rad_s: np.ndarray
-    omega_r_rad_s: np.ndarray
-    omega_dot_l_rad_s2: np.ndarray | None  # the lambda form needs these: reference only
+    omega_l_rad_s: np.ndarray | None  # the lambda form needs these: reference only
+    omega_r_rad_s: np.ndarray | None
+    omega_dot_l_rad_s2: np.ndarray | None
     omega_dot_r_rad_s2: np.ndarray | None
     start_index: int
     v0_mps: float
@@ -182,8 +182,9 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
 
     With a speed-dependent resistance (b != 0, not in the paper) it steps the velocity form.
     """
-    if p.omega_dot_l_rad_s2 is None or p.omega_dot_r_rad_s2 is None:
-        raise ValueError("integrate_reference needs the reference observer's omega_dot")
+    lambda_inputs = (p.omega_l_rad_s, p.omega_r_rad_s, p.omega_dot_l_rad_s2, p.omega_dot_r_rad_s2)
+    if any(a is None for a in lambda_inputs):
+        raise ValueError("integrate_reference needs the reference observer's omega, omega_dot")
     n, dt, h, m, eps, c = p.n, p.dt_s, p.dt_s / 2, p.mass_kg, p.epsilon_mps, p.r_over_g_m
     force, b_v = p.force_sum_n, p.fdr_speed_ns_per_m
     omegas = (p.omega_l_rad_s, p.omega_r_rad_s)
