@@ -19,6 +19,7 @@ from typing import Any
 from xml.etree import ElementTree
 
 from slipcli.errors import ConfigError, NoVoError, SlipError
+from slipcli.estimation.run import load_kernels
 from slipcli.logs import SUPPORTED, is_bag_dir
 
 # Summary columns: identification, then metrics (the names gates use), then status.
@@ -345,6 +346,7 @@ def execute(
             rows.append(run_job(job))
             progress(1)
         return rows
+    load_kernels()  # compiled once here; the forked workers inherit them
     with ProcessPoolExecutor(max_workers=jobs_n) as pool:
         rows = []
         for row in pool.map(run_job, jobs):

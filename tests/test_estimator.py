@@ -6,9 +6,9 @@ import numpy as np
 import pytest
 from conftest import SAMPLE_LOGS, aligned_from, robot_with_fdr, simulated
 
-from slipcli.estimation import filters, sre
+from slipcli.estimation import sre
 from slipcli.estimation.dfo import WHEEL_STILL_MPS, driving_force, driving_force_reference
-from slipcli.estimation.iso import IsoResult, error_map
+from slipcli.estimation.iso import error_map
 from slipcli.estimation.run import Method, estimate
 from slipcli.evaluation.metrics import truth_on_grid
 from slipcli.logs import open_log
@@ -37,14 +37,11 @@ def test_fast_path_matches_reference_on_sample_logs(name, method):
     np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, atol=0.05)
 
 
-@pytest.mark.parametrize("block", [filters.BLOCK_SAMPLES, 999])
-def test_observer_blocks_match_literal_loop(block, monkeypatch):
-    """The block-wise observer equals the per-sample loop of Fig. 4 (filter state carried
-    across blocks; the first block's start and standstill friction included)."""
-    monkeypatch.setattr(filters, "BLOCK_SAMPLES", block)
+def test_compiled_observer_matches_literal_loop():
+    """The compiled observer equals the per-sample loop of Fig. 4 (the start of the filters
+    and standstill friction included)."""
     robot = Robot()
     aligned = align(open_log(SAMPLE_LOGS / "stop_and_go.csv.gz", robot), robot)
-    assert aligned.n > block  # more than one block
     args = (aligned.torque_l_nm, aligned.angle_l_rad, aligned.dt_s, 0.01, robot.plant)
     fast, ref = driving_force(*args), driving_force_reference(*args)
     np.testing.assert_allclose(fast.wheel_speed_mps, ref.wheel_speed_mps, rtol=0, atol=1e-12)
@@ -55,7 +52,7 @@ def test_observer_blocks_match_literal_loop(block, monkeypatch):
 
 def test_slip_ratio_arrays_match_eq_4_per_sample():
     rng = np.random.default_rng(3)
-    n = filters.BLOCK_SAMPLES + 1000
+    n = 40_000
     v_w = rng.normal(0, 0.2, n)
     v = np.where(rng.random(n) < 0.2, 0.0, rng.normal(0, 0.2, n))
     v_w[:50] = 0.0
@@ -144,7 +141,8 @@ def test_estimation_b_with_vo_noise_converges_within_2_percent():
 
 
 def test_printed_sign_of_eq_23_diverges(monkeypatch):
-    """NOTES.md: with the sign of eq. (23) as printed, the observer does not converge."""
+    """NOTES.md: with the sign of eq. (23) as printed, the observer does not converge.
+    The update is swapped in the reference path (the compiled one cannot be patched)."""
     cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.0)
     aligned = aligned_from(cols)
     robot = robot_with_fdr(14.0)
@@ -152,12 +150,12 @@ def test_printed_sign_of_eq_23_diverges(monkeypatch):
     def printed(dx, v, fdr, interval, mass, g1, g2, s):
         dv = g1 * dx / interval
         dfdr = -s * 2 * mass * g2 * dx / interval**2
-        return IsoResult(v - dv - s * interval / mass * dfdr, max(0.0, fdr - dfdr))
+        return v - dv - s * interval / mass * dfdr, max(0.0, fdr - dfdr)
 
     monkeypatch.setattr(sre, "iso_update", printed)
-    bad = estimate(aligned, robot, Method.B)
+    bad = estimate(aligned, robot, Method.B, reference=True)
     monkeypatch.undo()
-    good = estimate(aligned, robot, Method.B)
+    good = estimate(aligned, robot, Method.B, reference=True)
     bad_err = np.abs(bad.update_fdr_n[bad.update_full] - 16.0)
     good_err = np.abs(good.update_fdr_n[good.update_full] - 16.0)
     assert bad_err[-1] > 10 * good_err[-1] and bad_err[-1] > 1.0

@@ -8,7 +8,6 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from slipcli.errors import SlipError
-from slipcli.estimation import filters, sre
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
 from slipcli.logs.align import align
@@ -82,13 +81,11 @@ def test_valid_random_logs_give_finite_estimates(columns, start):
 
 
 @SETTINGS
-@given(random_logs(), st.sampled_from(["rest", "moving"]), st.integers(3, 400), st.integers(7, 700))
-def test_fast_path_equals_velocity_form_of_reference(monkeypatch, columns, start, chunk, block):
+@given(random_logs(), st.sampled_from(["rest", "moving"]))
+def test_fast_path_equals_velocity_form_of_reference(columns, start):
     """With epsilon above any speed, the reference steps the velocity form at every sample:
-    the same discrete model as the fast path, so they agree to rounding, stops, starts,
-    reversals and VO updates included. Small chunks and blocks put many boundaries in play."""
-    monkeypatch.setattr(sre, "CHUNK_STEPS", chunk)
-    monkeypatch.setattr(filters, "BLOCK_SAMPLES", block)
+    the same discrete model as the compiled path, so they agree to rounding, stops, starts,
+    reversals and VO updates included."""
     fdr = columns.pop("fdr")
     robot = Robot()
     robot = robot.__class__(

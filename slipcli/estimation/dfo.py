@@ -13,9 +13,8 @@ At standstill sgn(omega) is undefined: the Coulomb term is then static friction 
 size up to T_fr. While the wheel is still (|V_w| < WHEEL_STILL_MPS) the observer takes the
 smallest force consistent with the data: static friction absorbs up to T_fr of the torque.
 
-`driving_force` is the production path (block by block, see filters.py);
-`driving_force_reference` is a literal per-sample loop of the same equations, for tests and
-for `estimate(..., reference=True)`.
+`driving_force` is the production path (a compiled loop, numba); `driving_force_reference`
+is the literal per-sample loop in Python, for tests and `estimate(..., reference=True)`.
 """
 
 from __future__ import annotations
@@ -23,8 +22,9 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+from numba import njit
 
-from slipcli.estimation.filters import Lowpass, blocks, tustin_lowpass
+from slipcli.estimation.filters import tustin_lowpass
 from slipcli.robot import Plant
 
 WHEEL_STILL_MPS = 1e-3  # below this wheel surface speed the wheel counts as not turning
@@ -52,26 +52,44 @@ def driving_force(
     """
     n = angle_rad.size
     speed_out, force_out = np.empty(n), np.empty(n)
-    speed_filter = Lowpass(dt_s, tau_s, gain=1.0 / dt_s)  # fed angle differences
-    torque_filter = Lowpass(dt_s, tau_s)
-    k_omega = plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad
-    k_step = plant.inertia_kgm2 / (tau_s * dt_s)
-    coulomb, still_rad_s = plant.coulomb_nm, WHEEL_STILL_MPS / plant.r_over_g_m
-    for lo, hi in blocks(n):
-        step = np.diff(angle_rad[lo - 1 if lo else 0 : hi])
-        if lo == 0:  # omega_raw[0] repeats omega_raw[1]
-            step = np.concatenate((step[:1], step)) if step.size else np.zeros(1)
-        omega = speed_filter(step)
-        residual = torque_filter(torque_nm[lo:hi])
-        residual += k_omega * omega
-        residual -= k_step * step
-        friction = np.copysign(coulomb, omega)
-        still = np.abs(omega) < still_rad_s
-        np.copyto(friction, np.clip(residual, -coulomb, coulomb), where=still)
-        residual -= friction
-        np.multiply(residual, 1.0 / plant.r_over_g_m, out=force_out[lo:hi])
-        np.multiply(omega, plant.r_over_g_m, out=speed_out[lo:hi])
+    alpha, beta = tustin_lowpass(dt_s, tau_s)
+    _observe(
+        np.ascontiguousarray(torque_nm, dtype=float),
+        np.ascontiguousarray(angle_rad, dtype=float),
+        float(dt_s),  # floats, not ints from a robot file: one compiled signature
+        float(alpha),
+        float(beta),
+        float(plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad),
+        float(plant.inertia_kgm2 / tau_s),
+        float(plant.coulomb_nm),
+        float(WHEEL_STILL_MPS / plant.r_over_g_m),
+        float(plant.r_over_g_m),
+        speed_out,
+        force_out,
+    )
     return WheelSignals(speed_out, force_out, plant.r_over_g_m)
+
+
+@njit(cache=True, nogil=True)
+def _observe(
+    torque, angle, dt, alpha, beta, k_omega, k_raw, coulomb, still, r_over_g, speed_out, force_out
+):
+    """The loop of `driving_force`: both filters, the residual and the friction per sample."""
+    n = angle.size
+    raw_prev = (angle[1] - angle[0]) / dt if n > 1 else 0.0  # omega_raw[0] repeats [1]
+    omega, torque_f, torque_prev = raw_prev, torque[0], torque[0]
+    for k in range(n):
+        raw = (angle[k] - angle[k - 1]) / dt if k else raw_prev
+        omega = alpha * omega + beta * (raw + raw_prev)
+        torque_f = alpha * torque_f + beta * (torque[k] + torque_prev)
+        residual = torque_f + k_omega * omega - k_raw * raw
+        if abs(omega) < still:
+            friction = min(max(residual, -coulomb), coulomb)
+        else:
+            friction = coulomb if omega > 0 else -coulomb
+        speed_out[k] = r_over_g * omega
+        force_out[k] = (residual - friction) / r_over_g
+        raw_prev, torque_prev = raw, torque[k]
 
 
 def driving_force_reference(

@@ -16,15 +16,10 @@ up to the sign convention of dF): trace g1 - g2, determinant 0, eigenvalues 0 an
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from numba import njit
 
 
-@dataclass(frozen=True)
-class IsoResult:
-    v_mps: float  # V_hat[m+1, 0]
-    fdr_n: float  # F_dr_hat[m+1]
-
-
+@njit(cache=True, nogil=True)
 def iso_update(
     dx_m: float,
     v_mps: float,
@@ -34,8 +29,9 @@ def iso_update(
     gamma_1: float,
     gamma_2: float,
     direction: int,
-) -> IsoResult:
-    """One observer update from the position error dx_m = x_hat - x_VO over `interval_s`."""
+) -> tuple[float, float]:
+    """One observer update from the position error dx_m = x_hat - x_VO over `interval_s`:
+    (V_hat[m+1, 0], F_dr_hat[m+1]). Compiled: the integrator's kernel calls it (sre.py)."""
     dv = gamma_1 * dx_m / interval_s  # eq. (20)
     dfdr = -direction * 2.0 * mass_kg * gamma_2 * dx_m / interval_s**2  # eq. (21)
     fdr_new = fdr_n - dfdr  # eq. (22)
@@ -43,7 +39,7 @@ def iso_update(
     if fdr_new < 0.0:
         # A resistance cannot push the robot; the stiction model needs F_dr >= 0.
         fdr_new = 0.0
-    return IsoResult(v_new, fdr_new)
+    return v_new, fdr_new
 
 
 def error_map(
@@ -59,6 +55,8 @@ def error_map(
         true_v, true_f = 0.0, 1000.0  # far from the F_dr >= 0 clip: the linear map
         dx = dv0 * interval_s - direction * df0 * interval_s**2 / (2 * mass_kg)
         v_end = true_v + dv0 - direction * df0 * interval_s / mass_kg
-        out = iso_update(dx, v_end, true_f + df0, interval_s, mass_kg, gamma_1, gamma_2, direction)
-        cols.append((out.v_mps - true_v, out.fdr_n - true_f))
+        v_new, f_new = iso_update(
+            dx, v_end, true_f + df0, interval_s, mass_kg, gamma_1, gamma_2, direction
+        )
+        cols.append((v_new - true_v, f_new - true_f))
     return [[cols[0][0], cols[1][0]], [cols[0][1], cols[1][1]]]

@@ -4,9 +4,9 @@ A: driving-force observer + slip ratio estimator with a constant F_dr_hat.
 B: A plus the instantaneous speed observer fed by VO poses at their actual times.
 Wheel odometry (x_wo = (r/G) mean angle) is computed alongside as the baseline.
 
-Threads: numpy's elementwise loops and scipy's lfilter release the GIL, so the two wheels'
-observers (and slip ratios) run on two cores at once, and wheel odometry is computed while
-the integrator runs (about 2x on the observer on this 2-core machine, measured).
+The observer, the integrator and the slip ratios are compiled loops (numba, cached on disk
+after the first run). They release the GIL, so the two wheels' observers (and slip ratios)
+run on two threads at once, and wheel odometry is computed while the integrator runs.
 """
 
 from __future__ import annotations
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from slipcli.data import Aligned
+from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
 from slipcli.estimation.dfo import WheelSignals, driving_force, driving_force_reference
 from slipcli.estimation.sre import (
@@ -215,3 +215,13 @@ def estimate(
         update_full=result.update_full,
         fdr0_n=problem.fdr0_n,
     )
+
+
+def load_kernels() -> None:
+    """Compile the estimator's loops (the first run after install, a few seconds) or load
+    them from numba's cache, in this process. `slipcli batch` does it before starting its
+    worker processes, so that they inherit them rather than all compiling at once."""
+    t = np.arange(20) * 1e-3
+    ramp = np.linspace(0.0, 1.0, t.size)
+    vo = VoTrack(t[[5, 15]], ramp[[5, 15]], np.zeros(2), np.zeros(2))
+    estimate(Aligned("warm-up", t, 1e-3, ramp, ramp, ramp, ramp, vo), Robot(), Method.B)

@@ -10,10 +10,9 @@ Two implementations of one discrete model, which tests check against each other:
   linear in u = 1/(1 + lambda)), chosen by eq. (4); V_hat from eq. (10) or (15), averaged
   over the wheels; x_hat by eq. (17). Where eq. (4)'s denominator is epsilon or a wheel turns
   against the motion, the lambda form is singular and it steps the equivalent velocity form.
-- `integrate_fast`: the production path. As NOTES.md shows, eqs. (6)/(7) and (11)/(12) are
-  eq. (2) rewritten through (4), so it integrates M dV/dt = force_sum - s F_dr by the same
-  trapezoid, in closed form from prefix sums: an event loop over chunks ending at VO poses,
-  scanning samples only where the robot stops or starts. It agrees with the reference to
+- `integrate_fast`: the production path, a compiled loop (numba). As NOTES.md shows,
+  eqs. (6)/(7) and (11)/(12) are eq. (2) rewritten through (4), so it integrates
+  M dV/dt = force_sum - s F_dr by the same trapezoid. It agrees with the reference to
   O(T_2^2), and with the reference's velocity form to rounding.
 
 Both share the motion model for real runs: resistance opposes motion (s = sign of motion);
@@ -25,13 +24,11 @@ V_hat and F_dr_hat (eqs. 20-23) only after an interval spent moving throughout.
 
 from __future__ import annotations
 
-from concurrent.futures import Executor, ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import signal
+from numba import njit
 
-from slipcli.estimation.filters import blocks, prefix_sum
 from slipcli.estimation.iso import iso_update
 
 # Shortest VO interval, in estimator steps, from which V and F_dr are corrected.
@@ -81,7 +78,8 @@ class MotionResult:
 
 
 class _Updates:
-    """VO bookkeeping shared by both implementations (one call per pose, in order)."""
+    """VO bookkeeping of the reference loop (one call per pose, in order); the compiled loop
+    of `integrate_fast` does the same inline, and tests compare the two."""
 
     def __init__(self, p: MotionProblem):
         self.p = p
@@ -107,8 +105,7 @@ class _Updates:
         interval = t_vo - self.last_time
         full = not self.rested and s != 0 and interval >= MIN_UPDATE_STEPS * p.dt_s
         if full:
-            out = iso_update(dx, v, fdr, interval, p.mass_kg, p.gamma_1, p.gamma_2, s)
-            v, fdr = out.v_mps, out.fdr_n
+            v, fdr = iso_update(dx, v, fdr, interval, p.mass_kg, p.gamma_1, p.gamma_2, s)
             if s * v <= 0.0:
                 v, s = 0.0, 0
         self.rows.append((t_vo, dx, fdr, full))
@@ -163,18 +160,23 @@ def slip_at(v_w: float, v: float, epsilon: float) -> float:
 
 
 def slip_ratio(v_w: np.ndarray, v: np.ndarray, epsilon: float) -> np.ndarray:
-    """`slip_at` over arrays, block by block (where V = 0 it is |V_w| / max(|V_w|, epsilon))."""
+    """`slip_at` over arrays (compiled)."""
     out = np.empty(v.size)
-    for lo, hi in blocks(v.size):
-        wheel, body = v_w[lo:hi], v[lo:hi]
-        wheel_speed = np.abs(wheel)
-        scale = np.maximum(wheel_speed, np.abs(body))
-        np.maximum(scale, epsilon, out=scale)
-        ratio = wheel - body
-        ratio *= np.copysign(1.0, body)
-        np.copyto(ratio, wheel_speed, where=body == 0.0)
-        np.divide(ratio, scale, out=out[lo:hi])
+    _slip_ratio(
+        np.ascontiguousarray(v_w, dtype=float),
+        np.ascontiguousarray(v, dtype=float),
+        float(epsilon),
+        out,
+    )
     return out
+
+
+@njit(cache=True, nogil=True)
+def _slip_ratio(v_w, v, epsilon, out):
+    for k in range(v.size):
+        wheel, body = v_w[k], v[k]
+        direction = 1.0 if body > 0 or (body == 0 and wheel >= 0) else -1.0
+        out[k] = direction * (wheel - body) / max(abs(wheel), abs(body), epsilon)
 
 
 def integrate_reference(p: MotionProblem) -> MotionResult:
@@ -242,280 +244,129 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     return MotionResult(v_out, x_out, fdr_out, moving, *updates.arrays())
 
 
-# Longest chunk of the event loop (samples). Each chunk costs one O(1) bound check unless the
-# robot stops or starts in it; 4096 measured fastest on the bench's hour (1024: 8 % slower).
-CHUNK_STEPS = 4096
-
-
-@dataclass(frozen=True)
-class _Segment:
-    """Samples from `start` on follow one motion: at rest (s = 0), or moving in direction s
-    from speed `v_mps` at sample `anchor` (start or start - 1) against resistance `fdr_n`."""
-
-    start: int
-    anchor: int
-    v_mps: float
-    s: int
-    fdr_n: float
-
-
-class _ConstantResistance:
-    """M dV/dt = force_sum - s F_dr (the paper): closed form from one prefix sum.
-
-    With a[i] = drive[i] / M, drive[i] = h (force_sum[i] + force_sum[i-1]) and g = F_dr dt / M,
-    the trapezoid moving from V[k] in direction s is V[i] = V[k] + sum_{l=k+1..i} (a[l] - s g).
-    D = cumsum(a - g_ref) is detrended by the starting resistance, so that while F_dr_hat stays
-    near it, V[i] = V[k] + (D[i] - D[k]) - dg (i - k) with a small dg = s g - g_ref, and the
-    extremes of D over a chunk bound V there: a chunk without a stop costs O(1).
-    """
-
-    def __init__(self, p: MotionProblem, a: np.ndarray, ends: np.ndarray, pool: Executor):
-        self.dt_per_m = p.dt_s / p.mass_kg
-        self.g_ref = p.fdr0_n * self.dt_per_m
-        self.d = np.subtract(a, self.g_ref)
-        ramp = pool.submit(np.arange, p.n + 1, dtype=float)
-        prefix_sum(self.d, self.d, pool)
-        starts = np.concatenate(([p.start_index + 1], ends[:-1] + 1))
-        self.d_end = self.d[ends].tolist()
-        low = pool.submit(np.minimum.reduceat, self.d, starts)
-        self.d_hi = np.maximum.reduceat(self.d, starts).tolist()
-        self.d_sum = np.add.reduceat(self.d, starts).tolist()
-        self.d_lo = low.result().tolist()
-        self.ramp = ramp.result()
-        self.d_k0 = float(self.d[p.start_index])
-        self.a_end = a[ends].tolist()
-
-    def speeds(
-        self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int, out=None
-    ) -> np.ndarray:
-        """V[lo:hi] moving from V[k] = v_k (into `out` if given)."""
-        dg = s * fdr * self.dt_per_m - self.g_ref
-        out = np.multiply(self.ramp[lo - k : hi - k], -dg, out=out)
-        out += self.d[lo:hi]
-        out += v_k - self.d[k]
-        return out
-
-    def start_speed(self, a_q: float, s: int, fdr: float) -> float:
-        """V of the step that leaves rest in direction s."""
-        return a_q - s * fdr * self.dt_per_m
-
-    def coast(self, c: int, k: int, e: int, v: float, s: int, fdr: float, x: float, h: float):
-        """(V[e], x[e], x[e-1]) if chunk c = (k, e] surely has no stop, else None."""
-        dg = s * fdr * self.dt_per_m - self.g_ref
-        d_k = self.d_end[c - 1] if c else self.d_k0
-        steps = e - k
-        extreme = self.d_lo[c] if s > 0 else self.d_hi[c]
-        if s * v + s * (extreme - d_k) - max(s * dg, 0.0) * steps <= 0.0:
-            # The bound is loose (reversing, or F_dr_hat far from g_ref): take the extreme.
-            drift = self.ramp[1 : steps + 1] * -dg
-            drift += self.d[k + 1 : e + 1]
-            extreme = drift.min() if s > 0 else drift.max()
-            if s * (v - d_k + extreme) <= 0.0:
-                return None
-        v_e = v + (self.d_end[c] - d_k) - dg * steps
-        sum_v = steps * (v - d_k) + self.d_sum[c] - dg * steps * (steps + 1) / 2
-        x_e = x + h * (2.0 * sum_v - v_e + v)
-        v_before = v_e - (self.a_end[c] - self.g_ref) + dg
-        return v_e, x_e, x_e - h * (v_e + v_before)
-
-
-class _SpeedResistance:
-    """M dV/dt = force_sum - s (F_dr + b |V|) (`fdr_speed_ns_per_m` = b, not in the paper).
-
-    While moving (s |V| = V) the implicit trapezoid is V[i] = alpha V[i-1] + gain (a[i] - s g),
-    alpha = (1 - hb/M) / (1 + hb/M), gain = 1 / (1 + hb/M): one lfilter call per stretch
-    (a closed form through 1 / (1 - alpha) would lose all precision for small b). There is
-    no cheap bound, so every chunk is scanned.
-    """
-
-    def __init__(self, p: MotionProblem, a: np.ndarray):
-        hb_m = p.dt_s / 2 * p.fdr_speed_ns_per_m / p.mass_kg
-        self.alpha, self.gain = (1.0 - hb_m) / (1.0 + hb_m), 1.0 / (1.0 + hb_m)
-        self.a, self.dt_per_m = a, p.dt_s / p.mass_kg
-
-    def start_speed(self, a_q: float, s: int, fdr: float) -> float:
-        return self.gain * (a_q - s * fdr * self.dt_per_m)
-
-    def speeds(
-        self, k: int, v_k: float, s: int, fdr: float, lo: int, hi: int, out=None
-    ) -> np.ndarray:
-        """V[lo:hi] moving from V[k] = v_k (lo is k or k + 1; into `out` if given)."""
-        u = self.a[k + 1 : hi] - s * fdr * self.dt_per_m
-        u *= self.gain
-        speeds, _ = signal.lfilter([1.0], [1.0, -self.alpha], u, zi=[self.alpha * v_k])
-        speeds = np.concatenate(([v_k], speeds)) if lo == k else speeds
-        if out is None:
-            return speeds
-        out[:] = speeds
-        return out
-
-    def coast(self, *_):
-        return None
-
-
-class _Motion:
-    """The motion as the event loop finds it: its segments, and exact scans of chunks."""
-
-    def __init__(self, p: MotionProblem, a: np.ndarray, dyn):
-        self.p, self.a, self.dyn = p, a, dyn
-        self.h = p.dt_s / 2
-        self.segments: list[_Segment] = []
-        self.stopped = False  # the robot was at rest somewhere in the current chunk
-
-    def begin(self, k: int, v: float, s: int, fdr: float) -> None:
-        """A new segment from sample k, whose (post-update) state is v, s, fdr."""
-        self.segments.append(_Segment(k, k, v if s else 0.0, s, fdr))
-
-    def scan(self, k: int, e: int, v: float, s: int, fdr: float, x: float):
-        """Step (k, e] exactly: stops and starts found by vectorised scans of the chunk.
-
-        Returns (V[e], s, x[e], x[e-1]).
-        """
-        h, a, dyn = self.h, self.a, self.dyn
-        x_before = x
-        while k < e:
-            if s == 0:
-                g = fdr * self.p.dt_s / self.p.mass_kg
-                leave = np.abs(a[k + 1 : e + 1]) > g
-                first = int(leave.argmax())
-                self.stopped = True
-                if not leave[first]:
-                    return 0.0, 0, x, x
-                q = k + 1 + first
-                a_q = float(a[q])
-                s = 1 if a_q > 0 else -1
-                self.segments.append(_Segment(q, q - 1, 0.0, s, fdr))
-                v = dyn.start_speed(a_q, s, fdr)
-                x_before, x, k = x, x + h * v, q
-                continue
-            speeds = dyn.speeds(k, v, s, fdr, k + 1, e + 1)
-            stop = speeds <= 0.0 if s > 0 else speeds >= 0.0
-            crossed = int(stop.argmax())
-            if not stop[crossed]:
-                last = float(speeds[-1])
-                v_before = float(speeds[-2]) if speeds.size > 1 else v
-                x_e = x + h * (2.0 * float(speeds.sum()) - last + v)
-                return last, s, x_e, x_e - h * (last + v_before)
-            run = speeds[:crossed]  # still moving up to the stop sample q
-            q = k + 1 + crossed
-            total = float(run.sum())
-            x_before = x + h * (2.0 * total - float(run[-1]) + v) if run.size else x
-            x = x + h * (2.0 * total + v)  # the stop step: V[q] = 0
-            self.segments.append(_Segment(q, q, 0.0, 0, fdr))
-            v, s, k = 0.0, 0, q
-            self.stopped = True
-        return v, s, x, x_before
-
-
-def _chunk_ends(k0: int, n: int, events: np.ndarray) -> np.ndarray:
-    """Last samples of the chunks after k0: each event (VO pose) ends one, as does n - 1,
-    and gaps longer than CHUNK_STEPS between them are split evenly."""
-    if n - 1 <= k0:
-        return np.zeros(0, dtype=np.int64)
-    bounds = np.unique(np.concatenate(([k0], events, [n - 1])))
-    pieces = -(-np.diff(bounds) // CHUNK_STEPS)  # ceil: chunks per gap
-    first = np.repeat(bounds[:-1], pieces)
-    step = np.repeat(np.diff(bounds) / pieces, pieces)
-    within = np.arange(first.size) - np.repeat(np.cumsum(pieces) - pieces, pieces) + 1
-    return first + np.round(within * step).astype(np.int64)
-
-
 def integrate_fast(p: MotionProblem) -> MotionResult:
-    """Production path: the velocity form of `integrate_reference`, sample for sample.
+    """Production path: the velocity form of `integrate_reference`, compiled (numba).
 
-    An event loop walks chunks of at most CHUNK_STEPS samples ending at each VO pose. A chunk
-    the closed form shows free of stops and starts costs O(1) (`coast`); others are scanned
-    vectorised (`_Motion.scan`). The loop records where the motion changes (segments) and the
-    x corrections of VO updates; V, x, F_dr and `moving` are then built in a few array passes.
+    Eqs. (6)/(7) and (11)/(12) are eq. (2) rewritten through (4) (NOTES.md), so the kernel
+    steps M dV/dt = force_sum - s (F_dr_hat + b |V|) by the same implicit trapezoid (16) for
+    V_hat, (17) for x_hat, with the same stops, starts and VO updates as the reference.
     """
-    n, h, k0 = p.n, p.dt_s / 2, p.start_index
-    force = p.force_sum_n
-    a = np.empty(n)
-    a[0] = 0.0
-    np.add(force[1:], force[:-1], out=a[1:])
-    a *= h / p.mass_kg  # drive / M
-    vo = p.vo_index
-    j = int(np.searchsorted(vo, k0, side="left"))
-    updates = _Updates(p)
-    v, x, fdr = p.v0_mps, p.x0_m, p.fdr0_n
-    s = _sign(v)
-    while j < vo.size and vo[j] == k0:
-        x, v, fdr, s = updates.apply(j, x, x, v, fdr, s)
+    n, n_vo = p.n, p.vo_index.size
+    v_out, x_out, fdr_out = np.empty(n), np.empty(n), np.empty(n)
+    moving = np.empty(n, dtype=bool)
+    up_time, up_dx, up_fdr = np.empty(n_vo), np.empty(n_vo), np.empty(n_vo)
+    up_full = np.empty(n_vo, dtype=bool)
+    count = _integrate(
+        np.ascontiguousarray(p.force_sum_n, dtype=float),
+        float(p.dt_s),
+        float(p.mass_kg),
+        float(p.fdr_speed_ns_per_m),
+        int(p.start_index),
+        float(p.v0_mps),
+        float(p.x0_m),
+        float(p.fdr0_n),
+        np.ascontiguousarray(p.vo_index, dtype=np.int64),
+        np.ascontiguousarray(p.vo_weight, dtype=float),
+        np.ascontiguousarray(p.vo_time_s, dtype=float),
+        np.ascontiguousarray(p.vo_x_m, dtype=float),
+        float(p.gamma_1),
+        float(p.gamma_2),
+        MIN_UPDATE_STEPS,
+        v_out,
+        x_out,
+        fdr_out,
+        moving,
+        up_time,
+        up_dx,
+        up_fdr,
+        up_full,
+    )
+    return MotionResult(
+        v_out,
+        x_out,
+        fdr_out,
+        moving,
+        up_time[:count],
+        up_dx[:count],
+        up_fdr[:count],
+        up_full[:count],
+    )
+
+
+@njit(cache=True, nogil=True)
+def _integrate(
+    force,
+    dt,
+    mass,
+    b_v,
+    k0,
+    v,
+    x,
+    fdr,
+    vo_index,
+    vo_weight,
+    vo_time,
+    vo_x,
+    gamma_1,
+    gamma_2,
+    min_steps,
+    v_out,
+    x_out,
+    fdr_out,
+    moving,
+    up_time,
+    up_dx,
+    up_fdr,
+    up_full,
+):
+    """The loop of `integrate_fast`; returns the number of VO updates recorded (after the
+    anchoring first pose). Samples before k0 are zero, as in the reference."""
+    n, n_vo, h = force.size, vo_index.size, dt / 2
+    hb_m = h * b_v / mass
+    keep, gain = 1.0 - hb_m, 1.0 / (1.0 + hb_m)
+    for k in range(k0):
+        v_out[k], x_out[k], fdr_out[k], moving[k] = 0.0, 0.0, 0.0, False
+    s = 1 if v > 0 else (-1 if v < 0 else 0)
+    j = 0
+    while j < n_vo and vo_index[j] < k0:
         j += 1
-    ends = _chunk_ends(k0, n, vo[j:])
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        return _sweep(p, a, ends, pool, updates, j, x, v, fdr, s)
-
-
-def _sweep(p, a, ends, pool, updates, j, x, v, fdr, s) -> MotionResult:
-    """The event loop over the chunks `ends`, from the state after the start's VO poses;
-    records the segments and the x jumps of VO updates, then assembles the arrays."""
-    h, k0, vo = p.dt_s / 2, p.start_index, p.vo_index
-    x_start = x
-    if p.fdr_speed_ns_per_m == 0.0:
-        dyn = _ConstantResistance(p, a, ends, pool) if ends.size else None
-    else:
-        dyn = _SpeedResistance(p, a)
-    motion = _Motion(p, a, dyn)
-    motion.begin(k0, v, s, fdr)
-    starts_at_rest = None
-    if ends.size:
-        # Largest |a| per chunk: a chunk at rest whose drive never exceeds F_dr dt stays at rest.
-        first = np.concatenate(([k0 + 1], ends[:-1] + 1))
-        starts_at_rest = np.maximum.reduceat(np.abs(a), first).tolist()
-    jump_at, jump_x = [], []
-    vo_list, n_vo, k = vo.tolist(), vo.size, k0
-    for c, e in enumerate(ends.tolist()):
-        coasted = dyn.coast(c, k, e, v, s, fdr, x, h) if s != 0 else None
-        if coasted is not None:
-            v, x, x_before = coasted
-        elif s == 0 and starts_at_rest[c] <= fdr * p.dt_s / p.mass_kg:
-            x_before = x
-            motion.stopped = True
-        else:
-            v, s, x, x_before = motion.scan(k, e, v, s, fdr, x)
-        k = e
-        if motion.stopped:
-            updates.rested = True
-            motion.stopped = False
-        if j < n_vo and vo_list[j] == e:
-            v_pre, x_pre, s_pre, fdr_pre = v, x, s, fdr
-            while j < n_vo and vo_list[j] == e:
-                x, v, fdr, s = updates.apply(j, x_before, x, v, fdr, s)
-                j += 1
-            jump_at.append(e)
-            jump_x.append(x - x_pre + h * (v_pre - v))
-            if (v, s, fdr) != (v_pre, s_pre, fdr_pre):
-                motion.begin(e, v, s, fdr)
-    return _assemble(p, motion.segments, dyn, x_start, jump_at, jump_x, updates, pool)
-
-
-def _piecewise(p: MotionProblem, segments: list[_Segment]) -> tuple[np.ndarray, np.ndarray]:
-    """F_dr_hat and `moving`, constant over each segment."""
-    n, k0 = p.n, p.start_index
-    lengths = np.diff([seg.start for seg in segments] + [n])
-    f_out, moving = np.empty(n), np.zeros(n, dtype=bool)
-    f_out[:k0] = p.fdr0_n
-    f_out[k0:] = np.repeat([seg.fdr_n for seg in segments], lengths)
-    moving[k0:] = np.repeat([seg.s != 0 for seg in segments], lengths)
-    return f_out, moving
-
-
-def _assemble(p, segments, dyn, x_start, jump_at, jump_x, updates, pool) -> MotionResult:
-    """V, x, F_dr and `moving` on the whole time base from the event loop's segments."""
-    n, h, k0 = p.n, p.dt_s / 2, p.start_index
-    piecewise = pool.submit(_piecewise, p, segments)
-    v_out, x_out = np.zeros(n), np.zeros(n)
-    starts = [seg.start for seg in segments]
-    for seg, hi in zip(segments, starts[1:] + [n], strict=True):
-        if seg.s != 0:
-            dyn.speeds(
-                seg.anchor, seg.v_mps, seg.s, seg.fdr_n, seg.start, hi, out=v_out[seg.start : hi]
-            )
-    step = v_out[k0 + 1 :] + v_out[k0:-1]  # x increments by eq. (17)
-    step *= h
-    np.add.at(step, np.asarray(jump_at, dtype=np.int64) - (k0 + 1), jump_x)
-    x_out[k0] = x_start
-    prefix_sum(step, x_out[k0 + 1 :], pool)
-    x_out[k0 + 1 :] += x_start
-    return MotionResult(v_out, x_out, *piecewise.result(), *updates.arrays())
+    anchored, offset, last_time, rested, count = False, 0.0, 0.0, False, 0
+    for k in range(k0, n):
+        v_prev, x_prev = v, x
+        if k > k0:
+            if s == 0:  # at rest: leave only when the drive exceeds F_dr
+                drive = h * (force[k] + force[k - 1])
+                if abs(drive) > fdr * dt:
+                    s = 1 if drive > 0 else -1
+                    v = (drive - s * fdr * dt) / mass * gain
+                else:
+                    v = 0.0
+            else:
+                drive = h * (force[k] + force[k - 1] - 2 * s * fdr)
+                v = (v_prev * keep + drive / mass) * gain
+                if s * v <= 0.0:  # would reverse: stops instead
+                    v, s = 0.0, 0
+            x = x_prev + h * (v + v_prev)  # eq. (17)
+            if s == 0:
+                rested = True
+        while j < n_vo and vo_index[j] == k:  # VO poses (Sec. IV), as _Updates.apply
+            w = vo_weight[j]
+            x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)
+            if not anchored:
+                offset, anchored = x_at - vo_x[j], True
+            else:
+                dx = x_at - (vo_x[j] + offset)
+                interval = vo_time[j] - last_time
+                full = not rested and s != 0 and interval >= min_steps * dt
+                if full:
+                    v, fdr = iso_update(dx, v, fdr, interval, mass, gamma_1, gamma_2, s)
+                    if s * v <= 0.0:
+                        v, s = 0.0, 0
+                up_time[count], up_dx[count], up_fdr[count] = vo_time[j], dx, fdr
+                up_full[count] = full
+                count += 1
+                x -= dx  # eq. (24)
+            last_time, rested = vo_time[j], s == 0
+            j += 1
+        v_out[k], x_out[k], fdr_out[k], moving[k] = v, x, fdr, s != 0
+    return count
