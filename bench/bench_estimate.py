@@ -1,5 +1,6 @@
 """Benchmark of issue 3: estimator core throughput (A and B), ratio to the literal
-reference, and `slipcli estimate` end to end on a one-hour 1 kHz CSV (time, peak memory).
+reference, the compiled loops' load time in a fresh process, and `slipcli estimate` end to
+end on a one-hour 1 kHz CSV (time, peak memory).
 
 Run: python bench/bench_estimate.py [--repeat 5] [--skip-e2e]
 Prints medians; the machine is shared and noisy.
@@ -9,6 +10,7 @@ from __future__ import annotations
 
 import argparse
 import statistics
+import subprocess
 import sys
 import tempfile
 import time
@@ -34,11 +36,35 @@ def _median_time(fn, repeat: int) -> float:
     return statistics.median(times)
 
 
+LOAD = """
+import time
+start = time.perf_counter()
+from slipcli.estimation.run import load_kernels
+imported = time.perf_counter()
+load_kernels()
+print(imported - start, time.perf_counter() - imported)
+"""
+
+
+def _load_times(repeat: int) -> tuple[float, float]:
+    """(import, load) seconds of the estimator in fresh processes, from numba's disk cache."""
+    runs = []
+    for _ in range(repeat):
+        out = subprocess.run([sys.executable, "-c", LOAD], capture_output=True, check=True)
+        runs.append(tuple(float(v) for v in out.stdout.split()))
+    return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--skip-e2e", action="store_true")
     args = parser.parse_args()
+    imported, loaded = _load_times(args.repeat)
+    print(
+        f"fresh process: import slipcli.estimation {imported:.2f} s,"
+        f" compiled loops from the cache {loaded:.2f} s"
+    )
     robot = Robot()
     cols = hour_columns()
     aligned = align(log_from_columns("hour", robot, cols), robot)
@@ -68,7 +94,7 @@ def main() -> None:
             f"Estimation {method.value}: {label} integrator {n / integrator / 1e6:.1f} M samples/s"
             f" ({integrator:.3f} s), {ref_short / fast_short:.0f}x its literal reference"
             f" ({short.n / ref_short / 1e3:.0f} k samples/s);"
-            f" whole core (observer + integrator + slip + odometry)"
+            f" estimate() (observer + integrator + slip ratios + wheel odometry)"
             f" {n / core / 1e6:.1f} M samples/s ({core:.3f} s),"
             f" {core_ref_short / core_short:.0f}x the literal reference of both"
         )
