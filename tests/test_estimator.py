@@ -244,3 +244,21 @@ def test_speed_dependent_resistance_fast_matches_reference(b_ns_per_m):
     if b_ns_per_m == 20.0:  # the simulated truth: the model then beats wheel odometry
         err, err_wo = _errors(estimate(aligned, robot, Method.A), aligned)
         assert abs(err[-1]) < 0.5 * abs(err_wo[-1])
+
+
+def test_loops_compile_without_a_writable_cache_directory(monkeypatch):
+    """A read-only install whose user has no writable home: numba finds no cache locator and
+    refuses cache=True; `compiled` then compiles without the disk cache instead of failing."""
+    from numba import njit
+    from numba.core import caching
+
+    from slipcli.estimation.compiled import compiled
+
+    monkeypatch.setattr(caching.CacheImpl, "_locator_classes", [])
+
+    def twice(x):
+        return 2 * x
+
+    with pytest.raises(RuntimeError, match="no locator available"):
+        njit(cache=True)(twice)
+    assert compiled(twice)(21) == 42

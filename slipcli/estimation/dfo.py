@@ -22,8 +22,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from slipcli.estimation.compiled import compiled
 from slipcli.estimation.filters import tustin_lowpass
 from slipcli.robot import Plant
 
@@ -70,7 +70,7 @@ def driving_force(
     return WheelSignals(speed_out, force_out, plant.r_over_g_m)
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _observe(
     torque, angle, dt, alpha, beta, k_omega, k_raw, coulomb, still, r_over_g, speed_out, force_out
 ):

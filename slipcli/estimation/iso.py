@@ -16,10 +16,10 @@ up to the sign convention of dF): trace g1 - g2, determinant 0, eigenvalues 0 an
 
 from __future__ import annotations
 
-from numba import njit
+from slipcli.estimation.compiled import compiled
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def iso_update(
     dx_m: float,
     v_mps: float,

@@ -27,8 +27,8 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from numba import njit
 
+from slipcli.estimation.compiled import compiled
 from slipcli.estimation.iso import iso_update
 
 # Shortest VO interval, in estimator steps, from which V and F_dr are corrected.
@@ -171,7 +171,7 @@ def slip_ratio(v_w: np.ndarray, v: np.ndarray, epsilon: float) -> np.ndarray:
     return out
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _slip_ratio(v_w, v, epsilon, out):
     for k in range(v.size):
         wheel, body = v_w[k], v[k]
@@ -293,7 +293,7 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     )
 
 
-@njit(cache=True, nogil=True)
+@compiled
 def _integrate(
     force,
     dt,
