@@ -19,7 +19,7 @@ from typing import Any
 from xml.etree import ElementTree
 
 from slipcli.errors import ConfigError, NoVoError, SlipError
-from slipcli.estimation.run import load_kernels
+from slipcli.estimation.run import Method, load_kernels
 from slipcli.logs import SUPPORTED, is_bag_dir
 
 # Summary columns: identification, then metrics (the names gates use), then status.
@@ -28,12 +28,13 @@ METRICS = (
     "distance_m",
     "rmse_m",
     "final_error_m",
-    "max_error_m",
+    "max_m",
     "drift_pct",
     "wo_rmse_m",
     "wo_final_error_m",
-    "wo_max_error_m",
+    "wo_max_m",
     "wo_drift_pct",
+    "baseline_rmse_m",
     "improvement",
     "fdr_final_n",
     "fdr_mean_n",
@@ -41,7 +42,7 @@ METRICS = (
     "wo_vo_drift_rmse_m",
 )
 LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct"))} - {"distance_m"}
-COLUMNS = ("run", "method", *METRICS, "status", "message")
+COLUMNS = ("run", "method", "best_baseline", *METRICS, "status", "message")
 _OPS = {
     ">": operator.gt,
     ">=": operator.ge,
@@ -52,6 +53,11 @@ _OPS = {
 }
 
 
+# --method values beyond single methods: both = A and B (the paper's), all = every method.
+METHOD_SETS = {"both": ("A", "B"), "all": tuple(m.value for m in Method)}
+BATCH_METHODS = (*(m.value for m in Method), *METHOD_SETS)
+
+
 @dataclass(frozen=True)
 class Job:
     log: str
@@ -59,7 +65,7 @@ class Job:
     robot: str | None
     method: str
     out_dir: str
-    optional: bool = False  # B within --method both: skipped, not an error, without VO
+    optional: bool = False  # B within --method both/all: skipped, not an error, without VO
 
 
 def discover(folder: Path, exclude: Path | None = None) -> list[Path]:
@@ -93,28 +99,28 @@ def robot_for(log: Path, default: Path | None) -> Path | None:
 
 
 def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = "") -> dict:
-    row: dict[str, Any] = {"run": job.name, "method": job.method}
+    row: dict[str, Any] = {"run": job.name, "method": job.method, "best_baseline": None}
     row.update({m: None for m in METRICS})
     if report is not None:
         row.update(
             duration_s=report["duration_s"],
             distance_m=report["distance_m"],
             fdr_final_n=report["fdr"]["final_n"],
-            fdr_mean_n=report["fdr"]["mean_after_updates_n"],
+            fdr_mean_n=report["fdr"].get("mean_after_updates_n"),
         )
-        pos = report.get("position")
+        pos = report.get("position") or report.get("holdout")
         if pos:
-            est, wo = pos["estimate"], pos["wheel_odometry"]
-            for key in ("rmse_m", "final_error_m", "max_error_m", "drift_pct"):
+            est, wo = pos["tracks"]["estimate"], pos["tracks"]["wheel_odometry"]
+            for key in ("rmse_m", "final_error_m", "max_m", "drift_pct"):
                 row[key], row[f"wo_{key}"] = est[key], wo[key]
-            if est["rmse_m"] > 0:
-                row["improvement"] = wo["rmse_m"] / est["rmse_m"]
+            row["improvement"] = pos["improvement"]
+            row["best_baseline"] = pos["best_baseline"]
+            if pos["best_baseline"] is not None:
+                row["baseline_rmse_m"] = pos["tracks"][pos["best_baseline"]]["rmse_m"]
         vo = report.get("vo_intervals")
         if vo:
-            row["vo_drift_rmse_m"] = vo["estimate"]["rmse_m"]
-            row["wo_vo_drift_rmse_m"] = vo["wheel_odometry"]["rmse_m"]
-            if not pos and vo["estimate"]["rmse_m"] > 0:
-                row["improvement"] = vo["wheel_odometry"]["rmse_m"] / vo["estimate"]["rmse_m"]
+            row["vo_drift_rmse_m"] = vo["tracks"]["estimate"]["rmse_m"]
+            row["wo_vo_drift_rmse_m"] = vo["tracks"]["wheel_odometry"]["rmse_m"]
     row.update(status=status, message=message)
     return row
 
@@ -202,24 +208,39 @@ def _num(value: Any) -> str:
     return "n/a" if value is None else f"{value:.4g}"
 
 
+SIGNED = {"final_error_m", "wo_final_error_m"}  # aggregated by magnitude: signs must not cancel
+
+
 def aggregates(rows: list[dict]) -> list[dict]:
+    """Mean, median and worst of every metric, per method (A rows with A rows)."""
     ok = [r for r in rows if r["status"] in ("ok", "fail")]
+    methods = list(dict.fromkeys(r["method"] for r in ok))
     out = []
-    for label in ("mean", "median", "worst"):
-        agg: dict[str, Any] = {"run": label, "method": "", "status": "", "message": ""}
-        for m in METRICS:
-            values = [r[m] for r in ok if r[m] is not None and not math.isnan(r[m])]
-            if not values:
-                agg[m] = None
-            elif label == "mean":
-                agg[m] = statistics.fmean(values)
-            elif label == "median":
-                agg[m] = statistics.median(values)
-            elif m == "improvement":
-                agg[m] = min(values)
-            else:
-                agg[m] = max(values, key=abs) if m in LOWER_IS_BETTER else None
-        out.append(agg)
+    for method in methods:
+        mine = [r for r in ok if r["method"] == method]
+        for label in ("mean", "median", "worst"):
+            agg: dict[str, Any] = {
+                "run": label,
+                "method": method,
+                "best_baseline": None,
+                "status": "",
+                "message": "",
+            }
+            for m in METRICS:
+                values = [r[m] for r in mine if r[m] is not None and not math.isnan(r[m])]
+                if m in SIGNED:
+                    values = [abs(v) for v in values]
+                if not values:
+                    agg[m] = None
+                elif label == "mean":
+                    agg[m] = statistics.fmean(values)
+                elif label == "median":
+                    agg[m] = statistics.median(values)
+                elif m == "improvement":
+                    agg[m] = min(values)
+                else:
+                    agg[m] = max(values) if m in LOWER_IS_BETTER else None
+            out.append(agg)
     return out
 
 
@@ -264,6 +285,8 @@ def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
         "duration_s",
         "distance_m",
         "rmse_m",
+        "best_baseline",
+        "baseline_rmse_m",
         "wo_rmse_m",
         "improvement",
         "final_error_m",
@@ -280,6 +303,10 @@ def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
     ]
     for row in [*rows, *aggs]:
         cells = [row[c] if isinstance(row[c], str) else _num(row[c]) for c in cols]
+        cells = [
+            c if c != "n/a" or row[col] is not None else ""
+            for c, col in zip(cells, cols, strict=True)
+        ]
         lines.append("| " + " | ".join(cells) + " |")
     problems = [r for r in rows if r["message"]]
     if problems:
@@ -299,10 +326,10 @@ def make_jobs(
         rel = log.relative_to(folder)
         name = rel.as_posix()
         robot_file = robot_for(log, robot)
-        methods = ("A", "B") if method == "both" else (method,)
+        methods = METHOD_SETS.get(method, (method,))
         for m in methods:
             target = out / rel.parent / log_stem(log)
-            if method == "both":
+            if len(methods) > 1:
                 target = target / m
             jobs.append(
                 Job(
@@ -311,7 +338,7 @@ def make_jobs(
                     str(robot_file) if robot_file else None,
                     m,
                     str(target),
-                    optional=method == "both" and m == "B",
+                    optional=len(methods) > 1 and m == "B",
                 )
             )
     return jobs
@@ -391,8 +418,8 @@ def run_batch(
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: not a folder")
-    if method not in ("A", "B", "both"):
-        raise ConfigError(f"--method must be A, B or both, got '{method}'")
+    if method not in BATCH_METHODS:
+        raise ConfigError(f"--method must be one of {', '.join(BATCH_METHODS)}, got '{method}'")
     parsed = [parse_gate(g) for g in gates]
     base = load_baseline(Path(baseline)) if baseline else None
     out = Path(out_dir) if out_dir else folder / "slipcli-batch"

@@ -15,11 +15,13 @@ from typing import Any
 import click
 
 from slipcli import __version__
-from slipcli.batch import run_batch
+from slipcli.batch import BATCH_METHODS, run_batch
 from slipcli.errors import SlipError
+from slipcli.estimation.run import Method
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
+from slipcli.report.markdown import summary_text
 from slipcli.robot import load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
 from slipcli.sim.scenarios import SCENARIOS
@@ -114,37 +116,8 @@ def _progress(log_path: Path):
 
 
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
-    def num(value, fmt="{:.4f}"):
-        return "n/a" if value is None else fmt.format(value)
-
-    lines = [
-        f"{report['log']}: Estimation {report['method']}, {report['duration_s']:.1f} s,"
-        f" {report['samples']} samples, {report['distance_m']:.3f} m travelled",
-    ]
-    blocks = [("position", "vs truth", "m"), ("vo_intervals", "drift per VO interval", "m")]
-    for key, title, _ in blocks:
-        block = report.get(key)
-        if not block:
-            continue
-        lines.append(f"  {title:<28} {'estimate':>12} {'wheel odom.':>12}")
-        for metric, value in block["estimate"].items():
-            lines.append(
-                f"  {metric:<28} {num(value):>12} {num(block['wheel_odometry'][metric]):>12}"
-            )
-    if report.get("velocity"):
-        v = report["velocity"]
-        lines.append(
-            f"  {'velocity rmse_mps':<28} {num(v['estimate']['rmse_mps']):>12}"
-            f" {num(v['wheel_odometry']['rmse_mps']):>12}"
-        )
-    f = report["fdr"]
-    lines.append(
-        f"  F_dr_hat: {f['initial_n']:.3g} N -> {f['final_n']:.4g} N"
-        f" (mean after updates {num(f['mean_after_updates_n'], '{:.4g}')} N;"
-        f" {f['full_updates']}/{f['vo_updates']} VO updates corrected F_dr)"
-    )
-    lines.append(f"  wrote {out_dir}/ (trajectory.csv, report.json, report.md, overview.png)")
-    return "\n".join(lines)
+    written = "trajectory.csv, report.json, report.md, overview.png"
+    return summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
 
 
 @cli.command()
@@ -152,9 +125,11 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
 @robot_option
 @click.option(
     "--method",
-    type=click.Choice(["A", "B"]),
+    type=click.Choice([m.value for m in Method]),
     default=None,
-    help="A: constant F_dr; B: with VO updates. Default: B if the log has VO, else A.",
+    help="A: constant F_dr; B: with VO updates (the paper's); kalman: Kalman filter of the same"
+    " model with wheel speed and VO; smoothed: its RTS smoother (offline)."
+    " Default: B if the log has VO, else A.",
 )
 @click.option(
     "--fdr",
@@ -178,9 +153,16 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     default=None,
     help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
 )
+@click.option(
+    "--holdout-vo",
+    type=click.IntRange(min=2),
+    default=None,
+    metavar="K",
+    help="Withhold every K-th VO pose from fusion and score every method and baseline on them.",
+)
 @json_option("the report")
 def estimate(
-    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, as_json
+    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, holdout_vo, as_json
 ) -> None:
     """Estimate position, velocity, slip and F_dr from LOG and write a report.
 
@@ -201,6 +183,7 @@ def estimate(
             force=force,
             mcap_out=mcap_out,
             tum_out=tum_out,
+            holdout_vo=holdout_vo,
             progress=progress,
         )
     _warn(run.report["warnings"])
@@ -309,10 +292,11 @@ def info(log: Path, robot_path, as_json) -> None:
 @robot_option
 @click.option(
     "--method",
-    type=click.Choice(["A", "B", "both"]),
+    type=click.Choice(list(BATCH_METHODS)),
     default="B",
     show_default=True,
-    help="both: A and B for each run (B skipped for runs without VO).",
+    help="A, B, kalman or smoothed; both: A and B; all: every method (B is skipped for runs"
+    " without VO).",
 )
 @out_option("FOLDER/slipcli-batch")
 @click.option(
@@ -420,14 +404,14 @@ def _batch_summary(result) -> str:
         return "n/a" if v is None else f"{v:.4g}"
 
     lines = [
-        f"{'run':<36} {'method':<6} {'status':<7} {'rmse_m':>9} {'wo_rmse_m':>10}"
-        f" {'improve':>8} {'drift%':>8}"
+        f"{'run':<36} {'method':<8} {'status':<7} {'rmse_m':>9} {'baseline':>14}"
+        f" {'its rmse_m':>10} {'improve':>8} {'drift%':>8}"
     ]
     for r in [*result.rows, *result.aggregates]:
         lines.append(
-            f"{r['run']:<36} {r['method']:<6} {r['status']:<7} {num(r['rmse_m']):>9}"
-            f" {num(r['wo_rmse_m']):>10} {num(r['improvement']):>8}"
-            f" {num(r['drift_pct']):>8}"
+            f"{r['run']:<36} {r['method']:<8} {r['status']:<7} {num(r['rmse_m']):>9}"
+            f" {r['best_baseline'] or '':>14} {num(r['baseline_rmse_m']):>10}"
+            f" {num(r['improvement']):>8} {num(r['drift_pct']):>8}"
         )
         if r.get("message"):
             lines.append(f"    {r['message']}")

@@ -5,6 +5,7 @@ The CLI calls these and prints; they compute, and raise SlipError for what a use
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -15,7 +16,13 @@ import numpy as np
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.run import Estimate, Method, estimate
-from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
+from slipcli.evaluation.metrics import (
+    baseline_tracks,
+    compute_metrics,
+    split_vo,
+    truth_on_grid,
+    vo_interval_errors,
+)
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
@@ -24,10 +31,10 @@ from slipcli.report.files import (
     atomic_dir,
     atomic_file,
     check_target,
-    report_markdown,
     to_json,
     write_table,
 )
+from slipcli.report.markdown import report_markdown
 from slipcli.report.plots import overview_figure
 from slipcli.robot import (
     Plant,
@@ -105,12 +112,16 @@ def run_estimate(
     force: bool = False,
     mcap_out: str | Path | None = None,
     tum_out: str | Path | None = None,
+    holdout_vo: int | None = None,
     progress: Progress = _quiet,
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
     `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove) and TUM (for evo).
+    `holdout_vo` K withholds every K-th VO pose from fusion and scores every track on them.
     """
+    if holdout_vo is not None and holdout_vo < 2:
+        raise ConfigError(f"--holdout-vo must be an integer >= 2, got {holdout_vo}")
     log_path = Path(log_path)
     robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
@@ -120,10 +131,17 @@ def run_estimate(
     with atomic_dir(out, force) as tmp:
         progress("reading")
         aligned = align(open_log(log_path, robot), robot)
+        if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
+            raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
+        fused, withheld = split_vo(aligned.vo, holdout_vo)
+        aligned = dataclasses.replace(aligned, vo=fused)
         progress("estimating")
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
-        report = compute_metrics(est, aligned)
+        report = compute_metrics(est, aligned, baseline_tracks(est, aligned, robot), withheld)
+        if "holdout" in report:
+            report["holdout"]["every"] = holdout_vo
+            report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,

@@ -61,14 +61,18 @@ def test_batch_summary_error_row_and_exit_code(runs, tmp_path):
     report = json.loads((out / "paper_low" / "report.json").read_text())
     assert report["fdr"]["initial_n"] == 12.0
     assert json.loads((out / "paper" / "report.json").read_text())["fdr"]["initial_n"] == 16.0
-    assert [a["run"] for a in summary["aggregates"]] == ["mean", "median", "worst"]
+    assert [(a["run"], a["method"]) for a in summary["aggregates"]] == [
+        ("mean", "B"),
+        ("median", "B"),
+        ("worst", "B"),
+    ]
     assert (out / "summary.csv").exists() and "| paper.csv |" in (out / "summary.md").read_text()
 
 
 def test_gates_pass_and_fail(runs, tmp_path):
     (runs / "broken.csv").unlink()
     ok = run(
-        runs, "--out", tmp_path / "a", "--fail-if", "rmse_m > 0.05", "--fail-if", "improvement < 2"
+        runs, "--out", tmp_path / "a", "--fail-if", "rmse_m > 0.05", "--fail-if", "improvement < 0.5"
     )
     assert ok.exit_code == 0, ok.output
     bad = run(runs, "--out", tmp_path / "b", "--fail-if", "rmse_m > 0.008")

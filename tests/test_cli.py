@@ -53,8 +53,10 @@ def test_estimate_writes_all_outputs(paper_log):
     report = json.loads((out / "report.json").read_text())
     assert report["method"] == "B"  # the log has VO
     pos = report["position"]
-    assert pos["estimate"]["rmse_m"] < pos["wheel_odometry"]["rmse_m"]
-    assert "final_error_m" in result.output and "wheel odom." in result.output
+    assert pos["tracks"]["estimate"]["rmse_m"] < pos["tracks"]["wheel_odometry"]["rmse_m"]
+    assert "Position error vs truth [m]  (truth)" in result.output
+    assert "wheel_odometry" in result.output and "vo_reset" in result.output
+    assert "best baseline that uses no more information than B" in result.output
     assert (out / "overview.png").read_bytes()[:4] == b"\x89PNG"
     assert "## Position error vs truth" in (out / "report.md").read_text()
 
@@ -66,7 +68,7 @@ def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
     assert report["method"] == "A" and report["fdr"]["final_n"] == 14.0
-    assert report["position"]["estimate"]["final_error_m"] > 1.0  # Fig. 8
+    assert report["position"]["tracks"]["estimate"]["final_error_m"] > 1.0  # Fig. 8
 
 
 def test_estimate_without_truth_reports_vo_intervals(tmp_path):
@@ -76,7 +78,7 @@ def test_estimate_without_truth_reports_vo_intervals(tmp_path):
     frame.to_csv(tmp_path / "notruth.csv", index=False)
     result = run("estimate", tmp_path / "notruth.csv", "--json")
     report = json.loads(result.output)
-    assert report["reference"] == "vo" and "position" not in report
+    assert report["reference"] == "vo_intervals" and "position" not in report
     assert report["vo_intervals"]["count"] > 5
 
 

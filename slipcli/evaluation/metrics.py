@@ -1,36 +1,112 @@
-"""Errors of an Estimate against truth (or VO when there is no truth), beside wheel odometry."""
+"""Errors of an estimate and of its baselines, on the same reference, scored the same way.
+
+Tracks are position (and velocity) series on the estimator's time base: the estimate, plain
+wheel odometry, and the VO baselines (wheel odometry reset at each VO pose, a wheel-speed +
+VO Kalman filter and its smoother; `estimation.baselines`). The reference is the truth when
+the log has it; with `--holdout-vo K` the withheld VO poses score every track too, so a
+VO-fused method is judged on poses it never saw.
+
+Statistics follow evo's APE: rmse, mean, median, std, min and max of the absolute error,
+plus the signed final error and the drift (final |error| per distance travelled).
+
+`improvement` is the best *fair* baseline's rmse over the estimate's: a baseline is fair
+when it uses no more information than the method (FAIR_BASELINES).
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
-from slipcli.data import Aligned
-from slipcli.estimation.run import Estimate, Method
+from slipcli.data import Aligned, VoTrack
+from slipcli.estimation.baselines import vo_baselines
+from slipcli.estimation.run import Estimate
+from slipcli.robot import Robot
+
+CAUSAL_VO_BASELINES = ("wheel_odometry", "vo_reset", "wheel_kf")
+# Method -> the baselines that use no more information than it does.
+FAIR_BASELINES: dict[str, tuple[str, ...]] = {
+    "A": ("wheel_odometry",),  # no VO, causal: only plain wheel odometry is comparable
+    "B": CAUSAL_VO_BASELINES,
+    "kalman": CAUSAL_VO_BASELINES,
+    "smoothed": (*CAUSAL_VO_BASELINES, "wheel_rts"),  # offline: the smoother baseline too
+}
 
 
-def _position_stats(error_m: np.ndarray, distance_m: float) -> dict[str, float]:
-    final = float(error_m[-1])
-    return {
-        "final_error_m": final,
-        "rmse_m": float(np.sqrt(np.mean(error_m**2))),
-        "max_error_m": float(np.max(np.abs(error_m))),
-        "drift_pct": float(abs(final) / distance_m * 100.0) if distance_m > 0 else float("nan"),
-    }
+@dataclass(frozen=True)
+class Scored:
+    """One track to score: positions (and velocities, if it has them) on the time base."""
+
+    name: str
+    x_m: np.ndarray
+    v_mps: np.ndarray | None = None
 
 
-def _rms_max(error: np.ndarray, unit: str) -> dict[str, float]:
+def baseline_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[Scored]:
+    """The VO baselines on the estimate's time base, from the same wheel speeds and the same
+    fused VO poses (those inside the estimated span); none without VO."""
+    vo, t = aligned.vo, est.time_s
+    if vo is None:
+        return []
+    inside = (vo.time_s >= t[est.start_index]) & (vo.time_s <= t[-1])
+    if np.count_nonzero(inside) < 2:
+        return []
+    along = vo.along_track_m()[inside]
+    tracks = vo_baselines(
+        t, est.v_wo_mps, est.x_wo_m, vo.time_s[inside], along - along[0], None, robot
+    )
+    return [Scored(tr.name, tr.x_m, tr.v_mps) for tr in tracks]
+
+
+def error_stats(error: np.ndarray, unit: str = "m") -> dict[str, float]:
+    """evo's statistics of |error| (rmse, mean, median, std, min, max), in `unit`."""
     if error.size == 0:
-        return {f"rmse_{unit}": float("nan"), f"max_error_{unit}": float("nan")}
+        return {
+            f"{k}_{unit}": float("nan") for k in ("rmse", "mean", "median", "std", "min", "max")
+        }
+    a = np.abs(error)
     return {
-        f"rmse_{unit}": float(np.sqrt(np.mean(error**2))),
-        f"max_error_{unit}": float(np.max(np.abs(error))),
+        f"rmse_{unit}": float(np.sqrt(np.mean(a**2))),
+        f"mean_{unit}": float(np.mean(a)),
+        f"median_{unit}": float(np.median(a)),
+        f"std_{unit}": float(np.std(a)),
+        f"min_{unit}": float(np.min(a)),
+        f"max_{unit}": float(np.max(a)),
     }
+
+
+def position_stats(error_m: np.ndarray, distance_m: float) -> dict[str, float]:
+    """`error_stats` plus the signed final error and the final drift in % of distance."""
+    out = error_stats(error_m, "m")
+    final = float(error_m[-1]) if error_m.size else float("nan")
+    out["final_error_m"] = final
+    out["drift_pct"] = abs(final) / distance_m * 100.0 if distance_m > 0 else float("nan")
+    return out
+
+
+def split_vo(vo: VoTrack | None, every: int | None) -> tuple[VoTrack | None, VoTrack | None]:
+    """(fused, withheld): every `every`-th pose (the 1st pose is never withheld) is withheld.
+
+    With `every` None or the log without VO, all poses are fused and none withheld.
+    """
+    if vo is None or not every:
+        return vo, None
+    index = np.arange(vo.time_s.size)
+    held = (index % every == every - 1) & (index > 0)
+
+    def pick(mask: np.ndarray) -> VoTrack:
+        return VoTrack(vo.time_s[mask], vo.x_m[mask], vo.y_m[mask], vo.yaw_rad[mask])
+
+    return pick(~held), pick(held)
 
 
 def truth_on_grid(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]:
-    """Truth signals interpolated onto the estimate's time base (only those present)."""
+    """Truth signals interpolated onto the estimate's time base (only those present).
+
+    Truth position is shifted to start where wheel odometry starts (the estimate's frame).
+    """
     truth = aligned.truth
     out: dict[str, np.ndarray] = {}
     if truth is None:
@@ -45,14 +121,23 @@ def truth_on_grid(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]:
     return out
 
 
+def _distance_m(est: Estimate, truth: dict[str, np.ndarray], dt_s: float) -> float:
+    if "v_mps" in truth:
+        return float(np.sum(np.abs(truth["v_mps"])) * dt_s)
+    if "x_m" in truth:
+        return float(np.sum(np.abs(np.diff(truth["x_m"]))))
+    return float(np.sum(np.abs(est.v_mps)) * dt_s)
+
+
 def vo_interval_errors(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]:
-    """Position drift between consecutive VO poses, for the estimate and for wheel odometry.
+    """Drift between consecutive (fused) VO poses, for the estimate and for wheel odometry.
 
     For Estimation B that is the observer's innovation (x_hat - x_VO before each reset);
-    for A and wheel odometry, the change in position over each interval minus VO's.
+    for A and wheel odometry, the change in position over each interval minus VO's. Only
+    A and B: a filter's or smoother's corrected track has no comparable drift.
     """
     vo = aligned.vo
-    if vo is None or vo.time_s.size < 2:
+    if vo is None or vo.time_s.size < 2 or est.method.value not in ("A", "B"):
         return {}
     t = est.time_s
     keep = (vo.time_s >= t[est.start_index]) & (vo.time_s <= t[-1])
@@ -61,62 +146,135 @@ def vo_interval_errors(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]
         return {}
     d_vo = np.diff(along)
     d_wo = np.diff(np.interp(times, t, est.x_wo_m))
-    if est.method is Method.B:
+    if est.method.value == "B":
         drift = est.update_dx_m
     else:
         drift = np.diff(np.interp(times, t, est.x_m)) - d_vo
     return {"time_s": times[1:], "estimate": drift, "wheel_odometry": d_wo - d_vo}
 
 
-def compute_metrics(est: Estimate, aligned: Aligned) -> dict[str, Any]:
-    """The report's numbers: position, velocity and slip errors; F_dr; VO-interval drift."""
+def holdout_errors(
+    track_x_m: np.ndarray, time_s: np.ndarray, fused: VoTrack, withheld: VoTrack
+) -> np.ndarray:
+    """A track's position error at the withheld VO poses.
+
+    VO's frame is anchored to the track at the first fused pose (as B anchors it), so the
+    error is the track's displacement since then minus VO's, along the direction of travel
+    of that first pose.
+    """
+    dx, dy = withheld.x_m - fused.x_m[0], withheld.y_m - fused.y_m[0]
+    yaw0 = fused.yaw_rad[0] if np.isfinite(fused.yaw_rad[0]) else 0.0
+    vo_moved = dx * np.cos(yaw0) + dy * np.sin(yaw0)
+    x_first = np.interp(fused.time_s[0], time_s, track_x_m)
+    return np.interp(withheld.time_s, time_s, track_x_m) - x_first - vo_moved
+
+
+def _compare(
+    stats: dict[str, dict[str, float]], method: str, key: str = "rmse_m"
+) -> dict[str, Any]:
+    """The best fair baseline and the improvement ratio for one block of track statistics."""
+    fair = [b for b in FAIR_BASELINES.get(method, ("wheel_odometry",)) if b in stats]
+    values = {b: stats[b][key] for b in fair if np.isfinite(stats[b][key])}
+    est = stats["estimate"][key]
+    if not values:
+        return {"fair_baselines": fair, "best_baseline": None, "improvement": None}
+    best = min(values, key=values.get)
+    ratio = values[best] / est if est > 0 and np.isfinite(est) else None
+    return {"fair_baselines": fair, "best_baseline": best, "improvement": ratio}
+
+
+def compute_metrics(
+    est: Estimate,
+    aligned: Aligned,
+    baselines: list[Scored] = (),
+    withheld: VoTrack | None = None,
+) -> dict[str, Any]:
+    """The report's numbers for every track: position, velocity and slip errors; F_dr; VO.
+
+    `aligned` carries the VO poses that were fused; `withheld` the ones kept for scoring.
+    """
     truth = truth_on_grid(est, aligned)
     t = est.time_s
-    dt = aligned.dt_s
-    if "v_mps" in truth:
-        distance = float(np.sum(np.abs(truth["v_mps"])) * dt)
-    elif "x_m" in truth:
-        distance = float(np.sum(np.abs(np.diff(truth["x_m"]))))
-    else:
-        distance = float(np.sum(np.abs(est.v_mps)) * dt)
+    method = est.method.value
+    distance = _distance_m(est, truth, aligned.dt_s)
+    tracks = [
+        Scored("estimate", est.x_m, est.v_mps),
+        Scored("wheel_odometry", est.x_wo_m, est.v_wo_mps),
+        *baselines,
+    ]
+    has_updates = est.update_time_s.size > 0
     full = est.update_full
+    fdr: dict[str, Any] = {"initial_n": est.fdr0_n, "final_n": float(est.fdr_n[-1])}
+    if has_updates:
+        fdr.update(
+            mean_after_updates_n=float(np.mean(est.update_fdr_n[full])) if full.any() else None,
+            vo_updates=int(est.update_time_s.size),
+            full_updates=int(np.count_nonzero(full)),
+        )
     report: dict[str, Any] = {
-        "method": est.method.value,
+        "method": method,
         "samples": int(t.size),
         "duration_s": float(t[-1] - t[0]),
         "distance_m": distance,
-        "reference": "truth" if "x_m" in truth else ("vo" if aligned.vo is not None else None),
-        "fdr": {
-            "initial_n": est.fdr0_n,
-            "final_n": float(est.fdr_n[-1]),
-            "mean_after_updates_n": float(np.mean(est.update_fdr_n[full])) if full.any() else None,
-            "vo_updates": int(est.update_time_s.size),
-            "full_updates": int(np.count_nonzero(full)),
-        },
+        "reference": "truth" if "x_m" in truth else ("vo_holdout" if withheld else None),
+        # without either, the drift between VO poses is the only reference (set below)
+        "tracks": [tr.name for tr in tracks],
+        "fdr": fdr,
     }
     if "x_m" in truth:
-        report["position"] = {
-            "estimate": _position_stats(est.x_m - truth["x_m"], distance),
-            "wheel_odometry": _position_stats(est.x_wo_m - truth["x_m"], distance),
+        stats = {tr.name: position_stats(tr.x_m - truth["x_m"], distance) for tr in tracks}
+        report["position"] = {"reference": "truth", "tracks": stats, **_compare(stats, method)}
+    if withheld is not None and withheld.time_s.size and aligned.vo is not None:
+        inside = (withheld.time_s >= t[est.start_index]) & (withheld.time_s <= t[-1])
+        held = VoTrack(
+            withheld.time_s[inside],
+            withheld.x_m[inside],
+            withheld.y_m[inside],
+            withheld.yaw_rad[inside],
+        )
+        fused = aligned.vo
+        first = np.searchsorted(fused.time_s, t[est.start_index])  # B's anchor: first in span
+        fused = VoTrack(*(a[first:] for a in (fused.time_s, fused.x_m, fused.y_m, fused.yaw_rad)))
+        stats = {
+            tr.name: position_stats(holdout_errors(tr.x_m, t, fused, held), distance)
+            for tr in tracks
+        }
+        report["holdout"] = {
+            "reference": "withheld VO poses",
+            "poses_fused": int(aligned.vo.time_s.size),
+            "poses_withheld": int(held.time_s.size),
+            "tracks": stats,
+            **_compare(stats, method),
         }
     if "v_mps" in truth:
         report["velocity"] = {
-            "estimate": _rms_max(est.v_mps - truth["v_mps"], "mps"),
-            "wheel_odometry": _rms_max(est.v_wo_mps - truth["v_mps"], "mps"),
+            "reference": "truth",
+            "tracks": {
+                tr.name: error_stats(tr.v_mps - truth["v_mps"], "mps")
+                for tr in tracks
+                if tr.v_mps is not None
+            },
         }
     slip_truth = {k: truth[f"slip_{k[0]}"] for k in ("left", "right") if f"slip_{k[0]}" in truth}
     if slip_truth:
-        # Slip is only defined while the robot moves.
-        moving = np.abs(truth.get("v_mps", est.v_mps)) > 0.02
+        moving = np.abs(truth.get("v_mps", est.v_mps)) > 0.02  # slip is defined while moving
         report["slip"] = {
-            side: _rms_max((getattr(est, f"slip_{side[0]}") - values)[moving], "ratio")
-            for side, values in slip_truth.items()
+            "reference": "truth",
+            **{
+                side: error_stats((getattr(est, f"slip_{side[0]}") - values)[moving], "ratio")
+                for side, values in slip_truth.items()
+            },
         }
     intervals = vo_interval_errors(est, aligned)
     if intervals:
+        if report["reference"] is None:
+            report["reference"] = "vo_intervals"
         report["vo_intervals"] = {
+            "reference": "change of VO position between consecutive fused poses",
             "count": int(intervals["time_s"].size),
-            "estimate": _rms_max(intervals["estimate"], "m"),
-            "wheel_odometry": _rms_max(intervals["wheel_odometry"], "m"),
+            "tracks": {
+                "estimate": error_stats(intervals["estimate"], "m"),
+                "wheel_odometry": error_stats(intervals["wheel_odometry"], "m"),
+            },
         }
     return report

@@ -1,0 +1,145 @@
+"""report.md and the terminal summary, from the report dictionary of `evaluation.metrics`.
+
+Every table names its reference and the tracks it compares, so a VO-fused estimate is never
+set only against wheel odometry without VO.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+TRACK_INFO = {
+    "estimate": "this run's estimate",
+    "wheel_odometry": "wheel odometry (wheels only, no VO)",
+    "vo_reset": "wheel odometry reset to each VO pose (causal)",
+    "wheel_kf": "Kalman filter of wheel speed + VO (causal)",
+    "wheel_rts": "RTS smoother of wheel speed + VO (offline)",
+}
+METHOD_INFO = {
+    "A": "Estimation A (force model, constant F_dr, no VO)",
+    "B": "Estimation B (A + the paper's instantaneous speed observer on VO)",
+    "kalman": "Kalman filter of the force model with wheel speed and VO (causal)",
+    "smoothed": "RTS smoother of the kalman filter (offline: uses the future)",
+}
+# (report key, title, unit, statistics shown)
+BLOCKS = (
+    ("position", "Position error vs truth", "m", ("rmse", "mean", "median", "std", "max")),
+    ("holdout", "Position error at withheld VO poses", "m", ("rmse", "mean", "median", "max")),
+    ("velocity", "Velocity error vs truth", "mps", ("rmse", "mean", "max")),
+    ("vo_intervals", "Drift between consecutive VO poses", "m", ("rmse", "mean", "max")),
+)
+
+
+def fmt(value: Any, digits: int = 4) -> str:
+    if value is None or (isinstance(value, float) and not math.isfinite(value)):
+        return "n/a"
+    if isinstance(value, float):
+        return f"{value:.{digits}g}"
+    return str(value)
+
+
+def _label(name: str, method: str) -> str:
+    return f"estimate ({method})" if name == "estimate" else name
+
+
+def comparison_line(block: dict[str, Any], method: str) -> str:
+    """'improvement 1.8x over wheel_kf, the best fair baseline (...)' or why there is none."""
+    best = block.get("best_baseline")
+    if best is None:
+        return "no fair baseline to compare with"
+    fair = ", ".join(block["fair_baselines"])
+    return (
+        f"improvement {fmt(block['improvement'], 3)}x: rmse of {best}, the best baseline that"
+        f" uses no more information than {method} ({fair}), over the estimate's"
+    )
+
+
+def report_markdown(report: dict[str, Any]) -> str:
+    """A human-readable report.md."""
+    method = report["method"]
+    lines = [
+        f"# slipcli report: {report['log']}",
+        "",
+        f"- method: {METHOD_INFO.get(method, method)}",
+        f"- duration: {fmt(report['duration_s'])} s, {report['samples']} samples",
+        f"- distance travelled: {fmt(report['distance_m'])} m",
+        f"- reference: {report['reference'] or 'none (use --holdout-vo K to score VO methods)'}",
+        f"- F_dr_hat: {fdr_line(report['fdr'])}",
+        "",
+    ]
+    for key, title, unit, stats in BLOCKS:
+        block = report.get(key)
+        if not block:
+            continue
+        lines += [f"## {title} [{unit.replace('mps', 'm/s')}]", ""]
+        lines += [f"Reference: {block['reference']}.", ""]
+        if key == "holdout":
+            lines += [
+                f"Every {block.get('every', '?')}th VO pose was withheld from fusion:"
+                f" {block['poses_fused']} poses fused, {block['poses_withheld']} withheld and"
+                " used only here; VO's frame is anchored to each track at the first fused pose.",
+                "",
+            ]
+        extra = ("final_error", "drift_pct") if key in ("position", "holdout") else ()
+        head = [f"{s}" for s in stats] + list(extra)
+        lines += ["| track | " + " | ".join(head) + " | what it is |"]
+        lines += ["|---" * (len(head) + 2) + "|"]
+        for name, values in block["tracks"].items():
+            cells = [fmt(values.get(f"{s}_{unit}")) for s in stats]
+            if extra:
+                cells += [fmt(values.get("final_error_m")), fmt(values.get("drift_pct"))]
+            info = TRACK_INFO.get(name, "")
+            if name == "estimate":
+                info = METHOD_INFO.get(method, method)
+            lines.append(f"| {_label(name, method)} | " + " | ".join(cells) + f" | {info} |")
+        lines.append("")
+        if "best_baseline" in block:
+            lines += [comparison_line(block, method) + ".", ""]
+    if report.get("slip"):
+        lines += ["## Slip ratio error vs truth (while moving)", "", "| wheel | rmse | max |"]
+        lines.append("|---|---|---|")
+        for side, stats in report["slip"].items():
+            if side == "reference":
+                continue
+            lines.append(f"| {side} | {fmt(stats['rmse_ratio'])} | {fmt(stats['max_ratio'])} |")
+        lines.append("")
+    if report.get("warnings"):
+        lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
+    lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
+    return "\n".join(lines)
+
+
+def fdr_line(fdr: dict[str, Any]) -> str:
+    text = f"initial {fmt(fdr['initial_n'])} N, final {fmt(fdr['final_n'])} N"
+    if "vo_updates" in fdr:
+        text += (
+            f", mean after updates {fmt(fdr['mean_after_updates_n'])} N"
+            f" ({fdr['full_updates']} of {fdr['vo_updates']} VO updates corrected F_dr)"
+        )
+    return text
+
+
+def summary_text(report: dict[str, Any]) -> str:
+    """The one-screen summary `slipcli estimate` prints: rmse per track, per reference."""
+    method = report["method"]
+    lines = [
+        f"{report['log']}: {METHOD_INFO.get(method, method)}, {report['duration_s']:.1f} s,"
+        f" {report['samples']} samples, {report['distance_m']:.3f} m travelled",
+    ]
+    for key, title, unit, _ in BLOCKS:
+        block = report.get(key)
+        if not block:
+            continue
+        shown = unit.replace("mps", "m/s")
+        lines.append(f"  {title} [{shown}]  ({block['reference']})")
+        lines.append(f"    {'track':<22} {'rmse':>10} {'max':>10}")
+        for name, values in block["tracks"].items():
+            lines.append(
+                f"    {_label(name, method):<22} {fmt(values.get(f'rmse_{unit}')):>10}"
+                f" {fmt(values.get(f'max_{unit}')):>10}"
+            )
+        if "best_baseline" in block:
+            lines.append(f"    {comparison_line(block, method)}")
+    lines.append(f"  F_dr_hat: {fdr_line(report['fdr'])}")
+    return "\n".join(lines)
