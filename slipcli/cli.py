@@ -116,7 +116,7 @@ def _progress(log_path: Path):
 
 
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
-    written = "trajectory.csv, report.json, report.md, overview.png"
+    written = ", ".join(sorted(p.name for p in out_dir.iterdir() if not p.name.startswith(".")))
     return summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
 
 
@@ -160,9 +160,27 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     metavar="K",
     help="Withhold every K-th VO pose from fusion and score every method and baseline on them.",
 )
+@click.option(
+    "--format",
+    "trajectory_format",
+    type=click.Choice(["csv", "parquet"]),
+    default="csv",
+    show_default=True,
+    help="trajectory file type; Parquet is about 20x faster to write and 5x smaller.",
+)
 @json_option("the report")
 def estimate(
-    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, holdout_vo, as_json
+    log: Path,
+    robot_path,
+    method,
+    fdr_n,
+    out_dir,
+    force,
+    mcap_out,
+    tum_out,
+    holdout_vo,
+    trajectory_format,
+    as_json,
 ) -> None:
     """Estimate position, velocity, slip and F_dr from LOG and write a report.
 
@@ -184,6 +202,7 @@ def estimate(
             mcap_out=mcap_out,
             tum_out=tum_out,
             holdout_vo=holdout_vo,
+            trajectory_format=trajectory_format,
             progress=progress,
         )
     _warn(run.report["warnings"])

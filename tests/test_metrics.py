@@ -1,0 +1,123 @@
+"""Metrics on hand-made inputs whose answers are worked out by hand (evo's habit), and the
+report's comparison of every track on one reference."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLE_LOGS
+
+from slipcli.cli import cli
+from slipcli.data import VoTrack
+from slipcli.evaluation.metrics import (
+    FAIR_BASELINES,
+    _compare,
+    error_stats,
+    holdout_errors,
+    position_stats,
+    split_vo,
+)
+
+
+def test_error_stats_by_hand():
+    stats = error_stats(np.array([3.0, -4.0]))
+    assert stats["rmse_m"] == pytest.approx(np.sqrt(12.5), abs=1e-15)
+    assert (stats["mean_m"], stats["median_m"], stats["std_m"]) == (3.5, 3.5, 0.5)
+    assert (stats["min_m"], stats["max_m"]) == (3.0, 4.0)
+
+
+def test_position_stats_final_and_drift():
+    stats = position_stats(np.array([0.0, 0.1, -0.2]), distance_m=4.0)
+    assert stats["final_error_m"] == -0.2  # signed
+    assert stats["drift_pct"] == pytest.approx(5.0, abs=1e-12)  # |final| per distance
+    assert np.isnan(position_stats(np.array([0.1]), 0.0)["drift_pct"])
+
+
+def test_split_vo_withholds_every_kth_but_never_the_first():
+    t = np.arange(10.0)
+    vo = VoTrack(t, t * 2, np.zeros(10), np.zeros(10))
+    fused, held = split_vo(vo, 3)
+    assert held.time_s.tolist() == [2.0, 5.0, 8.0]
+    assert fused.time_s.tolist() == [0.0, 1.0, 3.0, 4.0, 6.0, 7.0, 9.0]
+    assert split_vo(vo, None) == (vo, None)
+
+
+def test_holdout_errors_anchor_at_first_fused_pose():
+    t = np.linspace(0.0, 10.0, 1001)
+    # VO drives along a line at 30 degrees: along-track distance is 0.2 m/s * t
+    yaw = np.deg2rad(30.0)
+    vt = np.arange(0.0, 10.5, 1.0)
+    vo = VoTrack(vt, 5 + 0.2 * vt * np.cos(yaw), -1 + 0.2 * vt * np.sin(yaw), np.full(vt.size, yaw))
+    fused, held = split_vo(vo, 2)
+    # a track equal to VO up to a constant offset has no error
+    assert np.allclose(holdout_errors(0.2 * t + 7.0, t, fused, held), 0.0, atol=1e-12)
+    # a track drifting by 0.01 m/s from the first fused pose on: error 0.01 (t - t0)
+    drifting = 0.21 * t
+    assert np.allclose(holdout_errors(drifting, t, fused, held), 0.01 * held.time_s, atol=1e-12)
+
+
+def test_improvement_uses_only_fair_baselines():
+    def block(**rmse):
+        return {k: {"rmse_m": v} for k, v in rmse.items()}
+
+    stats = block(estimate=0.02, wheel_odometry=0.2, vo_reset=0.01, wheel_kf=0.015, wheel_rts=0.005)
+    assert FAIR_BASELINES["A"] == ("wheel_odometry",)
+    a = _compare(stats, "A")
+    assert (a["best_baseline"], a["improvement"]) == ("wheel_odometry", pytest.approx(10.0))
+    b = _compare(stats, "B")  # VO-fused: never against VO-less wheel odometry alone
+    assert (b["best_baseline"], b["improvement"]) == ("vo_reset", pytest.approx(0.5))
+    s = _compare(stats, "smoothed")  # offline: the offline baseline counts too
+    assert (s["best_baseline"], s["improvement"]) == ("wheel_rts", pytest.approx(0.25))
+
+
+def _estimate(*args):
+    return CliRunner().invoke(cli, ["estimate", *map(str, args)])
+
+
+def test_holdout_vo_scores_every_track_on_withheld_poses(tmp_path):
+    frame = pd.read_csv(SAMPLE_LOGS / "paper.csv")
+    frame.drop(columns=["gt_x", "gt_v", "gt_slip_l", "gt_slip_r", "gt_fdr"]).to_csv(
+        tmp_path / "run.csv", index=False
+    )
+    result = _estimate(tmp_path / "run.csv", "--holdout-vo", "3", "--json")
+    assert result.exit_code == 0, result.output
+    report = json.loads(result.output)
+    block = report["holdout"]
+    n_vo = int(frame["vo_x"].notna().sum())
+    assert report["reference"] == "vo_holdout"
+    assert block["every"] == 3 and block["poses_withheld"] == len(range(2, n_vo, 3))
+    assert block["poses_fused"] + block["poses_withheld"] == n_vo
+    assert set(block["tracks"]) == {"estimate", "wheel_odometry", *block["fair_baselines"]}
+    assert block["best_baseline"] in block["fair_baselines"]
+    # the withheld poses never reach the estimator: B made fewer VO updates than poses fused
+    assert report["fdr"]["vo_updates"] == block["poses_fused"] - 1
+
+
+def test_holdout_vo_refusals(tmp_path):
+    bad = _estimate(SAMPLE_LOGS / "paper.csv", "--holdout-vo", "1", "--out", tmp_path / "o")
+    assert bad.exit_code == 2 and "1 is not in the range x>=2" in bad.output
+    frame = pd.read_csv(SAMPLE_LOGS / "paper.csv").drop(columns=["vo_x", "vo_y", "vo_yaw"])
+    frame.to_csv(tmp_path / "novo.csv", index=False)
+    result = _estimate(tmp_path / "novo.csv", "--holdout-vo", "3", "--method", "A")
+    assert result.exit_code == 2
+    assert "--holdout-vo needs VO poses and the log has none" in result.output
+
+
+def test_trajectory_rounded_and_in_readme_order(tmp_path):
+    out = tmp_path / "o"
+    assert _estimate(SAMPLE_LOGS / "paper.csv", "--out", out).exit_code == 0
+    text = (out / "trajectory.csv").read_text().splitlines()
+    header = text[0].replace('"', "").split(",")
+    assert header[:9] == ["t", "x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo", "moving"]
+    decimals = [len(c.split(".")[1]) for line in text[1:2000] for c in line.split(",") if "." in c]
+    assert max(decimals) <= 6 and not any("e-" in line for line in text[1:2000])
+    parquet = tmp_path / "p"
+    assert (
+        _estimate(SAMPLE_LOGS / "paper.csv", "--out", parquet, "--format", "parquet").exit_code == 0
+    )
+    same = pd.read_parquet(parquet / "trajectory.parquet")
+    pd.testing.assert_frame_equal(same, pd.read_csv(out / "trajectory.csv"), check_dtype=False)
