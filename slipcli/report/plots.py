@@ -54,22 +54,53 @@ def plot_position(ax, est: Estimate, truth: dict[str, np.ndarray], aligned: Alig
         anchor = (
             np.interp(vo.time_s[0], est.time_s, est.x_m) if vo.time_s[0] >= est.time_s[k0] else 0
         )
-        ax.plot(vo.time_s, vo.along_track_m() + anchor, "g.", ms=3, label="VO")
+        # small hollow markers under the lines, so VO does not hide the estimate
+        ax.plot(
+            vo.time_s,
+            vo.along_track_m() + anchor,
+            "o",
+            ms=3,
+            mfc="none",
+            mec="tab:green",
+            mew=0.6,
+            zorder=1,
+            label="VO",
+        )
     ax.set_ylabel("position [m]")
 
 
+def _scale_to(ax, main: np.ndarray, other: np.ndarray, other_name: str, unit: str) -> None:
+    """y-limits that show `main`; if `other` is far larger it is clipped, with a note."""
+    top = float(np.nanmax(np.abs(main))) if main.size else 0.0
+    rest = float(np.nanmax(np.abs(other))) if other.size else 0.0
+    if top > 0 and rest > 3 * top:
+        ax.set_ylim(-1.3 * top, 1.3 * top)
+        ax.text(
+            0.01,
+            0.97,
+            f"{other_name} off scale (max |error| {rest:.3g} {unit})",
+            transform=ax.transAxes,
+            va="top",
+            fontsize=7,
+            color="tab:red",
+        )
+
+
 def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict) -> None:
+    """Position error vs truth (else drift per VO interval), scaled to the estimate's."""
     if "x_m" in truth:
         s = slice(None, None, _stride(est.time_s.size))
         t = est.time_s[s]
-        ax.plot(t, (est.x_wo_m - truth["x_m"])[s], color="tab:red", lw=0.8, label="wheel odometry")
-        ax.plot(t, (est.x_m - truth["x_m"])[s], color="tab:blue", lw=1.0, label="estimate")
+        wo, mine = (est.x_wo_m - truth["x_m"])[s], (est.x_m - truth["x_m"])[s]
+        ax.plot(t, wo, color="tab:red", lw=0.8, label="wheel odometry")
+        ax.plot(t, mine, color="tab:blue", lw=1.0, label="estimate")
+        _scale_to(ax, mine, wo, "wheel odometry", "m")
         ax.set_ylabel("position error [m]")
     elif intervals:
-        ax.plot(
-            intervals["time_s"], intervals["wheel_odometry"], "r.", ms=3, label="wheel odometry"
-        )
-        ax.plot(intervals["time_s"], intervals["estimate"], "b.", ms=3, label="estimate")
+        wo, mine = intervals["wheel_odometry"], intervals["estimate"]
+        ax.plot(intervals["time_s"], wo, "r.", ms=3, label="wheel odometry")
+        ax.plot(intervals["time_s"], mine, "b.", ms=3, label="estimate")
+        _scale_to(ax, mine, wo, "wheel odometry", "m")
         ax.set_ylabel("drift per VO interval [m]")
     else:
         ax.text(0.5, 0.5, "no truth or VO to compare with", ha="center", transform=ax.transAxes)
