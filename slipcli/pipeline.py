@@ -6,6 +6,8 @@ The CLI calls these and prints; they compute, and raise SlipError for what a use
 from __future__ import annotations
 
 import dataclasses
+import datetime
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -13,6 +15,7 @@ from typing import Any
 
 import numpy as np
 
+from slipcli import __version__
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.run import Estimate, Method, estimate
@@ -60,6 +63,29 @@ def log_stem(path: Path) -> str:
         if name.lower().endswith(suffix):
             return name[: -len(suffix)]
     return path.stem
+
+
+def input_sha256(path: Path) -> str:
+    """SHA-256 of a log file, or of a bag folder's files (names and contents, sorted)."""
+    digest = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for file in files:
+        if path.is_dir():
+            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+        with open(file, "rb") as f:
+            while block := f.read(1 << 20):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
+    """What made a report: slipcli's version, when, from which input and robot file."""
+    return {
+        "slipcli_version": __version__,
+        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "input_sha256": input_sha256(log_path),
+        "robot_file": robot.source,
+    }
 
 
 def default_out_dir(log_path: Path) -> Path:
@@ -166,6 +192,7 @@ def run_estimate(
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,
+            **provenance(log_path, robot),
             **report,
             "warnings": list(aligned.warnings),
         }

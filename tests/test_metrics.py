@@ -121,3 +121,21 @@ def test_trajectory_rounded_and_in_readme_order(tmp_path):
     )
     same = pd.read_parquet(parquet / "trajectory.parquet")
     pd.testing.assert_frame_equal(same, pd.read_csv(out / "trajectory.csv"), check_dtype=False)
+
+
+def test_report_names_version_input_checksum_and_robot_file(tmp_path):
+    import hashlib
+
+    from slipcli import __version__
+
+    robot = tmp_path / "r.yaml"
+    robot.write_text("robot:\n  driving_resistance_n: 15\n")
+    result = _estimate(
+        SAMPLE_LOGS / "paper.csv", "--robot", robot, "--out", tmp_path / "o", "--json"
+    )
+    report = json.loads(result.output)
+    assert report["slipcli_version"] == __version__
+    data = (SAMPLE_LOGS / "paper.csv").read_bytes()
+    assert report["input_sha256"] == hashlib.sha256(data).hexdigest()
+    assert report["robot_file"] == str(robot)
+    assert report["created_utc"].endswith("+00:00")
