@@ -25,7 +25,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
 from bagtools import joint_msg, msgdef, odom_msg  # noqa: E402
 from hour_log import hour_columns, time_estimate  # noqa: E402
 
-from slipcli.logs.bag import decode_joint_states, joint_layout, scan  # noqa: E402
+from slipcli.logs.mcap_cdr import joint_layout  # noqa: E402
+from slipcli.logs.mcap_decode import decode_joint_states  # noqa: E402
+from slipcli.logs.mcap_records import scan  # noqa: E402
 
 JOINTS = ["left_wheel_joint", "right_wheel_joint"]
 

@@ -12,7 +12,8 @@ from slipcli.errors import LogFormatError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
 from slipcli.logs.align import align
-from slipcli.logs.bag import decode_joint_states, scan
+from slipcli.logs.mcap_decode import decode_joint_states
+from slipcli.logs.mcap_records import scan
 from slipcli.robot import Robot, load_robot
 
 

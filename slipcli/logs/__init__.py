@@ -7,7 +7,8 @@ from pathlib import Path
 
 from slipcli.data import Log
 from slipcli.errors import LogFormatError
-from slipcli.logs.bag import read_bag
+from slipcli.logs.mcap_log import read_bag
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.logs.table import TABLE_SUFFIXES, read_table
 from slipcli.robot import Robot
 
@@ -19,13 +20,16 @@ def is_bag_dir(path: Path) -> bool:
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
-def open_log(path: str | Path, robot: Robot) -> Log:
-    """Read any supported log; every failure is a LogFormatError naming the file."""
+def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> Log:
+    """Read any supported log; every failure is a LogFormatError naming the file.
+
+    `options.skip_damaged`: read past damaged MCAP chunks (with a warning) instead of failing.
+    """
     path = Path(path)
     if not path.exists():
         raise LogFormatError(f"{path}: no such file")
     if is_bag_dir(path):
-        return read_bag(path, robot)
+        return read_bag(path, robot, options)
     if path.is_dir():
         raise LogFormatError(
             f"{path}: is a directory without metadata.yaml, expected a log file"
@@ -41,5 +45,5 @@ def open_log(path: str | Path, robot: Robot) -> Log:
             f" supported: {', '.join(SUPPORTED)}"
         )
     if path.name.lower().endswith(".mcap"):
-        return read_bag(path, robot)
+        return read_bag(path, robot, options)
     return read_table(path, robot)

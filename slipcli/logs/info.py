@@ -6,18 +6,35 @@ joint topic, to list its joint names); a file without a summary is scanned.
 
 from __future__ import annotations
 
+import struct
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
 from slipcli.errors import LogFormatError
-from slipcli.logs.bag import MAGIC, Channel, Messages, decode_joint_states, mcap_files, scan
 from slipcli.logs.convert import optional_columns, required_columns
+from slipcli.logs.mcap_decode import decode_joint_states
+from slipcli.logs.mcap_files import mcap_files
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, MAGIC, Channel, ReadOptions, scan, scan_chunk
 from slipcli.robot import Robot
 
 
-def _mcap_summary(file: Path) -> dict[str, Any] | None:
+@dataclass
+class _Summary:
+    """What an MCAP file's summary section says."""
+
+    start_ns: int
+    end_ns: int
+    topics: dict[str, dict[str, Any]]
+    channels: dict[int, Channel]
+    first_chunk: dict[int, int]  # channel id -> byte offset of the first chunk holding it
+
+
+def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
+    """The file's summary, or None and why not (no summary, or one that does not read)."""
+    from mcap.exceptions import McapError
     from mcap.reader import make_reader
 
     with open(file, "rb") as f:
@@ -26,61 +43,60 @@ def _mcap_summary(file: Path) -> dict[str, Any] | None:
         f.seek(0)
         try:
             summary = make_reader(f).get_summary()
-        except Exception:
-            return None
+        except (McapError, struct.error, ValueError, EOFError) as exc:
+            return None, f"summary section unreadable ({type(exc).__name__})"
     if summary is None or summary.statistics is None:
-        return None
+        return None, "no summary section (recording cut off?)"
     stats = summary.statistics
     topics = {}
+    channels = {}
     for cid, ch in summary.channels.items():
         schema = summary.schemas.get(ch.schema_id)
+        channels[cid] = Channel.from_records(ch, schema)
         topics[ch.topic] = {
             "type": schema.name if schema else "",
             "encoding": ch.message_encoding,
             "count": int(stats.channel_message_counts.get(cid, 0)),
         }
-    return {
-        "start_ns": stats.message_start_time,
-        "end_ns": stats.message_end_time,
-        "topics": topics,
-    }
+    first_chunk: dict[int, int] = {}
+    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+        for cid in index.message_index_offsets:
+            first_chunk.setdefault(cid, index.chunk_start_offset)
+    summ = _Summary(stats.message_start_time, stats.message_end_time, topics, channels, first_chunk)
+    return summ, ""
 
 
-def _joint_names(path: Path, robot: Robot) -> tuple[str, ...]:
-    """Joint names of the joint topic, from its first message only."""
-    from mcap.reader import make_reader
-
-    for file in mcap_files(path):
-        with open(file, "rb") as f:
-            for schema, channel, message in make_reader(f).iter_messages(
-                topics=[robot.mcap.joint_topic]
-            ):
-                ch = Channel.from_records(channel, schema)
-                data = np.frombuffer(message.data, dtype=np.uint8)
-                one = Messages(
-                    [(data, np.array([0]), np.array([data.size]))],
-                    [np.array([message.log_time], dtype=np.int64)],
-                )
-                return decode_joint_states(ch, one, []).names_seen
+def _joint_names(files: list[Path], summaries: list[_Summary], topic: str) -> tuple[str, ...]:
+    """Joint names of the joint topic, from the first chunk that holds it (checked like any
+    chunk, so a damaged one is an error)."""
+    for file, summary in zip(files, summaries, strict=True):
+        for cid, ch in summary.channels.items():
+            if ch.topic == topic and cid in summary.first_chunk:
+                msgs = scan_chunk(file, summary.first_chunk[cid], summary.channels, {topic})
+                if cid in msgs:
+                    return decode_joint_states(ch, msgs[cid], []).names_seen
     return ()
 
 
-def bag_info(path: Path, robot: Robot) -> dict[str, Any]:
+def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
     files = mcap_files(path)
-    summaries = [_mcap_summary(f) for f in files]
+    read = [_mcap_summary(f) for f in files]
+    summaries = [s for s, _ in read if s is not None]
     note = None
-    if all(s is not None for s in summaries):
+    if len(summaries) == len(files):
         topics: dict[str, dict[str, Any]] = {}
         for s in summaries:
-            for name, t in s["topics"].items():
+            for name, t in s.topics.items():
                 entry = topics.setdefault(name, {**t, "count": 0})
                 entry["count"] += t["count"]
-        start = min(s["start_ns"] for s in summaries)
-        end = max(s["end_ns"] for s in summaries)
-        names = _joint_names(path, robot) if robot.mcap.joint_topic in topics else ()
+        start = min(s.start_ns for s in summaries)
+        end = max(s.end_ns for s in summaries)
+        names = _joint_names(files, summaries, robot.mcap.joint_topic)
     else:
-        note = "no summary section (recording cut off?): scanned the whole file"
-        sc = scan(path, None)
+        note = f"{next(why for s, why in read if s is None)}: scanned the whole file"
+        sc = scan(path, None, options)
+        if sc.warnings:
+            note += "; " + "; ".join(sc.warnings)
         topics = {
             c.topic: {
                 "type": c.schema_name,
@@ -89,7 +105,7 @@ def bag_info(path: Path, robot: Robot) -> dict[str, Any]:
             }
             for c in sc.channels.values()
         }
-        logs = [np.concatenate(m.log_time_ns) for m in sc.messages.values() if m.log_time_ns]
+        logs = [m.log_times_ns() for m in sc.messages.values() if m.groups]
         start = int(min(x.min() for x in logs)) if logs else 0
         end = int(max(x.max() for x in logs)) if logs else 0
         ch = sc.by_topic(robot.mcap.joint_topic)
@@ -194,7 +210,7 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     return info
 
 
-def log_info(path: Path, robot: Robot) -> dict[str, Any]:
+def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
     """A description of the log and of how the robot file maps it onto slipcli's inputs."""
     from slipcli.logs import SUPPORTED, is_bag_dir
 
@@ -202,7 +218,7 @@ def log_info(path: Path, robot: Robot) -> dict[str, Any]:
     if not path.exists():
         raise LogFormatError(f"{path}: no such file")
     if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
-        return bag_info(path, robot)
+        return bag_info(path, robot, options)
     if path.is_dir() or not path.name.lower().endswith(SUPPORTED):
         raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
     try:

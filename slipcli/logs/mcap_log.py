@@ -1,0 +1,201 @@
+"""From an MCAP file or ROS 2 bag folder to a `Log`, mapped by the robot file's `mcap`
+section: the wheel joints' angles and torques on the joint topic's time base, VO poses
+and truth, each sorted by time with repeated stamps dropped (with warnings)."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from slipcli.data import Log, Truth, VoTrack
+from slipcli.errors import LogFormatError
+from slipcli.logs.convert import log_from_arrays
+from slipcli.logs.mcap_decode import Series, decode_float_arrays, decode_joint_states, decode_poses
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, Messages, ReadOptions, Scan, scan
+from slipcli.robot import McapMapping, Robot
+
+
+def _times(
+    series_stamp: np.ndarray, series_log: np.ndarray, robot: Robot, origin_ns: int
+) -> np.ndarray:
+    """Seconds since `origin_ns`, differenced in integer nanoseconds (epoch stamps keep
+    their precision)."""
+    ns = series_log if robot.mcap.time_source == "log" else series_stamp
+    return (ns - origin_ns).astype(np.float64) * 1e-9
+
+
+def _sorted_unique(time_s: np.ndarray, what: str, source: str, warnings: list[str]) -> np.ndarray:
+    """Indices that put messages in time order, dropping repeated stamps (with a warning)."""
+    order = np.argsort(time_s, kind="stable")
+    if np.any(np.diff(time_s) < 0):
+        late = int(np.count_nonzero(np.diff(time_s) < 0))
+        warnings.append(f"{source}: {late} {what} message(s) out of time order; sorted")
+    keep = np.ones(order.size, dtype=bool)
+    keep[1:] = np.diff(time_s[order]) > 0
+    if not keep.all():
+        warnings.append(
+            f"{source}: {int((~keep).sum())} {what} message(s) repeat an earlier stamp; dropped"
+        )
+    return order[keep]
+
+
+def read_bag(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> Log:
+    """Read an MCAP file or ROS 2 bag folder into a Log, mapped by `robot.mcap`."""
+    mm = robot.mcap
+    source = str(path)
+    topics = {mm.joint_topic, mm.vo_topic} | {t for t in (mm.torque_topic, mm.truth_topic) if t}
+    sc = scan(path, topics, options)
+    warnings = list(sc.warnings)
+    joint_ch = sc.by_topic(mm.joint_topic)
+    if joint_ch is None:
+        raise LogFormatError(
+            f"{path}: topic '{mm.joint_topic}' not found (robot file: mcap.joint_topic);"
+            f" topics are: {sc.topic_list()}"
+        )
+    joints = [mm.left_joint, mm.right_joint]
+    js = decode_joint_states(joint_ch, sc.messages.get(joint_ch.id, Messages()), joints)
+    warnings.extend(js.warnings)
+    missing = [j for j in joints if j not in js.names_seen]
+    if missing:
+        raise LogFormatError(
+            f"{path}: joint(s) {', '.join(repr(j) for j in missing)} not in {mm.joint_topic}"
+            f" (robot file: mcap.left_joint/right_joint); joint names are:"
+            f" {', '.join(js.names_seen) or 'none'}"
+        )
+    if js.empty_count:
+        what = "all" if js.stamp_ns.size == 0 else str(js.empty_count)
+        message = (
+            f"{path}: {what} {mm.joint_topic} message(s) lack position values for the wheel"
+            " joints (empty arrays)"
+        )
+        if js.stamp_ns.size < 2:
+            raise LogFormatError(message)
+        warnings.append(message + "; skipped")
+    chosen = js.log_ns if mm.time_source == "log" else js.stamp_ns
+    origin = int(chosen.min())
+    time_s = _times(js.stamp_ns, js.log_ns, robot, origin)
+    keep = _sorted_unique(time_s, mm.joint_topic, source, warnings)
+    time_s = time_s[keep]
+    angles = (js.position[mm.left_joint][keep], js.position[mm.right_joint][keep])
+    if mm.torque_topic:
+        torque_ch = sc.by_topic(mm.torque_topic)
+        if torque_ch is None:
+            raise LogFormatError(
+                f"{path}: topic '{mm.torque_topic}' not found (robot file: mcap.torque_topic);"
+                f" topics are: {sc.topic_list()}"
+            )
+        tq = decode_float_arrays(torque_ch, sc.messages.get(torque_ch.id, Messages()))
+        warnings.extend(tq.warnings)
+        if tq.log_ns.size == 0:
+            raise LogFormatError(f"{path}: no [left, right] values on {mm.torque_topic}")
+        t_tq = (tq.log_ns - origin) * 1e-9
+        order = _sorted_unique(t_tq, mm.torque_topic, source, warnings)
+        held = np.clip(np.searchsorted(t_tq[order], time_s + 1e-9, side="right") - 1, 0, None)
+        torque = (tq.values["left"][order][held], tq.values["right"][order][held])
+        torque_side = mm.torque_side
+    else:
+        torque = (js.effort[mm.left_joint][keep], js.effort[mm.right_joint][keep])
+        if not np.isfinite(torque[0]).any():
+            raise LogFormatError(
+                f"{path}: {mm.joint_topic} has no effort for the wheel joints; give the torque"
+                " command topic in the robot file (mcap.torque_topic)"
+            )
+        torque_side = mm.joint_side
+    bad = ~(
+        np.isfinite(torque[0])
+        & np.isfinite(torque[1])
+        & np.isfinite(angles[0])
+        & np.isfinite(angles[1])
+    )
+    if bad.any():
+        raise LogFormatError(
+            f"{path}: {int(bad.sum())} {mm.joint_topic} sample(s) with NaN/inf position or"
+            f" effort, first at t = {time_s[np.argmax(bad)]:.6f} s"
+        )
+    vo = _vo(sc, robot, source, warnings, origin)
+    truth = _truth(sc, robot, source, warnings, origin)
+    conv = dataclasses.replace(
+        robot,
+        log=dataclasses.replace(
+            robot.log,
+            torque_side=torque_side,
+            encoder_side=mm.joint_side,
+            encoder_input="angle_rad",
+        ),
+    )
+    return log_from_arrays(
+        source, conv, time_s, torque, angles, vo, truth, tuple(warnings), start_ns=origin
+    )
+
+
+def _pose_series(sc: Scan, topic: str, robot: Robot, warnings: list[str]) -> Series | None:
+    channel = sc.by_topic(topic)
+    if channel is None:
+        return None
+    m = robot.log
+    series = decode_poses(
+        channel, sc.messages.get(channel.id, Messages()), (m.vo_x, m.vo_y, m.vo_yaw)
+    )
+    warnings.extend(series.warnings)
+    return series
+
+
+def _vo(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int) -> VoTrack | None:
+    series = _pose_series(sc, robot.mcap.vo_topic, robot, warnings)
+    if series is None or series.stamp_ns.size == 0:
+        if robot.mcap.vo_topic != McapMapping().vo_topic:
+            warnings.append(
+                f"{source}: VO topic '{robot.mcap.vo_topic}' not found; topics are:"
+                f" {sc.topic_list()}"
+            )
+        return None
+    t = _times(series.stamp_ns, series.log_ns, robot, origin)
+    keep = _sorted_unique(t, robot.mcap.vo_topic, source, warnings)
+    v = series.values
+    ok = keep[np.isfinite(v["x"][keep])]
+    return VoTrack(t[ok], v["x"][ok], np.nan_to_num(v["y"][ok]), np.nan_to_num(v["yaw"][ok]))
+
+
+def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int) -> Truth | None:
+    mm = robot.mcap
+    if not mm.truth_topic:
+        return None
+    channel = sc.by_topic(mm.truth_topic)
+    if channel is None and mm.truth_topic == McapMapping().truth_topic:
+        return None  # the default truth topic is optional
+    if channel is None:
+        raise LogFormatError(
+            f"{source}: topic '{mm.truth_topic}' not found (robot file: mcap.truth_topic);"
+            f" topics are: {sc.topic_list()}"
+        )
+    msgs = sc.messages.get(channel.id, Messages())
+    if channel.schema_name.endswith("JointState"):
+        if not mm.truth_joint or mm.truth_wheel_radius_m <= 0:
+            raise LogFormatError(
+                f"{source}: truth from JointState needs mcap.truth_joint and"
+                " mcap.truth_wheel_radius_m in the robot file"
+            )
+        js = decode_joint_states(channel, msgs, [mm.truth_joint])
+        warnings.extend(js.warnings)
+        if mm.truth_joint not in js.names_seen:
+            raise LogFormatError(
+                f"{source}: joint '{mm.truth_joint}' not in {mm.truth_topic}; joint names are:"
+                f" {', '.join(js.names_seen)}"
+            )
+        t = _times(js.stamp_ns, js.log_ns, robot, origin)
+        keep = _sorted_unique(t, mm.truth_topic, source, warnings)
+        x = np.unwrap(js.position[mm.truth_joint][keep]) * mm.truth_wheel_radius_m
+        return Truth(time_s=t[keep], x_m=x - x[0], v_mps=np.gradient(x, t[keep]))
+    series = _pose_series(sc, mm.truth_topic, robot, warnings)
+    t = _times(series.stamp_ns, series.log_ns, robot, origin)
+    keep = _sorted_unique(t, mm.truth_topic, source, warnings)
+    v = series.values
+    track = VoTrack(t[keep], v["x"][keep], np.nan_to_num(v["y"][keep]), v["yaw"][keep])
+    speed = v["v"][keep]
+    return Truth(
+        time_s=t[keep],
+        x_m=track.along_track_m(),
+        v_mps=speed if np.isfinite(speed).all() else None,
+    )
