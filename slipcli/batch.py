@@ -13,7 +13,7 @@ import re
 import statistics
 from collections.abc import Callable, Iterable
 from concurrent.futures import ProcessPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
@@ -21,6 +21,7 @@ from xml.etree import ElementTree
 from slipcli.errors import ConfigError, NoVoError, SlipError
 from slipcli.estimation.run import load_kernels
 from slipcli.logs import SUPPORTED, is_bag_dir
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 
 # Summary columns: identification, then metrics (the names gates use), then status.
 METRICS = (
@@ -60,6 +61,7 @@ class Job:
     method: str
     out_dir: str
     optional: bool = False  # B within --method both: skipped, not an error, without VO
+    read_options: ReadOptions = DEFAULT_OPTIONS
 
 
 def discover(folder: Path, exclude: Path | None = None) -> list[Path]:
@@ -125,7 +127,14 @@ def run_job(job: Job) -> dict[str, Any]:
 
     try:
         Path(job.out_dir).parent.mkdir(parents=True, exist_ok=True)
-        run = run_estimate(job.log, job.robot, method=job.method, out_dir=job.out_dir, force=True)
+        run = run_estimate(
+            job.log,
+            job.robot,
+            method=job.method,
+            out_dir=job.out_dir,
+            force=True,
+            read_options=job.read_options,
+        )
     except NoVoError as exc:
         return _row(job, None, "skipped" if job.optional else "error", str(exc))
     except SlipError as exc:
@@ -380,6 +389,7 @@ def run_batch(
     scheduler: str | None = None,
     force: bool = False,
     progress: Callable[[int], Callable[[int], None]] | None = None,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> BatchResult:
     """`slipcli batch`: estimate every run under `folder`, write the summary, apply gates."""
     import shutil
@@ -408,6 +418,7 @@ def run_batch(
         raise ConfigError(f"{folder}: no logs found ({', '.join(SUPPORTED)} or ROS 2 bags)")
     out.mkdir(exist_ok=True)
     job_list = make_jobs(folder, logs, Path(robot) if robot else None, method, out)
+    job_list = [replace(j, read_options=read_options) for j in job_list]
     tick = progress(len(job_list)) if progress else (lambda _: None)
     rows = execute(job_list, jobs or os.cpu_count() or 1, scheduler, tick)
     apply_checks(rows, parsed, base, tolerance)

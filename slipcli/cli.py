@@ -18,6 +18,7 @@ from slipcli import __version__
 from slipcli.batch import run_batch
 from slipcli.errors import SlipError
 from slipcli.logs.info import format_info, log_info
+from slipcli.logs.mcap_records import ReadOptions
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
 from slipcli.robot import load_robot, render_robot
@@ -57,6 +58,14 @@ class SlipGroup(click.Group):
 
 
 force_option = click.option("--force", is_flag=True, help="Replace existing outputs.")
+skip_damaged_option = click.option(
+    "--skip-damaged",
+    "read_options",
+    is_flag=True,
+    callback=lambda ctx, param, value: ReadOptions(skip_damaged=value),
+    help="Read past damaged MCAP chunks (bad CRC, size or records) with a warning counting"
+    " what was lost, instead of failing.",
+)
 
 
 def json_option(what: str) -> Callable:
@@ -179,8 +188,9 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
 )
 @json_option("the report")
+@skip_damaged_option
 def estimate(
-    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, as_json
+    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, as_json, read_options
 ) -> None:
     """Estimate position, velocity, slip and F_dr from LOG and write a report.
 
@@ -202,6 +212,7 @@ def estimate(
             mcap_out=mcap_out,
             tum_out=tum_out,
             progress=progress,
+            read_options=read_options,
         )
     _warn(run.report["warnings"])
     click.echo(
@@ -291,7 +302,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
 @click.argument("log", type=click.Path(path_type=Path))
 @robot_option
 @json_option("the description")
-def info(log: Path, robot_path, as_json) -> None:
+@skip_damaged_option
+def info(log: Path, robot_path, as_json, read_options) -> None:
     """Describe LOG: duration, topics or columns, and what feeds each slipcli input.
 
     For MCAP files and ROS 2 bags this reads only the summary (instant on large files).
@@ -300,7 +312,7 @@ def info(log: Path, robot_path, as_json) -> None:
 
         slipcli info run.mcap --robot my_robot.yaml
     """
-    described = log_info(log, load_robot(robot_path))
+    described = log_info(log, load_robot(robot_path), read_options)
     click.echo(to_json(described) if as_json else format_info(described), nl=not as_json)
 
 
@@ -355,6 +367,7 @@ def info(log: Path, robot_path, as_json) -> None:
 )
 @force_option
 @json_option("the summary")
+@skip_damaged_option
 def batch(
     folder,
     robot_path,
@@ -368,6 +381,7 @@ def batch(
     scheduler,
     force,
     as_json,
+    read_options,
 ) -> None:
     """Estimate every log under FOLDER and gate the results, e.g. in CI.
 
@@ -403,6 +417,7 @@ def batch(
             scheduler=scheduler,
             force=force,
             progress=progress,
+            read_options=read_options,
         )
     finally:
         if bar is not None:
@@ -462,7 +477,10 @@ def _batch_summary(result) -> str:
 @out_option("FIRST_LOG.tune.slipcli/ (tune.json, tune.png)")
 @force_option
 @json_option("the result")
-def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json) -> None:
+@skip_damaged_option
+def tune_fdr(
+    logs, robot_path, reference, model, write, out_dir, force, as_json, read_options
+) -> None:
     """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
 
     Several logs are fitted together (one terrain, one robot) and one by one.
@@ -479,6 +497,7 @@ def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json)
         write=write,
         out_dir=out_dir,
         force=force,
+        read_options=read_options,
     )
     if as_json:
         click.echo(to_json(result.report), nl=False)

@@ -18,6 +18,7 @@ from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
 from slipcli.report.files import (
     TABLE_FORMATS,
@@ -106,6 +107,7 @@ def run_estimate(
     mcap_out: str | Path | None = None,
     tum_out: str | Path | None = None,
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
@@ -119,7 +121,7 @@ def run_estimate(
         check_target(extra, force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
-        aligned = align(open_log(log_path, robot), robot)
+        aligned = align(open_log(log_path, robot, read_options), robot)
         progress("estimating")
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
@@ -232,6 +234,7 @@ def run_tune(
     out_dir: str | Path | None = None,
     force: bool = False,
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|) to logs with a position reference."""
     from slipcli.evaluation.tune import error_curve, fit, prepare
@@ -248,7 +251,7 @@ def run_tune(
         check_target(Path(write), force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
-        aligned = [align(open_log(p, robot), robot) for p in paths]
+        aligned = [align(open_log(p, robot, read_options), robot) for p in paths]
         runs = [prepare(str(p), a, robot, reference) for p, a in zip(paths, aligned, strict=True)]
         start = np.array([robot.plant.driving_resistance_n])
         if model == "linear":
