@@ -5,6 +5,10 @@ Read with pyarrow, only the columns slipcli uses (a one-hour 1 kHz CSV is ~450 M
 
 from __future__ import annotations
 
+import contextlib
+import gzip
+import io
+import zlib
 from pathlib import Path
 
 import numpy as np
@@ -19,6 +23,46 @@ from slipcli.logs.convert import log_from_columns, optional_columns, required_co
 from slipcli.robot import Robot
 
 TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq")
+# A .csv.gz may expand to this many times its size (logs compress about 4x), and to at least
+# GZIP_MIN_LIMIT_BYTES; beyond that it is refused, so a small file cannot take gigabytes.
+GZIP_MAX_RATIO = 64
+GZIP_MIN_LIMIT_BYTES = 64_000_000
+
+
+class _GzipTooLarge(Exception):
+    """A .csv.gz expanding beyond its limit."""
+
+
+class _BoundedGzip(io.RawIOBase):
+    """A .csv.gz's text, raising _GzipTooLarge past `limit` bytes."""
+
+    def __init__(self, path: Path, limit: int):
+        self._file = gzip.open(path, "rb")  # noqa: SIM115 (closed by close())
+        self.limit = limit
+        self._total = 0
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        n = self._file.readinto(buffer)
+        self._total += n
+        if self._total > self.limit:
+            raise _GzipTooLarge
+        return n
+
+    def close(self) -> None:
+        self._file.close()
+        super().close()
+
+
+def csv_source(path: Path) -> contextlib.AbstractContextManager[Path | _BoundedGzip]:
+    """What pyarrow should read: the path, or for .csv.gz its text with the expansion bound
+    (reading past it raises _GzipTooLarge)."""
+    if not path.name.lower().endswith(".gz"):
+        return contextlib.nullcontext(path)
+    limit = max(GZIP_MAX_RATIO * path.stat().st_size, GZIP_MIN_LIMIT_BYTES)
+    return _BoundedGzip(path, limit)
 
 
 def _is_parquet(path: Path) -> bool:
@@ -37,12 +81,20 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
         if _is_parquet(path):
             names = pq.read_schema(path).names
             return pq.read_table(path, columns=[c for c in wanted if c in names]), names
-        with pacsv.open_csv(path) as reader:
+        with csv_source(path) as source, pacsv.open_csv(source) as reader:
             names = reader.schema.names
         include = [c for c in wanted if c in names]
         options = pacsv.ConvertOptions(include_columns=include)
-        return pacsv.read_csv(path, convert_options=options), names
-    except (pa.ArrowInvalid, pa.ArrowException, UnicodeDecodeError, EOFError) as exc:
+        with csv_source(path) as source:
+            return pacsv.read_csv(source, convert_options=options), names
+    except _GzipTooLarge:
+        limit = max(GZIP_MAX_RATIO * path.stat().st_size, GZIP_MIN_LIMIT_BYTES)
+        raise LogFormatError(
+            f"{path}: expands to more than {limit / 1e6:.0f} MB, slipcli's limit for a .csv.gz"
+            f" ({GZIP_MAX_RATIO}x its size, at least {GZIP_MIN_LIMIT_BYTES / 1e6:.0f} MB);"
+            " decompress it and read the .csv"
+        ) from None
+    except (pa.ArrowInvalid, pa.ArrowException, UnicodeDecodeError, EOFError, zlib.error) as exc:
         message = _first_line(exc)
         if "Empty CSV file" in message:
             raise LogFormatError(f"{path}: file is empty") from None

@@ -1,0 +1,58 @@
+"""The .csv.gz expansion bound: a small file cannot make slipcli read gigabytes."""
+
+from __future__ import annotations
+
+import gzip
+import resource
+import time
+
+import numpy as np
+import pytest
+
+from slipcli.errors import LogFormatError
+from slipcli.logs import open_log
+from slipcli.logs.table import GZIP_MAX_RATIO, GZIP_MIN_LIMIT_BYTES
+from slipcli.robot import Robot
+
+HEADER = b"t,torque_l,torque_r,enc_l,enc_r\n"
+
+
+def test_gzip_bomb_is_refused_with_the_limit(tmp_path):
+    path = tmp_path / "bomb.csv.gz"
+    with gzip.open(path, "wb", compresslevel=9) as f:
+        f.write(HEADER)
+        row = b"0.001,0,0,0,0\n" * 100_000
+        for _ in range(500):  # 700 MB of rows, about 1 MB compressed
+            f.write(row)
+    size = path.stat().st_size
+    limit = max(GZIP_MAX_RATIO * size, GZIP_MIN_LIMIT_BYTES)
+    assert limit < 700_000_000
+    before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
+    start = time.perf_counter()
+    with pytest.raises(
+        LogFormatError,
+        match=rf"bomb.csv.gz: expands to more than {limit / 1e6:.0f} MB, slipcli's limit for a"
+        rf" .csv.gz \({GZIP_MAX_RATIO}x its size, at least 64 MB\)",
+    ):
+        open_log(path, Robot())
+    assert time.perf_counter() - start < 10
+    grown_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
+    assert grown_kb < 1_000_000  # well under a GB
+
+
+def test_ordinary_csv_gz_reads_as_before(tmp_path):
+    t = np.arange(2000) * 1e-3
+    rows = "\n".join(f"{x:.3f},{np.sin(x):.6f},{np.cos(x):.6f},{x:.6f},{x:.6f}" for x in t)
+    path = tmp_path / "ok.csv.gz"
+    path.write_bytes(gzip.compress(HEADER + rows.encode() + b"\n"))
+    log = open_log(path, Robot())
+    np.testing.assert_allclose(log.time_s, t, atol=1e-12)
+
+
+def test_corrupt_gzip_is_a_named_error(tmp_path):
+    path = tmp_path / "bad.csv.gz"
+    data = bytearray(gzip.compress(HEADER + b"0,0,0,0,0\n" * 1000))
+    data[30:40] = b"\xff" * 10
+    path.write_bytes(bytes(data))
+    with pytest.raises(LogFormatError, match=r"bad.csv.gz: "):
+        open_log(path, Robot())
