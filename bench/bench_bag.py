@@ -1,8 +1,9 @@
 """Benchmark of issue 4: reading a ROS 2 JointState topic from MCAP, slipcli's fast path vs
 mcap_ros2's iter_decoded_messages on the same file (values compared), and `slipcli estimate`
-end to end on a one-hour 1 kHz bag.
+end to end on a one-hour 1 kHz bag. Issue 16: reading a bag where JointState, Imu and four
+other topics interleave at 1 kHz each (the record walk must stay linear in records).
 
-Run: python bench/bench_bag.py [--minutes 10] [--repeat 3] [--skip-e2e]
+Run: python bench/bench_bag.py [--minutes 10] [--mixed-minutes 10] [--repeat 3] [--skip-e2e]
 Files are written once into a temporary folder by the real mcap writer, with CDR payloads
 built from one mcap_ros2-serialised template message.
 """
@@ -75,6 +76,100 @@ def write_bag(path: Path, cols: dict) -> int:
     return n
 
 
+OTHER_TOPICS = (
+    ("/imu", "sensor_msgs/msg/Imu"),
+    ("/cmd_vel", "geometry_msgs/msg/Twist"),
+    ("/wheel_torque_cmd", "std_msgs/msg/Float64MultiArray"),
+    ("/odom", "nav_msgs/msg/Odometry"),
+    ("/pose", "geometry_msgs/msg/PoseStamped"),
+)
+
+
+def write_mixed_bag(path: Path, cols: dict) -> int:
+    """JointState (values of `cols`) and the five OTHER_TOPICS, all at every 1 kHz sample,
+    interleaved in the order a recorder sees them (shuffled within each millisecond)."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    n = cols["t"].size
+    rng = np.random.default_rng(0)
+    joint = _joint_payloads(cols)
+    ns = np.round(cols["t"] * 1e9).astype(np.int64)
+    with open(path, "wb") as f:
+        w = Writer(f, chunk_size=1 << 20)
+        w.start(profile="ros2", library="slipcli-bench")
+        name = "sensor_msgs/msg/JointState"
+        channels = [w.register_channel("/joint_states", "cdr", _schema(w, name))]
+        templates = [None]
+        for topic, name in OTHER_TOPICS:
+            channels.append(w.register_channel(topic, "cdr", _schema(w, name)))
+            encode = serialize_dynamic(name, msgdef(name))[name]
+            templates.append(encode(_zero_message(name)))
+        order = np.arange(len(channels))
+        for k in range(n):
+            rng.shuffle(order)
+            t = int(ns[k])
+            for i in order.tolist():
+                data = joint[k].tobytes() if i == 0 else templates[i]
+                w.add_message(channels[i], t, data, t)
+        w.finish()
+    return n * len(channels)
+
+
+def _schema(w: Writer, name: str) -> int:
+    return w.register_schema(name, "ros2msg", msgdef(name).encode())
+
+
+def _zero_message(name: str) -> dict:
+    """A message of type `name` with every field zero (mcap_ros2 fills missing fields)."""
+    return {"data": [0.0, 0.0]} if name.endswith("Float64MultiArray") else {}
+
+
+def _joint_payloads(cols: dict) -> np.ndarray:
+    """One CDR JointState payload per sample (rows of a uint8 array)."""
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    name = "sensor_msgs/msg/JointState"
+    encode = serialize_dynamic(name, msgdef(name))[name]
+    template = np.frombuffer(encode(joint_msg(0.0, cols, 0)), dtype=np.uint8)
+    layout = joint_layout(template.tobytes())
+    n = cols["t"].size
+    payload = np.tile(template, (n, 1))
+    ns = np.round(cols["t"] * 1e9).astype(np.int64)
+    payload[:, 4:8] = (ns // 10**9).astype("<i4").view(np.uint8).reshape(n, 4)
+    payload[:, 8:12] = (ns % 10**9).astype("<u4").view(np.uint8).reshape(n, 4)
+    for i, (pos_col, eff_col) in enumerate((("enc_l", "torque_l"), ("enc_r", "torque_r"))):
+        at = layout.position[0] + 8 * i
+        payload[:, at : at + 8] = (cols[pos_col] / 31.0).astype("<f8").view(np.uint8).reshape(n, 8)
+        at = layout.effort[0] + 8 * i
+        payload[:, at : at + 8] = (cols[eff_col] * 31.0).astype("<f8").view(np.uint8).reshape(n, 8)
+    return payload
+
+
+def mixed(minutes: float, repeat: int, tmp: Path) -> None:
+    from slipcli.logs import open_log
+    from slipcli.robot import Robot
+
+    cols = hour_columns(minutes * 60)
+    path = tmp / "mixed.mcap"
+    start = time.perf_counter()
+    records = write_mixed_bag(path, cols)
+    written = time.perf_counter() - start
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        log = open_log(path, Robot())
+        times.append(time.perf_counter() - start)
+    read = statistics.median(times)
+    error = float(np.max(np.abs(log.angle_l_rad - cols["enc_l"])))
+    print(
+        f"mixed bag, 6 topics at 1 kHz, {minutes:g} min: {records} records"
+        f" ({path.stat().st_size / 1e6:.0f} MB zstd, written in {written:.0f} s);"
+        f" open_log median {read:.2f} s ({records / read / 1e6:.2f} M records/s);"
+        f" one hour at that rate: {read * 60 / minutes:.1f} s; angle error {error:.1e} rad"
+    )
+    path.unlink()
+
+
 def ours(path: Path):
     sc = scan(path, {"/joint_states"})
     ch = sc.by_topic("/joint_states")
@@ -99,9 +194,12 @@ def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--minutes", type=float, default=10.0)
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--mixed-minutes", type=float, default=10.0)
     parser.add_argument("--skip-e2e", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
+        if args.mixed_minutes > 0:
+            mixed(args.mixed_minutes, args.repeat, Path(tmp))
         cols = hour_columns(args.minutes * 60)
         small = Path(tmp) / "small.mcap"
         n = write_bag(small, cols)
