@@ -88,7 +88,14 @@ def general_decoder(channel: Channel) -> Callable[[bytes], Any]:
         # mcap_ros2 prints schema parse problems to stderr; they reach the user as one error
         with contextlib.redirect_stderr(io.StringIO()):
             decode = DecoderFactory().decoder_for(channel.message_encoding, schema)
-    except (McapError, InvalidSpecification, InvalidValue, *_DECODE_ERRORS, KeyError) as exc:
+    except (
+        McapError,
+        InvalidSpecification,
+        InvalidValue,
+        NameError,
+        KeyError,
+        *_DECODE_ERRORS,
+    ) as exc:
         raise LogFormatError(
             f"topic '{channel.topic}': cannot build a decoder for schema"
             f" '{channel.schema_name}': {type(exc).__name__}: {exc}"
@@ -169,10 +176,14 @@ def _json_stamp(obj: dict, log_ns: int) -> int:
     return log_ns
 
 
+def _float(obj: Any, *path: str) -> float:
+    """A numeric field of a decoded message (a schema may declare it as anything)."""
+    return _number(_field(obj, *path), ".".join(path))
+
+
 def _stamp_of(msg: Any) -> int:
-    return int(_field(msg, "header", "stamp", "sec")) * 1_000_000_000 + int(
-        _field(msg, "header", "stamp", "nanosec")
-    )
+    sec = _float(msg, "header", "stamp", "sec")
+    return int(sec) * 1_000_000_000 + int(_float(msg, "header", "stamp", "nanosec"))
 
 
 @dataclass
@@ -304,8 +315,8 @@ def decode_joint_states(
                     values = (
                         _stamp_of(msg),
                         _names(list(_field(msg, "name"))),
-                        list(_field(msg, "position")),
-                        list(_field(msg, "effort")),
+                        _numbers(list(_field(msg, "position")), "position"),
+                        _numbers(list(_field(msg, "effort")), "effort"),
                     )
             except _BadMessage as exc:
                 skipped.add(g.file, number + r, log_ns, str(exc))
@@ -364,15 +375,15 @@ def _cdr_pose(msg: Any, log_ns: int) -> tuple:
     pose = _field(msg, "pose")
     if hasattr(pose, "pose"):  # Odometry and PoseWithCovarianceStamped nest PoseWithCovariance
         pose = pose.pose
-    q = [float(_field(pose, "orientation", a)) for a in "xyzw"]
+    q = [_float(pose, "orientation", a) for a in "xyzw"]
     values = {
-        "x": float(_field(pose, "position", "x")),
-        "y": float(_field(pose, "position", "y")),
+        "x": _float(pose, "position", "x"),
+        "y": _float(pose, "position", "y"),
         "yaw": _yaw(*q),
     }
     twist = getattr(msg, "twist", None)
     if twist is not None and hasattr(twist, "twist"):
-        values["v"] = float(twist.twist.linear.x)
+        values["v"] = _float(twist, "twist", "linear", "x")
     return _stamp_of(msg), log_ns, values
 
 
@@ -417,7 +428,7 @@ def decode_float_arrays(channel: Channel, msgs: Messages) -> Series:
         if isinstance(msg, dict):
             values = _numbers(msg.get("data", []), "data")
         else:
-            values = [float(v) for v in _field(msg, "data")]
+            values = _numbers(list(_field(msg, "data")), "data")
         if len(values) < 2:
             return None
         return log_ns, log_ns, {"left": values[0], "right": values[1]}
