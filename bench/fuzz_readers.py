@@ -102,7 +102,7 @@ def run_case(path: Path, reference: tuple | None, limit_bytes: int, conn) -> Non
         conn.send(("slip_error", ""))
     except MemoryError:
         conn.send(("memory", "MemoryError under the address-space limit"))
-    except Exception as exc:  # the fuzz target: anything but a SlipError is a bug
+    except Exception as exc:  # noqa: BLE001 (the fuzz target: anything but a SlipError is a bug)
         where = [f for f in traceback.extract_tb(exc.__traceback__) if "slipcli" in f.filename]
         spot = f"{where[-1].filename.split('slipcli/')[-1]}:{where[-1].lineno}" if where else "?"
         conn.send(("crash", f"{type(exc).__name__} at {spot}: {str(exc)[:80]}"))

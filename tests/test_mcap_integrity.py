@@ -102,6 +102,41 @@ def test_info_on_corrupt_first_chunk_is_a_named_error(tmp_path, cols):
         log_info(bad, Robot())
 
 
+def test_info_skip_damaged_reads_the_summary_past_a_corrupt_first_chunk(tmp_path, cols):
+    path = write_ros2_mcap(
+        tmp_path / "run.mcap", cols, compression=CompressionType.NONE, chunk_size=64 * 1024
+    )
+    data = bytearray(path.read_bytes())
+    data[len(MAGIC) + 9 + int.from_bytes(data[9:17], "little") + 500] ^= 0xFF
+    (tmp_path / "first.mcap").write_bytes(bytes(data))
+    info = log_info(tmp_path / "first.mcap", Robot(), SKIP)
+    assert info["topics"]["/joint_states"]["count"] == cols["t"].size  # from the summary
+    assert info["joint_names"] == [] and "CRC mismatch" in info["note"]
+
+
+def test_a_bug_in_the_reader_is_not_a_damaged_chunk(tmp_path, cols, monkeypatch):
+    """Only the named damage is skipped: an exception from slipcli's own code propagates."""
+    import slipcli.logs.mcap_records as records
+
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols)
+
+    def broken(buf):
+        raise IndexError("a bug")
+
+    monkeypatch.setattr(records, "walk_records", broken)
+    with pytest.raises(IndexError, match="a bug"):
+        open_log(path, Robot(), SKIP)
+
+
+def test_memory_budget_for_the_wanted_topics(tmp_path, cols, monkeypatch):
+    import slipcli.logs.mcap_records as records
+
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols, chunk_size=16 * 1024)
+    monkeypatch.setattr(records, "MEMORY_BUDGET_BYTES", 100_000)
+    with pytest.raises(LogFormatError, match=r"run.mcap: the wanted topics hold more than"):
+        open_log(path, Robot())
+
+
 def _raw_mcap(path, chunk: Chunk, data_crc: int = 0):
     """An MCAP file with one hand-made chunk and no summary."""
     b = RecordBuilder()
@@ -141,6 +176,12 @@ def test_zstd_bomb_fails_fast_in_estimate_and_info(tmp_path):
 def test_chunk_that_decompresses_past_its_declared_size(tmp_path):
     path = _raw_mcap(tmp_path / "liar.mcap", _zeros_chunk(50_000_000, 1000))
     with pytest.raises(LogFormatError, match=r"decompress to more than the 1000 bytes declared"):
+        open_log(path, Robot())
+
+
+def test_chunk_that_decompresses_short_of_its_declared_size(tmp_path):
+    path = _raw_mcap(tmp_path / "short.mcap", _zeros_chunk(1000, 5000))
+    with pytest.raises(LogFormatError, match=r"decompress to 1000 bytes, not the 5000 bytes declared"):
         open_log(path, Robot())
 
 

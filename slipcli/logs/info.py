@@ -17,7 +17,15 @@ from slipcli.errors import LogFormatError
 from slipcli.logs.convert import optional_columns, required_columns
 from slipcli.logs.mcap_decode import decode_joint_states
 from slipcli.logs.mcap_files import mcap_files
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, MAGIC, Channel, ReadOptions, scan, scan_chunk
+from slipcli.logs.mcap_records import (
+    DEFAULT_OPTIONS,
+    MAGIC,
+    DamagedChunkError,
+    ReadOptions,
+    scan,
+    scan_chunk,
+)
+from slipcli.logs.mcap_types import Channel
 from slipcli.robot import Robot
 
 
@@ -91,7 +99,12 @@ def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
                 entry["count"] += t["count"]
         start = min(s.start_ns for s in summaries)
         end = max(s.end_ns for s in summaries)
-        names = _joint_names(files, summaries, robot.mcap.joint_topic)
+        try:
+            names = _joint_names(files, summaries, robot.mcap.joint_topic)
+        except DamagedChunkError as exc:
+            if not options.skip_damaged:
+                raise
+            names, note = (), f"joint names unknown (--skip-damaged): {exc}"
     else:
         note = f"{next(why for s, why in read if s is None)}: scanned the whole file"
         sc = scan(path, None, options)

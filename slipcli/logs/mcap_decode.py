@@ -23,7 +23,7 @@ import numpy as np
 
 from slipcli.errors import LogFormatError
 from slipcli.logs.mcap_cdr import gather_f64, joint_layout, stamp_ns
-from slipcli.logs.mcap_records import Channel, Messages
+from slipcli.logs.mcap_types import Channel, Messages
 
 # What mcap_ros2's generated decoders raise on bytes that do not fit the schema.
 _DECODE_ERRORS = (struct.error, ValueError, RuntimeError, IndexError, OverflowError, TypeError)

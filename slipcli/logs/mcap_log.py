@@ -13,7 +13,8 @@ from slipcli.data import Log, Truth, VoTrack
 from slipcli.errors import LogFormatError
 from slipcli.logs.convert import log_from_arrays
 from slipcli.logs.mcap_decode import Series, decode_float_arrays, decode_joint_states, decode_poses
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, Messages, ReadOptions, Scan, scan
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions, scan
+from slipcli.logs.mcap_types import Messages, Scan
 from slipcli.robot import McapMapping, Robot
 
 
