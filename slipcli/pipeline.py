@@ -28,6 +28,7 @@ from slipcli.evaluation.metrics import (
 )
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
 from slipcli.report.files import (
     TABLE_FORMATS,
@@ -156,6 +157,7 @@ def run_estimate(
     holdout_vo: int | None = None,
     trajectory_format: str = "csv",
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
@@ -177,7 +179,7 @@ def run_estimate(
         check_target(extra, force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
-        aligned = align(open_log(log_path, robot), robot)
+        aligned = align(open_log(log_path, robot, read_options), robot)
         if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
             raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
         fused, withheld = split_vo(aligned.vo, holdout_vo)
@@ -301,6 +303,7 @@ def run_tune(
     out_dir: str | Path | None = None,
     force: bool = False,
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|) to logs with a position reference."""
     from slipcli.evaluation.tune import error_curve, fit, prepare
@@ -317,7 +320,7 @@ def run_tune(
         check_target(Path(write), force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
-        aligned = [align(open_log(p, robot), robot) for p in paths]
+        aligned = [align(open_log(p, robot, read_options), robot) for p in paths]
         runs = [prepare(str(p), a, robot, reference) for p, a in zip(paths, aligned, strict=True)]
         start = np.array([robot.plant.driving_resistance_n])
         if model == "linear":

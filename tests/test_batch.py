@@ -72,7 +72,13 @@ def test_batch_summary_error_row_and_exit_code(runs, tmp_path):
 def test_gates_pass_and_fail(runs, tmp_path):
     (runs / "broken.csv").unlink()
     ok = run(
-        runs, "--out", tmp_path / "a", "--fail-if", "rmse_m > 0.05", "--fail-if", "improvement < 0.5"
+        runs,
+        "--out",
+        tmp_path / "a",
+        "--fail-if",
+        "rmse_m > 0.05",
+        "--fail-if",
+        "improvement < 0.5",
     )
     assert ok.exit_code == 0, ok.output
     bad = run(runs, "--out", tmp_path / "b", "--fail-if", "rmse_m > 0.008")
