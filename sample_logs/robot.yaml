@@ -2,22 +2,23 @@
 # Angles, torques and inertia are motor side unless a *_side key says otherwise.
 name: sample-logs (the paper's robot, Table I)
 robot:
-  inertia_kgm2: 4.8e-06  # J, inertia seen from the motor side [kg m^2]
-  viscous_nms_per_rad: 6.3e-05  # B, viscous friction, motor side [N m s/rad]
-  coulomb_nm: 0.023  # T_fr, Coulomb friction, motor side [N m]
-  wheel_radius_m: 0.05  # r, wheel radius [m]
-  gear_ratio: 31.0  # G, motor turns per wheel turn [-]
-  mass_kg: 30.6  # M, robot mass [kg]
-  driving_resistance_n: 16.0  # F_dr, mean driving resistance [N]
+  inertia_kgm2: 4.8e-06  # J, inertia seen from the motor side [kg m^2]; range 1e-09 .. 100
+  viscous_nms_per_rad: 6.3e-05  # B, viscous friction, motor side [N m s/rad]; range 0 .. 100
+  coulomb_nm: 0.023  # T_fr, Coulomb friction, motor side [N m]; range 0 .. 10000
+  wheel_radius_m: 0.05  # r, wheel radius [m]; range 0.001 .. 5
+  gear_ratio: 31.0  # G, motor turns per wheel turn [-]; range 0.01 .. 10000
+  mass_kg: 30.6  # M, robot mass [kg]; range 0.01 .. 100000
+  driving_resistance_n: 16.0  # F_dr, mean driving resistance [N]; range 0 .. 1e+06
+  driving_resistance_speed_ns_per_m: 0.0  # b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]; range 0 .. 100000
 estimator:
-  sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]
-  filter_tau_s: 0.01  # tau of the observer's first-order filters [s]
-  epsilon_mps: 0.01  # epsilon of eq. (4), the smallest denominator [m/s]
+  sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]; range 1e-05 .. 1
+  filter_tau_s: 0.01  # tau of the observer's first-order filters [s]; range 0.0001 .. 10
+  epsilon_mps: 0.01  # epsilon of eq. (4), the smallest denominator [m/s]; range 1e-06 .. 1
   start: auto  # auto: from rest if the log starts at rest, else moving with no slip; rest; moving; wheel_speed: start once V_w reaches start_wheel_speed_mps
-  start_wheel_speed_mps: 0.15  # wheel speed that starts the estimator [m/s]
-  gamma_1: 0.5  # share of the VO error put on velocity, eq. (18) [-]
-  gamma_2: 0.5  # share of the VO error put on F_dr, eq. (19) [-]
-  max_gap_s: 0.1  # longest gap between log samples bridged by interpolation [s]
+  start_wheel_speed_mps: 0.15  # wheel speed that starts the estimator [m/s]; range 0.0001 .. 10
+  gamma_1: 0.5  # share of the VO error put on velocity, eq. (18) [-]; range 0 .. 1
+  gamma_2: 0.5  # share of the VO error put on F_dr, eq. (19) [-]; range 0 .. 1
+  max_gap_s: 0.1  # longest gap between log samples bridged by interpolation [s]; range 0.0001 .. 3600
 log:
   time: t  # time column
   time_unit: s  # unit of the time column
@@ -25,14 +26,26 @@ log:
   torque_right: torque_r  # right wheel torque (or current) column
   torque_side: motor  # torque given at the motor or at the wheel
   torque_input: torque  # torque [N m], or motor current [A] times torque_constant_nm_per_a
-  torque_constant_nm_per_a: 0.0  # motor torque constant, for current input [N m/A]
+  torque_constant_nm_per_a: 0.0  # motor torque constant, for current input [N m/A]; range 0 .. 100
   encoder_left: enc_l  # left encoder column
   encoder_right: enc_r  # right encoder column
   encoder_side: motor  # encoder at the motor or at the wheel
   encoder_input: angle_rad  # cumulative angle [rad], counts (with counts_per_rev), or angular velocity [rad/s]
-  counts_per_rev: 0.0  # encoder counts per revolution, for counts input
+  counts_per_rev: 0.0  # encoder counts per revolution, for counts input; range 0 .. 1e+09
   vo_x: vo_x  # visual odometry x column [m] (empty on rows without a pose)
   vo_y: vo_y  # visual odometry y column [m]
   vo_yaw: vo_yaw  # visual odometry yaw column [rad]
   truth_x: gt_x  # ground-truth position column [m] (optional)
   truth_v: gt_v  # ground-truth velocity column [m/s] (optional)
+mcap:
+  joint_topic: /joint_states  # JointState topic with the wheel encoders (and effort = torque)
+  left_joint: left_wheel_joint  # joint name of the left driven wheel
+  right_joint: right_wheel_joint  # joint name of the right driven wheel
+  joint_side: wheel  # JointState position/effort at the wheel (ROS convention) or at the motor
+  torque_topic: ''  # optional commanded torque topic, Float64MultiArray [left, right]; empty: JointState effort
+  torque_side: wheel  # torque_topic values at the wheel or motor
+  vo_topic: /vo/odom  # VO topic: Odometry, PoseStamped or PoseWithCovarianceStamped
+  truth_topic: /ground_truth/odom  # optional truth topic: Odometry, or JointState of an undriven wheel
+  truth_joint: ''  # joint name of the undriven truth wheel (JointState truth)
+  truth_wheel_radius_m: 0.0  # radius of the undriven truth wheel [m]; range 0 .. 5
+  time_source: header  # header: message header.stamp (default); log: the recorder's log time

@@ -20,7 +20,7 @@ from slipcli.errors import SlipError
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
-from slipcli.robot import load_robot, render_robot
+from slipcli.robot import RobotFileError, load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
 from slipcli.sim.scenarios import SCENARIOS
 
@@ -524,13 +524,18 @@ def robot_show(robot_path) -> None:
 @robot.command("check")
 @click.argument("file", type=click.Path(path_type=Path))
 def robot_check(file: Path) -> None:
-    """Validate a robot file; prints OK or the first problem with its line.
+    """Validate a robot file; prints OK or every problem, each with its line.
 
     Example:
 
         slipcli robot check my_robot.yaml
     """
-    loaded = load_robot(file)
+    try:
+        loaded = load_robot(file)
+    except RobotFileError as exc:
+        for problem in exc.problems[:-1]:
+            click.echo(f"Error: {problem}", err=True)
+        raise _Failure(exc.problems[-1], exc.exit_code) from None
     click.echo(f"{file}: OK ({loaded.name})")
 
 

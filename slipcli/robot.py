@@ -16,6 +16,7 @@ from typing import Any, Literal
 import yaml
 
 from slipcli.errors import ConfigError
+from slipcli.robot_yaml import key_lines, parse, read_robot_yaml, set_section_values
 
 StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
 Side = Literal["motor", "wheel"]
@@ -108,6 +109,16 @@ class _Key:
     doc: str
     check: str = ""  # "pos" (> 0), "nonneg" (>= 0), "unit" (0 < v < 1), or "" (none)
     choices: tuple[str, ...] = ()
+    low: float | None = None  # physical range of a number, both ends included
+    high: float | None = None
+
+    def range_text(self) -> str:
+        """The physical range as `robot show` prints it, e.g. "0.01 .. 1e+05"."""
+        if self.low is None and self.high is None:
+            return ""
+        low = "-inf" if self.low is None else f"{self.low:g}"
+        high = "inf" if self.high is None else f"{self.high:g}"
+        return f"{low} .. {high}"
 
 
 # Section name in the file -> (dataclass field on Robot, documentation per key).
@@ -115,35 +126,60 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
     "robot": (
         "plant",
         {
-            "inertia_kgm2": _Key("J, inertia seen from the motor side [kg m^2]", "pos"),
-            "viscous_nms_per_rad": _Key("B, viscous friction, motor side [N m s/rad]", "nonneg"),
-            "coulomb_nm": _Key("T_fr, Coulomb friction, motor side [N m]", "nonneg"),
-            "wheel_radius_m": _Key("r, wheel radius [m]", "pos"),
-            "gear_ratio": _Key("G, motor turns per wheel turn [-]", "pos"),
-            "mass_kg": _Key("M, robot mass [kg]", "pos"),
-            "driving_resistance_n": _Key("F_dr, mean driving resistance [N]", "nonneg"),
+            "inertia_kgm2": _Key(
+                "J, inertia seen from the motor side [kg m^2]", "pos", low=1e-9, high=100.0
+            ),
+            "viscous_nms_per_rad": _Key(
+                "B, viscous friction, motor side [N m s/rad]", "nonneg", low=0.0, high=100.0
+            ),
+            "coulomb_nm": _Key(
+                "T_fr, Coulomb friction, motor side [N m]", "nonneg", low=0.0, high=1e4
+            ),
+            "wheel_radius_m": _Key("r, wheel radius [m]", "pos", low=0.001, high=5.0),
+            "gear_ratio": _Key("G, motor turns per wheel turn [-]", "pos", low=0.01, high=1e4),
+            "mass_kg": _Key("M, robot mass [kg]", "pos", low=0.01, high=1e5),
+            "driving_resistance_n": _Key(
+                "F_dr, mean driving resistance [N]", "nonneg", low=0.0, high=1e6
+            ),
             "driving_resistance_speed_ns_per_m": _Key(
                 "b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]",
                 "nonneg",
+                low=0.0,
+                high=1e5,
             ),
         },
     ),
     "estimator": (
         "estimator",
         {
-            "sample_time_s": _Key("T_2, the estimator's uniform time step [s]", "pos"),
-            "filter_tau_s": _Key("tau of the observer's first-order filters [s]", "pos"),
-            "epsilon_mps": _Key("epsilon of eq. (4), the smallest denominator [m/s]", "pos"),
+            "sample_time_s": _Key(
+                "T_2, the estimator's uniform time step [s]", "pos", low=1e-5, high=1.0
+            ),
+            "filter_tau_s": _Key(
+                "tau of the observer's first-order filters [s]", "pos", low=1e-4, high=10.0
+            ),
+            "epsilon_mps": _Key(
+                "epsilon of eq. (4), the smallest denominator [m/s]", "pos", low=1e-6, high=1.0
+            ),
             "start": _Key(
                 "auto: from rest if the log starts at rest, else moving with no slip;"
                 " rest; moving; wheel_speed: start once V_w reaches start_wheel_speed_mps",
                 choices=("auto", "rest", "moving", "wheel_speed"),
             ),
-            "start_wheel_speed_mps": _Key("wheel speed that starts the estimator [m/s]", "pos"),
-            "gamma_1": _Key("share of the VO error put on velocity, eq. (18) [-]", "unit"),
-            "gamma_2": _Key("share of the VO error put on F_dr, eq. (19) [-]", "unit"),
+            "start_wheel_speed_mps": _Key(
+                "wheel speed that starts the estimator [m/s]", "pos", low=1e-4, high=10.0
+            ),
+            "gamma_1": _Key(
+                "share of the VO error put on velocity, eq. (18) [-]", "unit", low=0.0, high=1.0
+            ),
+            "gamma_2": _Key(
+                "share of the VO error put on F_dr, eq. (19) [-]", "unit", low=0.0, high=1.0
+            ),
             "max_gap_s": _Key(
-                "longest gap between log samples bridged by interpolation [s]", "pos"
+                "longest gap between log samples bridged by interpolation [s]",
+                "pos",
+                low=1e-4,
+                high=3600.0,
             ),
         },
     ),
@@ -162,7 +198,7 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 choices=("torque", "current"),
             ),
             "torque_constant_nm_per_a": _Key(
-                "motor torque constant, for current input [N m/A]", "nonneg"
+                "motor torque constant, for current input [N m/A]", "nonneg", low=0.0, high=100.0
             ),
             "encoder_left": _Key("left encoder column"),
             "encoder_right": _Key("right encoder column"),
@@ -173,7 +209,12 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "cumulative angle [rad], counts (with counts_per_rev), or angular velocity [rad/s]",
                 choices=("angle_rad", "counts", "velocity_rad_s"),
             ),
-            "counts_per_rev": _Key("encoder counts per revolution, for counts input", "nonneg"),
+            "counts_per_rev": _Key(
+                "encoder counts per revolution, for counts input",
+                "nonneg",
+                low=0.0,
+                high=1e9,
+            ),
             "vo_x": _Key("visual odometry x column [m] (empty on rows without a pose)"),
             "vo_y": _Key("visual odometry y column [m]"),
             "vo_yaw": _Key("visual odometry yaw column [rad]"),
@@ -203,7 +244,9 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "optional truth topic: Odometry, or JointState of an undriven wheel"
             ),
             "truth_joint": _Key("joint name of the undriven truth wheel (JointState truth)"),
-            "truth_wheel_radius_m": _Key("radius of the undriven truth wheel [m]", "nonneg"),
+            "truth_wheel_radius_m": _Key(
+                "radius of the undriven truth wheel [m]", "nonneg", low=0.0, high=5.0
+            ),
             "time_source": _Key(
                 "header: message header.stamp (default); log: the recorder's log time",
                 choices=("header", "log"),
@@ -214,21 +257,23 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
 _TOP_KEYS = ("name", *_SCHEMA)
 
 
-def _line_map(text: str) -> dict[tuple[str, ...], int]:
-    """Map each key path in a YAML document to its 1-based line number."""
-    lines: dict[tuple[str, ...], int] = {}
+_ANY_NUMBER = 1e12  # a number key without its own range: beyond this it is not physics
+# log keys naming a column: two of them naming the same column is a mistake.
+_COLUMN_KEYS = (
+    *("time", "torque_left", "torque_right", "encoder_left", "encoder_right"),
+    *("vo_x", "vo_y", "vo_yaw", "truth_x", "truth_v"),
+)
+_REQUIRED_COLUMN_KEYS = _COLUMN_KEYS[:5]
 
-    def walk(node: yaml.Node, path: tuple[str, ...]) -> None:
-        if isinstance(node, yaml.MappingNode):
-            for key_node, value_node in node.value:
-                sub = (*path, str(key_node.value))
-                lines[sub] = key_node.start_mark.line + 1
-                walk(value_node, sub)
 
-    root = yaml.compose(text, Loader=yaml.SafeLoader)
-    if root is not None:
-        walk(root, ())
-    return lines
+class RobotFileError(ConfigError):
+    """A robot file with problems; `problems` holds every one, the message the first."""
+
+    def __init__(self, problems: list[str], source: str):
+        self.problems = list(problems)
+        more = len(self.problems) - 1
+        hint = f" (and {more} more; `slipcli robot check {source}` lists all)" if more else ""
+        super().__init__(self.problems[0] + hint)
 
 
 def _did_you_mean(word: str, choices: tuple[str, ...] | list[str]) -> str:
@@ -255,11 +300,19 @@ def _coerce(value: Any, default: Any, key: _Key, where: str) -> Any:
         raise ConfigError(f"{where}: must be >= 0, got {value:g}")
     if key.check == "unit" and not 0 < value < 1:
         raise ConfigError(f"{where}: must be between 0 and 1 (exclusive), got {value:g}")
+    low = key.low if key.low is not None else (None if key.high is not None else -_ANY_NUMBER)
+    high = key.high if key.high is not None else (None if key.low is not None else _ANY_NUMBER)
+    if (low is not None and value < low) or (high is not None and value > high):
+        span = key.range_text() or f"-{_ANY_NUMBER:g} .. {_ANY_NUMBER:g}"
+        raise ConfigError(f"{where}: {value:g} is outside the physical range {span}")
     return value
 
 
 def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]) -> Robot:
-    """Validate a parsed robot file against the schema and build a Robot."""
+    """Validate a parsed robot file against the schema and build a Robot.
+
+    Every problem is collected; a RobotFileError lists them all (its message: the first).
+    """
 
     def where(*path: str) -> str:
         line = lines.get(path)
@@ -268,82 +321,134 @@ def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]
     if data is None:
         data = {}
     if not isinstance(data, dict):
-        raise ConfigError(f"{source}: expected a mapping of sections ({', '.join(_TOP_KEYS)})")
+        raise RobotFileError(
+            [f"{source}: expected a mapping of sections ({', '.join(_TOP_KEYS)})"], source
+        )
+    problems: list[str] = []
     base = Robot()
     fields: dict[str, Any] = {"source": source}
     for top, value in data.items():
         top = str(top)
         if top not in _TOP_KEYS:
-            raise ConfigError(f"{where(top)}: unknown section{_did_you_mean(top, _TOP_KEYS)}")
+            problems.append(f"{where(top)}: unknown section{_did_you_mean(top, _TOP_KEYS)}")
+            continue
         if top == "name":
-            fields["name"] = _coerce(value, "", _Key("name"), where(top))
+            try:
+                fields["name"] = _coerce(value, "", _Key("name"), where(top))
+            except ConfigError as exc:
+                problems.append(str(exc))
             continue
         attr, keys = _SCHEMA[top]
         if value is None:
             continue
         if not isinstance(value, dict):
-            raise ConfigError(f"{where(top)}: expected a mapping of keys, got {value!r}")
+            problems.append(f"{where(top)}: expected a mapping of keys, got {value!r}")
+            continue
         current = getattr(base, attr)
         updates = {}
         for key, sub in value.items():
             key = str(key)
             if key not in keys:
-                raise ConfigError(f"{where(top, key)}: unknown key{_did_you_mean(key, list(keys))}")
-            updates[key] = _coerce(sub, getattr(current, key), keys[key], where(top, key))
+                problems.append(f"{where(top, key)}: unknown key{_did_you_mean(key, list(keys))}")
+                continue
+            try:
+                updates[key] = _coerce(sub, getattr(current, key), keys[key], where(top, key))
+            except ConfigError as exc:
+                problems.append(str(exc))
         fields[attr] = dataclasses.replace(current, **updates)
     robot = dataclasses.replace(base, **fields)
-    _check_consistency(robot, where)
+    try:
+        problems += _check_consistency(robot, where)
+    except ConfigError as exc:  # a check written as `raise` still reports
+        problems.append(str(exc))
+    if problems:
+        raise RobotFileError(problems, source)
     return robot
 
 
-def _check_consistency(robot: Robot, where: Any) -> None:
-    est, log = robot.estimator, robot.log
+def _check_consistency(robot: Robot, where: Any) -> list[str]:
+    """Problems between keys (each key alone is already in range)."""
+    out = []
+    est, log, mcap = robot.estimator, robot.log, robot.mcap
     if abs(est.gamma_1 + est.gamma_2 - 1.0) > 1e-9:
-        raise ConfigError(
+        out.append(
             f"{where('estimator', 'gamma_2')}: gamma_1 + gamma_2 must be 1 (eq. (18), (19)),"
             f" got {est.gamma_1:g} + {est.gamma_2:g} = {est.gamma_1 + est.gamma_2:g}"
         )
     if est.sample_time_s > est.filter_tau_s / 2:
-        raise ConfigError(
+        out.append(
             f"{where('estimator', 'sample_time_s')}: {est.sample_time_s:g} s is too coarse for"
             f" filter_tau_s = {est.filter_tau_s:g} s (need sample_time_s <= tau/2)"
         )
     if log.torque_input == "current" and log.torque_constant_nm_per_a <= 0:
-        raise ConfigError(
+        out.append(
             f"{where('log', 'torque_constant_nm_per_a')}: must be > 0 when torque_input is current"
         )
     if log.encoder_input == "counts" and log.counts_per_rev <= 0:
-        raise ConfigError(
-            f"{where('log', 'counts_per_rev')}: must be > 0 when encoder_input is counts"
+        out.append(f"{where('log', 'counts_per_rev')}: must be > 0 when encoder_input is counts")
+    for key in _REQUIRED_COLUMN_KEYS:
+        if not getattr(log, key).strip():
+            out.append(f"{where('log', key)}: must name a column (it is required)")
+    seen: dict[str, str] = {}
+    for key in _COLUMN_KEYS:
+        column = getattr(log, key)
+        if column and column in seen:
+            out.append(
+                f"{where('log', key)}: column '{column}' is already mapped to log.{seen[column]};"
+                f" each input needs its own column"
+            )
+        seen.setdefault(column, key)
+    if mcap.left_joint == mcap.right_joint:
+        out.append(
+            f"{where('mcap', 'right_joint')}: '{mcap.right_joint}' is also mcap.left_joint;"
+            f" the two driven wheels need their own joints"
         )
+    if mcap.truth_joint and mcap.truth_joint in (mcap.left_joint, mcap.right_joint):
+        out.append(
+            f"{where('mcap', 'truth_joint')}: '{mcap.truth_joint}' is a driven wheel;"
+            f" truth needs an undriven wheel"
+        )
+    return out
+
+
+def _by_line(problems: list[str], source: str) -> list[str]:
+    """Problems in file order (`source:LINE: ...`); those without a line first."""
+
+    def line(problem: str) -> int:
+        number = problem[len(source) + 1 :].split(":", 1)[0]
+        return int(number) if number.isdigit() else 0
+
+    return sorted(problems, key=line)
 
 
 def load_robot(path: str | Path | None) -> Robot:
-    """Load and validate a robot file; None gives the built-in robot (paper Table I)."""
+    """Load and validate a robot file; None gives the built-in robot (paper Table I).
+
+    Raises RobotFileError listing every problem (`file:line: key: problem`).
+    """
     if path is None:
         return Robot()
     path = Path(path)
+    data, lines, twice = read_robot_yaml(path)
     try:
-        text = path.read_text(encoding="utf-8")
-    except FileNotFoundError:
-        raise ConfigError(f"{path}: robot file not found") from None
-    except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, expected a robot YAML file") from None
-    except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read robot file: {exc}") from None
-    try:
-        data = yaml.safe_load(text)
-        lines = _line_map(text)
-    except yaml.YAMLError as exc:
-        mark = getattr(exc, "problem_mark", None)
-        line = f":{mark.line + 1}" if mark is not None else ""
-        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        raise ConfigError(f"{path}{line}: YAML syntax error: {problem}") from None
-    return robot_from_mapping(data, str(path), lines)
+        robot = robot_from_mapping(data, str(path), lines)
+    except RobotFileError as exc:
+        raise RobotFileError(_by_line(twice + exc.problems, str(path)), str(path)) from None
+    if twice:
+        raise RobotFileError(twice, str(path))
+    return robot
 
 
 def _yaml_scalar(value: Any) -> str:
     return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
+
+
+def _comment(spec: _Key) -> str:
+    """A key's doc and, for numbers with a range, the range checked at load."""
+    return f"{spec.doc}; range {spec.range_text()}" if spec.range_text() else spec.doc
+
+
+SIGNIFICANT_DIGITS = 6  # numbers slipcli writes into a robot file (a fit's 1e-6 is noise)
 
 
 def render_robot(robot: Robot) -> str:
@@ -357,7 +462,7 @@ def render_robot(robot: Robot) -> str:
         values = getattr(robot, attr)
         out.append(f"{section}:")
         for key, spec in keys.items():
-            out.append(f"  {key}: {_yaml_scalar(getattr(values, key))}  # {spec.doc}")
+            out.append(f"  {key}: {_yaml_scalar(getattr(values, key))}  # {_comment(spec)}")
     return "\n".join(out) + "\n"
 
 
@@ -375,31 +480,14 @@ def set_plant_values(text: str, values: dict[str, float], source: str = "<robot 
     """`text` (a robot file) with `robot:` keys set to `values`, everything else untouched.
 
     Edits only the value on each key's line, so the user's comments and layout survive;
-    a missing key is added under the `robot:` section (added too if missing).
+    a missing key is added under the `robot:` section (added too if missing) with its
+    documentation as a comment. Values are rounded to SIGNIFICANT_DIGITS.
     """
-    lines = text.splitlines()
-    where = _line_map(text) if text.strip() else {}
-    for key, value in values.items():
-        rendered = _yaml_scalar(float(value))
-        line = where.get(("robot", key))
-        if line is not None:
-            old = lines[line - 1]
-            head, _, rest = old.partition(":")
-            comment = rest[rest.index("#") :] if "#" in rest else ""
-            lines[line - 1] = f"{head}: {rendered}" + (f"  {comment}" if comment else "")
-            continue
-        section = where.get(("robot",))
-        if section is None:
-            lines += ["robot:", f"  {key}: {rendered}"]
-            where = _line_map("\n".join(lines) + "\n")
-            continue
-        children = [n for path, n in where.items() if path[:1] == ("robot",) and len(path) == 2]
-        indent = "  "
-        if children:
-            first = lines[min(children) - 1]
-            indent = first[: len(first) - len(first.lstrip())]
-        lines.insert(section, f"{indent}{key}: {rendered}")
-        where = _line_map("\n".join(lines) + "\n")
-    out = "\n".join(lines) + "\n"
-    robot_from_mapping(yaml.safe_load(out), source, _line_map(out))  # still a valid file
+    docs = _SCHEMA["robot"][1]
+    rendered = {
+        key: (_yaml_scalar(float(f"{float(v):.{SIGNIFICANT_DIGITS}g}")), _comment(docs[key]))
+        for key, v in values.items()
+    }
+    out = set_section_values(text, "robot", rendered)
+    robot_from_mapping(parse(out), source, key_lines(out)[0])  # still a valid file
     return out

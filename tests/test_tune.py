@@ -144,7 +144,7 @@ def test_write_keeps_comments_and_cli(three_runs, tmp_path):
     fitted = json.loads(result.output)["fit"]["fdr_n"]["value"]
     text = (tmp_path / "tuned.yaml").read_text()
     assert "# my robot, weighed 2026-12-01" in text and "# with battery" in text
-    assert "# first guess" in text and f"driving_resistance_n: {fitted}" in text
+    assert "# first guess" in text and f"driving_resistance_n: {float(f'{fitted:.6g}')}" in text
     again = CliRunner().invoke(
         cli,
         [

@@ -1,0 +1,140 @@
+"""Reading a robot file's YAML safely: bounded size, no aliases, and every key's line.
+
+Only the YAML level lives here (text -> data and line numbers); slipcli/robot.py checks
+the data against its schema.
+"""
+
+from __future__ import annotations
+
+import re
+from pathlib import Path
+from typing import Any
+
+import yaml
+
+from slipcli.errors import ConfigError
+
+MAX_FILE_BYTES = 1_000_000  # a robot file is a few KB; refuse anything near this
+
+KeyPath = tuple[str, ...]
+
+
+class AliasRefused(yaml.composer.ComposerError):
+    """An anchor or alias in a robot file."""
+
+
+class RobotLoader(yaml.SafeLoader):
+    """PyYAML's safe loader with no anchors or aliases, and `1e-3` read as a number.
+
+    Aliases let a few hundred bytes expand to gigabytes, and a robot file has no use for
+    them. YAML 1.1 (PyYAML) reads `1e-3` as text; YAML 1.2 and people read it as 0.001.
+    """
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        event = self.peek_event()
+        if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
+            raise AliasRefused(
+                None,
+                None,
+                "anchors and aliases (& and *) are not allowed in a robot file",
+                event.start_mark,
+            )
+        return super().compose_node(parent, index)
+
+
+RobotLoader.add_implicit_resolver(
+    "tag:yaml.org,2002:float",
+    re.compile(r"^[-+]?(?:[0-9][0-9_]*(?:\.[0-9_]*)?|\.[0-9_]+)[eE][-+]?[0-9]+$"),
+    list("-+0123456789."),
+)
+
+
+def parse(text: str) -> Any:
+    """The YAML document in `text` (raises yaml.YAMLError)."""
+    return yaml.load(text, Loader=RobotLoader)  # noqa: S506 (a SafeLoader subclass)
+
+
+def key_lines(text: str) -> tuple[dict[KeyPath, int], list[tuple[KeyPath, int]]]:
+    """Each key path's 1-based line, and the repeats of a key within one mapping."""
+    lines: dict[KeyPath, int] = {}
+    repeats: list[tuple[KeyPath, int]] = []
+
+    def walk(node: yaml.Node, path: KeyPath) -> None:
+        if isinstance(node, yaml.MappingNode):
+            for key_node, value_node in node.value:
+                sub = (*path, str(key_node.value))
+                if sub in lines:
+                    repeats.append((sub, key_node.start_mark.line + 1))
+                else:
+                    lines[sub] = key_node.start_mark.line + 1
+                walk(value_node, sub)
+
+    root = yaml.compose(text, Loader=RobotLoader)
+    if root is not None:
+        walk(root, ())
+    return lines, repeats
+
+
+def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
+    """A robot file's data, its key lines, and one problem per key given twice.
+
+    Every failure to read or parse is a ConfigError naming the file (and line).
+    """
+    try:
+        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
+            raise ConfigError(
+                f"{path}: {path.stat().st_size} bytes is too big for a robot file"
+                f" (at most {MAX_FILE_BYTES})"
+            )
+        text = path.read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise ConfigError(f"{path}: robot file not found") from None
+    except IsADirectoryError:
+        raise ConfigError(f"{path}: is a directory, expected a robot YAML file") from None
+    except (OSError, UnicodeDecodeError) as exc:
+        raise ConfigError(f"{path}: cannot read robot file: {exc}") from None
+    try:
+        data = parse(text)
+        lines, repeats = key_lines(text)
+    except yaml.YAMLError as exc:
+        mark = getattr(exc, "problem_mark", None)
+        line = f":{mark.line + 1}" if mark is not None else ""
+        problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
+        kind = "" if isinstance(exc, AliasRefused) else "YAML syntax error: "
+        raise ConfigError(f"{path}{line}: {kind}{problem}") from None
+    twice = [
+        f"{path}:{line}: {'.'.join(key)}: given twice (first on line {lines[key]})"
+        for key, line in repeats
+    ]
+    return data, lines, twice
+
+
+def set_section_values(text: str, section: str, values: dict[str, tuple[str, str]]) -> str:
+    """`text` with `section:` keys set to rendered values, everything else untouched.
+
+    `values` maps key -> (YAML scalar, comment for a newly added key). An existing key
+    keeps its line, indentation and comment; a missing key is added at the top of the
+    section (the section is appended if missing).
+    """
+    lines = text.splitlines()
+    where = key_lines(text)[0] if text.strip() else {}
+    for key, (rendered, comment) in values.items():
+        added = f"{key}: {rendered}" + (f"  # {comment}" if comment else "")
+        line = where.get((section, key))
+        if line is not None:
+            head, _, rest = lines[line - 1].partition(":")
+            kept = rest[rest.index("#") :] if "#" in rest else ""
+            lines[line - 1] = f"{head}: {rendered}" + (f"  {kept}" if kept else "")
+            continue
+        start = where.get((section,))
+        if start is None:
+            lines += [f"{section}:", f"  {added}"]
+        else:
+            children = [n for path, n in where.items() if path[:1] == (section,) and len(path) == 2]
+            indent = "  "
+            if children:
+                first = lines[min(children) - 1]
+                indent = first[: len(first) - len(first.lstrip())]
+            lines.insert(start, f"{indent}{added}")
+        where = key_lines("\n".join(lines) + "\n")[0]
+    return "\n".join(lines) + "\n"
