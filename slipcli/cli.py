@@ -113,6 +113,29 @@ def _progress(log_path: Path):
         yield stage_started
 
 
+LONG_SIM_SAMPLES = 60_000  # show simulate's progress bar beyond 60 s simulated (~8 s)
+
+
+@contextlib.contextmanager
+def _sim_progress():
+    """`simulate`'s progress(done, total) callback: a bar on a terminal for long runs."""
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None and total >= LONG_SIM_SAMPLES:
+            bar = click.progressbar(length=total, label="simulating", file=sys.stderr)
+            bar.__enter__()
+        if bar is not None:
+            bar.update(done - bar.pos)
+
+    try:
+        yield progress if sys.stderr.isatty() else None
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+
+
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
     def num(value, fmt="{:.4f}"):
         return "n/a" if value is None else fmt.format(value)
@@ -282,7 +305,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
         slipcli simulate run.csv --scenario paper --seed 1
     """
     robot = load_robot(robot_path) if robot_path else None
-    cols = run_simulate(out, SimulateOptions(**options), robot, force)
+    with _sim_progress() as progress:
+        cols = run_simulate(out, SimulateOptions(**options), robot, force, progress)
     seconds = cols["t"][-1] - cols["t"][0]
     click.echo(f"wrote {out}: {cols['t'].size} samples, {seconds:.1f} s, {options['scenario']}")
 

@@ -38,7 +38,7 @@ from slipcli.robot import (
     with_overrides,
 )
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
-from slipcli.sim.scenarios import scenario
+from slipcli.sim.scenarios import SCENARIOS, scenario
 
 Progress = Callable[[str], None]
 
@@ -147,6 +147,20 @@ def run_estimate(
     return EstimateRun(report, est, aligned, out)
 
 
+MAX_SEED = 2**32 - 1
+MIN_VO_RATE_HZ = 1e-3
+# option -> (SimulateOptions field, low, high, unit); both ends allowed. The simulator
+# runs ~7,000 samples/s, so 3600 s takes about 8 minutes; VO comes at most once a sample.
+SIM_RANGES: dict[str, tuple[str, float, float, str]] = {
+    "--fdr": ("fdr_n", 0.0, 1e4, "N"),
+    "--fdr-amplitude": ("fdr_amplitude_n", 0.0, 1e4, "N"),
+    "--fdr-speed-coeff": ("fdr_speed_coeff_ns_per_m", 0.0, 1e4, "N s/m"),
+    "--duration": ("duration_s", 15.0, 3600.0, "s"),
+    "--vo-rate": ("vo_rate_hz", 0.0, 1000.0, "Hz"),
+    "--vo-noise": ("vo_noise_m", 0.0, 10.0, "m"),
+}
+
+
 @dataclass(frozen=True)
 class SimulateOptions:
     scenario: str = "paper"
@@ -161,22 +175,53 @@ class SimulateOptions:
     vo_dropout: float = 0.0
 
     def check(self) -> None:
-        """Refuse options the simulator cannot honour (named as on the command line)."""
-        for name, value in (
-            ("--fdr", self.fdr_n),
-            ("--vo-rate", self.vo_rate_hz),
-            ("--vo-noise", self.vo_noise_m),
-        ):
-            if value < 0:
-                raise ConfigError(f"{name} must be >= 0, got {value:g}")
+        """Refuse options the simulator cannot honour (named as on the command line).
+
+        Ranges: SIM_RANGES; NaN and infinity fail every range.
+        """
+        if self.scenario not in SCENARIOS:
+            raise ConfigError(f"--scenario '{self.scenario}' is not one of: {', '.join(SCENARIOS)}")
+        if self.terrain not in TERRAINS:
+            raise ConfigError(f"--terrain '{self.terrain}' is not one of: {', '.join(TERRAINS)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+            raise ConfigError(f"--seed must be a whole number, got {self.seed!r}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"--seed must be between 0 and {MAX_SEED}, got {self.seed}")
+        for option, (field, low, high, unit) in SIM_RANGES.items():
+            value = getattr(self, field)
+            if value is None:
+                continue
+            if not low <= value <= high:
+                raise ConfigError(
+                    f"{option} must be between {low:g} and {high:g} {unit}, got {value:g}"
+                )
         if not 0 <= self.vo_dropout < 1:
             raise ConfigError(f"--vo-dropout must be in [0, 1), got {self.vo_dropout:g}")
-        if self.duration_s is not None and self.duration_s < 15:
-            raise ConfigError(f"--duration must be at least 15 s, got {self.duration_s:g}")
+        if 0 < self.vo_rate_hz < MIN_VO_RATE_HZ:
+            raise ConfigError(
+                f"--vo-rate must be 0 (no VO) or at least {MIN_VO_RATE_HZ:g} Hz,"
+                f" got {self.vo_rate_hz:g}"
+            )
+        if self.duration_s is not None and self.scenario != "long":
+            raise ConfigError(
+                f"--duration applies to --scenario long only ({self.scenario} has a fixed length)"
+            )
+        if self.fdr_amplitude_n > self.fdr_n:
+            raise ConfigError(
+                f"--fdr-amplitude {self.fdr_amplitude_n:g} N is larger than --fdr"
+                f" {self.fdr_n:g} N, so F_dr would turn negative; lower --fdr-amplitude"
+            )
 
 
-def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[str, np.ndarray]:
-    """Simulate a scenario; returns the log's columns (canonical names, with truth)."""
+def simulate_columns(
+    opts: SimulateOptions,
+    plant: Plant | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Simulate a scenario; returns the log's columns (canonical names, with truth).
+
+    `progress(done, total)` is called every few thousand samples.
+    """
     sc = scenario(opts.scenario, opts.seed, opts.duration_s)
     cfg = SimConfig(
         plant=plant or Plant(),
@@ -191,11 +236,15 @@ def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[
         vo_dropout=opts.vo_dropout,
         seed=opts.seed,
     )
-    return simulate(cfg)
+    return simulate(cfg, progress)
 
 
 def run_simulate(
-    out_path: str | Path, opts: SimulateOptions, robot: Robot | None = None, force: bool = False
+    out_path: str | Path,
+    opts: SimulateOptions,
+    robot: Robot | None = None,
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, np.ndarray]:
     """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP)."""
     out_path = Path(out_path)
@@ -207,7 +256,7 @@ def run_simulate(
     opts.check()
     plant = robot.plant if robot else Plant()
     with atomic_file(out_path, force) as tmp:
-        cols = simulate_columns(opts, plant)
+        cols = simulate_columns(opts, plant, progress)
         if as_mcap:
             write_log_mcap(cols, tmp, plant.gear_ratio)
         else:

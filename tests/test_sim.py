@@ -2,11 +2,18 @@
 
 from __future__ import annotations
 
+import re
+
 import numpy as np
+import pytest
+from click.testing import CliRunner
 from conftest import simulated
 
+from slipcli.cli import cli
+from slipcli.errors import ConfigError
+from slipcli.pipeline import SimulateOptions, simulate_columns
 from slipcli.robot import Plant
-from slipcli.sim.plant import GRAVITY_MPS2, TERRAINS
+from slipcli.sim.plant import GRAVITY_MPS2, PROGRESS_EVERY, TERRAINS
 
 
 def _wheel_speed(cols, side):
@@ -85,3 +92,122 @@ def test_same_seed_same_log_other_seed_other_noise():
 def test_torque_limit_holds():
     cols = simulated(scenario="paper")
     assert np.max(np.abs(cols["torque_l"])) <= 0.3 + 1e-12
+
+
+# --- option validation (#16 item 9) ------------------------------------------------------
+
+
+@pytest.mark.parametrize(
+    ("options", "message"),
+    [
+        ({"scenario": "long", "duration_s": float("nan")}, r"--duration must be between 15 and"),
+        ({"scenario": "long", "duration_s": 1e9}, r"--duration must be between 15 and 3600 s"),
+        ({"scenario": "long", "duration_s": 10.0}, r"--duration .* got 10$"),
+        ({"duration_s": 60.0}, r"--duration applies to --scenario long only \(paper has"),
+        ({"seed": -1}, r"--seed must be between 0 and 4294967295, got -1"),
+        ({"seed": 2**40}, r"--seed must be between 0 and"),
+        ({"seed": 1.5}, r"--seed must be a whole number, got 1.5"),
+        ({"vo_rate_hz": 1e12}, r"--vo-rate must be between 0 and 1000 Hz, got 1e\+12"),
+        ({"vo_rate_hz": float("nan")}, r"--vo-rate must be between 0 and 1000 Hz, got nan"),
+        ({"vo_rate_hz": 1e-9}, r"--vo-rate must be 0 \(no VO\) or at least 0.001 Hz"),
+        ({"vo_rate_hz": -1.0}, r"--vo-rate must be between 0 and"),
+        ({"vo_noise_m": float("inf")}, r"--vo-noise must be between 0 and 10 m, got inf"),
+        ({"fdr_n": -1.0}, r"--fdr must be between 0 and 10000 N, got -1"),
+        ({"fdr_n": float("nan")}, r"--fdr must be between 0 and 10000 N, got nan"),
+        ({"fdr_amplitude_n": -0.1}, r"--fdr-amplitude must be between 0 and"),
+        ({"fdr_n": 0.2}, r"--fdr-amplitude 0.5 N is larger than --fdr 0.2 N"),
+        ({"fdr_speed_coeff_ns_per_m": 1e6}, r"--fdr-speed-coeff must be between 0 and 10000"),
+        ({"vo_dropout": 1.0}, r"--vo-dropout must be in \[0, 1\), got 1"),
+        ({"vo_dropout": float("nan")}, r"--vo-dropout must be in \[0, 1\)"),
+        ({"scenario": "fast"}, r"--scenario 'fast' is not one of: paper, stop_and_go, long"),
+        ({"terrain": "ice"}, r"--terrain 'ice' is not one of: alumina, concrete"),
+    ],
+)
+def test_bad_simulate_options(options, message):
+    with pytest.raises(ConfigError, match=message):
+        SimulateOptions(**options).check()
+
+
+@pytest.mark.parametrize(
+    "options",
+    [
+        {},
+        {"scenario": "long", "duration_s": 15.0},
+        {"scenario": "long", "duration_s": 3600.0},
+        {"seed": 2**32 - 1, "vo_rate_hz": 1000.0, "fdr_n": 0.0, "fdr_amplitude_n": 0.0},
+        {"vo_rate_hz": 0.0},
+    ],
+)
+def test_simulate_options_at_the_ends_of_their_ranges_pass(options):
+    SimulateOptions(**options).check()
+
+
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--scenario", "long", "--duration", "nan"], r"--duration must be between 15 and 3600"),
+        (["--seed", "-1"], r"--seed must be between 0 and 4294967295, got -1"),
+        (["--vo-rate", "1e12"], r"--vo-rate must be between 0 and 1000 Hz"),
+        (["--scenario", "long", "--duration", "1e9"], r"--duration must be between 15 and 3600"),
+    ],
+)
+def test_simulate_cli_refuses_bad_options_and_writes_nothing(tmp_path, args, message):
+    out = tmp_path / "x.csv"
+    result = CliRunner().invoke(cli, ["simulate", str(out), *args])
+    assert result.exit_code == 2, result.output
+    assert len(result.output.strip().splitlines()) == 1
+    assert re.search(message, result.output) and "Traceback" not in result.output
+    assert not out.exists() and list(tmp_path.iterdir()) == []
+
+
+def test_highest_vo_rate_gives_a_pose_every_sample():
+    cols = simulated(scenario="paper", vo_rate_hz=1000.0)
+    assert np.isfinite(cols["vo_x"]).all()
+
+
+# --- progress (#17 item 7) ---------------------------------------------------------------
+
+
+def test_progress_reports_every_few_thousand_samples_and_the_end():
+    calls = []
+    cols = simulate_columns(
+        SimulateOptions(scenario="paper"), progress=lambda d, n: calls.append((d, n))
+    )
+    total = cols["t"].size
+    assert calls[0] == (0, total) and calls[-1] == (total, total)
+    done = [d for d, _ in calls]
+    assert done == sorted(done) and len(calls) == -(-total // PROGRESS_EVERY) + 1
+
+
+def test_cli_shows_a_bar_only_on_a_terminal_for_long_runs(monkeypatch):
+    from slipcli import cli as cli_module
+
+    shown = []
+
+    class Bar:
+        pos = 0
+
+        def __init__(self, length, **kwargs):
+            shown.append(length)
+
+        def __enter__(self):
+            return self
+
+        def __exit__(self, *exc):
+            shown.append("closed")
+
+        def update(self, n):
+            self.pos += n
+
+    monkeypatch.setattr(cli_module.click, "progressbar", Bar)
+    monkeypatch.setattr(cli_module.sys.stderr, "isatty", lambda: True, raising=False)
+    with cli_module._sim_progress() as progress:
+        progress(0, 14_001)  # the paper scenario: too short for a bar
+    assert shown == []
+    with cli_module._sim_progress() as progress:
+        for done in (0, 5000, 300_001):
+            progress(done, 300_001)
+    assert shown == [300_001, "closed"]
+    monkeypatch.setattr(cli_module.sys.stderr, "isatty", lambda: False, raising=False)
+    with cli_module._sim_progress() as progress:
+        assert progress is None

@@ -62,8 +62,16 @@ class SimConfig:
     seed: int = 0
 
 
-def simulate(cfg: SimConfig) -> dict[str, np.ndarray]:
-    """Run the plant; returns log columns (canonical names) including truth columns."""
+PROGRESS_EVERY = 5000  # samples between progress calls
+
+
+def simulate(
+    cfg: SimConfig, progress: Callable[[int, int], None] | None = None
+) -> dict[str, np.ndarray]:
+    """Run the plant; returns log columns (canonical names) including truth columns.
+
+    `progress(done, total)`, if given, is called every PROGRESS_EVERY samples and at the end.
+    """
     p, terr = cfg.plant, cfg.terrain
     rng = np.random.default_rng(cfg.seed)
     n = int(round(cfg.duration_s / cfg.log_dt_s)) + 1
@@ -101,6 +109,8 @@ def simulate(cfg: SimConfig) -> dict[str, np.ndarray]:
     slips = [0.0, 0.0]
     tanh = math.tanh
     for k in range(n):
+        if progress is not None and k % PROGRESS_EVERY == 0:
+            progress(k, n)
         fdr_k = fdr_base[k] + cfg.fdr_speed_coeff_ns_per_m * abs(v)
         cols["gt_x"][k], cols["gt_v"][k], cols["gt_fdr"][k] = x, v, fdr_k
         cols["theta_l"][k], cols["theta_r"][k] = theta
@@ -145,6 +155,8 @@ def simulate(cfg: SimConfig) -> dict[str, np.ndarray]:
                 w[i] += dw
             x += h * (v + 0.5 * dv)
             v += dv
+    if progress is not None:
+        progress(n, n)
     quantum = 2 * np.pi / 2**cfg.encoder_bits
     out = {
         "t": t,
