@@ -1,0 +1,112 @@
+"""Messages and small defects of issue 17 item 7, and the estimator-size bound of #16 item 9."""
+
+from __future__ import annotations
+
+import dataclasses
+import shutil
+
+import numpy as np
+import pandas as pd
+import pytest
+from click.testing import CliRunner
+from conftest import SAMPLE_LOGS, simulated
+
+from slipcli.cli import cli
+from slipcli.errors import LogFormatError
+from slipcli.logs.align import MAX_ESTIMATOR_SAMPLES, align
+from slipcli.logs.convert import log_from_columns
+from slipcli.robot import Robot
+
+
+def _robot(**log_keys) -> Robot:
+    return dataclasses.replace(Robot(), log=dataclasses.replace(Robot().log, **log_keys))
+
+
+def _paper_in(scale: float, robot: Robot):
+    cols = simulated(scenario="paper")
+    cols["t"] = cols["t"] * scale
+    return log_from_columns("run.csv", robot, cols)
+
+
+@pytest.mark.parametrize(
+    ("scale", "declared", "suggested", "step"),
+    [(1e3, "s", "ms", "1"), (1e6, "s", "us", "1"), (1e9, "s", "ns", "1"), (1e6, "ms", "us", "1")],
+)
+def test_time_in_another_unit_suggests_time_unit(scale, declared, suggested, step):
+    robot = _robot(time_unit=declared)
+    with pytest.raises(
+        LogFormatError,
+        match=rf"run.csv: sample rate .* Hz is too low .*; the time column looks like {suggested}"
+        rf" \(median step {step} ms\): set log.time_unit: {suggested} in the robot file"
+        rf" \(now {declared}\)$",
+    ):
+        align(_paper_in(scale, robot), robot)
+
+
+def test_a_slow_log_in_the_right_unit_gets_no_unit_hint():
+    cols = simulated(scenario="paper")
+    slow = {k: v[::20] for k, v in cols.items()}  # 50 Hz, in seconds as declared
+    with pytest.raises(LogFormatError, match=r"sample rate 50 Hz is too low") as info:
+        align(log_from_columns("run.csv", Robot(), slow), Robot())
+    assert "time_unit" not in str(info.value)
+
+
+def test_estimator_steps_are_bounded_naming_the_key():
+    robot = dataclasses.replace(
+        Robot(), estimator=dataclasses.replace(Robot().estimator, sample_time_s=1e-5)
+    )
+    n = 101_001  # 101 s at 1 kHz: 1.01e7 steps of 10 us
+    cols = {"t": np.arange(n) * 1e-3, "torque_l": np.zeros(n), "torque_r": np.zeros(n)}
+    cols.update(enc_l=np.zeros(n), enc_r=np.zeros(n))
+    with pytest.raises(
+        LogFormatError,
+        match=r"run.csv: log spans 101 s, 1.01e\+07 estimator steps at estimator.sample_time_s"
+        r" = 1e-05 s; at most 1e\+07 fit in memory \(raise estimator.sample_time_s, or split",
+    ):
+        align(log_from_columns("run.csv", robot, cols), robot)
+    assert MAX_ESTIMATOR_SAMPLES == 10_000_000
+    fine = {k: v[:100_001] for k, v in cols.items()}  # exactly 1e7 steps
+    assert align(log_from_columns("run.csv", robot, fine), robot).time_s.size == 10_000_001
+
+
+def test_missing_log_is_a_usage_error(tmp_path):
+    result = CliRunner().invoke(cli, ["estimate", str(tmp_path / "missing.csv")])
+    assert result.exit_code == 2
+    assert result.output == f"Error: {tmp_path / 'missing.csv'}: no such file\n"
+
+
+def test_method_a_summary_has_no_vo_update_line(tmp_path):
+    log = tmp_path / "paper.csv"
+    shutil.copy(SAMPLE_LOGS / "paper.csv", log)
+    a = CliRunner().invoke(
+        cli, ["estimate", str(log), "--method", "A", "--out", str(tmp_path / "a")]
+    )
+    assert a.exit_code == 0, a.output
+    assert "VO updates" not in a.output and "n/a" not in a.output
+    assert "  F_dr_hat: 16 N (constant)" in a.output.splitlines()
+    b = CliRunner().invoke(
+        cli, ["estimate", str(log), "--method", "B", "--out", str(tmp_path / "b")]
+    )
+    assert "VO updates corrected F_dr" in b.output
+
+
+def test_batch_summary_names_each_runs_robot_file(tmp_path):
+    root = tmp_path / "runs"
+    (root / "sub").mkdir(parents=True)
+    shutil.copy(SAMPLE_LOGS / "paper.csv", root / "a.csv")
+    shutil.copy(SAMPLE_LOGS / "paper.csv", root / "sub" / "b.csv")
+    (root / "sub" / "robot.yaml").write_text("robot:\n  driving_resistance_n: 15\n")
+    given = tmp_path / "given.yaml"
+    given.write_text("robot:\n  driving_resistance_n: 16\n")
+    out = tmp_path / "out"
+    result = CliRunner().invoke(
+        cli, ["batch", str(root), "--robot", str(given), "--out", str(out), "--jobs", "1"]
+    )
+    assert result.exit_code == 0, result.output
+    summary = pd.read_csv(out / "summary.csv")
+    runs = summary[summary["run"].isin(["a.csv", "sub/b.csv"])].set_index("run")["robot_file"]
+    assert runs.to_dict() == {"a.csv": str(given), "sub/b.csv": str(root / "sub" / "robot.yaml")}
+    (root / "sub" / "robot.yaml").unlink()
+    bare = CliRunner().invoke(cli, ["batch", str(root / "sub"), "--out", str(tmp_path / "o3")])
+    assert bare.exit_code == 0, bare.output
+    assert pd.read_csv(tmp_path / "o3" / "summary.csv")["robot_file"][0] == "<built-in>"
