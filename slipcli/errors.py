@@ -27,3 +27,7 @@ class OutputError(SlipError, OSError):
 
 class NoVoError(ConfigError):
     """Estimation B asked for on a log without VO poses."""
+
+
+class MissingInputError(ConfigError, LogFormatError):
+    """An input path that does not exist: a usage error (exit code 2)."""

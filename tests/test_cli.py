@@ -119,7 +119,7 @@ def test_internal_error_is_one_line_unless_debug(paper_log, monkeypatch):
 @pytest.mark.parametrize(
     ("args", "code", "pattern"),
     [
-        (["estimate", "missing.csv"], 1, r"missing.csv: no such file"),
+        (["estimate", "missing.csv"], 2, r"missing.csv: no such file"),
         (["estimate", "."], 1, r"is a directory"),
         (["estimate", "log.txt"], 1, r"unknown log type"),
         (

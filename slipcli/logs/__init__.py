@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 from slipcli.data import Log
-from slipcli.errors import LogFormatError
+from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.bag import read_bag
 from slipcli.logs.table import TABLE_SUFFIXES, read_table
 from slipcli.robot import Robot
@@ -23,7 +23,7 @@ def open_log(path: str | Path, robot: Robot) -> Log:
     """Read any supported log; every failure is a LogFormatError naming the file."""
     path = Path(path)
     if not path.exists():
-        raise LogFormatError(f"{path}: no such file")
+        raise MissingInputError(f"{path}: no such file")
     if is_bag_dir(path):
         return read_bag(path, robot)
     if path.is_dir():
