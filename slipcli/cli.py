@@ -161,11 +161,14 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
             f" {num(v['wheel_odometry']['rmse_mps']):>12}"
         )
     f = report["fdr"]
-    lines.append(
-        f"  F_dr_hat: {f['initial_n']:.3g} N -> {f['final_n']:.4g} N"
-        f" (mean after updates {num(f['mean_after_updates_n'], '{:.4g}')} N;"
-        f" {f['full_updates']}/{f['vo_updates']} VO updates corrected F_dr)"
-    )
+    if report["method"] == "A":  # constant F_dr, no VO updates to speak of
+        lines.append(f"  F_dr_hat: {f['final_n']:.4g} N (constant)")
+    else:
+        lines.append(
+            f"  F_dr_hat: {f['initial_n']:.3g} N -> {f['final_n']:.4g} N"
+            f" (mean after updates {num(f['mean_after_updates_n'], '{:.4g}')} N;"
+            f" {f['full_updates']}/{f['vo_updates']} VO updates corrected F_dr)"
+        )
     lines.append(f"  wrote {out_dir}/ (trajectory.csv, report.json, report.md, overview.png)")
     return "\n".join(lines)
 
