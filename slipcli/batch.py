@@ -41,7 +41,7 @@ METRICS = (
     "wo_vo_drift_rmse_m",
 )
 LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct"))} - {"distance_m"}
-COLUMNS = ("run", "method", *METRICS, "status", "message")
+COLUMNS = ("run", "method", *METRICS, "status", "message", "robot_file")
 _OPS = {
     ">": operator.gt,
     ">=": operator.ge,
@@ -116,6 +116,7 @@ def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = ""
             if not pos and vo["estimate"]["rmse_m"] > 0:
                 row["improvement"] = vo["wheel_odometry"]["rmse_m"] / vo["estimate"]["rmse_m"]
     row.update(status=status, message=message)
+    row["robot_file"] = job.robot or "<built-in>"  # a folder's robot.yaml overrides --robot
     return row
 
 
