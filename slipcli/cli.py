@@ -245,7 +245,11 @@ def estimate(
     help="paper: Sec. V run; stop_and_go: five drive-stop cycles; long: random drive.",
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Random seed (VO noise, profile)."
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Random seed (VO noise, profile), 0 to 2^32-1.",
 )
 @click.option(
     "--terrain", type=click.Choice(sorted(TERRAINS)), default="alumina", show_default=True
@@ -275,7 +279,11 @@ def estimate(
     help="Speed-dependent resistance: F_dr += coeff * |V| [N s/m].",
 )
 @click.option(
-    "--duration", "duration_s", type=float, default=None, help="Duration of the long scenario [s]."
+    "--duration",
+    "duration_s",
+    type=float,
+    default=None,
+    help="Duration of the long scenario, 15 to 3600 s. Default: 300.",
 )
 @click.option(
     "--vo-rate",
@@ -283,7 +291,7 @@ def estimate(
     type=float,
     default=1.0,
     show_default=True,
-    help="VO poses per second.",
+    help="VO poses per second, 0 (none) to 1000.",
 )
 @click.option(
     "--vo-noise", "vo_noise_m", type=float, default=0.003, show_default=True, help="VO noise [m]."
