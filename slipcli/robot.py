@@ -472,6 +472,9 @@ def with_overrides(robot: Robot, *, driving_resistance_n: float | None = None) -
         return robot
     if not driving_resistance_n >= 0:
         raise ConfigError(f"--fdr must be >= 0 N, got {driving_resistance_n:g}")
+    high = _SCHEMA["robot"][1]["driving_resistance_n"].high
+    if high is not None and not driving_resistance_n <= high:  # also inf
+        raise ConfigError(f"--fdr must be at most {high:g} N, got {driving_resistance_n:g}")
     plant = dataclasses.replace(robot.plant, driving_resistance_n=float(driving_resistance_n))
     return dataclasses.replace(robot, plant=plant)
 

@@ -15,31 +15,38 @@ import yaml
 from slipcli.errors import ConfigError
 
 MAX_FILE_BYTES = 1_000_000  # a robot file is a few KB; refuse anything near this
+MAX_DEPTH = 20  # sections hold keys: two levels; deep nesting only exhausts the stack
 
 KeyPath = tuple[str, ...]
 
 
-class AliasRefused(yaml.composer.ComposerError):
-    """An anchor or alias in a robot file."""
+class Refused(yaml.composer.ComposerError):
+    """YAML that is valid but refused in a robot file (aliases, deep nesting)."""
 
 
 class RobotLoader(yaml.SafeLoader):
     """PyYAML's safe loader with no anchors or aliases, and `1e-3` read as a number.
 
     Aliases let a few hundred bytes expand to gigabytes, and a robot file has no use for
-    them. YAML 1.1 (PyYAML) reads `1e-3` as text; YAML 1.2 and people read it as 0.001.
+    them; nesting is limited to MAX_DEPTH (PyYAML composes recursively). YAML 1.1 (PyYAML)
+    reads `1e-3` as text; YAML 1.2 and people read it as 0.001.
     """
+
+    depth = 0
 
     def compose_node(self, parent: Any, index: Any) -> Any:
         event = self.peek_event()
         if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
-            raise AliasRefused(
-                None,
-                None,
-                "anchors and aliases (& and *) are not allowed in a robot file",
-                event.start_mark,
-            )
-        return super().compose_node(parent, index)
+            problem = "anchors and aliases (& and *) are not allowed in a robot file"
+            raise Refused(None, None, problem, event.start_mark)
+        if self.depth >= MAX_DEPTH:
+            problem = f"nested deeper than {MAX_DEPTH} levels (a robot file needs 3)"
+            raise Refused(None, None, problem, event.start_mark)
+        self.depth += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self.depth -= 1
 
 
 RobotLoader.add_implicit_resolver(
@@ -81,12 +88,11 @@ def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
     Every failure to read or parse is a ConfigError naming the file (and line).
     """
     try:
-        if path.is_file() and path.stat().st_size > MAX_FILE_BYTES:
-            raise ConfigError(
-                f"{path}: {path.stat().st_size} bytes is too big for a robot file"
-                f" (at most {MAX_FILE_BYTES})"
-            )
-        text = path.read_text(encoding="utf-8")
+        with path.open("rb") as stream:  # bounded: also a device or a pipe
+            raw = stream.read(MAX_FILE_BYTES + 1)
+        if len(raw) > MAX_FILE_BYTES:
+            raise ConfigError(f"{path}: too big for a robot file (over {MAX_FILE_BYTES} bytes)")
+        text = raw.decode("utf-8")
     except FileNotFoundError:
         raise ConfigError(f"{path}: robot file not found") from None
     except IsADirectoryError:
@@ -100,8 +106,11 @@ def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
-        kind = "" if isinstance(exc, AliasRefused) else "YAML syntax error: "
+        kind = "" if isinstance(exc, Refused) else "YAML syntax error: "
         raise ConfigError(f"{path}{line}: {kind}{problem}") from None
+    except ValueError as exc:  # Python refuses integers of more than 4300 digits
+        problem = "a number has too many digits" if "digits" in str(exc) else str(exc)
+        raise ConfigError(f"{path}: a value cannot be read: {problem}") from None
     twice = [
         f"{path}:{line}: {'.'.join(key)}: given twice (first on line {lines[key]})"
         for key, line in repeats

@@ -20,6 +20,7 @@ from slipcli.robot import (
     load_robot,
     render_robot,
     set_plant_values,
+    with_overrides,
 )
 
 
@@ -219,8 +220,39 @@ def test_key_given_twice(tmp_path):
 
 def test_huge_file_is_refused_unread(tmp_path):
     path = _write(tmp_path, "# " + "x" * 1_000_001 + "\n")
-    with pytest.raises(ConfigError, match=r"robot.yaml: 1000004 bytes is too big for a robot file"):
+    with pytest.raises(ConfigError, match=r"robot.yaml: too big for a robot file \(over 1000000"):
         load_robot(path)
+
+
+@pytest.mark.parametrize(
+    ("fdr_n", "message"),
+    [
+        (float("inf"), r"--fdr must be at most 1e\+06 N, got inf"),
+        (2e6, r"--fdr must be at most 1e\+06 N, got 2e\+06"),
+        (float("nan"), r"--fdr must be >= 0 N, got nan"),
+    ],
+)
+def test_fdr_override_has_the_robot_file_range(fdr_n, message):
+    with pytest.raises(ConfigError, match=message):
+        with_overrides(Robot(), driving_resistance_n=fdr_n)
+    assert with_overrides(Robot(), driving_resistance_n=1e6).plant.driving_resistance_n == 1e6
+
+
+def test_deep_nesting_is_refused(tmp_path):
+    path = _write(tmp_path, "robot: " + "[" * 100_000 + "]" * 100_000 + "\n")
+    with pytest.raises(ConfigError, match=r"robot.yaml:1: nested deeper than 20 levels"):
+        load_robot(path)
+
+
+def test_number_with_too_many_digits(tmp_path):
+    path = _write(tmp_path, "robot:\n  mass_kg: 1" + "0" * 5000 + "\n")
+    with pytest.raises(ConfigError, match=r"a value cannot be read: a number has too many digits$"):
+        load_robot(path)
+
+
+def test_endless_device_is_read_only_up_to_the_limit():
+    with pytest.raises(ConfigError, match=r"/dev/zero: too big for a robot file"):
+        load_robot("/dev/zero")
 
 
 # --- columns and joints ------------------------------------------------------------------
