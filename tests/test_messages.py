@@ -43,6 +43,14 @@ def test_time_in_another_unit_suggests_time_unit(scale, declared, suggested, ste
         align(_paper_in(scale, robot), robot)
 
 
+def test_a_bag_gets_no_time_unit_hint():
+    cols = simulated(scenario="paper")
+    cols["t"] = cols["t"] * 1e3
+    with pytest.raises(LogFormatError, match=r"run.mcap: sample rate 1 Hz is too low") as info:
+        align(log_from_columns("run.mcap", Robot(), cols), Robot())
+    assert "time_unit" not in str(info.value)
+
+
 def test_a_slow_log_in_the_right_unit_gets_no_unit_hint():
     cols = simulated(scenario="paper")
     slow = {k: v[::20] for k, v in cols.items()}  # 50 Hz, in seconds as declared
@@ -110,3 +118,18 @@ def test_batch_summary_names_each_runs_robot_file(tmp_path):
     bare = CliRunner().invoke(cli, ["batch", str(root / "sub"), "--out", str(tmp_path / "o3")])
     assert bare.exit_code == 0, bare.output
     assert pd.read_csv(tmp_path / "o3" / "summary.csv")["robot_file"][0] == "<built-in>"
+
+
+def test_time_in_ms_end_to_end(tmp_path):
+    frame = pd.read_csv(SAMPLE_LOGS / "paper.csv")
+    frame["t"] = (frame["t"] * 1000).round(3)
+    frame.to_csv(tmp_path / "ms.csv", index=False)
+    result = CliRunner().invoke(cli, ["estimate", str(tmp_path / "ms.csv")])
+    assert result.exit_code == 1
+    assert result.output.endswith("set log.time_unit: ms in the robot file (now s)\n")
+    assert len(result.output.splitlines()) == 1 and not (tmp_path / "ms.slipcli").exists()
+    (tmp_path / "ms.yaml").write_text("log:\n  time_unit: ms\n")
+    fixed = CliRunner().invoke(
+        cli, ["estimate", str(tmp_path / "ms.csv"), "--robot", str(tmp_path / "ms.yaml")]
+    )
+    assert fixed.exit_code == 0, fixed.output

@@ -48,8 +48,15 @@ MAX_ESTIMATOR_SAMPLES = 10_000_000
 _TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 
 
-def _time_unit_hint(median_step_s: float, robot: Robot) -> str:
-    """A hint to set log.time_unit when another unit gives a plausible median step."""
+def _time_unit_hint(log_source: str, median_step_s: float, robot: Robot) -> str:
+    """A hint to set log.time_unit when another unit gives a plausible median step.
+
+    Only for tables: MCAP files and bags carry their own time unit.
+    """
+    from slipcli.logs.table import TABLE_SUFFIXES  # the reader that read the log
+
+    if not log_source.lower().endswith(TABLE_SUFFIXES):
+        return ""
     declared = robot.log.time_unit
     for unit, scale in _TIME_SCALE.items():
         step_s = median_step_s * scale / _TIME_SCALE[declared]
@@ -71,7 +78,7 @@ def align(log: Log, robot: Robot) -> Aligned:
         raise LogFormatError(
             f"{log.source}: sample rate {1 / median_step:.3g} Hz is too low for the observer"
             f" filter tau = {est.filter_tau_s * 1e3:g} ms (need at least"
-            f" {2 / est.filter_tau_s:.3g} Hz){_time_unit_hint(median_step, robot)}"
+            f" {2 / est.filter_tau_s:.3g} Hz){_time_unit_hint(log.source, median_step, robot)}"
         )
     span_s = float(t[-1] - t[0])
     if span_s / est.sample_time_s > MAX_ESTIMATOR_SAMPLES:
@@ -79,7 +86,7 @@ def align(log: Log, robot: Robot) -> Aligned:
             f"{log.source}: log spans {span_s:.6g} s, {span_s / est.sample_time_s:.3g} estimator"
             f" steps at estimator.sample_time_s = {est.sample_time_s:g} s; at most"
             f" {MAX_ESTIMATOR_SAMPLES:.0e} fit in memory (raise estimator.sample_time_s,"
-            f" or split the log){_time_unit_hint(median_step, robot)}"
+            f" or split the log){_time_unit_hint(log.source, median_step, robot)}"
         )
     worst = int(np.argmax(steps))
     if steps[worst] > est.max_gap_s:
