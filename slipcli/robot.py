@@ -16,7 +16,7 @@ from typing import Any, Literal
 import yaml
 
 from slipcli.errors import ConfigError
-from slipcli.robot_yaml import key_lines, parse, read_robot_yaml, set_section_values
+from slipcli.robot_yaml import key_lines, parse, printable, read_robot_yaml, set_section_values
 
 StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
 Side = Literal["motor", "wheel"]
@@ -316,7 +316,8 @@ def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]
 
     def where(*path: str) -> str:
         line = lines.get(path)
-        return f"{source}:{line}: {'.'.join(path)}" if line else f"{source}: {'.'.join(path)}"
+        key = printable(".".join(path))
+        return f"{source}:{line}: {key}" if line else f"{source}: {key}"
 
     if data is None:
         data = {}
@@ -430,12 +431,13 @@ def load_robot(path: str | Path | None) -> Robot:
         return Robot()
     path = Path(path)
     data, lines, twice = read_robot_yaml(path)
+    name = printable(str(path))
     try:
-        robot = robot_from_mapping(data, str(path), lines)
+        robot = robot_from_mapping(data, name, lines)
     except RobotFileError as exc:
-        raise RobotFileError(_by_line(twice + exc.problems, str(path)), str(path)) from None
+        raise RobotFileError(_by_line(twice + exc.problems, name), name) from None
     if twice:
-        raise RobotFileError(twice, str(path))
+        raise RobotFileError(twice, name)
     return robot
 
 

@@ -82,23 +82,32 @@ def key_lines(text: str) -> tuple[dict[KeyPath, int], list[tuple[KeyPath, int]]]
     return lines, repeats
 
 
+def printable(text: str) -> str:
+    """`text` with control characters (e.g. terminal escapes) shown as escapes."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in text)
+
+
 def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
     """A robot file's data, its key lines, and one problem per key given twice.
 
     Every failure to read or parse is a ConfigError naming the file (and line).
     """
+    name = printable(str(path))
     try:
         with path.open("rb") as stream:  # bounded: also a device or a pipe
             raw = stream.read(MAX_FILE_BYTES + 1)
         if len(raw) > MAX_FILE_BYTES:
-            raise ConfigError(f"{path}: too big for a robot file (over {MAX_FILE_BYTES} bytes)")
+            raise ConfigError(f"{name}: too big for a robot file (over {MAX_FILE_BYTES} bytes)")
         text = raw.decode("utf-8")
     except FileNotFoundError:
-        raise ConfigError(f"{path}: robot file not found") from None
+        raise ConfigError(f"{name}: robot file not found") from None
     except IsADirectoryError:
-        raise ConfigError(f"{path}: is a directory, expected a robot YAML file") from None
+        raise ConfigError(f"{name}: is a directory, expected a robot YAML file") from None
     except (OSError, UnicodeDecodeError) as exc:
-        raise ConfigError(f"{path}: cannot read robot file: {exc}") from None
+        reason = getattr(exc, "strerror", None) or exc  # OSError's text repeats the path
+        raise ConfigError(f"{name}: cannot read robot file: {reason}") from None
     try:
         data = parse(text)
         lines, repeats = key_lines(text)
@@ -107,12 +116,12 @@ def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
         line = f":{mark.line + 1}" if mark is not None else ""
         problem = getattr(exc, "problem", None) or str(exc).splitlines()[0]
         kind = "" if isinstance(exc, Refused) else "YAML syntax error: "
-        raise ConfigError(f"{path}{line}: {kind}{problem}") from None
+        raise ConfigError(f"{name}{line}: {kind}{problem}") from None
     except ValueError as exc:  # Python refuses integers of more than 4300 digits
         problem = "a number has too many digits" if "digits" in str(exc) else str(exc)
-        raise ConfigError(f"{path}: a value cannot be read: {problem}") from None
+        raise ConfigError(f"{name}: a value cannot be read: {problem}") from None
     twice = [
-        f"{path}:{line}: {'.'.join(key)}: given twice (first on line {lines[key]})"
+        f"{name}:{line}: {printable('.'.join(key))}: given twice (first on line {lines[key]})"
         for key, line in repeats
     ]
     return data, lines, twice

@@ -255,6 +255,31 @@ def test_endless_device_is_read_only_up_to_the_limit():
         load_robot("/dev/zero")
 
 
+def test_terminal_escapes_in_names_are_shown_escaped(tmp_path):
+    path = tmp_path / "r\x1b[31m.yaml"
+    path.write_text('robot:\n  "mass\\e[2J": 3\n')
+    with pytest.raises(ConfigError) as info:
+        load_robot(path)
+    assert "\x1b" not in str(info.value)
+    assert str(info.value).startswith(f"{tmp_path}/r\\x1b[31m.yaml:2: robot.mass\\x1b[2J: unknown")
+    with pytest.raises(ConfigError, match=r"/gone\\x1b\[31m.yaml: robot file not found$"):
+        load_robot(tmp_path / "gone\x1b[31m.yaml")
+
+
+def test_unreadable_file(tmp_path):
+    path = _write(tmp_path, "name: x\n")
+    path.chmod(0)
+    try:
+        path.read_text()
+    except PermissionError:
+        with pytest.raises(
+            ConfigError, match=r"robot.yaml: cannot read robot file: Permission denied$"
+        ):
+            load_robot(path)
+    else:
+        pytest.skip("running as a user who can read any file")
+
+
 # --- columns and joints ------------------------------------------------------------------
 
 
