@@ -1,7 +1,7 @@
 """`slipcli batch`: every run in a folder through the `estimate` pipeline, one summary, CI gates.
 
-Runs go to a process pool (or a Dask cluster) one task each; a broken run becomes an error
-row and never stops the batch. Rows come back in the stable order of discovery.
+Runs go to worker processes (or a Dask cluster) one each; a broken, hung or killed run
+becomes an error row and never stops the batch. Rows come back in the order of discovery.
 """
 
 from __future__ import annotations
@@ -10,17 +10,27 @@ import math
 import operator
 import os
 import re
+import shutil
 import statistics
+from collections import Counter
 from collections.abc import Callable, Iterable
-from concurrent.futures import ProcessPoolExecutor
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from xml.etree import ElementTree
 
+from slipcli import workers
 from slipcli.errors import ConfigError, NoVoError, SlipError
 from slipcli.estimation.run import load_kernels
 from slipcli.logs import SUPPORTED, is_bag_dir
+from slipcli.report.files import (
+    MARKER,
+    atomic_dir,
+    atomic_file,
+    check_target,
+    is_slipcli_output,
+    to_json,
+)
 
 # Summary columns: identification, then metrics (the names gates use), then status.
 METRICS = (
@@ -63,14 +73,21 @@ class Job:
 
 
 def discover(folder: Path, exclude: Path | None = None) -> list[Path]:
-    """Logs under `folder` in a stable order: files by suffix and ROS 2 bag folders."""
+    """Logs under `folder` in a stable order: files by suffix and ROS 2 bag folders.
+
+    Never inside `exclude`, a hidden folder or a folder slipcli wrote (marker or .slipcli)."""
     found: list[Path] = []
     for root, dirs, files in os.walk(folder):
         here = Path(root)
         keep = []
         for d in sorted(dirs):
             sub = here / d
-            if d.startswith(".") or d.endswith(".slipcli") or (exclude and sub == exclude):
+            if (
+                d.startswith(".")
+                or d.endswith(".slipcli")
+                or (exclude and sub == exclude)
+                or is_slipcli_output(sub)
+            ):
                 continue
             if is_bag_dir(sub):
                 found.append(sub)
@@ -124,8 +141,7 @@ def run_job(job: Job) -> dict[str, Any]:
     from slipcli.pipeline import run_estimate
 
     try:
-        Path(job.out_dir).parent.mkdir(parents=True, exist_ok=True)
-        run = run_estimate(job.log, job.robot, method=job.method, out_dir=job.out_dir, force=True)
+        run = run_estimate(job.log, job.robot, method=job.method, out_dir=job.out_dir)
     except NoVoError as exc:
         return _row(job, None, "skipped" if job.optional else "error", str(exc))
     except SlipError as exc:
@@ -133,6 +149,10 @@ def run_job(job: Job) -> dict[str, Any]:
     except Exception as exc:  # a bug, but one run must not stop the batch
         return _row(job, None, "error", f"internal error: {type(exc).__name__}: {exc}")
     return _row(job, run.report, "ok")
+
+
+def _failed(job: Job, message: str) -> dict[str, Any]:
+    return _row(job, None, "error", message)
 
 
 @dataclass(frozen=True)
@@ -169,12 +189,24 @@ def load_baseline(path: Path) -> dict[tuple[str, str], dict]:
     import json
 
     try:
-        data = json.loads(Path(path).read_text())
-        return {(r["run"], r["method"]): r for r in data["runs"]}
+        data = json.loads(Path(path).read_text(encoding="utf-8"))
+        rows = {(r["run"], r["method"]): r for r in data["runs"]}
     except FileNotFoundError:
         raise ConfigError(f"--baseline {path}: no such file") from None
+    except OSError as exc:
+        raise ConfigError(f"--baseline {path}: cannot read: {exc.strerror}") from None
     except (ValueError, KeyError, TypeError):
         raise ConfigError(f"--baseline {path}: not a slipcli summary.json") from None
+    for (run, method), row in rows.items():
+        for metric in ("rmse_m", "vo_drift_rmse_m"):
+            value = row.get(metric)
+            number = isinstance(value, (int, float)) and not isinstance(value, bool)
+            if value is not None and not (number and math.isfinite(value) and value >= 0):
+                raise ConfigError(
+                    f"--baseline {path}: run {run!r} [{method}]: {metric} is {value!r},"
+                    " expected a number >= 0 or null"
+                )
+    return rows
 
 
 def apply_checks(
@@ -223,6 +255,14 @@ def aggregates(rows: list[dict]) -> list[dict]:
     return out
 
 
+_NOT_XML = re.compile("[\x00-\x08\x0b\x0c\x0e-\x1f\ud800-\udfff\ufffe\uffff]")
+
+
+def xml_text(text: str) -> str:
+    """`text` with what XML 1.0 cannot hold (control characters) written as \\xNN."""
+    return _NOT_XML.sub(lambda m: f"\\x{ord(m.group()):02x}", text)
+
+
 def junit_xml(rows: list[dict]) -> str:
     suite = ElementTree.Element(
         "testsuite",
@@ -233,7 +273,10 @@ def junit_xml(rows: list[dict]) -> str:
     )
     for row in rows:
         case = ElementTree.SubElement(
-            suite, "testcase", classname="slipcli.batch", name=f"{row['run']} [{row['method']}]"
+            suite,
+            "testcase",
+            classname="slipcli.batch",
+            name=xml_text(f"{row['run']} [{row['method']}]"),
         )
         numbers = ", ".join(
             f"{m}={_num(row[m])}"
@@ -247,10 +290,11 @@ def junit_xml(rows: list[dict]) -> str:
             )
             if row[m] is not None
         )
+        message = xml_text(row["message"])
         if row["status"] == "fail":
-            ElementTree.SubElement(case, "failure", message=row["message"]).text = numbers
+            ElementTree.SubElement(case, "failure", message=message).text = numbers
         elif row["status"] == "error":
-            ElementTree.SubElement(case, "error", message=row["message"]).text = row["message"]
+            ElementTree.SubElement(case, "error", message=message).text = message
         else:
             ElementTree.SubElement(case, "system-out").text = numbers
     return ElementTree.tostring(suite, encoding="unicode", xml_declaration=True) + "\n"
@@ -289,19 +333,31 @@ def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
     return "\n".join(lines) + "\n"
 
 
+def _run_folders(folder: Path, logs: list[Path]) -> list[Path]:
+    """Each log's result folder, relative: `run.csv` -> `run/`; logs whose stems collide
+    (`dup.csv`, `dup.parquet`) or match a folder of runs keep their whole name."""
+    from slipcli.pipeline import log_stem
+
+    rels = [log.relative_to(folder) for log in logs]
+    keys = [rel.parent / log_stem(log) for rel, log in zip(rels, logs, strict=True)]
+    taken = {parent for rel in rels for parent in rel.parents}
+    counts = Counter(keys)
+    return [
+        rel if counts[key] > 1 or key in taken else key for rel, key in zip(rels, keys, strict=True)
+    ]
+
+
 def make_jobs(
     folder: Path, logs: Iterable[Path], robot: Path | None, method: str, out: Path
 ) -> list[Job]:
-    from slipcli.pipeline import log_stem
-
+    logs = list(logs)
     jobs = []
-    for log in logs:
-        rel = log.relative_to(folder)
-        name = rel.as_posix()
+    for log, run_folder in zip(logs, _run_folders(folder, logs), strict=True):
+        name = log.relative_to(folder).as_posix()
         robot_file = robot_for(log, robot)
         methods = ("A", "B") if method == "both" else (method,)
         for m in methods:
-            target = out / rel.parent / log_stem(log)
+            target = out / run_folder
             if method == "both":
                 target = target / m
             jobs.append(
@@ -320,39 +376,29 @@ def make_jobs(
 def execute(
     jobs: list[Job],
     jobs_n: int,
-    scheduler: str | None,
+    scheduler: Any = None,
     progress: Callable[[int], None] = lambda _: None,
+    timeout_s: float | None = None,
 ) -> list[dict]:
-    """Run every job; rows in the jobs' order."""
-    if scheduler:
-        try:
-            from dask.distributed import Client
-        except ImportError:
-            raise ConfigError("--scheduler needs Dask: pip install 'slipcli[dask]'") from None
-        try:
-            client = Client(scheduler, timeout="10s")
-        except OSError as exc:
-            raise ConfigError(f"--scheduler {scheduler}: cannot connect ({exc})") from None
-        with client:
-            futures = client.map(run_job, jobs, pure=False)
-            rows = []
-            for future in futures:
-                rows.append(future.result())
-                progress(1)
-            return rows
-    if jobs_n <= 1 or len(jobs) <= 1:
-        rows = []
-        for job in jobs:
-            rows.append(run_job(job))
-            progress(1)
-        return rows
+    """Run every job, each in its own worker process (or Dask task); rows in the jobs' order.
+
+    `scheduler` is a connected Dask client (`workers.connect`), or None for local processes."""
+    if scheduler is not None:
+        return workers.run_dask(scheduler, run_job, jobs, timeout_s, _failed, progress)
     load_kernels()  # compiled once here; the forked workers inherit them
-    with ProcessPoolExecutor(max_workers=jobs_n) as pool:
-        rows = []
-        for row in pool.map(run_job, jobs):
-            rows.append(row)
-            progress(1)
-        return rows
+    return workers.run_local(run_job, jobs, jobs_n, timeout_s, _failed, progress)
+
+
+def _tidy(out: Path) -> None:
+    """Remove what stopped runs left in the batch's folder (their hidden temporary folders)."""
+    for root, dirs, files in os.walk(out, topdown=True):
+        here = Path(root)
+        for name in [d for d in dirs if d.startswith(".")]:
+            shutil.rmtree(here / name, ignore_errors=True)
+        dirs[:] = [d for d in dirs if not d.startswith(".")]
+        for name in files:
+            if name.startswith(".") and name != MARKER:
+                (here / name).unlink(missing_ok=True)
 
 
 @dataclass(frozen=True)
@@ -379,48 +425,58 @@ def run_batch(
     junit: str | Path | None = None,
     scheduler: str | None = None,
     force: bool = False,
+    timeout_s: float | None = None,
     progress: Callable[[int], Callable[[int], None]] | None = None,
 ) -> BatchResult:
-    """`slipcli batch`: estimate every run under `folder`, write the summary, apply gates."""
-    import shutil
+    """`slipcli batch`: estimate every run under `folder`, write the summary, apply gates.
 
+    The whole output folder is built aside and replaces an earlier one (`force`) only once
+    the new summary is written; `timeout_s` limits each run."""
     import pandas as pd
-
-    from slipcli.report.files import atomic_file, check_target, to_json
 
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: not a folder")
     if method not in ("A", "B", "both"):
         raise ConfigError(f"--method must be A, B or both, got '{method}'")
+    if timeout_s is not None and not (math.isfinite(timeout_s) and timeout_s > 0):
+        raise ConfigError(f"--timeout must be a number of seconds > 0, got {timeout_s:g}")
+    if not (math.isfinite(tolerance) and tolerance >= 0):
+        raise ConfigError(f"--tolerance must be a number >= 0, got {tolerance:g}")
     parsed = [parse_gate(g) for g in gates]
     base = load_baseline(Path(baseline)) if baseline else None
     out = Path(out_dir) if out_dir else folder / "slipcli-batch"
-    check_target(out, force)
-    if out.exists():
-        if not (out / "summary.json").is_file() or folder.resolve().is_relative_to(out.resolve()):
-            raise ConfigError(f"{out}: exists and is not a slipcli batch output; not replacing it")
-        shutil.rmtree(out)
-    if junit:
-        check_target(Path(junit), force)
+    inputs = [folder] + ([Path(robot)] if robot else [])
+    check_target(out, force, inputs, folder=True)
+    junit_path = Path(junit) if junit else None
+    junit_inside = junit_path is not None and junit_path.resolve().is_relative_to(out.resolve())
+    if junit_path is not None and not junit_inside:
+        check_target(junit_path, force, inputs)
     logs = discover(folder, exclude=out)
     if not logs:
         raise ConfigError(f"{folder}: no logs found ({', '.join(SUPPORTED)} or ROS 2 bags)")
-    out.mkdir(exist_ok=True)
-    job_list = make_jobs(folder, logs, Path(robot) if robot else None, method, out)
-    tick = progress(len(job_list)) if progress else (lambda _: None)
-    rows = execute(job_list, jobs or os.cpu_count() or 1, scheduler, tick)
-    apply_checks(rows, parsed, base, tolerance)
-    aggs = aggregates(rows)
-    with atomic_file(out / "summary.csv", True) as part:
-        pd.DataFrame([*rows, *aggs], columns=list(COLUMNS)).to_csv(part, index=False)
-    with atomic_file(out / "summary.json", True) as part:
-        part.write_text(
-            to_json({"runs": rows, "aggregates": aggs, "gates": [g.text for g in parsed]})
-        )
-    with atomic_file(out / "summary.md", True) as part:
-        part.write_text(summary_markdown(rows, aggs))
-    if junit:
-        with atomic_file(Path(junit), True) as part:
-            part.write_text(junit_xml(rows))
+    client = workers.connect(scheduler) if scheduler else None  # before anything is written
+    try:
+        with atomic_dir(out, force, inputs) as tmp:
+            job_list = make_jobs(folder, logs, Path(robot) if robot else None, method, tmp)
+            tick = progress(len(job_list)) if progress else (lambda _: None)
+            rows = execute(job_list, jobs or os.cpu_count() or 1, client, tick, timeout_s)
+            _tidy(tmp)
+            apply_checks(rows, parsed, base, tolerance)
+            aggs = aggregates(rows)
+            frame = pd.DataFrame([*rows, *aggs], columns=list(COLUMNS))
+            frame.to_csv(tmp / "summary.csv", index=False)
+            summary = {"runs": rows, "aggregates": aggs, "gates": [g.text for g in parsed]}
+            (tmp / "summary.json").write_text(to_json(summary), encoding="utf-8")
+            (tmp / "summary.md").write_text(summary_markdown(rows, aggs), encoding="utf-8")
+            if junit_path is not None and junit_inside:
+                inside = tmp / junit_path.resolve().relative_to(out.resolve())
+                inside.parent.mkdir(parents=True, exist_ok=True)
+                inside.write_text(junit_xml(rows), encoding="utf-8")
+            elif junit_path is not None:
+                with atomic_file(junit_path, force, inputs) as part:
+                    part.write_text(junit_xml(rows), encoding="utf-8")
+    finally:
+        if client is not None:
+            client.close()
     return BatchResult(rows, aggs, out)

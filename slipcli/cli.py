@@ -7,8 +7,10 @@ This is the one place where a SlipError becomes `Error: ...` and an exit code
 from __future__ import annotations
 
 import contextlib
+import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,6 +21,7 @@ from slipcli.batch import run_batch
 from slipcli.errors import SlipError
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
+from slipcli.report import files
 from slipcli.report.files import to_json
 from slipcli.robot import load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
@@ -33,13 +36,51 @@ class _Failure(click.ClickException):
         self.exit_code = exit_code
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt so every `finally` and temp-folder cleanup runs."""
+
+
+def _stop(signum: int, _frame: Any) -> None:
+    # Stop once; a second signal while cleaning up would leave temporary folders behind.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+
+
+@contextlib.contextmanager
+def _signal_handlers() -> Iterator[None]:
+    """SIGINT and SIGTERM raise in the main thread for the command's duration."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def _left_after_interrupt() -> str:
+    """The truth about outputs after an interrupt, from what report.files recorded."""
+    text = "unfinished outputs were removed, earlier outputs kept"
+    if files.LEFT_BEHIND:
+        text = "could not remove " + ", ".join(map(str, files.LEFT_BEHIND))
+    if files.COMPLETED:
+        return f"{text}; finished before the interrupt: {', '.join(map(str, files.COMPLETED))}"
+    return f"{text}; nothing new was written"
+
+
 class SlipGroup(click.Group):
     """Turns library errors into one-line messages with the documented exit codes."""
 
     def invoke(self, ctx: click.Context) -> Any:
         debug = bool(ctx.params.get("debug"))
+        files.COMPLETED.clear()
+        files.LEFT_BEHIND.clear()
         try:
-            return super().invoke(ctx)
+            with _signal_handlers():
+                return super().invoke(ctx)
         except SlipError as exc:
             if debug:
                 raise
@@ -47,7 +88,9 @@ class SlipGroup(click.Group):
         except (click.ClickException, click.exceptions.Exit, click.Abort):
             raise
         except KeyboardInterrupt:
-            raise _Failure("interrupted; no partial output was left", 130) from None
+            raise _Failure(f"interrupted (SIGINT); {_left_after_interrupt()}", 130) from None
+        except _Terminated:
+            raise _Failure(f"terminated (SIGTERM); {_left_after_interrupt()}", 143) from None
         except Exception as exc:
             if debug:
                 raise
@@ -282,7 +325,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
         slipcli simulate run.csv --scenario paper --seed 1
     """
     robot = load_robot(robot_path) if robot_path else None
-    cols = run_simulate(out, SimulateOptions(**options), robot, force)
+    inputs = [robot_path] if robot_path else []
+    cols = run_simulate(out, SimulateOptions(**options), robot, force, inputs)
     seconds = cols["t"][-1] - cols["t"][0]
     click.echo(f"wrote {out}: {cols['t'].size} samples, {seconds:.1f} s, {options['scenario']}")
 
@@ -353,6 +397,14 @@ def info(log: Path, robot_path, as_json) -> None:
     metavar="ADDRESS",
     help="Run on an existing Dask distributed cluster (pip install 'slipcli[dask]').",
 )
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=float,
+    default=None,
+    metavar="SECONDS",
+    help="Stop a run that takes longer; it becomes an error row. Default: no limit.",
+)
 @force_option
 @json_option("the summary")
 def batch(
@@ -366,6 +418,7 @@ def batch(
     baseline,
     tolerance,
     scheduler,
+    timeout_s,
     force,
     as_json,
 ) -> None:
@@ -402,6 +455,7 @@ def batch(
             junit=junit,
             scheduler=scheduler,
             force=force,
+            timeout_s=timeout_s,
             progress=progress,
         )
     finally:

@@ -5,7 +5,7 @@ The CLI calls these and prints; they compute, and raise SlipError for what a use
 
 from __future__ import annotations
 
-from collections.abc import Callable
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -58,6 +58,20 @@ def log_stem(path: Path) -> str:
 def default_out_dir(log_path: Path) -> Path:
     """Results go next to the log, named after it: run.csv -> run.slipcli/."""
     return log_path.parent / f"{log_stem(log_path)}.slipcli"
+
+
+def _check_extras(out: Path, extras: list[Path], force: bool, inputs: list[Path]) -> None:
+    """Single-file outputs beside a result folder: never an input, never inside the folder
+    (it is replaced as a whole), never two outputs on one file."""
+    seen: list[Path] = []
+    for extra in extras:
+        check_target(extra, force, inputs)
+        real = extra.resolve()
+        if real.is_relative_to(out.resolve()):
+            raise OutputError(f"{extra}: lies inside the output folder {out}; write it elsewhere")
+        if real in seen:
+            raise OutputError(f"{extra}: named for two outputs; give each its own file")
+        seen.append(real)
 
 
 @dataclass(frozen=True)
@@ -114,10 +128,9 @@ def run_estimate(
     log_path = Path(log_path)
     robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
-    extras = [Path(p) for p in (mcap_out, tum_out) if p is not None]
-    for extra in extras:
-        check_target(extra, force)
-    with atomic_dir(out, force) as tmp:
+    inputs = [log_path] + ([Path(robot_path)] if robot_path is not None else [])
+    _check_extras(out, [Path(p) for p in (mcap_out, tum_out) if p is not None], force, inputs)
+    with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
         aligned = align(open_log(log_path, robot), robot)
         progress("estimating")
@@ -139,10 +152,10 @@ def run_estimate(
         progress("plotting")
         overview_figure(est, aligned, truth, vo_interval_errors(est, aligned), tmp / "overview.png")
         if mcap_out is not None:
-            with atomic_file(Path(mcap_out), force) as part:
+            with atomic_file(Path(mcap_out), force, inputs) as part:
                 write_mcap(est, part, aligned.start_ns)
         if tum_out is not None:
-            with atomic_file(Path(tum_out), force) as part:
+            with atomic_file(Path(tum_out), force, inputs) as part:
                 write_tum(est, part, aligned.start_ns)
     return EstimateRun(report, est, aligned, out)
 
@@ -195,9 +208,15 @@ def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[
 
 
 def run_simulate(
-    out_path: str | Path, opts: SimulateOptions, robot: Robot | None = None, force: bool = False
+    out_path: str | Path,
+    opts: SimulateOptions,
+    robot: Robot | None = None,
+    force: bool = False,
+    inputs: Sequence[str | Path] = (),
 ) -> dict[str, np.ndarray]:
-    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP)."""
+    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP).
+
+    `inputs` (the robot file) are never written over."""
     out_path = Path(out_path)
     as_mcap = out_path.name.lower().endswith(".mcap")
     if not as_mcap and not out_path.name.lower().endswith(TABLE_FORMATS):
@@ -206,7 +225,7 @@ def run_simulate(
         )
     opts.check()
     plant = robot.plant if robot else Plant()
-    with atomic_file(out_path, force) as tmp:
+    with atomic_file(out_path, force, [Path(p) for p in inputs]) as tmp:
         cols = simulate_columns(opts, plant)
         if as_mcap:
             write_log_mcap(cols, tmp, plant.gear_ratio)
@@ -244,9 +263,9 @@ def run_tune(
     paths = [Path(p) for p in log_paths]
     robot = load_robot(robot_path)
     out = Path(out_dir) if out_dir else default_out_dir(paths[0]).with_suffix(".tune.slipcli")
-    if write is not None:
-        check_target(Path(write), force)
-    with atomic_dir(out, force) as tmp:
+    inputs = paths + ([Path(robot_path)] if robot_path is not None else [])
+    _check_extras(out, [Path(write)] if write is not None else [], force, inputs)
+    with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
         aligned = [align(open_log(p, robot), robot) for p in paths]
         runs = [prepare(str(p), a, robot, reference) for p, a in zip(paths, aligned, strict=True)]
@@ -307,7 +326,7 @@ def run_tune(
             values = {"driving_resistance_n": together.params[0]}
             if model == "linear":
                 values["driving_resistance_speed_ns_per_m"] = together.params[1]
-            with atomic_file(Path(write), force) as part:
+            with atomic_file(Path(write), force, inputs) as part:
                 part.write_text(set_plant_values(text, values, str(write)), encoding="utf-8")
             written = Path(write)
     return TuneRun(report, out, written)

@@ -42,6 +42,7 @@ def test_estimate_writes_all_outputs(paper_log):
     assert result.exit_code == 0, result.output
     out = paper_log.parent / "paper.slipcli"
     assert sorted(p.name for p in out.iterdir()) == [
+        ".slipcli-output",
         "overview.png",
         "report.json",
         "report.md",
@@ -87,10 +88,9 @@ def test_existing_output_needs_force(paper_log):
 
 
 def test_unwritable_output_location(paper_log, tmp_path):
+    (tmp_path / "file").write_text("")
     _one_line_error(
-        run("estimate", paper_log, "--out", tmp_path / "no" / "such" / "dir"),
-        2,
-        r"folder .* does not exist",
+        run("estimate", paper_log, "--out", tmp_path / "file" / "dir"), 2, r"file is not a folder"
     )
 
 

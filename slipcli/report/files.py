@@ -2,18 +2,22 @@
 
 A result directory is built in a temporary sibling and renamed into place when complete, so
 an interrupted or failed run leaves no partial report; a single file goes through a
-temporary file and `os.replace`.
+temporary file. An output never touches an input, and `--force` replaces only what slipcli
+wrote: a folder carrying the `.slipcli-output` marker that lists its files.
 """
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import json
 import math
 import os
 import shutil
+import signal
 import tempfile
-from collections.abc import Iterator
+import threading
+from collections.abc import Iterable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
@@ -23,7 +27,8 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
-from slipcli.errors import OutputError
+from slipcli import __version__
+from slipcli.errors import OutputError, SlipError
 
 TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
 
@@ -98,56 +103,268 @@ def _umask_mode(mode: int) -> int:
     return mode & ~mask
 
 
-def check_target(target: Path, force: bool) -> None:
-    """Refuse an existing target without `force`, or a place that cannot be written."""
-    if target.exists() and not force:
-        raise OutputError(f"{target}: already exists; use --force to replace it")
+# What this process finished and what it could not clean up: the CLI reports both after an
+# interrupt, so its message tells the truth about what was left.
+COMPLETED: list[Path] = []
+LEFT_BEHIND: list[Path] = []
+
+# A folder slipcli wrote carries this file, listing every file slipcli put there; --force
+# replaces only such a folder, and only when it holds nothing else.
+MARKER = ".slipcli-output"
+
+# Errors of the disk rather than of the data: reported as an OutputError naming the output.
+_DISK_ERRNOS = {errno.ENOSPC, errno.EDQUOT, errno.EFBIG, errno.EROFS}
+
+
+def _is_disk_error(exc: BaseException) -> bool:
+    return isinstance(exc, OSError) and not isinstance(exc, SlipError) and exc.errno in _DISK_ERRNOS
+
+
+def _disk_message(target: Path, exc: OSError) -> str:
+    return f"{target}: cannot write: {os.strerror(exc.errno)}; the unfinished output was removed"
+
+
+def _listed_files(folder: Path) -> set[str] | None:
+    """The files the marker in `folder` lists, or None without a readable marker."""
+    try:
+        files = json.loads((folder / MARKER).read_text(encoding="utf-8"))["files"]
+    except (OSError, ValueError, KeyError, TypeError):
+        return None
+    return set(files) if isinstance(files, list) else None
+
+
+def _entries(folder: Path) -> Iterator[str]:
+    """Every file, link and link-to-folder under `folder`, relative, in posix form."""
+    for root, dirs, files in os.walk(folder):
+        here = Path(root)
+        links = [d for d in dirs if (here / d).is_symlink()]
+        for name in [*files, *links]:
+            yield (here / name).relative_to(folder).as_posix()
+
+
+def write_marker(folder: Path) -> None:
+    """Mark `folder` as slipcli's, listing everything in it (called on the finished folder)."""
+    files = sorted(e for e in _entries(folder) if e != MARKER)
+    text = json.dumps({"written_by": f"slipcli {__version__}", "files": files}, indent=1)
+    (folder / MARKER).write_text(text + "\n", encoding="utf-8")
+
+
+def is_slipcli_output(folder: Path) -> bool:
+    return (folder / MARKER).is_file()
+
+
+def _foreign_files(folder: Path) -> list[str] | None:
+    """Files in `folder` slipcli did not write; None when the folder has no marker."""
+    listed = _listed_files(folder)
+    if listed is None:
+        return None
+    return [e for e in _entries(folder) if e != MARKER and e not in listed]
+
+
+def _same_file(a: Path, b: Path) -> bool:
+    try:
+        return os.path.samefile(a, b)
+    except OSError:
+        return False
+
+
+def check_target(
+    target: Path, force: bool, inputs: Iterable[Path] = (), *, folder: bool = False
+) -> None:
+    """Refuse an output that is, holds or lies above an input (whatever `force`), an
+    existing one without `force`, with `force` a folder slipcli did not write (or one
+    holding files it did not write), and places that cannot be written."""
+    target = Path(target)
+    kind = "folder" if folder else "file"
+    if target.name in ("", ".", ".."):
+        raise OutputError(
+            f"{target}: is the current or a parent folder, not a name for an output {kind}"
+        )
+    if target.is_symlink():
+        if not target.exists():
+            raise OutputError(f"{target}: is a dangling symbolic link; remove it or choose another")
+        raise OutputError(f"{target}: is a symbolic link; give the real {kind} instead")
+    real = target.resolve()
+    for given in inputs:
+        source = Path(given).resolve()
+        if real == source or _same_file(target, given):
+            raise OutputError(f"{target}: is the input {given}; slipcli never writes over an input")
+        if source.is_relative_to(real):
+            raise OutputError(
+                f"{target}: holds the input {given}; slipcli never replaces a folder with inputs"
+            )
+    if target.exists():
+        if not force:
+            raise OutputError(f"{target}: already exists; use --force to replace it")
+        if folder != target.is_dir():
+            raise OutputError(f"{target}: exists and is not a {kind}; not replacing it")
+        if folder:
+            foreign = _foreign_files(target)
+            if foreign is None:
+                raise OutputError(
+                    f"{target}: exists and was not written by slipcli (no {MARKER} in it);"
+                    " not replacing it"
+                )
+            if foreign:
+                shown = ", ".join(foreign[:3]) + (", ..." if len(foreign) > 3 else "")
+                raise OutputError(
+                    f"{target}: holds files slipcli did not write ({shown}); not replacing it"
+                )
     parent = target.parent
-    if not parent.exists():
-        raise OutputError(f"{target}: folder {parent} does not exist")
-    if not os.access(parent, os.W_OK):
+    while not parent.exists() and not parent.is_symlink() and parent != parent.parent:
+        parent = parent.parent
+    if not parent.is_dir():
+        raise OutputError(f"{target}: {parent} is not a folder")
+    if not os.access(parent, os.W_OK | os.X_OK):
         raise OutputError(f"{target}: cannot write in {parent} (permission denied)")
 
 
+def _make_parents(folder: Path) -> list[Path]:
+    """Create missing folders up to `folder`; returns those created, deepest first."""
+    missing = []
+    while not folder.exists() and folder != folder.parent:
+        missing.append(folder)
+        folder = folder.parent
+    for made in reversed(missing):
+        try:
+            made.mkdir(exist_ok=True)
+        except OSError as exc:
+            _remove_empty(missing)
+            raise OutputError(f"{made}: cannot create folder: {exc.strerror}") from None
+    return missing
+
+
+def _remove_empty(folders: list[Path]) -> None:
+    for made in folders:
+        with contextlib.suppress(OSError):
+            made.rmdir()
+
+
 @contextlib.contextmanager
-def atomic_dir(target: Path, force: bool = False) -> Iterator[Path]:
-    """Yield a temporary folder that replaces `target` only if the block completes."""
+def _signals_held() -> Iterator[None]:
+    """Hold SIGINT and SIGTERM while an output is swapped into place (never half-swapped)."""
+    if not hasattr(signal, "pthread_sigmask") or (
+        threading.current_thread() is not threading.main_thread()
+    ):
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
+def _swap_in_dir(tmp: Path, target: Path, force: bool, inputs: Iterable[Path]) -> None:
+    old = None
+    if force and target.exists():
+        check_target(target, True, inputs, folder=True)  # it may have changed meanwhile
+        old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
+        os.replace(target, old / "previous")
+    try:
+        os.rename(tmp, target)  # fails on a folder another run finished meanwhile
+    except OSError as exc:
+        if old is not None:
+            with contextlib.suppress(OSError):
+                os.replace(old / "previous", target)
+                old.rmdir()
+        if exc.errno in (errno.EEXIST, errno.ENOTEMPTY, errno.ENOTDIR, errno.EISDIR):
+            raise OutputError(
+                f"{target}: was created by another run meanwhile; not replacing it"
+            ) from None
+        raise OutputError(f"{target}: cannot move the output into place: {exc.strerror}") from None
+    if old is not None:
+        shutil.rmtree(old, ignore_errors=True)
+
+
+def _discard(tmp: Path) -> None:
+    if tmp.is_dir() and not tmp.is_symlink():
+        shutil.rmtree(tmp, ignore_errors=True)
+    else:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+    if tmp.exists() or tmp.is_symlink():
+        LEFT_BEHIND.append(tmp)
+
+
+@contextlib.contextmanager
+def atomic_dir(target: Path, force: bool = False, inputs: Iterable[Path] = ()) -> Iterator[Path]:
+    """Yield a temporary folder that becomes `target` (with its marker) only if the block
+    completes; refused as `check_target` says. Missing parent folders are created (and
+    removed again if the block fails). Two runs on one target: only one can succeed."""
     target = Path(target)
-    check_target(target, force)
+    inputs = list(inputs)
+    check_target(target, force, inputs, folder=True)
+    made = _make_parents(target.parent)
     try:
         tmp = Path(tempfile.mkdtemp(prefix=f".{target.name}.", dir=target.parent))
     except OSError as exc:
+        _remove_empty(made)
         raise OutputError(f"{target}: cannot create output folder: {exc.strerror}") from None
     try:
-        yield tmp
-        os.chmod(tmp, _umask_mode(0o777))
-        old = None
-        if target.exists():
-            old = Path(tempfile.mkdtemp(prefix=f".{target.name}.old.", dir=target.parent))
-            os.replace(target, old / "previous")
-        os.replace(tmp, target)
-        if old is not None:
-            shutil.rmtree(old, ignore_errors=True)
+        try:
+            yield tmp
+            write_marker(tmp)
+        except OSError as exc:
+            if not _is_disk_error(exc):
+                raise
+            raise OutputError(_disk_message(target, exc)) from None
+        with _signals_held():
+            os.chmod(tmp, _umask_mode(0o777))
+            _swap_in_dir(tmp, target, force, inputs)
+            COMPLETED.append(target)
     except BaseException:
-        shutil.rmtree(tmp, ignore_errors=True)
+        _discard(tmp)
+        _remove_empty(made)
         raise
 
 
+def _link_in_file(tmp: Path, target: Path, force: bool) -> None:
+    if force:
+        os.replace(tmp, target)
+        return
+    try:
+        os.link(tmp, target)  # create-exclusive: fails if another run wrote it meanwhile
+    except FileExistsError:
+        raise OutputError(
+            f"{target}: was created by another run meanwhile; not replacing it"
+        ) from None
+    except OSError:  # no hard links on this file system
+        if target.exists():
+            raise OutputError(f"{target}: already exists; use --force to replace it") from None
+        os.replace(tmp, target)
+        return
+    tmp.unlink()
+
+
 @contextlib.contextmanager
-def atomic_file(target: Path, force: bool = False) -> Iterator[Path]:
-    """Yield a temporary path (same suffix) that replaces `target` if the block completes."""
+def atomic_file(target: Path, force: bool = False, inputs: Iterable[Path] = ()) -> Iterator[Path]:
+    """Yield a temporary path (same suffix) that becomes `target` if the block completes."""
     target = Path(target)
-    check_target(target, force)
+    check_target(target, force, inputs)
+    made = _make_parents(target.parent)
     suffix = "".join(target.suffixes[-2:]) if target.name.lower().endswith(".gz") else target.suffix
-    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    try:
+        fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=suffix, dir=target.parent)
+    except OSError as exc:
+        _remove_empty(made)
+        raise OutputError(f"{target}: cannot create output file: {exc.strerror}") from None
     os.close(fd)
     tmp = Path(name)
     try:
-        yield tmp
-        os.chmod(tmp, _umask_mode(0o666))
-        os.replace(tmp, target)
+        try:
+            yield tmp
+        except OSError as exc:
+            if not _is_disk_error(exc):
+                raise
+            raise OutputError(_disk_message(target, exc)) from None
+        with _signals_held():
+            os.chmod(tmp, _umask_mode(0o666))
+            _link_in_file(tmp, target, force)
+            COMPLETED.append(target)
     except BaseException:
-        tmp.unlink(missing_ok=True)
+        _discard(tmp)
+        _remove_empty(made)
         raise
 
 
