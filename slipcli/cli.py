@@ -7,6 +7,7 @@ This is the one place where a SlipError becomes `Error: ...` and an exit code
 from __future__ import annotations
 
 import contextlib
+import os
 import signal
 import sys
 import threading
@@ -589,4 +590,13 @@ def robot_check(file: Path) -> None:
 
 
 def main() -> None:
-    cli(prog_name="slipcli")
+    try:
+        cli(prog_name="slipcli")
+    except SystemExit as exc:
+        if exc.code in (130, 143):
+            # Interrupted: outputs are cleaned up and the message printed; skip the
+            # interpreter's teardown of numba, pandas and matplotlib (0.5-2 s on a busy machine).
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exc.code)
+        raise

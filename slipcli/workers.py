@@ -103,15 +103,26 @@ def run_local(
     return [r for r in results if r is not None]
 
 
+CONNECT_TIMEOUT_S = 10.0
+
+
 def connect(address: str) -> Any:
     """A Dask client on `address`; every failure is a ConfigError naming the address."""
     try:
         from dask.distributed import Client
+        from distributed.comm.addressing import parse_address
+        from distributed.comm.registry import get_backend
     except ImportError:
         raise ConfigError("--scheduler needs Dask: pip install 'slipcli[dask]'") from None
+    try:  # checked first: a Client that fails on a bad address hangs on its way out
+        get_backend(parse_address(address, strict=True)[0])
+    except (ValueError, TypeError) as exc:
+        raise ConfigError(
+            f"--scheduler {address}: not a scheduler address ({exc}); e.g. tcp://host:8786"
+        ) from None
     try:
-        return Client(address, timeout="10s")
-    except Exception as exc:  # Dask raises OSError, ValueError, TypeError, TimeoutError...
+        return Client(address, timeout=f"{CONNECT_TIMEOUT_S}s")
+    except Exception as exc:  # Dask raises OSError, TimeoutError, ...
         raise ConfigError(f"--scheduler {address}: cannot connect ({exc})") from None
 
 
