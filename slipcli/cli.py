@@ -7,8 +7,11 @@ This is the one place where a SlipError becomes `Error: ...` and an exit code
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -21,6 +24,7 @@ from slipcli.estimation.run import Method
 from slipcli.logs.info import format_info, log_info
 from slipcli.logs.mcap_records import ReadOptions
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
+from slipcli.report import files
 from slipcli.report.files import to_json
 from slipcli.report.markdown import summary_text
 from slipcli.robot import RobotFileError, load_robot, render_robot
@@ -36,13 +40,51 @@ class _Failure(click.ClickException):
         self.exit_code = exit_code
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt so every `finally` and temp-folder cleanup runs."""
+
+
+def _stop(signum: int, _frame: Any) -> None:
+    # Stop once; a second signal while cleaning up would leave temporary folders behind.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+
+
+@contextlib.contextmanager
+def _signal_handlers() -> Iterator[None]:
+    """SIGINT and SIGTERM raise in the main thread for the command's duration."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def _left_after_interrupt() -> str:
+    """The truth about outputs after an interrupt, from what report.files recorded."""
+    text = "unfinished outputs were removed, earlier outputs kept"
+    if files.LEFT_BEHIND:
+        text = "could not remove " + ", ".join(map(str, files.LEFT_BEHIND))
+    if files.COMPLETED:
+        return f"{text}; finished before the interrupt: {', '.join(map(str, files.COMPLETED))}"
+    return f"{text}; nothing new was written"
+
+
 class SlipGroup(click.Group):
     """Turns library errors into one-line messages with the documented exit codes."""
 
     def invoke(self, ctx: click.Context) -> Any:
         debug = bool(ctx.params.get("debug"))
+        files.COMPLETED.clear()
+        files.LEFT_BEHIND.clear()
         try:
-            return super().invoke(ctx)
+            with _signal_handlers():
+                return super().invoke(ctx)
         except SlipError as exc:
             if debug:
                 raise
@@ -50,7 +92,9 @@ class SlipGroup(click.Group):
         except (click.ClickException, click.exceptions.Exit, click.Abort):
             raise
         except KeyboardInterrupt:
-            raise _Failure("interrupted; no partial output was left", 130) from None
+            raise _Failure(f"interrupted (SIGINT); {_left_after_interrupt()}", 130) from None
+        except _Terminated:
+            raise _Failure(f"terminated (SIGTERM); {_left_after_interrupt()}", 143) from None
         except Exception as exc:
             if debug:
                 raise
@@ -327,8 +371,11 @@ def simulate(out: Path, robot_path, force, **options) -> None:
         slipcli simulate run.csv --scenario paper --seed 1
     """
     robot = load_robot(robot_path) if robot_path else None
+    inputs = [robot_path] if robot_path else []
     with _sim_progress() as progress:
-        cols = run_simulate(out, SimulateOptions(**options), robot, force, progress)
+        cols = run_simulate(
+            out, SimulateOptions(**options), robot, force, progress=progress, inputs=inputs
+        )
     seconds = cols["t"][-1] - cols["t"][0]
     click.echo(f"wrote {out}: {cols['t'].size} samples, {seconds:.1f} s, {options['scenario']}")
 
@@ -401,6 +448,14 @@ def info(log: Path, robot_path, as_json, read_options) -> None:
     metavar="ADDRESS",
     help="Run on an existing Dask distributed cluster (pip install 'slipcli[dask]').",
 )
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=float,
+    default=None,
+    metavar="SECONDS",
+    help="Stop a run that takes longer; it becomes an error row. Default: no limit.",
+)
 @force_option
 @json_option("the summary")
 @skip_damaged_option
@@ -415,6 +470,7 @@ def batch(
     baseline,
     tolerance,
     scheduler,
+    timeout_s,
     force,
     as_json,
     read_options,
@@ -452,6 +508,7 @@ def batch(
             junit=junit,
             scheduler=scheduler,
             force=force,
+            timeout_s=timeout_s,
             progress=progress,
             read_options=read_options,
         )
@@ -595,4 +652,13 @@ def robot_check(file: Path) -> None:
 
 
 def main() -> None:
-    cli(prog_name="slipcli")
+    try:
+        cli(prog_name="slipcli")
+    except SystemExit as exc:
+        if exc.code in (130, 143):
+            # Interrupted: outputs are cleaned up and the message printed; skip the
+            # interpreter's teardown of numba, pandas and matplotlib (0.5-2 s on a busy machine).
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exc.code)
+        raise
