@@ -7,6 +7,7 @@ Plain named numpy arrays in SI units, motor side; no IO here. Readers build a `L
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -41,6 +42,21 @@ class Truth:
 
 
 @dataclass(frozen=True)
+class Imu:
+    """IMU readings at their own times: forward acceleration and yaw rate (NaN where absent).
+
+    `accel_x_mps2` is the raw specific force along the robot's forward axis; subtract
+    `accel_bias_mps2` (its median while the wheels stood: sensor bias plus g sin(pitch) of
+    where it stood) for dV/dt on level ground. A changing slope is not removed (no attitude).
+    """
+
+    time_s: np.ndarray
+    accel_x_mps2: np.ndarray
+    gyro_z_rad_s: np.ndarray
+    accel_bias_mps2: float = 0.0
+
+
+@dataclass(frozen=True)
 class Log:
     """A log as read: own (possibly irregular) time stamps, motor-side SI units.
 
@@ -58,6 +74,9 @@ class Log:
     truth: Truth | None = None
     warnings: tuple[str, ...] = field(default=())
     start_ns: int = 0  # absolute time of time_s == 0 (times are kept relative: precision)
+    imu: Imu | None = None
+    # per input column: rows_hz, update_hz (held values: the real update rate), held
+    signals: dict[str, dict[str, float | bool]] = field(default_factory=dict)
 
 
 @dataclass(frozen=True)
@@ -75,6 +94,10 @@ class Aligned:
     truth: Truth | None = None
     warnings: tuple[str, ...] = field(default=())
     start_ns: int = 0  # absolute time of time_s == 0
+    imu: Imu | None = None
+    filter_tau_s: float = 1.0e-2  # the observer's tau, as chosen for this log (see align)
+    # how the rates were chosen: sample_time_s, filter_tau_s, max_gap_s, and per signal rates
+    rates: dict[str, Any] = field(default_factory=dict)
 
     @property
     def n(self) -> int:

@@ -15,6 +15,7 @@ import numpy as np
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.run import Estimate, Method, estimate
+from slipcli.evaluation.health import check_health
 from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
@@ -124,11 +125,14 @@ def run_estimate(
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
         report = compute_metrics(est, aligned)
+        health = check_health(est, aligned, robot)
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,
             **report,
-            "warnings": list(aligned.warnings),
+            "warnings": list(aligned.warnings) + list(health.warnings),
+            "health": health.to_dict(),
+            "rates": aligned.rates,
         }
         report["robot_yaml"] = render_robot(robot)
         truth = truth_on_grid(est, aligned)
@@ -137,7 +141,9 @@ def run_estimate(
         (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
         (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
         progress("plotting")
-        overview_figure(est, aligned, truth, vo_interval_errors(est, aligned), tmp / "overview.png")
+        intervals = vo_interval_errors(est, aligned)
+        note = None if health.ok else f"Health check failed: {health.summary()}"
+        overview_figure(est, aligned, truth, intervals, tmp / "overview.png", note)
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force) as part:
                 write_mcap(est, part, aligned.start_ns)

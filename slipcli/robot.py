@@ -19,8 +19,11 @@ from slipcli.errors import ConfigError
 
 StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
 Side = Literal["motor", "wheel"]
-TorqueInput = Literal["torque", "current"]
-EncoderInput = Literal["angle_rad", "counts", "velocity_rad_s"]
+TorqueInput = Literal["torque", "current", "current_unsigned", "power"]
+EncoderInput = Literal["angle_rad", "counts", "velocity_rad_s", "velocity_mps"]
+Drive = Literal["sides", "single"]
+Auto = Literal["auto"]
+Columns = str | tuple[str, ...]
 TimeUnit = Literal["s", "ms", "us", "ns"]
 
 
@@ -45,27 +48,27 @@ class Plant:
 
 @dataclass(frozen=True)
 class EstimatorSettings:
-    sample_time_s: float = 1.0e-3
-    filter_tau_s: float = 1.0e-2
+    sample_time_s: float | Auto = "auto"
+    filter_tau_s: float | Auto = "auto"
     epsilon_mps: float = 1.0e-2
     start: StartMode = "auto"
     start_wheel_speed_mps: float = 0.15
     gamma_1: float = 0.5
     gamma_2: float = 0.5
-    max_gap_s: float = 0.1
+    max_gap_s: float | Auto = "auto"
 
 
 @dataclass(frozen=True)
 class LogMapping:
     time: str = "t"
     time_unit: TimeUnit = "s"
-    torque_left: str = "torque_l"
-    torque_right: str = "torque_r"
+    torque_left: Columns = "torque_l"
+    torque_right: Columns = "torque_r"
     torque_side: Side = "motor"
     torque_input: TorqueInput = "torque"
     torque_constant_nm_per_a: float = 0.0
-    encoder_left: str = "enc_l"
-    encoder_right: str = "enc_r"
+    encoder_left: Columns = "enc_l"
+    encoder_right: Columns = "enc_r"
     encoder_side: Side = "motor"
     encoder_input: EncoderInput = "angle_rad"
     counts_per_rev: float = 0.0
@@ -74,6 +77,14 @@ class LogMapping:
     vo_yaw: str = "vo_yaw"
     truth_x: str = "gt_x"
     truth_v: str = "gt_v"
+    drive: Drive = "sides"
+    motor_torque: str = "torque"
+    motor_encoder: str = "enc"
+    no_load_current_a: float = 0.0
+    voltage: str = ""
+    efficiency: float = 1.0
+    imu_accel_x: str = "imu_ax"
+    imu_gyro_z: str = "imu_wz"
 
 
 @dataclass(frozen=True)
@@ -107,6 +118,7 @@ class Robot:
 class _Key:
     doc: str
     check: str = ""  # "pos" (> 0), "nonneg" (>= 0), "unit" (0 < v < 1), or "" (none)
+    # also "auto_pos" (> 0 or the word auto) and "columns" (a column name or a list of them)
     choices: tuple[str, ...] = ()
 
 
@@ -131,8 +143,14 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
     "estimator": (
         "estimator",
         {
-            "sample_time_s": _Key("T_2, the estimator's uniform time step [s]", "pos"),
-            "filter_tau_s": _Key("tau of the observer's first-order filters [s]", "pos"),
+            "sample_time_s": _Key(
+                "T_2, the estimator's uniform time step [s]; auto: filter_tau_s / 10", "auto_pos"
+            ),
+            "filter_tau_s": _Key(
+                "tau of the observer's first-order filters [s]; auto: the larger of 10 ms and"
+                " 3 log sample periods (median)",
+                "auto_pos",
+            ),
             "epsilon_mps": _Key("epsilon of eq. (4), the smallest denominator [m/s]", "pos"),
             "start": _Key(
                 "auto: from rest if the log starts at rest, else moving with no slip;"
@@ -143,7 +161,9 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "gamma_1": _Key("share of the VO error put on velocity, eq. (18) [-]", "unit"),
             "gamma_2": _Key("share of the VO error put on F_dr, eq. (19) [-]", "unit"),
             "max_gap_s": _Key(
-                "longest gap between log samples bridged by interpolation [s]", "pos"
+                "longest gap between log samples bridged by interpolation [s]; auto: the larger"
+                " of 0.1 s and 5 log sample periods (median)",
+                "auto_pos",
             ),
         },
     ),
@@ -152,26 +172,34 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         {
             "time": _Key("time column"),
             "time_unit": _Key("unit of the time column", choices=("s", "ms", "us", "ns")),
-            "torque_left": _Key("left wheel torque (or current) column"),
-            "torque_right": _Key("right wheel torque (or current) column"),
+            "torque_left": _Key(
+                "left torque (or current) column, or a list of columns (summed: one per motor)",
+                "columns",
+            ),
+            "torque_right": _Key("right torque (or current) column(s)", "columns"),
             "torque_side": _Key(
                 "torque given at the motor or at the wheel", choices=("motor", "wheel")
             ),
             "torque_input": _Key(
-                "torque [N m], or motor current [A] times torque_constant_nm_per_a",
-                choices=("torque", "current"),
+                "torque [N m]; current [A] times torque_constant_nm_per_a; current_unsigned:"
+                " |current| [A] signed by the wheel's direction; power: current [A] times the"
+                " voltage column [V] times efficiency over the motor speed",
+                choices=("torque", "current", "current_unsigned", "power"),
             ),
             "torque_constant_nm_per_a": _Key(
                 "motor torque constant, for current input [N m/A]", "nonneg"
             ),
-            "encoder_left": _Key("left encoder column"),
-            "encoder_right": _Key("right encoder column"),
+            "encoder_left": _Key(
+                "left encoder column, or a list of columns (averaged: one per wheel)", "columns"
+            ),
+            "encoder_right": _Key("right encoder column(s)", "columns"),
             "encoder_side": _Key(
                 "encoder at the motor or at the wheel", choices=("motor", "wheel")
             ),
             "encoder_input": _Key(
-                "cumulative angle [rad], counts (with counts_per_rev), or angular velocity [rad/s]",
-                choices=("angle_rad", "counts", "velocity_rad_s"),
+                "cumulative angle [rad], counts (with counts_per_rev), angular velocity [rad/s],"
+                " or wheel surface speed [m/s] (velocity_mps: wheel side by definition)",
+                choices=("angle_rad", "counts", "velocity_rad_s", "velocity_mps"),
             ),
             "counts_per_rev": _Key("encoder counts per revolution, for counts input", "nonneg"),
             "vo_x": _Key("visual odometry x column [m] (empty on rows without a pose)"),
@@ -179,6 +207,22 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "vo_yaw": _Key("visual odometry yaw column [rad]"),
             "truth_x": _Key("ground-truth position column [m] (optional)"),
             "truth_v": _Key("ground-truth velocity column [m/s] (optional)"),
+            "drive": _Key(
+                "sides: a motor (or motors) per side, columns per side; single: one motor drives"
+                " all wheels (motor_torque, motor_encoder; plant values per half of it)",
+                choices=("sides", "single"),
+            ),
+            "motor_torque": _Key("the one motor's torque (or current) column, drive: single"),
+            "motor_encoder": _Key("the one motor's encoder column, drive: single"),
+            "no_load_current_a": _Key(
+                "no-load current, taken off the current against the motion [A] (current inputs;"
+                " the same as coulomb_nm = K_t I_0: use one of the two)",
+                "nonneg",
+            ),
+            "voltage": _Key("supply voltage column [V], for torque_input: power"),
+            "efficiency": _Key("motor + drive efficiency, for torque_input: power [-]", "pos"),
+            "imu_accel_x": _Key("IMU forward acceleration column [m/s^2] (optional)"),
+            "imu_gyro_z": _Key("IMU yaw rate column [rad/s] (optional)"),
         },
     ),
     "mcap": (
@@ -238,6 +282,15 @@ def _did_you_mean(word: str, choices: tuple[str, ...] | list[str]) -> str:
 
 
 def _coerce(value: Any, default: Any, key: _Key, where: str) -> Any:
+    if key.check == "auto_pos":
+        if value == "auto":
+            return value
+        return _coerce(value, 0.0, _Key(key.doc, "pos"), where)
+    if key.check == "columns":
+        names = [value] if isinstance(value, str) else value
+        if not isinstance(names, list) or not names or not all(isinstance(c, str) for c in names):
+            raise ConfigError(f"{where}: expected a column name or a list of them, got {value!r}")
+        return value if isinstance(value, str) else tuple(names)
     if isinstance(default, str):
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected text, got {type(value).__name__} {value!r}")
@@ -303,15 +356,24 @@ def _check_consistency(robot: Robot, where: Any) -> None:
             f"{where('estimator', 'gamma_2')}: gamma_1 + gamma_2 must be 1 (eq. (18), (19)),"
             f" got {est.gamma_1:g} + {est.gamma_2:g} = {est.gamma_1 + est.gamma_2:g}"
         )
-    if est.sample_time_s > est.filter_tau_s / 2:
+    numbers = all(isinstance(v, float) for v in (est.sample_time_s, est.filter_tau_s))
+    if numbers and est.sample_time_s > est.filter_tau_s / 2:
         raise ConfigError(
             f"{where('estimator', 'sample_time_s')}: {est.sample_time_s:g} s is too coarse for"
             f" filter_tau_s = {est.filter_tau_s:g} s (need sample_time_s <= tau/2)"
         )
-    if log.torque_input == "current" and log.torque_constant_nm_per_a <= 0:
+    current = log.torque_input in ("current", "current_unsigned")
+    if current and log.torque_constant_nm_per_a <= 0:
         raise ConfigError(
-            f"{where('log', 'torque_constant_nm_per_a')}: must be > 0 when torque_input is current"
+            f"{where('log', 'torque_constant_nm_per_a')}: must be > 0 when torque_input is"
+            f" {log.torque_input}"
         )
+    if log.torque_input == "power" and not log.voltage:
+        raise ConfigError(
+            f"{where('log', 'voltage')}: name the voltage column for torque_input: power"
+        )
+    if log.efficiency > 1:
+        raise ConfigError(f"{where('log', 'efficiency')}: must be <= 1, got {log.efficiency:g}")
     if log.encoder_input == "counts" and log.counts_per_rev <= 0:
         raise ConfigError(
             f"{where('log', 'counts_per_rev')}: must be > 0 when encoder_input is counts"
@@ -343,6 +405,7 @@ def load_robot(path: str | Path | None) -> Robot:
 
 
 def _yaml_scalar(value: Any) -> str:
+    value = list(value) if isinstance(value, tuple) else value
     return yaml.safe_dump(value, default_flow_style=True).strip().removesuffix("...").strip()
 
 

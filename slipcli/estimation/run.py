@@ -88,7 +88,7 @@ def observe(
 ) -> tuple[WheelSignals, WheelSignals]:
     """The driving force observer (Fig. 4) on both wheels, on two threads."""
     observer = driving_force_reference if reference else driving_force
-    dt, tau = aligned.dt_s, robot.estimator.filter_tau_s
+    dt, tau = aligned.dt_s, aligned.filter_tau_s
     wheels = (
         (aligned.torque_l_nm, aligned.angle_l_rad),
         (aligned.torque_r_nm, aligned.angle_r_rad),

@@ -6,6 +6,8 @@ interpolated linearly; VO and truth stay sparse at their own times.
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 
 from slipcli.data import Aligned, Log
@@ -43,33 +45,84 @@ def _unit_warnings(log: Log, robot: Robot) -> list[str]:
     return out
 
 
-def align(log: Log, robot: Robot) -> Aligned:
-    """Resample `log` onto a uniform grid of `robot.estimator.sample_time_s`."""
+# auto rates: the paper's tau (10 ms at 1 kHz) unless the log is slower than a third of it;
+# its T_2 = tau / 10; gaps bridged up to 0.1 s or 5 sample periods.
+_TAU_MIN_S = 1.0e-2
+_TAU_PERIODS = 3.0
+_STEPS_PER_TAU = 10.0
+_GAP_MIN_S = 0.1
+_GAP_PERIODS = 5.0
+
+
+@dataclass(frozen=True)
+class Rates:
+    """The estimator's time base for one log, and whether each value was chosen automatically."""
+
+    sample_time_s: float
+    filter_tau_s: float
+    max_gap_s: float
+    auto: tuple[str, ...]  # the keys that were `auto`
+
+    def note(self, source: str, median_step_s: float) -> str:
+        picked = ", ".join(f"{k} = {getattr(self, k):.3g} s" for k in self.auto)
+        return (
+            f"{source}: log at {1 / median_step_s:.3g} Hz (median): auto estimator settings"
+            f" {picked} (set them in the robot file's estimator section to override)"
+        )
+
+
+def choose_rates(median_step_s: float, robot: Robot) -> Rates:
+    """Resolve `auto` in estimator.sample_time_s / filter_tau_s / max_gap_s from the log's
+    median sample period. A 1 kHz log gets the paper's tau = 10 ms and T_2 = 1 ms."""
     est = robot.estimator
+    auto = tuple(
+        k for k in ("sample_time_s", "filter_tau_s", "max_gap_s") if getattr(est, k) == "auto"
+    )
+    tau = est.filter_tau_s
+    if tau == "auto":
+        tau = max(_TAU_MIN_S, _TAU_PERIODS * median_step_s)
+        if est.sample_time_s != "auto":
+            tau = max(tau, 2.0 * est.sample_time_s)
+    dt = tau / _STEPS_PER_TAU if est.sample_time_s == "auto" else est.sample_time_s
+    gap = (
+        max(_GAP_MIN_S, _GAP_PERIODS * median_step_s) if est.max_gap_s == "auto" else est.max_gap_s
+    )
+    return Rates(float(dt), float(tau), float(gap), auto)
+
+
+def align(log: Log, robot: Robot) -> Aligned:
+    """Resample `log` onto a uniform grid of `estimator.sample_time_s` (auto: see choose_rates)."""
     t = log.time_s
     steps = np.diff(t)
     median_step = float(np.median(steps))
-    if median_step > est.filter_tau_s / 2:
+    rates = choose_rates(median_step, robot)
+    if median_step > rates.filter_tau_s / 2:
         raise LogFormatError(
             f"{log.source}: sample rate {1 / median_step:.3g} Hz is too low for the observer"
-            f" filter tau = {est.filter_tau_s * 1e3:g} ms (need at least"
-            f" {2 / est.filter_tau_s:.3g} Hz)"
+            f" filter tau = {rates.filter_tau_s * 1e3:g} ms (need at least"
+            f" {2 / rates.filter_tau_s:.3g} Hz); set estimator.filter_tau_s to auto or to at"
+            f" least {_round_up(2 * median_step)} s in the robot file"
         )
     worst = int(np.argmax(steps))
-    if steps[worst] > est.max_gap_s:
+    if steps[worst] > rates.max_gap_s:
         raise LogFormatError(
             f"{log.source}: gap of {steps[worst]:.3g} s in the samples at t = {t[worst]:.6g} s,"
-            f" longer than estimator.max_gap_s = {est.max_gap_s:g} s; refusing to bridge it"
-            f" (split the log there, or raise max_gap_s in the robot file)"
+            f" longer than estimator.max_gap_s = {rates.max_gap_s:g} s; refusing to bridge it"
+            f" (split the log there, or set estimator.max_gap_s to {_round_up(steps[worst])}"
+            f" in the robot file)"
         )
     warnings = list(log.warnings) + _unit_warnings(log, robot)
-    long_gaps = int(np.count_nonzero(steps > 5 * max(median_step, est.sample_time_s)))
+    paper = abs(rates.filter_tau_s - _TAU_MIN_S) < 1e-12 and abs(rates.sample_time_s - 1e-3) < 1e-12
+    if rates.auto and not paper:
+        warnings.append(rates.note(log.source, median_step))
+    warnings += _held_notes(log)
+    long_gaps = int(np.count_nonzero(steps > 5 * max(median_step, rates.sample_time_s)))
     if long_gaps:
         warnings.append(
             f"{log.source}: {long_gaps} gap(s) longer than 5 sample times (longest"
             f" {steps[worst] * 1e3:.3g} ms at t = {t[worst]:.6g} s), bridged by interpolation"
         )
-    dt = est.sample_time_s
+    dt = rates.sample_time_s
     n = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
     if n < 2:
         raise LogFormatError(f"{log.source}: log spans {t[-1] - t[0]:.3g} s, shorter than one step")
@@ -90,4 +143,30 @@ def align(log: Log, robot: Robot) -> Aligned:
         truth=log.truth,
         warnings=tuple(warnings),
         start_ns=log.start_ns,
+        imu=log.imu,
+        filter_tau_s=rates.filter_tau_s,
+        rates={
+            "log_rate_hz": 1 / median_step,
+            "sample_time_s": rates.sample_time_s,
+            "filter_tau_s": rates.filter_tau_s,
+            "max_gap_s": rates.max_gap_s,
+            "auto": list(rates.auto),
+            "signals": log.signals,
+        },
     )
+
+
+def _round_up(value: float) -> str:
+    """A value a little above `value`, with two significant digits, for a message."""
+    exponent = int(np.floor(np.log10(value))) - 1
+    return f"{np.ceil(value * 1.05 / 10.0**exponent) * 10.0**exponent:.2g}"
+
+
+def _held_notes(log: Log) -> list[str]:
+    """One line per held signal: its real update rate against the rows'."""
+    return [
+        f"{log.source}: column '{name}' holds its value between updates: updated at"
+        f" {s['update_hz']:.3g} Hz in {s['rows_hz']:.3g} Hz rows; its real update times are used"
+        for name, s in log.signals.items()
+        if s["held"]
+    ]

@@ -6,9 +6,11 @@ velocities, wrapped angles and time units are handled once, the same way for all
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 
-from slipcli.data import Log, Truth, VoTrack
+from slipcli.data import Imu, Log, Truth, VoTrack
 from slipcli.errors import LogFormatError
 from slipcli.robot import Robot
 
@@ -70,26 +72,97 @@ def _counter_period(raw: np.ndarray, counts_per_rev: float) -> float:
     return float(2 ** int(np.ceil(np.log2(span + 1))))
 
 
+def update_rows(raw: np.ndarray) -> tuple[np.ndarray, int]:
+    """Rows at which a held signal was really updated, and its rows per update (1: not held).
+
+    A logger faster than its source repeats the last value until the next update (current
+    changing once a second in a 20 Hz log): its runs of equal values are all at least the
+    update interval L rows long. So the signal counts as held when even its short runs (10th
+    percentile, first and last run left out) span 2 rows or more. A signal that merely stays
+    put at times (at rest, or quantized like the Husky's wheel speeds) also changes on
+    consecutive rows, and is not held. A run longer than L is a value that really stayed, so
+    the row L before the run's end is an update too (the change seen at the run's end
+    happened within the last L rows).
+    """
+    n = raw.size
+    if n < 3:
+        return np.arange(n), 1
+    starts = np.concatenate(([0], np.flatnonzero(raw[1:] != raw[:-1]) + 1))
+    lengths = np.diff(np.append(starts, n))
+    inner = lengths[1:-1]
+    typical = int(np.percentile(inner, 10)) if inner.size >= 3 else 1
+    if typical < 2:
+        return np.arange(n), 1
+    late = starts[lengths > typical] + lengths[lengths > typical] - typical
+    rows = np.unique(np.concatenate((starts, late, [n - 1])))
+    return rows, typical
+
+
+def _at_updates(values: np.ndarray, rows: np.ndarray, time_s: np.ndarray) -> np.ndarray:
+    """A held signal linearly interpolated between its real updates, back on every row."""
+    if rows.size == values.size:
+        return values
+    return np.interp(time_s, time_s[rows], values[rows])
+
+
 def motor_angle_rad(raw: np.ndarray, time_s: np.ndarray, robot: Robot) -> np.ndarray:
-    """Encoder reading -> cumulative motor-side angle, unwrapped."""
+    """Encoder reading -> cumulative motor-side angle, unwrapped, between its real updates."""
     m = robot.log
-    if m.encoder_input == "velocity_rad_s":
-        steps = 0.5 * (raw[1:] + raw[:-1]) * np.diff(time_s)
+    rows, _ = update_rows(raw)
+    if m.encoder_input in ("velocity_rad_s", "velocity_mps"):
+        speed = _at_updates(raw, rows, time_s)
+        if m.encoder_input == "velocity_mps":
+            speed = speed / robot.plant.wheel_radius_m
+        steps = 0.5 * (speed[1:] + speed[:-1]) * np.diff(time_s)
         angle = np.concatenate(([0.0], np.cumsum(steps)))
     elif m.encoder_input == "counts":
         counts = _unwrap(raw, _counter_period(raw, m.counts_per_rev))
-        angle = counts * (2.0 * np.pi / m.counts_per_rev)
+        angle = _at_updates(counts, rows, time_s) * (2.0 * np.pi / m.counts_per_rev)
     else:
-        angle = _unwrap(raw, 2.0 * np.pi)
-    if m.encoder_side == "wheel":
+        angle = _at_updates(_unwrap(raw, 2.0 * np.pi), rows, time_s)
+    if m.encoder_side == "wheel" or m.encoder_input == "velocity_mps":
         angle = angle * robot.plant.gear_ratio
     return angle
 
 
-def motor_torque_nm(raw: np.ndarray, robot: Robot) -> np.ndarray:
-    """Torque or current reading -> motor-side torque."""
+# Below this wheel speed power says little about torque (P = T omega): it is faded out.
+POWER_MIN_SPEED_MPS = 0.05
+
+
+def direction(omega_rad_s: np.ndarray) -> np.ndarray:
+    """+1 / -1 by the sign of the motor speed; at rest, the direction of the next motion
+    (current flows before a wheel moves), else of the last one; +1 if it never moves."""
+    sign = np.sign(omega_rad_s)
+    moving = np.flatnonzero(sign != 0)
+    if moving.size == 0:
+        return np.ones_like(sign)
+    nxt = np.clip(np.searchsorted(moving, np.arange(sign.size)), 0, moving.size - 1)
+    return sign[moving[nxt]]
+
+
+def motor_torque_nm(
+    raw: np.ndarray,
+    robot: Robot,
+    omega_rad_s: np.ndarray | None = None,
+    voltage_v: np.ndarray | None = None,
+) -> np.ndarray:
+    """Torque, current or power reading -> motor-side torque.
+
+    `omega_rad_s` (the motor speed of the wheel it drives) signs unsigned current and the
+    no-load current, and divides power; `voltage_v` multiplies the current for power.
+    """
     m = robot.log
-    torque = raw * m.torque_constant_nm_per_a if m.torque_input == "current" else raw
+    if m.torque_input == "torque":
+        torque = raw
+    else:
+        omega = np.zeros_like(raw) if omega_rad_s is None else omega_rad_s
+        if m.torque_input == "power":
+            # T = eta V I / omega, faded out towards rest: omega / (omega^2 + omega_0^2)
+            omega_0 = POWER_MIN_SPEED_MPS / robot.plant.r_over_g_m
+            return m.efficiency * voltage_v * raw * omega / (omega**2 + omega_0**2)
+        current = np.abs(raw) * direction(omega) if m.torque_input == "current_unsigned" else raw
+        current = current - m.no_load_current_a * np.sign(omega)
+        torque = current * m.torque_constant_nm_per_a
     if m.torque_side == "wheel":
         torque = torque / robot.plant.gear_ratio
     return torque
@@ -98,14 +171,46 @@ def motor_torque_nm(raw: np.ndarray, robot: Robot) -> np.ndarray:
 EXTRA_TRUTH_COLUMNS = ("gt_slip_l", "gt_slip_r", "gt_fdr")
 
 
-def required_columns(robot: Robot) -> list[str]:
+def _names(columns: str | tuple[str, ...]) -> tuple[str, ...]:
+    return (columns,) if isinstance(columns, str) else tuple(columns)
+
+
+def signal_columns(robot: Robot) -> dict[str, tuple[str, ...]]:
+    """Torque and encoder columns per input: per side, or the one motor's (drive: single)."""
     m = robot.log
-    return [m.time, m.torque_left, m.torque_right, m.encoder_left, m.encoder_right]
+    if m.drive == "single":
+        return {"torque": (m.motor_torque,), "encoder": (m.motor_encoder,)}
+    return {
+        "torque_left": _names(m.torque_left),
+        "torque_right": _names(m.torque_right),
+        "encoder_left": _names(m.encoder_left),
+        "encoder_right": _names(m.encoder_right),
+    }
+
+
+def required_columns(robot: Robot) -> list[str]:
+    """The time column first, then every torque/encoder column (and voltage for power)."""
+    m = robot.log
+    out = [m.time]
+    for names in signal_columns(robot).values():
+        out += [c for c in names if c not in out]
+    if m.torque_input == "power" and m.voltage not in out:
+        out.append(m.voltage)
+    return out
 
 
 def optional_columns(robot: Robot) -> list[str]:
     m = robot.log
-    return [m.vo_x, m.vo_y, m.vo_yaw, m.truth_x, m.truth_v, *EXTRA_TRUTH_COLUMNS]
+    return [
+        m.vo_x,
+        m.vo_y,
+        m.vo_yaw,
+        m.truth_x,
+        m.truth_v,
+        *EXTRA_TRUTH_COLUMNS,
+        m.imu_accel_x,
+        m.imu_gyro_z,
+    ]
 
 
 # Beyond these magnitudes a value is corrupt, not physics (and products would overflow).
@@ -121,41 +226,133 @@ def _check_magnitude(values: np.ndarray, limit: float, source: str, what: str) -
         )
 
 
+Raw = np.ndarray | tuple[np.ndarray, ...] | list[np.ndarray]
+
+
+def _columns(raw: Raw) -> list[np.ndarray]:
+    return [raw] if isinstance(raw, np.ndarray) else list(raw)
+
+
+def signal_rates(
+    time_s: np.ndarray, named: dict[str, np.ndarray]
+) -> dict[str, dict[str, float | bool]]:
+    """Each signal's row rate, effective update rate (rows per real update, see update_rows)
+    and how often its value changes (a quantized or steady signal changes rarely, not held)."""
+    span_s = float(time_s[-1] - time_s[0])
+    rows_hz = (time_s.size - 1) / span_s
+    out: dict[str, dict[str, float | bool]] = {}
+    for name, raw in named.items():
+        _, per_update = update_rows(raw)
+        out[name] = {
+            "rows_hz": rows_hz,
+            "update_hz": rows_hz / per_update,
+            "held": per_update > 1,
+            "changes_hz": float(np.count_nonzero(raw[1:] != raw[:-1])) / span_s,
+        }
+    return out
+
+
+def _drive(
+    torque: Raw, encoder: Raw, robot: Robot, time_s: np.ndarray, voltage_v: np.ndarray | None
+) -> tuple[np.ndarray, np.ndarray]:
+    """One side (or the single motor): encoder angles averaged over its wheels, torques summed
+    over its motors (eq. (2) sums F_x over the driven wheels; one column per motor)."""
+    angle = np.mean([motor_angle_rad(e, time_s, robot) for e in _columns(encoder)], axis=0)
+    omega = np.gradient(angle, time_s)
+    total = sum(motor_torque_nm(c, robot, omega, voltage_v) for c in _columns(torque))
+    return np.asarray(total, dtype=float), angle
+
+
 def log_from_arrays(
     source: str,
     robot: Robot,
     time_s: np.ndarray,
-    torque: tuple[np.ndarray, np.ndarray],
-    encoder: tuple[np.ndarray, np.ndarray],
+    torque: tuple[Raw, Raw | None],
+    encoder: tuple[Raw, Raw | None],
     vo: VoTrack | None = None,
     truth: Truth | None = None,
     warnings: tuple[str, ...] = (),
     start_ns: int = 0,
+    voltage_v: np.ndarray | None = None,
+    imu: Imu | None = None,
+    signals: dict[str, dict[str, float | bool]] | None = None,
 ) -> Log:
     """A Log from raw (left, right) torque and encoder readings in the units `robot.log` names.
 
-    `time_s` counts from the first sample (`start_ns`).
+    Each side may be one array or several (summed torques, averaged encoders). A right side of
+    None means one motor driving every wheel (drive: single): its torque is split evenly over
+    the two sides, both of which see its encoder, so that eq. (2)'s sum of F_x is the motor's
+    whole force. `time_s` counts from the first sample (`start_ns`).
     """
     _check_magnitude(time_s, _LIMITS["time"], source, "time [s]")
     check_time(time_s, source)
     for side, values in zip(("left", "right"), torque, strict=True):
-        _check_magnitude(values, _LIMITS["torque"], source, f"{side} torque")
+        for column in _columns(values) if values is not None else ():
+            _check_magnitude(column, _LIMITS["torque"], source, f"{side} torque")
     for side, values in zip(("left", "right"), encoder, strict=True):
-        _check_magnitude(values, _LIMITS["angle"], source, f"{side} encoder")
+        for column in _columns(values) if values is not None else ():
+            _check_magnitude(column, _LIMITS["angle"], source, f"{side} encoder")
     if vo is not None:
         _check_magnitude(np.concatenate([vo.x_m, vo.y_m]), _LIMITS["vo"], source, "VO position")
+    torque_l, angle_l = _drive(torque[0], encoder[0], robot, time_s, voltage_v)
+    if torque[1] is None or encoder[1] is None:
+        torque_l = torque_r = 0.5 * torque_l
+        angle_r = angle_l
+    else:
+        torque_r, angle_r = _drive(torque[1], encoder[1], robot, time_s, voltage_v)
     return Log(
         source=source,
         time_s=time_s,
-        torque_l_nm=motor_torque_nm(torque[0], robot),
-        torque_r_nm=motor_torque_nm(torque[1], robot),
-        angle_l_rad=motor_angle_rad(encoder[0], time_s, robot),
-        angle_r_rad=motor_angle_rad(encoder[1], time_s, robot),
+        torque_l_nm=torque_l,
+        torque_r_nm=torque_r,
+        angle_l_rad=angle_l,
+        angle_r_rad=angle_r,
         vo=vo,
         truth=truth,
         warnings=tuple(warnings),
         start_ns=start_ns,
+        imu=imu,
+        signals=signals or {},
     )
+
+
+# IMU bias: the median forward acceleration while both wheels stand (at least this many rows).
+_MIN_STILL_ROWS = 10
+_STILL_SPEED_MPS = 0.01
+
+
+def imu_track(
+    time_s: np.ndarray,
+    accel: np.ndarray | None,
+    gyro: np.ndarray | None,
+    wheel_speed_mps: np.ndarray,
+    source: str,
+    warnings: list[str],
+) -> Imu | None:
+    """The IMU rows of a log (rows with neither reading are skipped), with the accelerometer's
+    bias taken from the rows where the wheels stand still.
+
+    A standing robot's forward specific force is bias plus g sin(pitch): both go into the bias,
+    so on level ground what is left is dV/dt; on a slope that changes, it is not (no attitude).
+    """
+    if accel is None and gyro is None:
+        return None
+    nan = np.full(time_s.size, np.nan)
+    accel = nan if accel is None else accel
+    gyro = nan if gyro is None else gyro
+    rows = np.isfinite(accel) | np.isfinite(gyro)
+    if not rows.any():
+        return None
+    still = rows & np.isfinite(accel) & (np.abs(wheel_speed_mps) < _STILL_SPEED_MPS)
+    bias = 0.0
+    if np.count_nonzero(still) >= _MIN_STILL_ROWS:
+        bias = float(np.median(accel[still]))
+    elif np.isfinite(accel).any():
+        warnings.append(
+            f"{source}: IMU accelerometer bias unknown (fewer than {_MIN_STILL_ROWS} IMU rows"
+            " with the wheels still); taken as 0"
+        )
+    return Imu(time_s[rows], accel[rows], gyro[rows], bias)
 
 
 def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) -> Log:
@@ -187,13 +384,38 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     }
     if "x_m" in present or "v_mps" in present:
         truth = Truth(time_s=time_s, **present)
-    return log_from_arrays(
+    groups = signal_columns(robot)
+
+    def raw(key: str) -> list[np.ndarray]:
+        return [required[c] for c in groups[key]]
+
+    if m.drive == "single":
+        torque, encoder = (raw("torque"), None), (raw("encoder"), None)
+    else:
+        torque = (raw("torque_left"), raw("torque_right"))
+        encoder = (raw("encoder_left"), raw("encoder_right"))
+    signal_names = [c for names in groups.values() for c in names]
+    if m.torque_input == "power":
+        signal_names.append(m.voltage)
+    warnings: list[str] = []
+    log = log_from_arrays(
         source,
         robot,
         time_s,
-        (required[m.torque_left], required[m.torque_right]),
-        (required[m.encoder_left], required[m.encoder_right]),
+        torque,
+        encoder,
         vo,
         truth,
         start_ns=start_ns,
+        voltage_v=required.get(m.voltage) if m.torque_input == "power" else None,
     )
+    signals = signal_rates(time_s, {c: required[c] for c in dict.fromkeys(signal_names)})
+    log = dataclasses.replace(log, signals=signals)
+    accel, gyro = optional.get(m.imu_accel_x), optional.get(m.imu_gyro_z)
+    if accel is None and gyro is None:
+        return log
+    wheel_speed = (
+        0.5 * np.gradient(log.angle_l_rad + log.angle_r_rad, time_s) * robot.plant.r_over_g_m
+    )
+    imu = imu_track(time_s, accel, gyro, wheel_speed, source, warnings)
+    return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(warnings))

@@ -86,9 +86,16 @@ def plot_fdr(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
 
 
 def overview_figure(
-    est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray], intervals: dict, path: Path
+    est: Estimate,
+    aligned: Aligned,
+    truth: dict[str, np.ndarray],
+    intervals: dict,
+    path: Path,
+    health_note: str | None = None,
 ) -> None:
-    """Five stacked panels (velocity, slip, position, error, F_dr), saved as PNG."""
+    """Five stacked panels (velocity, slip, position, error, F_dr), saved as PNG.
+
+    `health_note` (a failed health check) is printed in red over the figure."""
     fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
     try:
         plot_velocity(axes[0], est, truth)
@@ -102,6 +109,9 @@ def overview_figure(
                 ax.legend(loc="best", fontsize=7)
         axes[0].set_title(f"{Path(aligned.source).name}: Estimation {est.method.value}")
         fig.tight_layout()
+        if health_note:
+            fig.subplots_adjust(top=0.94)
+            fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
         fig.savefig(path, dpi=90)
     finally:
         plt.close(fig)
