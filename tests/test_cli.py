@@ -64,9 +64,10 @@ def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
         "estimate", paper_log, "--method", "A", "--fdr", "14", "--json", "--out", tmp_path / "a"
     )
     assert result.exit_code == 0, result.output
-    report = json.loads(result.output)
+    report = json.loads(result.stdout)
     assert report["method"] == "A" and report["fdr"]["final_n"] == 14.0
     assert report["position"]["estimate"]["final_error_m"] > 1.0  # Fig. 8
+    assert "12.6x wheel odometry's" in result.stderr and not report["health"]["ok"]
 
 
 def test_estimate_without_truth_reports_vo_intervals(tmp_path):

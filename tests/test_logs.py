@@ -13,7 +13,7 @@ from slipcli.errors import LogFormatError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
 from slipcli.logs.align import align
-from slipcli.robot import Robot, load_robot
+from slipcli.robot import EstimatorSettings, Robot, load_robot
 
 CANONICAL = [
     "t",
@@ -237,8 +237,9 @@ def test_long_gap_is_refused(tmp_path):
 def test_rate_too_low_for_filter(tmp_path):
     rows = [f"{t:.2f},0,0,0,0" for t in np.arange(0, 1, 0.02)]
     path = _csv(tmp_path, HEADER + "\n".join(rows) + "\n")
+    robot = Robot(estimator=EstimatorSettings(filter_tau_s=0.01, sample_time_s=0.001))
     with pytest.raises(LogFormatError, match=r"sample rate 50 Hz is too low .* tau = 10 ms"):
-        align(open_log(path, Robot()), Robot())
+        align(open_log(path, robot), robot)
 
 
 def test_degrees_declared_as_radians_warns(paper):

@@ -68,7 +68,10 @@ def test_partial_file_fills_defaults(tmp_path):
             "estimator:\n  start: sometime\n",
             r"estimator.start: 'sometime' is not one of: auto, rest",
         ),
-        ("estimator:\n  sample_time_s: 0.01\n", r"too coarse for filter_tau_s"),
+        (
+            "estimator:\n  sample_time_s: 0.01\n  filter_tau_s: 0.01\n",
+            r"too coarse for filter_tau_s",
+        ),
         ("log:\n  torque_input: current\n", r"log.torque_constant_nm_per_a: must be > 0 when"),
         ("log:\n  encoder_input: counts\n", r"log.counts_per_rev: must be > 0 when"),
         ("log:\n  time: 3\n", r"log.time: expected text, got int"),

@@ -10,10 +10,17 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+import pyarrow as pa
 
 from slipcli.errors import LogFormatError
 from slipcli.logs.bag import MAGIC, Channel, Messages, decode_joint_states, mcap_files, scan
-from slipcli.logs.convert import optional_columns, required_columns
+from slipcli.logs.convert import (
+    optional_columns,
+    relative_time,
+    required_columns,
+    signal_columns,
+    signal_rates,
+)
 from slipcli.robot import Robot
 
 
@@ -145,51 +152,65 @@ def bag_info(path: Path, robot: Robot) -> dict[str, Any]:
 
 
 def table_info(path: Path, robot: Robot) -> dict[str, Any]:
+    """Columns, rows, time span (in the unit `log.time_unit` names) and each input's column
+    with its effective update rate (held values, see convert.update_rows)."""
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
+    m = robot.log
     if path.name.lower().endswith((".parquet", ".pq")):
-        meta = pq.read_metadata(path)
-        columns, rows = meta.schema.names, meta.num_rows
-        time_col = (
-            pq.read_table(path, columns=[robot.log.time]) if robot.log.time in columns else None
-        )
+        columns = pq.read_metadata(path).schema.names
+        wanted = [c for c in required_columns(robot) if c in columns]
+        table = pq.read_table(path, columns=wanted)
     else:
         with pacsv.open_csv(path) as reader:
             columns = reader.schema.names
-        options = pacsv.ConvertOptions(include_columns=[robot.log.time])
-        time_col = (
-            pacsv.read_csv(path, convert_options=options) if robot.log.time in columns else None
-        )
-        rows = time_col.num_rows if time_col is not None else None
+        wanted = [c for c in required_columns(robot) if c in columns]
+        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(include_columns=wanted))
+    rows = table.num_rows if wanted else None
     info: dict[str, Any] = {"log": str(path), "kind": "table", "columns": columns, "rows": rows}
-    if time_col is not None and time_col.num_rows > 1:
-        t = time_col.column(0).to_numpy()
-        info.update(
-            start_s=float(t[0]),
-            end_s=float(t[-1]),
-            duration_s=float(t[-1] - t[0]),
-            rate_hz=float(1 / np.median(np.diff(t))) if t.size > 1 else 0.0,
-        )
-    m = robot.log
-    names = dict(
-        zip(
-            ("time", "torque_left", "torque_right", "encoder_left", "encoder_right"),
-            required_columns(robot),
-            strict=True,
-        )
-    )
-    inputs = {
-        k: {"source": c, "status": "ok" if c in columns else "MISSING"} for k, c in names.items()
+    time_s = None
+    if m.time in wanted and table.num_rows > 1:
+        raw = table.column(m.time).to_numpy(zero_copy_only=False)
+        time_s, start_ns = relative_time(raw, m.time_unit)
+        if np.all(np.isfinite(time_s)):
+            info.update(
+                start_s=start_ns * 1e-9,
+                end_s=start_ns * 1e-9 + float(time_s[-1]),
+                duration_s=float(time_s[-1]),
+                rate_hz=float(1 / np.median(np.diff(time_s))) if time_s[-1] > 0 else 0.0,
+            )
+        else:
+            time_s = None
+    inputs: dict[str, dict[str, Any]] = {
+        "time": {"source": m.time, "status": "ok" if m.time in columns else "MISSING"}
     }
+    for key, names in signal_columns(robot).items():
+        status = "ok" if all(c in columns for c in names) else "MISSING"
+        inputs[key] = {"source": " + ".join(names), "status": status}
+    if m.torque_input == "power":
+        inputs["voltage"] = {
+            "source": m.voltage,
+            "status": "ok" if m.voltage in columns else "MISSING",
+        }
     for key, col in zip(
         ("vo_x", "vo_y", "vo_yaw", "truth_x", "truth_v"), optional_columns(robot), strict=False
     ):
         inputs[key] = {"source": col, "status": "ok" if col in columns else "absent (optional)"}
+    for key, col in (("imu_accel_x", m.imu_accel_x), ("imu_gyro_z", m.imu_gyro_z)):
+        inputs[key] = {"source": col, "status": "ok" if col in columns else "absent (optional)"}
     info["inputs"] = inputs
+    if time_s is not None and time_s[-1] > 0:
+        named = {}
+        for c in wanted[1:] if wanted[0] == m.time else wanted:
+            data = table.column(c)
+            if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
+                named[c] = data.to_numpy(zero_copy_only=False).astype(float)
+        info["signals"] = signal_rates(time_s, named)
     info["units"] = (
         f"torque: {m.torque_input}, {m.torque_side} side; encoder: {m.encoder_input},"
-        f" {m.encoder_side} side; time in {m.time_unit}"
+        f" {'wheel surface' if m.encoder_input == 'velocity_mps' else m.encoder_side + ' side'};"
+        f" drive: {m.drive}; time in {m.time_unit}"
     )
     return info
 
@@ -232,7 +253,13 @@ def format_info(info: dict[str, Any]) -> str:
     else:
         lines.append(f"  {info['rows']} rows; columns: {', '.join(info['columns'])}")
         if "rate_hz" in info:
-            lines.append(f"  sample rate {info['rate_hz']:.1f} Hz (median)")
+            lines.append(f"  sample rate {info['rate_hz']:.4g} Hz (median)")
+        for name, r in info.get("signals", {}).items():
+            held = "held between updates" if r["held"] else "updated every row"
+            lines.append(
+                f"  {name:<14} updated at {r['update_hz']:.4g} Hz ({held}); value changes"
+                f" {r['changes_hz']:.3g} times/s"
+            )
         lines.append(f"  units: {info['units']}")
     lines.append("  slipcli inputs:")
     for name, feed in info["inputs"].items():
