@@ -239,7 +239,7 @@ def signal_rates(
     """Each signal's row rate, effective update rate (rows per real update, see update_rows)
     and how often its value changes (a quantized or steady signal changes rarely, not held)."""
     span_s = float(time_s[-1] - time_s[0])
-    rows_hz = (time_s.size - 1) / span_s
+    rows_hz = 1.0 / float(np.median(np.diff(time_s)))
     out: dict[str, dict[str, float | bool]] = {}
     for name, raw in named.items():
         _, per_update = update_rows(raw)
