@@ -107,7 +107,7 @@ def align(log: Log, robot: Robot) -> Aligned:
     if steps[worst] > rates.max_gap_s:
         raise LogFormatError(
             f"{log.source}: gap of {steps[worst]:.3g} s in the samples at t = {t[worst]:.6g} s,"
-            f" longer than estimator.max_gap_s = {rates.max_gap_s:g} s; refusing to bridge it"
+            f" longer than estimator.max_gap_s = {rates.max_gap_s:.3g} s; refusing to bridge it"
             f" (split the log there, or set estimator.max_gap_s to {_round_up(steps[worst])}"
             f" in the robot file)"
         )

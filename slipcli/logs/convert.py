@@ -318,7 +318,7 @@ def log_from_arrays(
 
 # IMU bias: the median forward acceleration while both wheels stand (at least this many rows).
 _MIN_STILL_ROWS = 10
-_STILL_SPEED_MPS = 0.01
+_STILL_SPEED_MPS = 0.003  # below half a Husky speed quantum (1/127 m/s)
 
 
 def imu_track(
@@ -414,8 +414,10 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     accel, gyro = optional.get(m.imu_accel_x), optional.get(m.imu_gyro_z)
     if accel is None and gyro is None:
         return log
-    wheel_speed = (
-        0.5 * np.gradient(log.angle_l_rad + log.angle_r_rad, time_s) * robot.plant.r_over_g_m
-    )
+    # a row is still when neither wheel turns over the intervals on either side of it
+    step = np.zeros(time_s.size + 1)
+    step[1:-1] = np.maximum(np.abs(np.diff(log.angle_l_rad)), np.abs(np.diff(log.angle_r_rad)))
+    step[1:-1] *= robot.plant.r_over_g_m / np.diff(time_s)
+    wheel_speed = np.maximum(step[:-1], step[1:])
     imu = imu_track(time_s, accel, gyro, wheel_speed, source, warnings)
     return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(warnings))
