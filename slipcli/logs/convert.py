@@ -87,7 +87,10 @@ def update_rows(raw: np.ndarray) -> tuple[np.ndarray, int]:
     n = raw.size
     if n < 3:
         return np.arange(n), 1
-    starts = np.concatenate(([0], np.flatnonzero(raw[1:] != raw[:-1]) + 1))
+    changes = np.flatnonzero(raw[1:] != raw[:-1])
+    if changes.size > 0.9 * n:  # most runs are one row long: not held (the common case, fast)
+        return np.arange(n), 1
+    starts = np.concatenate(([0], changes + 1))
     lengths = np.diff(np.append(starts, n))
     inner = lengths[1:-1]
     typical = int(np.percentile(inner, 10)) if inner.size >= 3 else 1
@@ -258,7 +261,7 @@ def _drive(
     """One side (or the single motor): encoder angles averaged over its wheels, torques summed
     over its motors (eq. (2) sums F_x over the driven wheels; one column per motor)."""
     angle = np.mean([motor_angle_rad(e, time_s, robot) for e in _columns(encoder)], axis=0)
-    omega = np.gradient(angle, time_s)
+    omega = None if robot.log.torque_input == "torque" else np.gradient(angle, time_s)
     total = sum(motor_torque_nm(c, robot, omega, voltage_v) for c in _columns(torque))
     return np.asarray(total, dtype=float), angle
 
