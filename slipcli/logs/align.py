@@ -1,7 +1,8 @@
-"""Put a Log on the estimator's uniform time base (sample time from the robot file).
+"""Put a Log on the estimator's uniform time base (sample time from the robot file, or `auto`:
+chosen from the log's median sample period, see `choose_rates`).
 
 Torque commands are held (a drive keeps a command until the next one), encoder angles are
-interpolated linearly; VO and truth stay sparse at their own times.
+interpolated linearly; VO, truth and the IMU stay sparse at their own times.
 """
 
 from __future__ import annotations
