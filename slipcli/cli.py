@@ -15,11 +15,14 @@ from typing import Any
 import click
 
 from slipcli import __version__
-from slipcli.batch import run_batch
+from slipcli.batch import BATCH_METHODS, run_batch
 from slipcli.errors import SlipError
+from slipcli.estimation.run import Method
 from slipcli.logs.info import format_info, log_info
+from slipcli.logs.mcap_records import ReadOptions
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
+from slipcli.report.markdown import summary_text
 from slipcli.robot import load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
 from slipcli.sim.scenarios import SCENARIOS
@@ -57,6 +60,14 @@ class SlipGroup(click.Group):
 
 
 force_option = click.option("--force", is_flag=True, help="Replace existing outputs.")
+skip_damaged_option = click.option(
+    "--skip-damaged",
+    "read_options",
+    is_flag=True,
+    callback=lambda ctx, param, value: ReadOptions(skip_damaged=value),
+    help="Read past damaged MCAP chunks (bad CRC, size or records) with a warning counting"
+    " what was lost, instead of failing.",
+)
 
 
 def json_option(what: str) -> Callable:
@@ -114,37 +125,8 @@ def _progress(log_path: Path):
 
 
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
-    def num(value, fmt="{:.4f}"):
-        return "n/a" if value is None else fmt.format(value)
-
-    lines = [
-        f"{report['log']}: Estimation {report['method']}, {report['duration_s']:.1f} s,"
-        f" {report['samples']} samples, {report['distance_m']:.3f} m travelled",
-    ]
-    blocks = [("position", "vs truth", "m"), ("vo_intervals", "drift per VO interval", "m")]
-    for key, title, _ in blocks:
-        block = report.get(key)
-        if not block:
-            continue
-        lines.append(f"  {title:<28} {'estimate':>12} {'wheel odom.':>12}")
-        for metric, value in block["estimate"].items():
-            lines.append(
-                f"  {metric:<28} {num(value):>12} {num(block['wheel_odometry'][metric]):>12}"
-            )
-    if report.get("velocity"):
-        v = report["velocity"]
-        lines.append(
-            f"  {'velocity rmse_mps':<28} {num(v['estimate']['rmse_mps']):>12}"
-            f" {num(v['wheel_odometry']['rmse_mps']):>12}"
-        )
-    f = report["fdr"]
-    lines.append(
-        f"  F_dr_hat: {f['initial_n']:.3g} N -> {f['final_n']:.4g} N"
-        f" (mean after updates {num(f['mean_after_updates_n'], '{:.4g}')} N;"
-        f" {f['full_updates']}/{f['vo_updates']} VO updates corrected F_dr)"
-    )
-    lines.append(f"  wrote {out_dir}/ (trajectory.csv, report.json, report.md, overview.png)")
-    return "\n".join(lines)
+    written = ", ".join(sorted(p.name for p in out_dir.iterdir() if not p.name.startswith(".")))
+    return summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
 
 
 @cli.command()
@@ -152,9 +134,11 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
 @robot_option
 @click.option(
     "--method",
-    type=click.Choice(["A", "B"]),
+    type=click.Choice([m.value for m in Method]),
     default=None,
-    help="A: constant F_dr; B: with VO updates. Default: B if the log has VO, else A.",
+    help="A: constant F_dr; B: with VO updates (the paper's); kalman: Kalman filter of the same"
+    " model with wheel speed and VO; smoothed: its RTS smoother (offline)."
+    " Default: B if the log has VO, else A.",
 )
 @click.option(
     "--fdr",
@@ -178,9 +162,36 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     default=None,
     help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
 )
+@click.option(
+    "--holdout-vo",
+    type=click.IntRange(min=2),
+    default=None,
+    metavar="K",
+    help="Withhold every K-th VO pose from fusion and score every method and baseline on them.",
+)
+@click.option(
+    "--format",
+    "trajectory_format",
+    type=click.Choice(["csv", "parquet"]),
+    default="csv",
+    show_default=True,
+    help="trajectory file type; Parquet is about 20x faster to write and 5x smaller.",
+)
 @json_option("the report")
+@skip_damaged_option
 def estimate(
-    log: Path, robot_path, method, fdr_n, out_dir, force, mcap_out, tum_out, as_json
+    log: Path,
+    robot_path,
+    method,
+    fdr_n,
+    out_dir,
+    force,
+    mcap_out,
+    tum_out,
+    holdout_vo,
+    trajectory_format,
+    as_json,
+    read_options,
 ) -> None:
     """Estimate position, velocity, slip and F_dr from LOG and write a report.
 
@@ -201,7 +212,10 @@ def estimate(
             force=force,
             mcap_out=mcap_out,
             tum_out=tum_out,
+            holdout_vo=holdout_vo,
+            trajectory_format=trajectory_format,
             progress=progress,
+            read_options=read_options,
         )
     _warn(run.report["warnings"])
     click.echo(
@@ -291,7 +305,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
 @click.argument("log", type=click.Path(path_type=Path))
 @robot_option
 @json_option("the description")
-def info(log: Path, robot_path, as_json) -> None:
+@skip_damaged_option
+def info(log: Path, robot_path, as_json, read_options) -> None:
     """Describe LOG: duration, topics or columns, and what feeds each slipcli input.
 
     For MCAP files and ROS 2 bags this reads only the summary (instant on large files).
@@ -300,7 +315,7 @@ def info(log: Path, robot_path, as_json) -> None:
 
         slipcli info run.mcap --robot my_robot.yaml
     """
-    described = log_info(log, load_robot(robot_path))
+    described = log_info(log, load_robot(robot_path), read_options)
     click.echo(to_json(described) if as_json else format_info(described), nl=not as_json)
 
 
@@ -309,10 +324,11 @@ def info(log: Path, robot_path, as_json) -> None:
 @robot_option
 @click.option(
     "--method",
-    type=click.Choice(["A", "B", "both"]),
+    type=click.Choice(list(BATCH_METHODS)),
     default="B",
     show_default=True,
-    help="both: A and B for each run (B skipped for runs without VO).",
+    help="A, B, kalman or smoothed; both: A and B; all: every method (B is skipped for runs"
+    " without VO).",
 )
 @out_option("FOLDER/slipcli-batch")
 @click.option(
@@ -355,6 +371,7 @@ def info(log: Path, robot_path, as_json) -> None:
 )
 @force_option
 @json_option("the summary")
+@skip_damaged_option
 def batch(
     folder,
     robot_path,
@@ -368,6 +385,7 @@ def batch(
     scheduler,
     force,
     as_json,
+    read_options,
 ) -> None:
     """Estimate every log under FOLDER and gate the results, e.g. in CI.
 
@@ -403,6 +421,7 @@ def batch(
             scheduler=scheduler,
             force=force,
             progress=progress,
+            read_options=read_options,
         )
     finally:
         if bar is not None:
@@ -420,14 +439,14 @@ def _batch_summary(result) -> str:
         return "n/a" if v is None else f"{v:.4g}"
 
     lines = [
-        f"{'run':<36} {'method':<6} {'status':<7} {'rmse_m':>9} {'wo_rmse_m':>10}"
-        f" {'improve':>8} {'drift%':>8}"
+        f"{'run':<36} {'method':<8} {'status':<7} {'rmse_m':>9} {'baseline':>14}"
+        f" {'its rmse_m':>10} {'improve':>8} {'drift%':>8}"
     ]
     for r in [*result.rows, *result.aggregates]:
         lines.append(
-            f"{r['run']:<36} {r['method']:<6} {r['status']:<7} {num(r['rmse_m']):>9}"
-            f" {num(r['wo_rmse_m']):>10} {num(r['improvement']):>8}"
-            f" {num(r['drift_pct']):>8}"
+            f"{r['run']:<36} {r['method']:<8} {r['status']:<7} {num(r['rmse_m']):>9}"
+            f" {r['best_baseline'] or '':>14} {num(r['baseline_rmse_m']):>10}"
+            f" {num(r['improvement']):>8} {num(r['drift_pct']):>8}"
         )
         if r.get("message"):
             lines.append(f"    {r['message']}")
@@ -462,7 +481,10 @@ def _batch_summary(result) -> str:
 @out_option("FIRST_LOG.tune.slipcli/ (tune.json, tune.png)")
 @force_option
 @json_option("the result")
-def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json) -> None:
+@skip_damaged_option
+def tune_fdr(
+    logs, robot_path, reference, model, write, out_dir, force, as_json, read_options
+) -> None:
     """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
 
     Several logs are fitted together (one terrain, one robot) and one by one.
@@ -479,6 +501,7 @@ def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json)
         write=write,
         out_dir=out_dir,
         force=force,
+        read_options=read_options,
     )
     if as_json:
         click.echo(to_json(result.report), nl=False)

@@ -5,6 +5,9 @@ The CLI calls these and prints; they compute, and raise SlipError for what a use
 
 from __future__ import annotations
 
+import dataclasses
+import datetime
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -12,23 +15,31 @@ from typing import Any
 
 import numpy as np
 
+from slipcli import __version__
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation.health import check_health
-from slipcli.evaluation.metrics import compute_metrics, truth_on_grid, vo_interval_errors
+from slipcli.evaluation.metrics import (
+    baseline_tracks,
+    compute_metrics,
+    split_vo,
+    truth_on_grid,
+    vo_interval_errors,
+)
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
 from slipcli.report.files import (
     TABLE_FORMATS,
     atomic_dir,
     atomic_file,
     check_target,
-    report_markdown,
     to_json,
     write_table,
 )
+from slipcli.report.markdown import report_markdown
 from slipcli.report.plots import overview_figure
 from slipcli.robot import (
     Plant,
@@ -56,6 +67,29 @@ def log_stem(path: Path) -> str:
     return path.stem
 
 
+def input_sha256(path: Path) -> str:
+    """SHA-256 of a log file, or of a bag folder's files (names and contents, sorted)."""
+    digest = hashlib.sha256()
+    files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
+    for file in files:
+        if path.is_dir():
+            digest.update(file.relative_to(path).as_posix().encode() + b"\0")
+        with open(file, "rb") as f:
+            while block := f.read(1 << 20):
+                digest.update(block)
+    return digest.hexdigest()
+
+
+def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
+    """What made a report: slipcli's version, when, from which input and robot file."""
+    return {
+        "slipcli_version": __version__,
+        "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
+        "input_sha256": input_sha256(log_path),
+        "robot_file": robot.source,
+    }
+
+
 def default_out_dir(log_path: Path) -> Path:
     """Results go next to the log, named after it: run.csv -> run.slipcli/."""
     return log_path.parent / f"{log_stem(log_path)}.slipcli"
@@ -69,12 +103,16 @@ class EstimateRun:
     out_dir: Path
 
 
+TRAJECTORY_FORMATS = ("csv", "parquet")
+
+
 def trajectory_columns(
     est: Estimate, truth: dict[str, np.ndarray], start_ns: int = 0
 ) -> dict[str, np.ndarray]:
     """trajectory.csv: estimate, wheel odometry, truth and errors; rounded to 1 us, 1 um, 1e-6.
 
-    `t` is the log's own time (its first stamp plus the estimator's time).
+    `t` is the log's own time (its first stamp plus the estimator's time). Rounding happens
+    here, once, so CSV and Parquet hold the same numbers.
     """
     cols = {
         "t": est.time_s + start_ns * 1e-9,
@@ -83,17 +121,28 @@ def trajectory_columns(
         "slip_l": est.slip_l,
         "slip_r": est.slip_r,
         "fdr": est.fdr_n,
-        "moving": est.moving.astype(np.int8),
         "x_wo": est.x_wo_m,
         "v_wo": est.v_wo_mps,
     }
+    for name in ("x_std_m", "v_std_mps"):  # the Kalman methods' 1-sigma
+        values = getattr(est, name, None)
+        if values is not None:
+            cols[name.rsplit("_", 1)[0]] = values
     if "x_m" in truth:
         cols.update(
             gt_x=truth["x_m"], err_x=est.x_m - truth["x_m"], err_x_wo=est.x_wo_m - truth["x_m"]
         )
     if "v_mps" in truth:
         cols.update(gt_v=truth["v_mps"], err_v=est.v_mps - truth["v_mps"])
-    return cols
+    out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
+    out["moving"] = est.moving.astype(np.int8)
+    return _order(out)
+
+
+def _order(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The README's column order: t, x, v, slip_l, slip_r, fdr, x_wo, v_wo, moving, the rest."""
+    head = ("t", "x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo", "moving")
+    return {**{k: cols[k] for k in head}, **{k: v for k, v in cols.items() if k not in head}}
 
 
 def run_estimate(
@@ -106,12 +155,23 @@ def run_estimate(
     force: bool = False,
     mcap_out: str | Path | None = None,
     tum_out: str | Path | None = None,
+    holdout_vo: int | None = None,
+    trajectory_format: str = "csv",
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
     `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove) and TUM (for evo).
+    `holdout_vo` K withholds every K-th VO pose from fusion and scores every track on them.
+    `trajectory_format` csv or parquet (20x faster to write, 5x smaller).
     """
+    if trajectory_format not in TRAJECTORY_FORMATS:
+        raise ConfigError(
+            f"--format must be one of {', '.join(TRAJECTORY_FORMATS)}, got '{trajectory_format}'"
+        )
+    if holdout_vo is not None and holdout_vo < 2:
+        raise ConfigError(f"--holdout-vo must be an integer >= 2, got {holdout_vo}")
     log_path = Path(log_path)
     robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
@@ -120,15 +180,23 @@ def run_estimate(
         check_target(extra, force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
-        aligned = align(open_log(log_path, robot), robot)
+        aligned = align(open_log(log_path, robot, read_options), robot)
+        if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
+            raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
+        fused, withheld = split_vo(aligned.vo, holdout_vo)
+        aligned = dataclasses.replace(aligned, vo=fused)
         progress("estimating")
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
-        report = compute_metrics(est, aligned)
+        report = compute_metrics(est, aligned, baseline_tracks(est, aligned, robot), withheld)
+        if "holdout" in report:
+            report["holdout"]["every"] = holdout_vo
+            report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
         health = check_health(est, aligned, robot)
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,
+            **provenance(log_path, robot),
             **report,
             "warnings": list(aligned.warnings) + list(health.warnings),
             "health": health.to_dict(),
@@ -137,7 +205,10 @@ def run_estimate(
         report["robot_yaml"] = render_robot(robot)
         truth = truth_on_grid(est, aligned)
         progress("writing")
-        write_table(trajectory_columns(est, truth, aligned.start_ns), tmp / "trajectory.csv")
+        write_table(
+            trajectory_columns(est, truth, aligned.start_ns),
+            tmp / f"trajectory.{trajectory_format}",
+        )
         (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
         (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
         progress("plotting")
@@ -238,6 +309,7 @@ def run_tune(
     out_dir: str | Path | None = None,
     force: bool = False,
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|) to logs with a position reference."""
     from slipcli.evaluation.tune import error_curve, fit, prepare
@@ -254,7 +326,7 @@ def run_tune(
         check_target(Path(write), force)
     with atomic_dir(out, force) as tmp:
         progress("reading")
-        aligned = [align(open_log(p, robot), robot) for p in paths]
+        aligned = [align(open_log(p, robot, read_options), robot) for p in paths]
         runs = [prepare(str(p), a, robot, reference) for p, a in zip(paths, aligned, strict=True)]
         start = np.array([robot.plant.driving_resistance_n])
         if model == "linear":

@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from slipcli.data import Imu, Log, Truth, VoTrack
-from slipcli.errors import LogFormatError
+from slipcli.errors import ConfigError, LogFormatError
 from slipcli.robot import Robot
 
 _TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -160,6 +160,11 @@ def motor_torque_nm(
     else:
         omega = np.zeros_like(raw) if omega_rad_s is None else omega_rad_s
         if m.torque_input == "power":
+            if voltage_v is None:
+                raise ConfigError(
+                    "log.torque_input: power needs a voltage column (log.voltage); this log"
+                    " has none to read"
+                )
             # T = eta V I / omega, faded out towards rest: omega / (omega^2 + omega_0^2)
             omega_0 = POWER_MIN_SPEED_MPS / robot.plant.r_over_g_m
             return m.efficiency * voltage_v * raw * omega / (omega**2 + omega_0**2)
