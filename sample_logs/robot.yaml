@@ -11,32 +11,40 @@ robot:
   driving_resistance_n: 16.0  # F_dr, mean driving resistance [N]; range 0 .. 1e+06
   driving_resistance_speed_ns_per_m: 0.0  # b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]; range 0 .. 100000
 estimator:
-  sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]; range 1e-05 .. 1
-  filter_tau_s: 0.01  # tau of the observer's first-order filters [s]; range 0.0001 .. 10
+  sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]; auto: filter_tau_s / 10; range 1e-05 .. 1
+  filter_tau_s: 0.01  # tau of the observer's first-order filters [s]; auto: the larger of 10 ms and 3 log sample periods (median); range 0.0001 .. 10
   epsilon_mps: 0.01  # epsilon of eq. (4), the smallest denominator [m/s]; range 1e-06 .. 1
   start: auto  # auto: from rest if the log starts at rest, else moving with no slip; rest; moving; wheel_speed: start once V_w reaches start_wheel_speed_mps
   start_wheel_speed_mps: 0.15  # wheel speed that starts the estimator [m/s]; range 0.0001 .. 10
   gamma_1: 0.5  # share of the VO error put on velocity, eq. (18) [-]; range 0 .. 1
   gamma_2: 0.5  # share of the VO error put on F_dr, eq. (19) [-]; range 0 .. 1
-  max_gap_s: 0.1  # longest gap between log samples bridged by interpolation [s]; range 0.0001 .. 3600
+  max_gap_s: 0.1  # longest gap between log samples bridged by interpolation [s]; auto: the larger of 0.1 s and 5 log sample periods (median); range 0.0001 .. 3600
 log:
   time: t  # time column
   time_unit: s  # unit of the time column
-  torque_left: torque_l  # left wheel torque (or current) column
-  torque_right: torque_r  # right wheel torque (or current) column
+  torque_left: torque_l  # left torque (or current) column, or a list of columns (summed: one per motor)
+  torque_right: torque_r  # right torque (or current) column(s)
   torque_side: motor  # torque given at the motor or at the wheel
-  torque_input: torque  # torque [N m], or motor current [A] times torque_constant_nm_per_a
+  torque_input: torque  # torque [N m]; current [A] times torque_constant_nm_per_a; current_unsigned: |current| [A] signed by the wheel's direction; power: current [A] times the voltage column [V] times efficiency over the motor speed
   torque_constant_nm_per_a: 0.0  # motor torque constant, for current input [N m/A]; range 0 .. 100
-  encoder_left: enc_l  # left encoder column
-  encoder_right: enc_r  # right encoder column
+  encoder_left: enc_l  # left encoder column, or a list of columns (averaged: one per wheel)
+  encoder_right: enc_r  # right encoder column(s)
   encoder_side: motor  # encoder at the motor or at the wheel
-  encoder_input: angle_rad  # cumulative angle [rad], counts (with counts_per_rev), or angular velocity [rad/s]
+  encoder_input: angle_rad  # cumulative angle [rad], counts (with counts_per_rev), angular velocity [rad/s], or wheel surface speed [m/s] (velocity_mps: wheel side by definition)
   counts_per_rev: 0.0  # encoder counts per revolution, for counts input; range 0 .. 1e+09
   vo_x: vo_x  # visual odometry x column [m] (empty on rows without a pose)
   vo_y: vo_y  # visual odometry y column [m]
   vo_yaw: vo_yaw  # visual odometry yaw column [rad]
   truth_x: gt_x  # ground-truth position column [m] (optional)
   truth_v: gt_v  # ground-truth velocity column [m/s] (optional)
+  drive: sides  # sides: a motor (or motors) per side, columns per side; single: one motor drives all wheels (motor_torque, motor_encoder; plant values per half of it)
+  motor_torque: torque  # the one motor's torque (or current) column, drive: single
+  motor_encoder: enc  # the one motor's encoder column, drive: single
+  no_load_current_a: 0.0  # no-load current, taken off the current against the motion [A] (current inputs; the same as coulomb_nm = K_t I_0: use one of the two); range 0 .. 10000
+  voltage: ''  # supply voltage column [V], for torque_input: power
+  efficiency: 1.0  # motor + drive efficiency, for torque_input: power [-]; range 0.01 .. 1
+  imu_accel_x: imu_ax  # IMU forward acceleration column [m/s^2] (optional)
+  imu_gyro_z: imu_wz  # IMU yaw rate column [rad/s] (optional)
 mcap:
   joint_topic: /joint_states  # JointState topic with the wheel encoders (and effort = torque)
   left_joint: left_wheel_joint  # joint name of the left driven wheel
