@@ -226,7 +226,10 @@ def test_missing_column_of_a_list_is_named(tmp_path):
         ("log:\n  drive: tank\n", r"log.drive: 'tank' is not one of: sides, single"),
         ("log:\n  torque_input: power\n", r"log.voltage: name the voltage column"),
         ("log:\n  torque_input: current_unsigned\n", r"torque_constant_nm_per_a: must be > 0"),
-        ("log:\n  efficiency: 1.2\n", r"log.efficiency: 1.2 is outside the physical range 0.01 .. 1"),
+        (
+            "log:\n  efficiency: 1.2\n",
+            r"log.efficiency: 1.2 is outside the physical range 0.01 .. 1",
+        ),
         ("log:\n  no_load_current_a: -1\n", r"log.no_load_current_a: must be >= 0"),
         ("estimator:\n  filter_tau_s: fast\n", r"estimator.filter_tau_s: expected a number"),
         ("estimator:\n  max_gap_s: -1\n", r"estimator.max_gap_s: must be > 0"),
