@@ -10,8 +10,16 @@ identity (filters.py) d/dt LPF[omega] = (omega_raw - LPF[omega]) / tau, with ome
 backward difference of the angle (the first sample repeating the second).
 
 At standstill sgn(omega) is undefined: the Coulomb term is then static friction of unknown
-size up to T_fr. While the wheel is still (|V_w| < WHEEL_STILL_MPS) the observer takes the
+size up to T_fr. While the wheel is still (|V_w| <= still_mps) the observer takes the
 smallest force consistent with the data: static friction absorbs up to T_fr of the torque.
+
+The still threshold `still_speed_mps` is the speed resolution of LPF[omega]: one encoder
+quantum q per filter time constant, (r/G) q / tau. A single count in one sample raises
+LPF[omega] to at most 4 tau q / (2 tau + T_2)^2 < q / tau, so quantisation jitter of a
+wheel at rest never counts as turning, while any steady turning of a count per tau does.
+q is 2 pi / counts_per_rev (times G for a wheel-side encoder) when the log gives counts,
+else the smallest angle step the log shows above QUANTUM_FLOOR_RAD (rounding of logged
+floats lies below it). The paper's 14-bit encoder gives 0.06 mm/s.
 
 `driving_force` is the production path (a compiled loop, numba); `driving_force_reference`
 is the literal per-sample loop in Python, for tests and `estimate(..., reference=True)`.
@@ -27,7 +35,27 @@ from slipcli.estimation.compiled import compiled
 from slipcli.estimation.filters import tustin_lowpass
 from slipcli.robot import Plant
 
-WHEEL_STILL_MPS = 1e-3  # below this wheel surface speed the wheel counts as not turning
+# Angle steps below this (motor rad) are taken as rounding of the logged floats, not counts.
+QUANTUM_FLOOR_RAD = 1e-6
+
+
+def encoder_quantum_rad(angles_rad: tuple[np.ndarray, ...], counts_quantum_rad: float) -> float:
+    """The encoder's motor-side resolution: `counts_quantum_rad` when the log gave counts
+    (> 0), else the smallest step above QUANTUM_FLOOR_RAD in any of the angle arrays."""
+    if counts_quantum_rad > 0:
+        return float(counts_quantum_rad)
+    smallest = np.inf
+    for angle in angles_rad:
+        steps = np.abs(np.diff(angle))
+        steps = steps[steps > QUANTUM_FLOOR_RAD]
+        if steps.size:
+            smallest = min(smallest, float(np.min(steps)))
+    return QUANTUM_FLOOR_RAD if not np.isfinite(smallest) else smallest
+
+
+def still_speed_mps(quantum_rad: float, tau_s: float, r_over_g_m: float) -> float:
+    """Wheel surface speed at or below which a wheel counts as not turning: (r/G) q / tau."""
+    return r_over_g_m * quantum_rad / tau_s
 
 
 @dataclass(frozen=True)
@@ -40,10 +68,16 @@ class WheelSignals:
     # The lambda form of the reference integrator needs these; the production path has none.
     omega_rad_s: np.ndarray | None = None  # LPF[omega], motor side
     omega_dot_rad_s2: np.ndarray | None = None  # d/dt LPF[omega]
+    still_mps: float = 0.0  # |V_w| at or below this: not turning (`still_speed_mps`)
 
 
 def driving_force(
-    torque_nm: np.ndarray, angle_rad: np.ndarray, dt_s: float, tau_s: float, plant: Plant
+    torque_nm: np.ndarray,
+    angle_rad: np.ndarray,
+    dt_s: float,
+    tau_s: float,
+    plant: Plant,
+    still_mps: float,
 ) -> WheelSignals:
     """Estimate one wheel's driving force F_x from its motor torque and encoder angle.
 
@@ -62,12 +96,12 @@ def driving_force(
         float(plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad),
         float(plant.inertia_kgm2 / tau_s),
         float(plant.coulomb_nm),
-        float(WHEEL_STILL_MPS / plant.r_over_g_m),
+        float(still_mps / plant.r_over_g_m),
         float(plant.r_over_g_m),
         speed_out,
         force_out,
     )
-    return WheelSignals(speed_out, force_out, plant.r_over_g_m)
+    return WheelSignals(speed_out, force_out, plant.r_over_g_m, still_mps=still_mps)
 
 
 @compiled
@@ -83,7 +117,7 @@ def _observe(
         omega = alpha * omega + beta * (raw + raw_prev)
         torque_f = alpha * torque_f + beta * (torque[k] + torque_prev)
         residual = torque_f + k_omega * omega - k_raw * raw
-        if abs(omega) < still:
+        if abs(omega) <= still:
             friction = min(max(residual, -coulomb), coulomb)
         else:
             friction = coulomb if omega > 0 else -coulomb
@@ -93,11 +127,17 @@ def _observe(
 
 
 def driving_force_reference(
-    torque_nm: np.ndarray, angle_rad: np.ndarray, dt_s: float, tau_s: float, plant: Plant
+    torque_nm: np.ndarray,
+    angle_rad: np.ndarray,
+    dt_s: float,
+    tau_s: float,
+    plant: Plant,
+    still_mps: float,
 ) -> WheelSignals:
     """Literal per-sample loop of Fig. 4 (slow; for tests and the reference estimate)."""
     n = angle_rad.size
-    alpha, beta = tustin_lowpass(dt_s, tau_s)
+    # 1 / (tau s + 1) by the trapezoid rule: y[k] = alpha y[k-1] + beta (u[k] + u[k-1])
+    alpha, beta = (2 * tau_s - dt_s) / (2 * tau_s + dt_s), dt_s / (2 * tau_s + dt_s)
     omega, omega_dot, force = np.zeros(n), np.zeros(n), np.zeros(n)
     raw_prev = (angle_rad[1] - angle_rad[0]) / dt_s if n > 1 else 0.0
     w, lt, torque_prev = raw_prev, float(torque_nm[0]), float(torque_nm[0])
@@ -107,11 +147,13 @@ def driving_force_reference(
         lt = alpha * lt + beta * (torque_nm[k] + torque_prev)  # LPF[T]
         w_dot = (raw - w) / tau_s
         residual = lt - plant.inertia_kgm2 * w_dot - plant.viscous_nms_per_rad * w
-        if abs(w) < WHEEL_STILL_MPS / plant.r_over_g_m:
+        if abs(w) <= still_mps / plant.r_over_g_m:
             friction = min(max(residual, -plant.coulomb_nm), plant.coulomb_nm)
         else:
             friction = plant.coulomb_nm * (1.0 if w > 0 else -1.0)
         omega[k], omega_dot[k] = w, w_dot
         force[k] = (residual - friction) / plant.r_over_g_m
         raw_prev, torque_prev = raw, float(torque_nm[k])
-    return WheelSignals(plant.r_over_g_m * omega, force, plant.r_over_g_m, omega, omega_dot)
+    return WheelSignals(
+        plant.r_over_g_m * omega, force, plant.r_over_g_m, omega, omega_dot, still_mps
+    )

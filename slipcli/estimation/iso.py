@@ -1,22 +1,41 @@
 """Instantaneous speed observer (paper Sec. IV): correct V_hat and F_dr_hat when a VO pose arrives.
 
 With dx = x_hat[m,K] - x_VO[m+1] (estimate minus measurement), T1 the actual time since the
-previous pose, dV the velocity error at the start of that interval and dF = F_dr_hat - F_dr,
-the position error is dx = dV T1 - s dF T1^2 / (2M) (s = +1 driving forward, -1 reversing;
-the paper's robot only drives forward). Eqs. (18)-(24), with two corrections from NOTES.md
+previous pose, dV = V_hat - V at the start of that interval and dF = F_dr_hat - F_dr, the
+position error is dx = dV T1 - s dF T1^2 / (2M) (s = +1 driving forward, -1 reversing; the
+paper's robot only drives forward). Eqs. (18)-(24), with two corrections from NOTES.md
 (checked by tests on simulated data):
 
 - eq. (19) carries gamma_2, not gamma_1;
 - eq. (23) has the wrong sign on its last term: the velocity error at the end of the
   interval is dV - s (T1/M) dF, so V_hat[m+1,0] = V_hat[m,K] - dV_hat + s (T1/M) dF_hat.
 
-The error map of one update is then [[-g2, -s g1 T1/(2M)], [s 2M g2/T1, g1]] (matrix (25)
-up to the sign convention of dF): trace g1 - g2, determinant 0, eigenvalues 0 and g1 - g2.
+Two additions (issue 12), both in the fast path here and in the literal reference:
+
+- The F_dr gain is bounded for short intervals: eq. (21) divides by T1^2, so VO noise
+  sigma scatters F_dr_hat by about 2 M gamma_2 sqrt(2) sigma / T1^2 (3.6 N at 20 mm and
+  T1 = 0.5 s) while the force error's own signature in dx shrinks as T1^2. Below
+  FDR_GAIN_INTERVAL_S (the paper's T1 = 1 s, for which (25) was designed) the divisor
+  stays at FDR_GAIN_INTERVAL_S^2: the F_dr step is what a 1 s interval would justify, and
+  gamma_2 is in effect scaled by (T1 / FDR_GAIN_INTERVAL_S)^2. The paper's 1 s case is
+  unchanged; the error map stays inside the unit circle (|eigenvalues| < 1, tested).
+- After an interval that began at rest (`iso_update_from_rest`), V = 0 at the start of the
+  motion is known, so dV = 0 and the whole of dx is the resistance error acting over the
+  time spent moving, T_mov: dx = -s dF T_mov^2 / (2M), eq. (19) with gamma_2 = 1 and T_mov
+  for T1 (gain bounded as above); V_hat takes the matching end-of-motion correction of (23).
+
+Sign convention of matrix (25): the paper's state is (V_hat - V, F_dr - F_dr_hat) (its
+first factor [[1, T1/M], [0, 1]] propagates a velocity error by +T1/M per unit of it),
+i.e. the resistance error enters as truth minus estimate. `error_map` returns the map in
+that convention, and tests compare it with (25) entry by entry.
 """
 
 from __future__ import annotations
 
 from slipcli.estimation.compiled import compiled
+
+# Intervals shorter than this (s) correct F_dr by no more than an interval of this length would.
+FDR_GAIN_INTERVAL_S = 1.0
 
 
 @compiled
@@ -29,11 +48,13 @@ def iso_update(
     gamma_1: float,
     gamma_2: float,
     direction: int,
+    gain_interval_s: float,
 ) -> tuple[float, float]:
     """One observer update from the position error dx_m = x_hat - x_VO over `interval_s`:
     (V_hat[m+1, 0], F_dr_hat[m+1]). Compiled: the integrator's kernel calls it (sre.py)."""
     dv = gamma_1 * dx_m / interval_s  # eq. (20)
-    dfdr = -direction * 2.0 * mass_kg * gamma_2 * dx_m / interval_s**2  # eq. (21)
+    span = max(interval_s, gain_interval_s)  # the bounded F_dr gain (module docstring)
+    dfdr = -direction * 2.0 * mass_kg * gamma_2 * dx_m / span**2  # eq. (21)
     fdr_new = fdr_n - dfdr  # eq. (22)
     v_new = v_mps - dv + direction * interval_s / mass_kg * dfdr  # eq. (23), sign corrected
     if fdr_new < 0.0:
@@ -42,21 +63,49 @@ def iso_update(
     return v_new, fdr_new
 
 
+@compiled
+def iso_update_from_rest(
+    dx_m: float,
+    v_mps: float,
+    fdr_n: float,
+    moving_s: float,
+    mass_kg: float,
+    direction: int,
+    gain_interval_s: float,
+) -> tuple[float, float]:
+    """The update after an interval that began at rest, `moving_s` spent moving since V = 0:
+    dV = 0 is known, so all of dx is the resistance error (eq. (19) with gamma_2 = 1)."""
+    span = max(moving_s, gain_interval_s)
+    dfdr = -direction * 2.0 * mass_kg * dx_m / span**2  # eq. (21), gamma_2 = 1
+    fdr_new = fdr_n - dfdr  # eq. (22)
+    v_new = v_mps + direction * moving_s / mass_kg * dfdr  # eq. (23) with dV = 0
+    if fdr_new < 0.0:
+        fdr_new = 0.0
+    return v_new, fdr_new
+
+
 def error_map(
-    interval_s: float, mass_kg: float, gamma_1: float, gamma_2: float, direction: int = 1
+    interval_s: float,
+    mass_kg: float,
+    gamma_1: float,
+    gamma_2: float,
+    direction: int = 1,
+    gain_interval_s: float = FDR_GAIN_INTERVAL_S,
 ) -> list[list[float]]:
-    """The 2x2 map (dV, dF) -> (dV', dF') of one update, measured through `iso_update`.
+    """The 2x2 map (e_V, e_F) -> (e_V', e_F') of one update, measured through `iso_update`,
+    in the paper's convention of (25): e_V = V_hat - V, e_F = s (F_dr - F_dr_hat).
 
     Built by applying `iso_update` to unit errors in an ideal interval (true force balance,
-    so only dV and dF drive dx); tests compare its eigenvalues with matrix (25).
+    so only e_V and e_F drive dx); tests compare it with matrix (25) entry by entry.
     """
     cols = []
-    for dv0, df0 in ((1.0, 0.0), (0.0, 1.0)):
+    for e_v, e_f in ((1.0, 0.0), (0.0, 1.0)):
         true_v, true_f = 0.0, 1000.0  # far from the F_dr >= 0 clip: the linear map
-        dx = dv0 * interval_s - direction * df0 * interval_s**2 / (2 * mass_kg)
-        v_end = true_v + dv0 - direction * df0 * interval_s / mass_kg
+        fdr_hat = true_f - direction * e_f
+        dx = e_v * interval_s + e_f * interval_s**2 / (2 * mass_kg)
+        v_end = true_v + e_v + e_f * interval_s / mass_kg
         v_new, f_new = iso_update(
-            dx, v_end, true_f + df0, interval_s, mass_kg, gamma_1, gamma_2, direction
+            dx, v_end, fdr_hat, interval_s, mass_kg, gamma_1, gamma_2, direction, gain_interval_s
         )
-        cols.append((v_new - true_v, f_new - true_f))
+        cols.append((v_new - true_v, direction * (true_f - f_new)))
     return [[cols[0][0], cols[1][0]], [cols[0][1], cols[1][1]]]

@@ -19,14 +19,15 @@ import numpy as np
 
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
-from slipcli.estimation.dfo import WheelSignals, driving_force, driving_force_reference
-from slipcli.estimation.sre import (
-    MotionProblem,
-    MotionResult,
-    integrate_fast,
-    integrate_reference,
-    slip_ratio,
+from slipcli.estimation.dfo import (
+    WheelSignals,
+    driving_force,
+    driving_force_reference,
+    encoder_quantum_rad,
+    still_speed_mps,
 )
+from slipcli.estimation.reference import integrate_reference
+from slipcli.estimation.sre import MotionProblem, MotionResult, integrate_fast, slip_ratio
 from slipcli.robot import Robot
 
 
@@ -86,15 +87,25 @@ def _start(v_wo0: float, v_wo: np.ndarray, robot: Robot, source: str) -> tuple[i
 def observe(
     aligned: Aligned, robot: Robot, *, reference: bool = False
 ) -> tuple[WheelSignals, WheelSignals]:
-    """The driving force observer (Fig. 4) on both wheels, on two threads."""
+    """The driving force observer (Fig. 4) on both wheels, on two threads.
+
+    The still threshold comes from the encoder's resolution (dfo.still_speed_mps).
+    """
     observer = driving_force_reference if reference else driving_force
     dt, tau = aligned.dt_s, robot.estimator.filter_tau_s
+    counts_quantum = 0.0
+    if robot.log.encoder_input == "counts":
+        counts_quantum = 2 * np.pi / robot.log.counts_per_rev
+        if robot.log.encoder_side == "wheel":
+            counts_quantum *= robot.plant.gear_ratio
+    quantum = encoder_quantum_rad((aligned.angle_l_rad, aligned.angle_r_rad), counts_quantum)
+    still = still_speed_mps(quantum, tau, robot.plant.r_over_g_m)
     wheels = (
         (aligned.torque_l_nm, aligned.angle_l_rad),
         (aligned.torque_r_nm, aligned.angle_r_rad),
     )
     with ThreadPoolExecutor(max_workers=2) as pool:
-        left, right = pool.map(lambda wheel: observer(*wheel, dt, tau, robot.plant), wheels)
+        left, right = pool.map(lambda wheel: observer(*wheel, dt, tau, robot.plant, still), wheels)
     return left, right
 
 
@@ -170,6 +181,8 @@ def build_problem(
         vo_weight=vo_weight,
         vo_time_s=vo_time,
         vo_x_m=vo_x,
+        wheel_speed_mps=0.5 * (left.wheel_speed_mps + right.wheel_speed_mps),
+        still_mps=left.still_mps,
     )
 
 

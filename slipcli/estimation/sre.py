@@ -5,21 +5,28 @@ Symbols: `lam` is lambda (slip ratio), `v_w` is V_omega = (r/G) omega, `fdr` is 
 
 Two implementations of one discrete model, which tests check against each other:
 
-- `integrate_reference`: a literal per-sample loop. Per wheel it integrates lambda_hat by
-  the implicit trapezoid (16) of eq. (7) (acceleration mode) or eq. (12) (deceleration mode,
-  linear in u = 1/(1 + lambda)), chosen by eq. (4); V_hat from eq. (10) or (15), averaged
-  over the wheels; x_hat by eq. (17). Where eq. (4)'s denominator is epsilon or a wheel turns
-  against the motion, the lambda form is singular and it steps the equivalent velocity form.
-- `integrate_fast`: the production path, a compiled loop (numba). As NOTES.md shows,
-  eqs. (6)/(7) and (11)/(12) are eq. (2) rewritten through (4), so it integrates
-  M dV/dt = force_sum - s F_dr by the same trapezoid. It agrees with the reference to
-  O(T_2^2), and with the reference's velocity form to rounding.
+- `integrate_fast` (here): the production path, a compiled loop (numba). As NOTES.md
+  shows, eqs. (6)/(7) and (11)/(12) are eq. (2) rewritten through (4), so it integrates
+  M dV/dt = force_sum - s F_dr by the implicit trapezoid (16), x_hat by (17).
+- `slipcli.estimation.reference.integrate_reference`: a literal per-sample loop that
+  carries lambda_hat per wheel through (7)/(12) and (16), V_hat by (10)/(15). It shares no
+  code with this module; it agrees with it to O(T_2^2), and to rounding where it steps the
+  velocity form.
 
-Both share the motion model for real runs: resistance opposes motion (s = sign of motion);
-at rest the robot stays put while the trapezoid of the driving force does not exceed F_dr;
-a step that would reverse the velocity stops the robot instead. VO updates (Sec. IV): the
-first pose anchors VO's frame to x_hat; each later pose resets x_hat (eq. 24), and corrects
-V_hat and F_dr_hat (eqs. 20-23) only after an interval spent moving throughout.
+The motion model for real runs (not in the paper, the same in both): resistance opposes
+motion (s = direction of motion). The wheels "drive in d" when the mean wheel speed
+|V_w| > still_mps (`dfo.still_speed_mps`: one encoder quantum per filter time constant)
+with d = sgn V_w, and the step's mean driving force is at least START_FORCE_SHARE F_dr_hat
+in direction d. At rest the body leaves rest only when the wheels drive in d, in direction
+d, never against the wheels (creeping wheels with a phantom friction force cannot start
+it). While moving, a step that would reverse V_hat holds V_hat = 0 while the wheels still
+drive in s (an F_dr_hat above the truth cannot park a driving robot, and VO then corrects
+it), and otherwise stops the robot.
+
+VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pose resets
+x_hat (eq. 24); V_hat and F_dr_hat are corrected (iso.py) after an interval spent moving
+throughout (eqs. 20-23), or after one that began at rest and has been moving since it left
+rest (V = 0 known: `iso_update_from_rest`, over the time moving); otherwise only x.
 """
 
 from __future__ import annotations
@@ -29,10 +36,12 @@ from dataclasses import dataclass
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
-from slipcli.estimation.iso import iso_update
+from slipcli.estimation.iso import FDR_GAIN_INTERVAL_S, iso_update, iso_update_from_rest
 
-# Shortest VO interval, in estimator steps, from which V and F_dr are corrected.
+# Shortest VO interval (or time moving since rest), in estimator steps, that corrects V, F_dr.
 MIN_UPDATE_STEPS = 10
+# Share of F_dr_hat the wheels' driving force must reach to start the body or keep it moving.
+START_FORCE_SHARE = 0.5
 
 
 @dataclass(frozen=True)
@@ -59,10 +68,18 @@ class MotionProblem:
     vo_time_s: np.ndarray
     vo_x_m: np.ndarray  # along-track VO position relative to the first pose
     fdr_speed_ns_per_m: float = 0.0  # b of F_dr = F_dr_hat + b |V| (0: the paper's constant)
+    wheel_speed_mps: np.ndarray | None = None  # mean V_w of both wheels (None: zeros)
+    still_mps: float = 0.0  # |V_w| at or below this: the wheels are not turning
 
     @property
     def n(self) -> int:
         return int(self.force_sum_n.size)
+
+    def wheel_speed(self) -> np.ndarray:
+        """The mean wheel speed, zeros when the problem has none."""
+        if self.wheel_speed_mps is None:
+            return np.zeros(self.n)
+        return np.ascontiguousarray(self.wheel_speed_mps, dtype=float)
 
 
 @dataclass(frozen=True)
@@ -77,90 +94,9 @@ class MotionResult:
     update_full: np.ndarray  # True where V and F_dr were corrected, not only x
 
 
-class _Updates:
-    """VO bookkeeping of the reference loop (one call per pose, in order); the compiled loop
-    of `integrate_fast` does the same inline, and tests compare the two."""
-
-    def __init__(self, p: MotionProblem):
-        self.p = p
-        self.offset = 0.0
-        self.last_time = None
-        self.rested = False
-        self.rows: list[tuple[float, float, float, bool]] = []
-        # Python floats: numpy scalars would make every later sum in the loops a numpy call.
-        self.weight, self.time_s = p.vo_weight.tolist(), p.vo_time_s.tolist()
-        self.x_m = p.vo_x_m.tolist()
-
-    def apply(self, j: int, x_prev: float, x_now: float, v: float, fdr: float, s: int):
-        """Pose j arrives; returns the corrected (x, v, fdr, s)."""
-        p = self.p
-        w = self.weight[j]
-        x_at = x_now if w >= 1.0 else x_prev + w * (x_now - x_prev)
-        t_vo = self.time_s[j]
-        if self.last_time is None:
-            self.offset = x_at - self.x_m[j]
-            self.last_time, self.rested = t_vo, s == 0
-            return x_now, v, fdr, s
-        dx = x_at - (self.x_m[j] + self.offset)
-        interval = t_vo - self.last_time
-        full = not self.rested and s != 0 and interval >= MIN_UPDATE_STEPS * p.dt_s
-        if full:
-            v, fdr = iso_update(dx, v, fdr, interval, p.mass_kg, p.gamma_1, p.gamma_2, s)
-            if s * v <= 0.0:
-                v, s = 0.0, 0
-        self.rows.append((t_vo, dx, fdr, full))
-        self.last_time, self.rested = t_vo, s == 0
-        return x_now - dx, v, fdr, s
-
-    def arrays(self):
-        rows = self.rows
-        return (
-            np.array([r[0] for r in rows], dtype=float),
-            np.array([r[1] for r in rows], dtype=float),
-            np.array([r[2] for r in rows], dtype=float),
-            np.array([r[3] for r in rows], dtype=bool),
-        )
-
-
-def _sign(value: float) -> int:
-    return 1 if value > 0 else (-1 if value < 0 else 0)
-
-
-def _lambda_step(
-    lam_prev: float,
-    v_w_prev: float,
-    v_w: float,
-    v_prev: float,
-    a_prev: float,
-    a: float,
-    b_prev: float,
-    b: float,
-    h: float,
-) -> float:
-    """One wheel's V_hat[k] from eq. (7) or (12) by the trapezoid (16), then (10) or (15).
-
-    a = omega_dot / omega and b = (sum F_x - s F_dr) / (M (r/G) omega) at k-1 and k.
-    """
-    if abs(v_w_prev) >= abs(v_prev):
-        # Acceleration mode, eq. (7): lam' = (1 - lam) a - b, linear in lam.
-        lam = (lam_prev + h * (a - b + (1.0 - lam_prev) * a_prev - b_prev)) / (1.0 + h * a)
-        return (1.0 - lam) * v_w  # eq. (10)
-    # Deceleration mode, eq. (12): with u = 1/(1 + lam), u' = b - a u, linear in u.
-    u_prev = 1.0 / (1.0 + lam_prev)
-    u = (u_prev * (1.0 - h * a_prev) + h * (b + b_prev)) / (1.0 + h * a)
-    lam = 1.0 / u - 1.0
-    return v_w / (1.0 + lam)  # eq. (15)
-
-
-def slip_at(v_w: float, v: float, epsilon: float) -> float:
-    """Eq. (4) for one sample, sign-symmetric for reversing: positive when the wheel outruns
-    the body. The direction is that of V, else of V_w when the body is still."""
-    direction = _sign(v) or _sign(v_w) or 1
-    return direction * (v_w - v) / max(abs(v_w), abs(v), epsilon)
-
-
 def slip_ratio(v_w: np.ndarray, v: np.ndarray, epsilon: float) -> np.ndarray:
-    """`slip_at` over arrays (compiled)."""
+    """Eq. (4) per sample (compiled), sign-symmetric for reversing: positive when the wheel
+    outruns the body. The direction is that of V, else of V_w when the body is still."""
     out = np.empty(v.size)
     _slip_ratio(
         np.ascontiguousarray(v_w, dtype=float),
@@ -179,77 +115,12 @@ def _slip_ratio(v_w, v, epsilon, out):
         out[k] = direction * (wheel - body) / max(abs(wheel), abs(body), epsilon)
 
 
-def integrate_reference(p: MotionProblem) -> MotionResult:
-    """Literal per-sample loop over the paper's discrete equations (slow; for tests).
-
-    With a speed-dependent resistance (b != 0, not in the paper) it steps the velocity form.
-    """
-    lambda_inputs = (p.omega_l_rad_s, p.omega_r_rad_s, p.omega_dot_l_rad_s2, p.omega_dot_r_rad_s2)
-    if any(a is None for a in lambda_inputs):
-        raise ValueError("integrate_reference needs the reference observer's omega, omega_dot")
-    n, dt, h, m, eps, c = p.n, p.dt_s, p.dt_s / 2, p.mass_kg, p.epsilon_mps, p.r_over_g_m
-    force, b_v = p.force_sum_n, p.fdr_speed_ns_per_m
-    omegas = (p.omega_l_rad_s, p.omega_r_rad_s)
-    omega_dots = (p.omega_dot_l_rad_s2, p.omega_dot_r_rad_s2)
-    v_out = np.zeros(n)
-    x_out = np.zeros(n)
-    fdr_out = np.zeros(n)
-    moving = np.zeros(n, dtype=bool)
-    k0 = p.start_index
-    v, x, fdr = p.v0_mps, p.x0_m, p.fdr0_n
-    s = _sign(v)
-    v_out[k0], x_out[k0], fdr_out[k0], moving[k0] = v, x, fdr, s != 0
-    updates = _Updates(p)
-    j = int(np.searchsorted(p.vo_index, k0, side="left"))
-    while j < p.vo_index.size and p.vo_index[j] == k0:
-        x, v, fdr, s = updates.apply(j, x, x, v, fdr, s)
-        j += 1
-    x_out[k0], v_out[k0] = x, v
-    for k in range(k0 + 1, n):
-        v_prev, x_prev = v, x
-        if s == 0:
-            drive = h * (force[k] + force[k - 1])
-            if abs(drive) > fdr * dt:
-                s = _sign(drive)
-                v = (drive - s * fdr * dt) / m / (1 + h * b_v / m)
-            else:
-                v = 0.0
-        else:
-            v_wheels = []
-            for omega, omega_dot in zip(omegas, omega_dots, strict=True):
-                v_w_prev, v_w = c * omega[k - 1], c * omega[k]
-                usable = s * v_w_prev > eps and s * v_w > eps and s * v_prev > eps
-                if not usable or b_v != 0.0:
-                    # velocity form; with F_dr = F_dr_hat + b |V| the implicit trapezoid in V
-                    drive = h * (force[k] + force[k - 1] - 2 * s * fdr)
-                    v_wheels.append((v_prev * (1 - h * b_v / m) + drive / m) / (1 + h * b_v / m))
-                    continue
-                lam_prev = slip_at(v_w_prev, v_prev, eps)
-                a_prev, a = omega_dot[k - 1] / omega[k - 1], omega_dot[k] / omega[k]
-                b_prev = (force[k - 1] - s * fdr) / (m * c * omega[k - 1])
-                b = (force[k] - s * fdr) / (m * c * omega[k])
-                v_wheels.append(
-                    _lambda_step(lam_prev, v_w_prev, v_w, v_prev, a_prev, a, b_prev, b, h)
-                )
-            v = 0.5 * (v_wheels[0] + v_wheels[1])
-            if s * v <= 0.0:
-                v, s = 0.0, 0
-        x = x_prev + h * (v + v_prev)  # eq. (17)
-        if s == 0:
-            updates.rested = True
-        while j < p.vo_index.size and p.vo_index[j] == k:
-            x, v, fdr, s = updates.apply(j, x_prev, x, v, fdr, s)
-            j += 1
-        v_out[k], x_out[k], fdr_out[k], moving[k] = v, x, fdr, s != 0
-    return MotionResult(v_out, x_out, fdr_out, moving, *updates.arrays())
-
-
 def integrate_fast(p: MotionProblem) -> MotionResult:
-    """Production path: the velocity form of `integrate_reference`, compiled (numba).
+    """Production path: M dV/dt = force_sum - s (F_dr_hat + b |V|), compiled (numba).
 
     Eqs. (6)/(7) and (11)/(12) are eq. (2) rewritten through (4) (NOTES.md), so the kernel
-    steps M dV/dt = force_sum - s (F_dr_hat + b |V|) by the same implicit trapezoid (16) for
-    V_hat, (17) for x_hat, with the same stops, starts and VO updates as the reference.
+    steps the velocity form by the implicit trapezoid (16) for V_hat, (17) for x_hat, with
+    the rest rules and VO updates of the module docstring.
     """
     n, n_vo = p.n, p.vo_index.size
     v_out, x_out, fdr_out = np.empty(n), np.empty(n), np.empty(n)
@@ -258,6 +129,8 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     up_full = np.empty(n_vo, dtype=bool)
     count = _integrate(
         np.ascontiguousarray(p.force_sum_n, dtype=float),
+        p.wheel_speed(),
+        float(p.still_mps),
         float(p.dt_s),
         float(p.mass_kg),
         float(p.fdr_speed_ns_per_m),
@@ -272,6 +145,8 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
         float(p.gamma_1),
         float(p.gamma_2),
         MIN_UPDATE_STEPS,
+        START_FORCE_SHARE,
+        FDR_GAIN_INTERVAL_S,
         v_out,
         x_out,
         fdr_out,
@@ -296,6 +171,8 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
 @compiled
 def _integrate(
     force,
+    wheel,
+    still,
     dt,
     mass,
     b_v,
@@ -310,6 +187,8 @@ def _integrate(
     gamma_1,
     gamma_2,
     min_steps,
+    start_share,
+    gain_interval,
     v_out,
     x_out,
     fdr_out,
@@ -330,26 +209,29 @@ def _integrate(
     j = 0
     while j < n_vo and vo_index[j] < k0:
         j += 1
-    anchored, offset, last_time, rested, count = False, 0.0, 0.0, False, 0
+    anchored, offset, last_time, count = False, 0.0, 0.0, 0
+    # the interval since the last pose: at rest at that pose, stopped since, left rest at
+    rest_at_pose, stopped, k_leave = s == 0, False, k0
     for k in range(k0, n):
         v_prev, x_prev = v, x
         if k > k0:
-            if s == 0:  # at rest: leave only when the drive exceeds F_dr
-                drive = h * (force[k] + force[k - 1])
-                if abs(drive) > fdr * dt:
-                    s = 1 if drive > 0 else -1
-                    v = (drive - s * fdr * dt) / mass * gain
+            drive = h * (force[k] + force[k - 1])  # integral of force_sum over the step
+            d = 1 if wheel[k] > still else (-1 if wheel[k] < -still else 0)
+            pushes = d != 0 and d * drive >= start_share * fdr * dt
+            if s == 0:  # at rest: leave only in the direction the wheels drive
+                if pushes:
+                    s, k_leave = d, k
+                    v = d * max(d * drive - fdr * dt, 0.0) / mass * gain
                 else:
                     v = 0.0
             else:
-                drive = h * (force[k] + force[k - 1] - 2 * s * fdr)
-                v = (v_prev * keep + drive / mass) * gain
-                if s * v <= 0.0:  # would reverse: stops instead
-                    v, s = 0.0, 0
+                v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
+                if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
+                    v = 0.0
+                    if not (pushes and d == s):
+                        s, stopped = 0, True
             x = x_prev + h * (v + v_prev)  # eq. (17)
-            if s == 0:
-                rested = True
-        while j < n_vo and vo_index[j] == k:  # VO poses (Sec. IV), as _Updates.apply
+        while j < n_vo and vo_index[j] == k:  # VO poses (Sec. IV)
             w = vo_weight[j]
             x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)
             if not anchored:
@@ -357,16 +239,24 @@ def _integrate(
             else:
                 dx = x_at - (vo_x[j] + offset)
                 interval = vo_time[j] - last_time
-                full = not rested and s != 0 and interval >= min_steps * dt
-                if full:
-                    v, fdr = iso_update(dx, v, fdr, interval, mass, gamma_1, gamma_2, s)
-                    if s * v <= 0.0:
+                moved_s = (k - k_leave + w) * dt  # since the body left rest at t[k_leave-1]
+                full = False
+                if s != 0 and not stopped:
+                    if not rest_at_pose and interval >= min_steps * dt:
+                        v, fdr = iso_update(
+                            dx, v, fdr, interval, mass, gamma_1, gamma_2, s, gain_interval
+                        )
+                        full = True
+                    elif rest_at_pose and moved_s >= min_steps * dt:
+                        v, fdr = iso_update_from_rest(dx, v, fdr, moved_s, mass, s, gain_interval)
+                        full = True
+                    if full and s * v <= 0.0:
                         v, s = 0.0, 0
                 up_time[count], up_dx[count], up_fdr[count] = vo_time[j], dx, fdr
                 up_full[count] = full
                 count += 1
                 x -= dx  # eq. (24)
-            last_time, rested = vo_time[j], s == 0
+            last_time, rest_at_pose, stopped = vo_time[j], s == 0, False
             j += 1
         v_out[k], x_out[k], fdr_out[k], moving[k] = v, x, fdr, s != 0
     return count
