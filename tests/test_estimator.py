@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 from conftest import SAMPLE_LOGS, aligned_from, robot_with_fdr, simulated
 
-from slipcli.estimation import sre
-from slipcli.estimation.dfo import WHEEL_STILL_MPS, driving_force, driving_force_reference
+from slipcli.estimation import reference, sre
+from slipcli.estimation.dfo import driving_force, driving_force_reference
 from slipcli.estimation.iso import error_map
 from slipcli.estimation.run import Method, estimate
 from slipcli.evaluation.metrics import truth_on_grid
@@ -24,6 +24,19 @@ def _errors(est, aligned):
 # --- fast path against the literal reference --------------------------------------------
 
 
+# Largest gaps measured between the fast path (velocity form) and the literal reference
+# (lambda_hat carried per wheel by (16)): x in m, v in m/s, F_dr after updates in N.
+# Tolerances are 3x these; a wrong sign or factor in either path is far outside them.
+MEASURED_GAP = {
+    ("paper.csv", "A"): (1.97e-5, 9.65e-5, 0.0),
+    ("paper.csv", "B"): (2.19e-5, 1.29e-4, 2.62e-5),
+    ("stop_and_go.csv.gz", "A"): (6.83e-6, 5.91e-5, 0.0),
+    ("stop_and_go.csv.gz", "B"): (1.07e-5, 9.58e-5, 1.69e-5),
+    ("long.parquet", "A"): (4.29e-6, 6.98e-7, 0.0),
+    ("long.parquet", "B"): (7.02e-8, 4.75e-7, 3.35e-6),
+}
+
+
 @pytest.mark.parametrize("name", ["paper.csv", "stop_and_go.csv.gz", "long.parquet"])
 @pytest.mark.parametrize("method", [Method.A, Method.B])
 def test_fast_path_matches_reference_on_sample_logs(name, method):
@@ -31,10 +44,13 @@ def test_fast_path_matches_reference_on_sample_logs(name, method):
     aligned = align(open_log(SAMPLE_LOGS / name, robot), robot)
     fast = estimate(aligned, robot, method)
     ref = estimate(aligned, robot, method, reference=True)
-    assert np.max(np.abs(fast.x_m - ref.x_m)) < 1e-3
-    assert np.max(np.abs(fast.v_mps - ref.v_mps)) < 2e-3
+    gap_x, gap_v, gap_f = MEASURED_GAP[(name, method.value)]
+    assert np.max(np.abs(fast.x_m - ref.x_m)) <= 3 * gap_x
+    assert np.max(np.abs(fast.v_mps - ref.v_mps)) <= 3 * gap_v
     np.testing.assert_array_equal(fast.moving, ref.moving)
-    np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, atol=0.05)
+    np.testing.assert_array_equal(fast.update_full, ref.update_full)
+    np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, rtol=0, atol=3 * gap_f)
+    assert np.max(np.abs(fast.x_m - ref.x_m)) > 0  # the reference steps the lambda form
 
 
 def test_compiled_observer_matches_literal_loop():
@@ -42,11 +58,12 @@ def test_compiled_observer_matches_literal_loop():
     and standstill friction included)."""
     robot = Robot()
     aligned = align(open_log(SAMPLE_LOGS / "stop_and_go.csv.gz", robot), robot)
-    args = (aligned.torque_l_nm, aligned.angle_l_rad, aligned.dt_s, 0.01, robot.plant)
+    still_mps = 6.2e-5
+    args = (aligned.torque_l_nm, aligned.angle_l_rad, aligned.dt_s, 0.01, robot.plant, still_mps)
     fast, ref = driving_force(*args), driving_force_reference(*args)
     np.testing.assert_allclose(fast.wheel_speed_mps, ref.wheel_speed_mps, rtol=0, atol=1e-12)
     np.testing.assert_allclose(fast.force_n, ref.force_n, rtol=0, atol=1e-9)
-    still = np.abs(ref.wheel_speed_mps) < WHEEL_STILL_MPS
+    still = np.abs(ref.wheel_speed_mps) <= still_mps
     assert 0 < np.count_nonzero(still) < still.size
 
 
@@ -58,7 +75,7 @@ def test_slip_ratio_arrays_match_eq_4_per_sample():
     v_w[:50] = 0.0
     v_w[50:60], v[50:60] = 1e-4, 0.0  # below epsilon
     fast = sre.slip_ratio(v_w, v, 0.01)
-    ref = [sre.slip_at(float(a), float(b), 0.01) for a, b in zip(v_w, v, strict=True)]
+    ref = [reference.slip_at(float(a), float(b), 0.01) for a, b in zip(v_w, v, strict=True)]
     np.testing.assert_allclose(fast, ref, rtol=1e-15, atol=0)
 
 
@@ -116,12 +133,13 @@ def test_estimation_b_dead_beat_with_noiseless_vo():
     aligned = aligned_from(cols)
     est = estimate(aligned, robot_with_fdr(14.0), Method.B)
     fdr = est.update_fdr_n[est.update_full]
-    assert abs(fdr[0] - 16.0) > 0.1  # one update is not enough ...
-    assert abs(fdr[1] - 16.0) < 0.01  # ... two are
+    # fdr[0]: after the interval that began at rest (test_sre_rest); then the paper's pair
+    assert abs(fdr[1] - 16.0) > 0.1  # one update is not enough ...
+    assert abs(fdr[2] - 16.0) < 0.01  # ... two are
     # Later intervals hold the sudden step, where the observer's F_x_hat lags the spin-up.
-    assert np.all(np.abs(fdr[1:] - 16.0) < 0.1)
+    assert np.all(np.abs(fdr[2:] - 16.0) < 0.1)
     err, err_wo = _errors(est, aligned)
-    after = est.time_s >= est.update_time_s[est.update_full][1]
+    after = est.time_s >= est.update_time_s[est.update_full][2]
     assert np.max(np.abs(err[after])) < 0.005
 
 
@@ -149,10 +167,10 @@ def test_printed_sign_of_eq_23_diverges(monkeypatch):
 
     def printed(dx, v, fdr, interval, mass, g1, g2, s):
         dv = g1 * dx / interval
-        dfdr = -s * 2 * mass * g2 * dx / interval**2
+        dfdr = -s * 2 * mass * g2 * dx / max(interval, 1.0) ** 2
         return v - dv - s * interval / mass * dfdr, max(0.0, fdr - dfdr)
 
-    monkeypatch.setattr(sre, "iso_update", printed)
+    monkeypatch.setattr(reference, "_observer_update", printed)
     bad = estimate(aligned, robot, Method.B, reference=True)
     monkeypatch.undo()
     good = estimate(aligned, robot, Method.B, reference=True)
@@ -161,17 +179,40 @@ def test_printed_sign_of_eq_23_diverges(monkeypatch):
     assert bad_err[-1] > 10 * good_err[-1] and bad_err[-1] > 1.0
 
 
+def _matrix_25_left(t1, m, g1, g2):
+    """The left side of (25), as printed: [[1, T1/M], [0, 1]] (I - D^-1 g h)."""
+    d = np.diag([t1, t1**2 / (2 * m)])
+    g = np.array([[g1], [g2]])
+    h = np.array([[t1, t1**2 / (2 * m)]])
+    return np.array([[1, t1 / m], [0, 1]]) @ (np.eye(2) - np.linalg.inv(d) @ g @ h)
+
+
 @pytest.mark.parametrize(("g1", "g2"), [(0.5, 0.5), (0.3, 0.7), (0.8, 0.2)])
+@pytest.mark.parametrize("t1", [1.0, 2.5])
 @pytest.mark.parametrize("direction", [1, -1])
-def test_update_eigenvalues_match_matrix_25(g1, g2, direction):
-    matrix = np.array(error_map(1.0, 30.6, g1, g2, direction))
-    # eigenvalues are the roots of l^2 - trace l + det: {0, g1 - g2} iff det = 0
-    assert np.trace(matrix) == pytest.approx(g1 - g2, abs=1e-12)
-    assert abs(np.linalg.det(matrix)) < 1e-10
+def test_update_map_is_matrix_25_entry_by_entry(g1, g2, t1, direction):
+    """In the paper's convention (e_V = V_hat - V, e_F = s (F_dr - F_dr_hat)) one update of
+    the code is matrix (25), both sides as printed, entry by entry."""
+    m = 30.6
+    matrix = np.array(error_map(t1, m, g1, g2, direction))
+    printed_right = [[-g2, t1 / (2 * m) * (2 - g1 - 2 * g2)], [-2 * m / t1 * g2, g1]]
+    np.testing.assert_allclose(matrix, _matrix_25_left(t1, m, g1, g2), rtol=1e-9, atol=1e-12)
+    np.testing.assert_allclose(matrix, printed_right, rtol=1e-9, atol=1e-12)
     eig = np.sort(np.linalg.eigvals(matrix).real)
     np.testing.assert_allclose(eig, np.sort([0.0, g1 - g2]), atol=1e-6)  # defective at 0.5
     if g1 == g2:
         np.testing.assert_allclose(matrix @ matrix, 0.0, atol=1e-9)  # dead-beat: two updates
+
+
+@pytest.mark.parametrize("t1", [0.1, 0.5, 0.9])
+def test_bounded_fdr_gain_is_matrix_25_with_a_smaller_gamma_2(t1):
+    """Below 1 s the F_dr gain is that of a 1 s interval: (25) with gamma_2 (T1 / 1 s)^2;
+    still convergent (spectral radius < 1), no longer dead-beat."""
+    m, g1, g2 = 30.6, 0.5, 0.5
+    matrix = np.array(error_map(t1, m, g1, g2))
+    np.testing.assert_allclose(matrix, _matrix_25_left(t1, m, g1, g2 * t1**2), rtol=1e-9)
+    radius = np.max(np.abs(np.linalg.eigvals(matrix)))
+    assert 0.1 < radius < 1.0
 
 
 # --- real-run behaviour: rest, restart, reverse -------------------------------------------
@@ -185,11 +226,16 @@ def test_parked_robot_stays_put_and_no_fdr_update_at_rest():
     parked &= np.convolve(parked, np.ones(501), "same") == 501  # well inside a stop
     assert parked.sum() > 5000
     assert np.all(est.v_mps[parked] == 0.0) and not est.moving[parked].any()
-    # an update after an interval that contained rest corrects only x
-    for t_upd, full in zip(est.update_time_s, est.update_full, strict=True):
-        interval = (est.time_s > t_upd - 1.0) & (est.time_s <= t_upd)
-        if not est.moving[interval].all():
+    # an update after an interval in which the robot stopped, or that ends at rest, corrects
+    # only x; one that began at rest and has moved since corrects F_dr too (V = 0 known)
+    for t_prev, t_upd, full in zip(
+        est.update_time_s[:-1], est.update_time_s[1:], est.update_full[1:], strict=True
+    ):
+        inside = est.moving[(est.time_s > t_prev) & (est.time_s <= t_upd)]
+        stops = np.any(inside[:-1] & ~inside[1:])
+        if stops or not inside[-1]:
             assert not full
+    assert est.update_full.any()
 
 
 def test_reversing_run_tracks_sign():

@@ -89,6 +89,15 @@ def _wheel_step(
     return lam_new, v_w / (1 + lam_new), new_mode  # eq. (15)
 
 
+def _observer_update(
+    dx: float, v: float, fdr: float, t1: float, m: float, g1: float, g2: float, s: int
+) -> tuple[float, float]:
+    """Eqs. (20)-(23) after an interval of T1 = t1 spent moving: (V_hat[m+1,0], F_dr_hat[m+1])."""
+    d_v = g1 * dx / t1  # eq. (20)
+    d_f = -s * 2 * m * g2 * dx / max(t1, FDR_GAIN_INTERVAL_S) ** 2  # eq. (21), bounded gain
+    return v - d_v + s * t1 / m * d_f, max(fdr - d_f, 0.0)  # eqs. (23) sign corrected, (22)
+
+
 def integrate_reference(p: MotionProblem) -> MotionResult:
     """Literal per-sample loop over the paper's discrete equations (slow; for tests)."""
     inputs = (p.omega_l_rad_s, p.omega_r_rad_s, p.omega_dot_l_rad_s2, p.omega_dot_r_rad_s2)
@@ -107,7 +116,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     s = 1 if v > 0 else (-1 if v < 0 else 0)
     v_i, lam, mode = [v, v], [0.0, 0.0], [UNSET, UNSET]
     anchored, offset, last_time = False, 0.0, 0.0
-    rest_at_pose, stopped, k_leave = s == 0, False, k0
+    rest_at_pose, stopped, k_zero = s == 0, False, k0
     j = 0
     while j < p.vo_index.size and p.vo_index[j] < k0:
         j += 1
@@ -125,7 +134,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
             if s == 0:
                 v = 0.0
                 if pushes:
-                    s, k_leave = d, k
+                    s = d
                     # M (V[k] - 0) = drive - s F_dr dt - h b V[k], not below 0
                     v = d * max(d * drive - fdr * dt, 0.0) / (m + h * b_v)
                 v_i, mode = [v, v], [UNSET, UNSET]
@@ -151,6 +160,8 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                         s, stopped = 0, True
                     v_i, mode = [0.0, 0.0], [UNSET, UNSET]
             x = x_prev + h * (v + v_prev)  # eq. (17)
+            if v == 0.0:
+                k_zero = k
         while j < p.vo_index.size and p.vo_index[j] == k:
             w = float(p.vo_weight[j])
             x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)
@@ -160,13 +171,10 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
             else:
                 dx = x_at - (float(p.vo_x_m[j]) + offset)  # x_hat[m,K] - x_VO[m+1]
                 t1 = t_vo - last_time
-                t_mov = (k - k_leave + w) * dt  # since V = 0 at t[k_leave - 1]
+                t_mov = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped and not rest_at_pose and t1 >= MIN_UPDATE_STEPS * dt:
-                    d_v = p.gamma_1 * dx / t1  # eq. (20)
-                    d_f = -s * 2 * m * p.gamma_2 * dx / max(t1, FDR_GAIN_INTERVAL_S) ** 2  # (21)
-                    fdr = max(fdr - d_f, 0.0)  # eq. (22), F_dr >= 0
-                    v = v - d_v + s * t1 / m * d_f  # eq. (23), sign corrected
+                    v, fdr = _observer_update(dx, v, fdr, t1, m, p.gamma_1, p.gamma_2, s)
                     full = True
                 elif s != 0 and not stopped and rest_at_pose and t_mov >= MIN_UPDATE_STEPS * dt:
                     d_f = -s * 2 * m * dx / max(t_mov, FDR_GAIN_INTERVAL_S) ** 2  # (21), dV = 0

@@ -211,7 +211,7 @@ def _integrate(
         j += 1
     anchored, offset, last_time, count = False, 0.0, 0.0, 0
     # the interval since the last pose: at rest at that pose, stopped since, left rest at
-    rest_at_pose, stopped, k_leave = s == 0, False, k0
+    rest_at_pose, stopped, k_zero = s == 0, False, k0
     for k in range(k0, n):
         v_prev, x_prev = v, x
         if k > k0:
@@ -220,7 +220,7 @@ def _integrate(
             pushes = d != 0 and d * drive >= start_share * fdr * dt
             if s == 0:  # at rest: leave only in the direction the wheels drive
                 if pushes:
-                    s, k_leave = d, k
+                    s = d
                     v = d * max(d * drive - fdr * dt, 0.0) / mass * gain
                 else:
                     v = 0.0
@@ -231,6 +231,8 @@ def _integrate(
                     if not (pushes and d == s):
                         s, stopped = 0, True
             x = x_prev + h * (v + v_prev)  # eq. (17)
+            if v == 0.0:
+                k_zero = k
         while j < n_vo and vo_index[j] == k:  # VO poses (Sec. IV)
             w = vo_weight[j]
             x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)
@@ -239,7 +241,7 @@ def _integrate(
             else:
                 dx = x_at - (vo_x[j] + offset)
                 interval = vo_time[j] - last_time
-                moved_s = (k - k_leave + w) * dt  # since the body left rest at t[k_leave-1]
+                moved_s = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped:
                     if not rest_at_pose and interval >= min_steps * dt:

@@ -1,0 +1,236 @@
+"""B fixed (issue 12): rest rules, the update after rest, the bounded F_dr gain, the still
+threshold, the estimator's constants, and slip / force against the simulator's truth."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from conftest import aligned_from, robot_with_fdr, simulated
+
+from slipcli.data import Aligned, VoTrack
+from slipcli.estimation import reference
+from slipcli.estimation.dfo import (
+    QUANTUM_FLOOR_RAD,
+    driving_force,
+    encoder_quantum_rad,
+    still_speed_mps,
+)
+from slipcli.estimation.reference import integrate_reference
+from slipcli.estimation.run import Method, build_problem, estimate, observe
+from slipcli.estimation.sre import MotionProblem, integrate_fast
+from slipcli.evaluation.metrics import truth_on_grid
+from slipcli.robot import Robot
+
+Q14 = 2 * np.pi / 2**14  # the paper's 14-bit encoder
+C = 0.05 / 31  # r/G
+
+
+def _creeping_log(speed_mps: float, seconds: float = 3.0) -> Aligned:
+    """Wheels creeping at `speed_mps` with zero torque, 14-bit encoders, no VO."""
+    t = np.arange(int(seconds * 1000) + 1) * 1e-3
+    angle = np.floor(speed_mps * t / C / Q14) * Q14
+    zero = np.zeros_like(t)
+    return Aligned("creep", t, 1e-3, zero, zero, angle, angle.copy())
+
+
+# --- cause 5: phantom force at standstill --------------------------------------------------
+
+
+@pytest.mark.parametrize("reference_path", [False, True])
+def test_creeping_wheels_with_phantom_friction_do_not_drive_backwards(reference_path):
+    """Wheels creeping forward at 1.5 mm/s with no torque: the observer subtracts full
+    Coulomb friction (sum F_x_hat = -28.5 N, beyond F_dr_hat = 16 N); the body must stay
+    at rest, never start against the wheels' direction."""
+    aligned = _creeping_log(1.5e-3)
+    est = estimate(aligned, Robot(), Method.A, reference=reference_path)
+    late = est.time_s > 0.5
+    assert np.all(est.force_sum_n[late] < -20.0)  # the phantom force is there
+    assert np.all(est.v_mps == 0.0) and not est.moving.any()
+    assert np.all(est.x_m == 0.0)
+
+
+# --- cause 1: parking while driving ---------------------------------------------------------
+
+
+def test_fdr_hat_above_truth_does_not_park_a_driving_robot():
+    """F_dr_hat 20 % above the truth: cruise force (= true F_dr) never exceeds it; V_hat
+    is held, not parked, so B stays moving and VO brings F_dr_hat to the truth."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, robot_with_fdr(19.2), Method.B)
+    cruise = np.interp(est.time_s, cols["t"], cols["gt_v"]) > 0.05
+    assert est.moving[cruise].all()
+    assert np.all(np.abs(est.update_fdr_n[est.update_full][-3:] - 16.0) < 0.2)
+    truth = truth_on_grid(est, aligned)["x_m"]
+    assert np.sqrt(np.mean((est.x_m - truth) ** 2)) < 0.015  # measured 11 mm
+
+
+def test_fdr_hat_above_truth_keeps_a_moving_without_vo():
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    est = estimate(aligned_from(cols), robot_with_fdr(19.2), Method.A)
+    cruise = np.interp(est.time_s, cols["t"], cols["gt_v"]) > 0.05
+    assert est.moving[cruise].mean() > 0.98  # measured 0.985 (the start of the first cruise)
+
+
+# --- cause 2: the interval that began at rest -----------------------------------------------
+
+
+def test_interval_that_began_at_rest_corrects_fdr():
+    """Noiseless VO every 1 s, start at rest at t = 1 s: the pose at 2 s corrects F_dr
+    (V = 0 at the start of the motion is known); 14 N -> 14.73 N (bounded gain, 0.6 s
+    moving), then the paper's dead-beat pair."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.0)
+    est = estimate(aligned_from(cols), robot_with_fdr(14.0), Method.B)
+    np.testing.assert_allclose(est.update_time_s[:4], [1.0, 2.0, 3.0, 4.0])
+    np.testing.assert_array_equal(est.update_full[:4], [False, True, True, True])
+    assert 14.6 < est.update_fdr_n[1] < 14.9
+    assert abs(est.update_fdr_n[3] - 16.0) < 0.01
+
+
+# --- cause 3: short, noisy VO intervals -----------------------------------------------------
+
+
+def test_fdr_gain_bounded_for_short_noisy_intervals(monkeypatch):
+    """VO every 0.5 s with 20 mm noise, F_dr_hat right: the bounded gain keeps F_dr_hat
+    within 2 N (std 0.85 N measured); eq. (21)'s full 1/T1^2 gain scatters it by 6.4 N."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.02, vo_rate_hz=2.0, seed=5)
+    aligned = aligned_from(cols)
+    robot = robot_with_fdr(16.0)
+    fast = estimate(aligned, robot, Method.B)
+    fdr = fast.update_fdr_n[fast.update_full][2:]
+    assert np.std(fdr) < 1.0 and np.max(np.abs(fdr - 16.0)) < 2.2
+    monkeypatch.setattr(reference, "FDR_GAIN_INTERVAL_S", 0.0)
+    loose = estimate(aligned, robot, Method.B, reference=True)
+    assert np.std(loose.update_fdr_n[loose.update_full][2:]) > 5 * np.std(fdr)
+
+
+# --- the still threshold ---------------------------------------------------------------------
+
+
+def test_still_threshold_is_one_quantum_per_filter_tau():
+    assert still_speed_mps(Q14, 0.01, C) == pytest.approx(6.1854e-5, rel=1e-4)  # by hand
+    ramp = np.floor(np.linspace(0, 0.5, 4000) / Q14) * Q14  # slow: steps of 0 or 1 count
+    assert encoder_quantum_rad((ramp, ramp), 0.0) == pytest.approx(Q14, rel=1e-12)
+    assert encoder_quantum_rad((ramp,), 2 * np.pi / 4096) == 2 * np.pi / 4096
+    assert encoder_quantum_rad((np.zeros(100),), 0.0) == QUANTUM_FLOOR_RAD
+    noisy = ramp + 1e-9 * np.sin(np.arange(ramp.size))  # logged float rounding is no count
+    assert encoder_quantum_rad((noisy,), 0.0) == pytest.approx(Q14, rel=1e-4)
+
+
+def test_still_threshold_separates_count_jitter_from_turning():
+    """One count back and forth never counts as turning; two counts per tau do."""
+    still = still_speed_mps(Q14, 0.01, C)
+    t = np.arange(3000) * 1e-3
+    jitter = np.where((np.arange(t.size) // 37) % 2 == 1, Q14, 0.0)
+    slow = np.floor(2 * Q14 / 0.01 * t / Q14) * Q14
+    zero = np.zeros_like(t)
+    robot = Robot()
+    jit = driving_force(zero, jitter, 1e-3, 0.01, robot.plant, still)
+    turn = driving_force(zero, slow, 1e-3, 0.01, robot.plant, still)
+    assert np.max(np.abs(jit.wheel_speed_mps)) > 0.8 * still  # close, but below
+    assert np.all(np.abs(jit.wheel_speed_mps) <= still)
+    assert np.mean(np.abs(turn.wheel_speed_mps[1000:]) > still) > 0.9
+
+
+def test_observer_takes_the_quantum_from_counts_per_rev():
+    robot = Robot()
+    robot = robot.__class__(
+        plant=robot.plant,
+        estimator=robot.estimator,
+        log=robot.log.__class__(encoder_input="counts", counts_per_rev=1024.0),
+    )
+    aligned = _creeping_log(1e-3, 0.2)
+    left, right = observe(aligned, robot)
+    assert left.still_mps == pytest.approx(C * 2 * np.pi / 1024 / 0.01, rel=1e-12)
+    left, _ = observe(aligned, Robot())
+    assert left.still_mps == pytest.approx(C * Q14 / 0.01, rel=1e-9)
+
+
+# --- the estimator's constants, each pinned by a behaviour ---------------------------------
+
+
+def _hand_problem(force_n: float, v0: float, vo_steps: list[int], fdr: float = 16.0):
+    """1000 steps of constant force, wheels at 0.1 m/s, VO poses after the given steps."""
+    n, dt = 1000, 1e-3
+    omega = np.full(n, 0.1 / C)
+    k = np.array(vo_steps, dtype=np.int64)
+    return MotionProblem(
+        dt_s=dt,
+        mass_kg=30.6,
+        epsilon_mps=0.01,
+        r_over_g_m=C,
+        gamma_1=0.5,
+        gamma_2=0.5,
+        force_sum_n=np.full(n, force_n),
+        omega_l_rad_s=omega,
+        omega_r_rad_s=omega,
+        omega_dot_l_rad_s2=np.zeros(n),
+        omega_dot_r_rad_s2=np.zeros(n),
+        start_index=0,
+        v0_mps=v0,
+        x0_m=0.0,
+        fdr0_n=fdr,
+        vo_index=k,
+        vo_weight=np.ones(k.size),
+        vo_time_s=k * dt,
+        vo_x_m=k * dt * 0.1,
+        wheel_speed_mps=np.full(n, 0.1),
+        still_mps=6.2e-5,
+    )
+
+
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def test_min_update_steps_gates_the_update(integrate):
+    """Intervals of 9 and 10 steps: MIN_UPDATE_STEPS = 10 corrects V, F_dr after the second."""
+    result = integrate(_hand_problem(17.0, 0.1, [100, 109, 119, 200]))
+    np.testing.assert_array_equal(result.update_full, [False, True, True])
+
+
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+@pytest.mark.parametrize(("force_n", "starts"), [(7.9, False), (8.1, True)])
+def test_start_force_share_gates_leaving_rest(integrate, force_n, starts):
+    """At rest with the wheels turning: leaves rest at >= half of F_dr_hat (16 N), in the
+    wheels' direction; below, stays at rest."""
+    result = integrate(_hand_problem(force_n, 0.0, [0, 500]))
+    assert result.moving[1:].all() == starts and result.moving.any() == starts
+    assert np.all(result.v_mps == 0.0)  # below F_dr_hat: held at 0, never negative
+
+
+def test_vo_weight_interpolates_at_the_pose_time():
+    t = np.arange(100) * 1e-3
+    ramp = np.linspace(0.0, 1.0, t.size)
+    vo = VoTrack(np.array([0.0103, 0.0507, 0.0900]), np.zeros(3), np.zeros(3), np.zeros(3))
+    aligned = Aligned("w", t, 1e-3, ramp, ramp, ramp, ramp, vo)
+    p = build_problem(aligned, Robot(), Method.B)
+    np.testing.assert_array_equal(p.vo_index, [11, 51, 90])
+    np.testing.assert_allclose(p.vo_weight, [0.3, 0.7, 1.0], atol=1e-9)
+
+
+# --- slip ratios and F_x_hat against the simulator's truth ---------------------------------
+
+# (window s, slip max error, force-sum RMS error N): 1.5x the measured 0.0086/0.107,
+# 0.0150/0.214, 0.0019/0.025, 0.0935/0.831 (true mean F_dr, no VO).
+PHASES = {
+    "cruise at 0.1 m/s": ((3.0, 5.9), 0.013, 0.16),
+    "acceleration after the step": ((6.05, 7.0), 0.023, 0.32),
+    "cruise at 0.3 m/s": ((9.0, 10.9), 0.003, 0.04),
+    "deceleration (braking slip)": ((11.03, 11.12), 0.14, 1.25),
+}
+
+
+@pytest.mark.parametrize("reference_path", [False, True])
+@pytest.mark.parametrize("phase", list(PHASES))
+def test_slip_ratio_and_force_match_simulator_truth(phase, reference_path):
+    """Truth: gt_slip_l/r, and sum F_x = gt_fdr + M dV/dt while the body moves (eq. 2)."""
+    (a, b), slip_tol, force_tol = PHASES[phase]
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    est = estimate(aligned_from(cols), robot_with_fdr(16.0), Method.A, reference=reference_path)
+    t = est.time_s
+    window = (t >= a) & (t < b)
+    v_true = np.interp(t, cols["t"], cols["gt_v"])
+    force_true = np.interp(t, cols["t"], cols["gt_fdr"]) + 30.6 * np.gradient(v_true, t)
+    for side in ("l", "r"):
+        slip_true = np.interp(t, cols["t"], cols[f"gt_slip_{side}"])[window]
+        assert np.max(np.abs(getattr(est, f"slip_{side}")[window] - slip_true)) < slip_tol
+    error = (est.force_sum_n - force_true)[window]
+    assert np.sqrt(np.mean(error**2)) < force_tol
