@@ -20,8 +20,9 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hour_log import hour_columns, hour_csv, time_estimate  # noqa: E402
 
+from slipcli.estimation.reference import integrate_reference  # noqa: E402
 from slipcli.estimation.run import Method, build_problem, estimate, observe  # noqa: E402
-from slipcli.estimation.sre import integrate_fast, integrate_reference  # noqa: E402
+from slipcli.estimation.sre import integrate_fast  # noqa: E402
 from slipcli.logs.align import align  # noqa: E402
 from slipcli.logs.convert import log_from_columns  # noqa: E402
 from slipcli.robot import Robot  # noqa: E402

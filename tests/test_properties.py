@@ -8,7 +8,7 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
 from slipcli.errors import SlipError
-from slipcli.estimation.run import Method, estimate
+from slipcli.estimation.run import Method, estimate, observe
 from slipcli.logs import open_log
 from slipcli.logs.align import align
 from slipcli.logs.convert import log_from_columns
@@ -108,6 +108,39 @@ def test_fast_path_equals_velocity_form_of_reference(columns, start):
         np.testing.assert_allclose(fast.x_m, ref.x_m, rtol=1e-9, atol=1e-9)
         np.testing.assert_allclose(fast.fdr_n, ref.fdr_n, rtol=1e-9, atol=1e-9)
         np.testing.assert_array_equal(fast.update_full, ref.update_full)
+
+
+@SETTINGS
+@given(random_logs(), st.sampled_from(["auto", "rest"]))
+def test_never_leaves_rest_against_the_wheels(columns, start):
+    """Issue 12, causes 1 and 5: the body leaves rest only where the mean wheel speed is
+    above the still threshold, and in its direction; V_hat never opposes a moving flag."""
+    fdr = columns.pop("fdr")
+    robot = Robot()
+    robot = robot.__class__(
+        plant=robot.plant.__class__(driving_resistance_n=fdr),
+        estimator=robot.estimator.__class__(start=start),
+        log=robot.log,
+    )
+    try:
+        aligned = align(log_from_columns("random", robot, columns), robot)
+    except SlipError:
+        return
+    left, right = observe(aligned, robot)
+    wheel = 0.5 * (left.wheel_speed_mps + right.wheel_speed_mps)
+    for method in (Method.A, Method.B) if aligned.vo is not None else (Method.A,):
+        try:
+            est = estimate(aligned, robot, method)
+        except SlipError:
+            continue
+        k = (
+            est.start_index
+            + 1
+            + np.flatnonzero(est.moving[est.start_index + 1 :] & ~est.moving[est.start_index : -1])
+        )
+        assert np.all(np.abs(wheel[k]) > left.still_mps)
+        assert np.all(est.v_mps[k] * wheel[k] >= 0)
+        assert np.all(est.v_mps[~est.moving] == 0.0)
 
 
 VALID_CSV = b"t,torque_l,torque_r,enc_l,enc_r,vo_x\n" + b"".join(
