@@ -75,16 +75,22 @@ def test_fdr_hat_above_truth_keeps_a_moving_without_vo():
 # --- cause 2: the interval that began at rest -----------------------------------------------
 
 
-def test_interval_that_began_at_rest_corrects_fdr():
+@pytest.mark.parametrize(
+    ("fdr0", "after_rest", "after_three"),
+    # measured: 18 -> 17.138 (0.6 s moving, bounded gain) -> 16.0019 after the paper's pair;
+    # 14 -> 14.275 -> 14.892: from below, the traction bound holds V_hat at V_w, so dx
+    # shows less of the F_dr error and the corrections are smaller.
+    [(18.0, (17.05, 17.25), (15.99, 16.01)), (14.0, (14.2, 14.35), (14.8, 15.0))],
+)
+def test_interval_that_began_at_rest_corrects_fdr(fdr0, after_rest, after_three):
     """Noiseless VO every 1 s, start at rest at t = 1 s: the pose at 2 s corrects F_dr
-    (V = 0 at the start of the motion is known); 14 N -> 14.73 N (bounded gain, 0.6 s
-    moving), then the paper's dead-beat pair."""
+    (V = 0 at the start of the motion is known), towards the truth (16 N)."""
     cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.0)
-    est = estimate(aligned_from(cols), robot_with_fdr(14.0), Method.B)
+    est = estimate(aligned_from(cols), robot_with_fdr(fdr0), Method.B)
     np.testing.assert_allclose(est.update_time_s[:4], [1.0, 2.0, 3.0, 4.0])
     np.testing.assert_array_equal(est.update_full[:4], [False, True, True, True])
-    assert 14.6 < est.update_fdr_n[1] < 14.9
-    assert abs(est.update_fdr_n[3] - 16.0) < 0.01
+    assert after_rest[0] < est.update_fdr_n[1] < after_rest[1]
+    assert after_three[0] < est.update_fdr_n[3] < after_three[1]
 
 
 # --- cause 3: short, noisy VO intervals -----------------------------------------------------
@@ -92,16 +98,37 @@ def test_interval_that_began_at_rest_corrects_fdr():
 
 def test_fdr_gain_bounded_for_short_noisy_intervals(monkeypatch):
     """VO every 0.5 s with 20 mm noise, F_dr_hat right: the bounded gain keeps F_dr_hat
-    within 2 N (std 0.85 N measured); eq. (21)'s full 1/T1^2 gain scatters it by 6.4 N."""
+    within 2.5 N (std 0.91 N, 2.34 N at most, measured); eq. (21)'s full 1/T1^2 gain
+    scatters it by 5.2 N."""
     cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.02, vo_rate_hz=2.0, seed=5)
     aligned = aligned_from(cols)
     robot = robot_with_fdr(16.0)
     fast = estimate(aligned, robot, Method.B)
     fdr = fast.update_fdr_n[fast.update_full][2:]
-    assert np.std(fdr) < 1.0 and np.max(np.abs(fdr - 16.0)) < 2.2
+    assert np.std(fdr) < 1.0 and np.max(np.abs(fdr - 16.0)) < 2.5
     monkeypatch.setattr(reference, "FDR_GAIN_INTERVAL_S", 0.0)
     loose = estimate(aligned, robot, Method.B, reference=True)
     assert np.std(loose.update_fdr_n[loose.update_full][2:]) > 5 * np.std(fdr)
+
+
+# --- the traction sign, eq. (5) -------------------------------------------------------------
+
+
+@pytest.mark.parametrize("reference_path", [False, True])
+def test_traction_sign_bounds_v_hat_by_the_wheels(reference_path):
+    """F_dr_hat 4 N low: without the bound V_hat outruns the wheels under a pushing force
+    (A's position 4 m off by the end); with it V_hat <= V_w while sum F_x_hat > 0 and
+    >= V_w while < 0 (wherever |V_w| > epsilon), and A ends within wheel odometry's error."""
+    cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, robot_with_fdr(12.0), Method.A, reference=reference_path)
+    wheel, force, v = est.v_wo_mps, est.force_sum_n, est.v_mps
+    where = est.moving & (np.abs(wheel) > 0.01)
+    assert np.all(v[where & (force > 0)] <= wheel[where & (force > 0)])
+    assert np.all(v[where & (force < 0)] >= wheel[where & (force < 0)])
+    assert np.count_nonzero(v[where] == wheel[where]) > 1000  # the bound is active
+    truth = truth_on_grid(est, aligned)["x_m"]
+    assert 0 < est.x_m[-1] - truth[-1] <= est.x_wo_m[-1] - truth[-1]
 
 
 # --- the still threshold ---------------------------------------------------------------------
@@ -209,12 +236,14 @@ def test_vo_weight_interpolates_at_the_pose_time():
 # --- slip ratios and F_x_hat against the simulator's truth ---------------------------------
 
 # (window s, slip max error, force-sum RMS error N): 1.5x the measured 0.0086/0.107,
-# 0.0150/0.214, 0.0019/0.025, 0.0935/0.831 (true mean F_dr, no VO).
+# 0.0150/0.214, 0.0019/0.025, 0.128/0.831 (true mean F_dr, no VO). Braking: the observer's
+# force turns negative a few ms before V_w falls below V_hat, and the traction bound then
+# lifts V_hat to V_w (0.094 without the bound).
 PHASES = {
     "cruise at 0.1 m/s": ((3.0, 5.9), 0.013, 0.16),
     "acceleration after the step": ((6.05, 7.0), 0.023, 0.32),
     "cruise at 0.3 m/s": ((9.0, 10.9), 0.003, 0.04),
-    "deceleration (braking slip)": ((11.03, 11.12), 0.14, 1.25),
+    "deceleration (braking slip)": ((11.03, 11.12), 0.19, 1.25),
 }
 
 

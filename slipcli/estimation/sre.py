@@ -23,6 +23,18 @@ it). While moving, a step that would reverse V_hat holds V_hat = 0 while the whe
 drive in s (an F_dr_hat above the truth cannot park a driving robot, and VO then corrects
 it), and otherwise stops the robot.
 
+The traction sign (eq. (5), F_x = mu(lambda) N with mu odd and increasing through 0):
+the driving force has the sign of V_w - V, so while the wheels push the body forward
+(sum F_x_hat > 0) it cannot outrun them, and while they brake it (< 0) it cannot fall behind
+them: each moving step bounds V_hat by the mean wheel speed on that side, where |V_w| >
+epsilon (below it eq. (4) measures slip against epsilon, and wheels creeping after a stop
+carry the observer's phantom Coulomb force, whose sign says nothing about slip). The slip ratio
+estimator alone has no such bound; with F_dr_hat too low, V_hat then overtook the wheels
+(negative slip under a pushing force) and the position ran away by dF t^2 / (2M). The
+price: while the bound holds V_hat at V_w, dx no longer grows as dF T1^2 / (2M), so the
+observer's F_dr corrections are smaller than the paper's dead-beat ones (F_dr_hat converges
+over more updates, while the position is closer to the truth; see the README).
+
 VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pose resets
 x_hat (eq. 24); V_hat and F_dr_hat are corrected (iso.py) after an interval spent moving
 throughout (eqs. 20-23), or after one that began at rest and has been moving since it left
@@ -131,6 +143,7 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
         np.ascontiguousarray(p.force_sum_n, dtype=float),
         p.wheel_speed(),
         float(p.still_mps),
+        float(p.epsilon_mps),
         float(p.dt_s),
         float(p.mass_kg),
         float(p.fdr_speed_ns_per_m),
@@ -173,6 +186,7 @@ def _integrate(
     force,
     wheel,
     still,
+    eps,
     dt,
     mass,
     b_v,
@@ -226,6 +240,10 @@ def _integrate(
                     v = 0.0
             else:
                 v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
+                if abs(wheel[k]) > eps and (
+                    (force[k] > 0.0 and v > wheel[k]) or (force[k] < 0.0 and v < wheel[k])
+                ):
+                    v = wheel[k]  # the traction sign, eq. (5)
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
                     v = 0.0
                     if not (pushes and d == s):
