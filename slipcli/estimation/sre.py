@@ -38,7 +38,8 @@ over more updates, while the position is closer to the truth; see the README).
 VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pose resets
 x_hat (eq. 24); V_hat and F_dr_hat are corrected (iso.py) after an interval spent moving
 throughout (eqs. 20-23), or after one that began at rest and has been moving since it left
-rest (V = 0 known: `iso_update_from_rest`, over the time moving); otherwise only x.
+rest (V = 0 known: `iso_update_from_rest`, over the time since V_hat was last 0);
+otherwise only x.
 """
 
 from __future__ import annotations
