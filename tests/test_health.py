@@ -100,9 +100,10 @@ def test_distance_against_the_wheels(paper):
 
 
 def test_method_a_far_worse_than_wheel_odometry_warns():
-    """Fig. 8: A with F_dr 2 N too low drifts; wheel odometry does far better on this run."""
-    aligned = aligned_from(simulated(scenario="paper", seed=2))
-    robot = robot_with_fdr(14.0)
+    """On concrete the wheels barely slip: wheel odometry is close to the truth, while A with
+    F_dr_hat 3 N too high falls behind (it holds the robot back every second it drives)."""
+    aligned = aligned_from(simulated(scenario="paper", seed=2, terrain="concrete"))
+    robot = robot_with_fdr(19.0)
     health = check_health(estimate(aligned, robot, Method.A), aligned, robot)
     assert health.flags["truth"]
     ratio = health.figures["rmse_m"] / health.figures["wheel_odometry_rmse_m"]
