@@ -181,7 +181,9 @@ def test_chunk_that_decompresses_past_its_declared_size(tmp_path):
 
 def test_chunk_that_decompresses_short_of_its_declared_size(tmp_path):
     path = _raw_mcap(tmp_path / "short.mcap", _zeros_chunk(1000, 5000))
-    with pytest.raises(LogFormatError, match=r"decompress to 1000 bytes, not the 5000 bytes declared"):
+    with pytest.raises(
+        LogFormatError, match=r"decompress to 1000 bytes, not the 5000 bytes declared"
+    ):
         open_log(path, Robot())
 
 
@@ -215,13 +217,17 @@ def test_data_section_crc_mismatch(tmp_path, cols):
         open_log(path, Robot())
 
 
-def _bag_with_payloads(path, payloads, encoding="cdr"):
-    """/joint_states messages with the given raw payloads (log time 1 ms apart)."""
+def _bag_with_payloads(path, payloads, encoding="cdr", chunked=True, schema=None):
+    """/joint_states messages with the given raw payloads (log time 1 ms apart); `schema`
+    (name, text) replaces JointState's."""
     with open(path, "wb") as f:
-        w = Writer(f)
+        w = Writer(f, use_chunking=chunked)
         w.start()
         if encoding == "cdr":
-            name, text = "sensor_msgs/msg/JointState", msgdef("sensor_msgs/msg/JointState")
+            name, text = schema or (
+                "sensor_msgs/msg/JointState",
+                msgdef("sensor_msgs/msg/JointState"),
+            )
             s = w.register_schema(name, "ros2msg", text.encode())
         else:
             s = w.register_schema("foxglove.JointStates", "jsonschema", b"{}")
@@ -373,3 +379,105 @@ def test_interleaved_topics_read_correctly(tmp_path, cols):
         js = decode_joint_states(ch, sc.messages[ch.id], ["left_wheel_joint"])
         assert js.fast_count == 500
         np.testing.assert_array_equal(js.position["left_wheel_joint"], cols["enc_l"][:500] / 31.0)
+
+
+def test_unchunked_file_reads_like_a_chunked_one(tmp_path, cols):
+    payloads = _cdr_joint_payloads(cols, 300)
+    chunked = open_log(_bag_with_payloads(tmp_path / "c.mcap", payloads), Robot())
+    flat = open_log(_bag_with_payloads(tmp_path / "u.mcap", payloads, chunked=False), Robot())
+    assert flat.time_s.size == 300
+    for name in ("time_s", "angle_l_rad", "torque_r_nm"):
+        np.testing.assert_array_equal(getattr(flat, name), getattr(chunked, name))
+
+
+def _chunk_record(records: bytes, compression: str = "", records_len: int | None = None) -> bytes:
+    """A Chunk record built by hand, so that its fields can disagree with its content."""
+    name = compression.encode()
+    content = (
+        struct.pack("<QQQI", 0, 0, len(records), 0)
+        + struct.pack("<I", len(name))
+        + name
+        + struct.pack("<Q", len(records) if records_len is None else records_len)
+        + records
+    )
+    return b"\x06" + struct.pack("<Q", len(content)) + content
+
+
+def _record(op: int, content: bytes) -> bytes:
+    return bytes([op]) + struct.pack("<Q", len(content)) + content
+
+
+def _file_with(tmp_path, chunk: bytes):
+    b = RecordBuilder()
+    Header(profile="", library="test").write(b)
+    head = MAGIC + b.end()
+    DataEnd(0).write(b)
+    Footer(summary_start=0, summary_offset_start=0, summary_crc=0).write(b)
+    path = tmp_path / "hand.mcap"
+    path.write_bytes(head + chunk + b.end() + MAGIC)
+    return path
+
+
+_MESSAGE = _record(0x05, struct.pack("<HIQQ", 1, 0, 5, 5) + b"payload")
+
+
+@pytest.mark.parametrize(
+    ("chunk", "message"),
+    [
+        (_chunk_record(_MESSAGE, records_len=10_000), r"its records run past the chunk's end"),
+        (_chunk_record(_MESSAGE + b"\x05\xff\x00"), r"a record at byte 38 of its records runs"),
+        (_chunk_record(_record(0x05, b"abc")), r"a Message record shorter than its header"),
+        (
+            _chunk_record(_record(0x03, struct.pack("<HI", 1, 99) + b"x")),
+            r"corrupt Schema record \(a field of 99 bytes runs past the record's end\)",
+        ),
+        (_chunk_record(_MESSAGE, "brotli"), r"chunk compression 'brotli' is not supported"),
+        (
+            _chunk_record(b"\x00" * 20, "zstd"),
+            r"zstd data does not decompress",
+        ),
+    ],
+)
+def test_hand_made_damaged_chunks(tmp_path, chunk, message):
+    with pytest.raises(LogFormatError, match=r"hand.mcap: chunk at byte 29: " + message):
+        open_log(_file_with(tmp_path, chunk), Robot())
+
+
+def test_schema_that_does_not_parse(tmp_path, cols):
+    payloads = _cdr_joint_payloads(cols, 3)
+    payloads[1] = payloads[1][:-8]  # off the fast path: the schema is needed
+    path = _bag_with_payloads(
+        tmp_path / "s.mcap", payloads, schema=("sensor_msgs/msg/JointState", "float64[ x")
+    )
+    with pytest.raises(LogFormatError, match=r"cannot build a decoder for schema 'sensor_msgs"):
+        open_log(path, Robot(), ReadOptions())
+
+
+def test_wrong_message_type_on_the_joint_topic(tmp_path):
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    name = "std_msgs/msg/Float64MultiArray"
+    encode = serialize_dynamic(name, msgdef(name))[name]
+    payloads = [encode({"data": [1.0, 2.0]}) for _ in range(4)]
+    path = _bag_with_payloads(tmp_path / "w.mcap", payloads, schema=(name, msgdef(name)))
+    with pytest.raises(
+        LogFormatError, match=r"message 0 .* has no field 'header.stamp.sec' \(schema is not as"
+    ):
+        open_log(path, Robot())
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("rosbag2_bagfile_information: [unclosed\n", r"metadata.yaml: not valid YAML"),
+        (
+            "rosbag2_bagfile_information:\n  relative_file_paths: bag_0.mcap\n",
+            r"relative_file_paths must be a list of file names",
+        ),
+    ],
+)
+def test_bag_metadata_that_does_not_read(tmp_path, cols, text, message):
+    folder = _bag_folder(tmp_path, cols, ["bag_0.mcap"])
+    (folder / "metadata.yaml").write_text(text)
+    with pytest.raises(LogFormatError, match=message):
+        open_log(folder, Robot())
