@@ -1,7 +1,8 @@
-"""Fuzz the log readers and the estimator: mutated CSV, CSV.gz, Parquet and MCAP (zstd and
-uncompressed chunks) bytes must end in an estimate or a SlipError, never another exception,
-a hang or runaway memory; and an MCAP read without warnings must give exactly the seed's
-numbers (a damaged file that reads as if it were intact is a silently wrong result).
+"""Fuzz the log readers, `info` and the estimator: mutated CSV, CSV.gz, Parquet and MCAP
+(zstd and uncompressed chunks) bytes must end in an estimate or a SlipError, never another
+exception, a hang or runaway memory; and an MCAP read without warnings must give exactly
+the seed's numbers (a damaged file that reads as if it were intact is a silently wrong
+result).
 
 Each case runs in a forked child with an address-space limit (RLIMIT_AS, 1 GiB above the
 parent's) and a wall-clock timeout; a child that runs out of either is a failure.
@@ -13,6 +14,7 @@ from __future__ import annotations
 
 import argparse
 import collections
+import contextlib
 import gzip
 import io
 import multiprocessing
@@ -35,6 +37,7 @@ from slipcli.errors import SlipError  # noqa: E402
 from slipcli.estimation.run import estimate  # noqa: E402
 from slipcli.logs import open_log  # noqa: E402
 from slipcli.logs.align import align  # noqa: E402
+from slipcli.logs.info import log_info  # noqa: E402
 from slipcli.robot import Robot  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs" / "paper.csv"
@@ -85,6 +88,8 @@ def run_case(path: Path, reference: tuple | None, limit_bytes: int, conn) -> Non
     resource.setrlimit(resource.RLIMIT_AS, (limit_bytes, limit_bytes))
     robot = Robot()
     try:
+        with contextlib.suppress(SlipError):  # `slipcli info` must fail as cleanly
+            log_info(path, robot)
         log = open_log(path, robot)
         if reference is not None and not log.warnings:
             got = _numbers(log)
