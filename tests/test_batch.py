@@ -3,7 +3,12 @@
 from __future__ import annotations
 
 import json
+import os
+import re
 import shutil
+import signal
+import time
+from pathlib import Path
 from xml.etree import ElementTree
 
 import pandas as pd
@@ -157,3 +162,222 @@ def test_dask_local_cluster(runs, tmp_path):
     assert (tmp_path / "dask" / "summary.csv").read_text() == (
         tmp_path / "local" / "summary.csv"
     ).read_text()
+
+
+# Issue 16: a batch that survives anything.
+
+
+@pytest.fixture
+def quick_plots(monkeypatch):
+    """The overview plot is the slowest part of a run and irrelevant here (forked workers
+    inherit the patch)."""
+    import slipcli.pipeline as pipeline
+
+    monkeypatch.setattr(pipeline, "overview_figure", lambda *a: Path(a[-1]).write_bytes(b"png"))
+
+
+def _small_log(path: Path, rows: int = 3001) -> None:
+    lines = (SAMPLE_LOGS / "paper.csv").read_text().splitlines()
+    path.write_text("\n".join(lines[:rows]) + "\n")
+
+
+def _digest(folder: Path) -> dict[str, bytes]:
+    return {
+        p.relative_to(folder).as_posix(): p.read_bytes() for p in folder.rglob("*") if p.is_file()
+    }
+
+
+def test_batch_of_20_with_a_hang_a_killed_worker_and_a_corrupt_file(
+    tmp_path, monkeypatch, quick_plots
+):
+    """The issue's done check: 17 ok rows, 3 error rows, a summary and exit 1."""
+    import slipcli.pipeline as pipeline
+
+    root = tmp_path / "runs"
+    root.mkdir()
+    for i in range(17):
+        _small_log(root / f"run{i:02d}.csv")
+    _small_log(root / "hang.csv")
+    _small_log(root / "kill.csv")
+    (root / "corrupt.csv").write_bytes(b"t,torque_l\n\x00\xff\x17garbage\n")
+    real = pipeline.run_estimate
+
+    def faulty(log, *args, **kwargs):
+        if Path(log).name == "hang.csv":
+            time.sleep(60)
+        if Path(log).name == "kill.csv":
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(log, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "run_estimate", faulty)
+    out = tmp_path / "out"
+    started = time.monotonic()
+    result = run(root, "--out", out, "--jobs", "2", "--timeout", "3")
+    assert time.monotonic() - started < 30
+    assert result.exit_code == 1, result.output
+    rows = {r["run"]: r for r in json.loads((out / "summary.json").read_text())["runs"]}
+    assert len(rows) == 20
+    assert sum(r["status"] == "ok" for r in rows.values()) == 17
+    assert rows["hang.csv"]["message"] == "timed out after 3 s; the run was stopped"
+    assert rows["kill.csv"]["message"] == "worker died (SIGKILL); the run was lost"
+    assert rows["corrupt.csv"]["status"] == "error" and rows["corrupt.csv"]["message"]
+    assert (out / "summary.csv").is_file() and (out / "summary.md").is_file()
+    assert not (out / "hang").exists() and not (out / "kill").exists()
+    assert not [p for p in out.rglob(".*") if p.name != ".slipcli-output"]  # no leftovers
+
+
+def test_killed_worker_with_jobs_1(runs, tmp_path, monkeypatch, quick_plots):
+    import slipcli.pipeline as pipeline
+
+    real = pipeline.run_estimate
+
+    def faulty(log, *args, **kwargs):
+        if Path(log).name == "paper.csv":
+            os.kill(os.getpid(), signal.SIGKILL)
+        return real(log, *args, **kwargs)
+
+    monkeypatch.setattr(pipeline, "run_estimate", faulty)
+    result = run(runs, "--out", tmp_path / "o", "--jobs", "1")
+    assert result.exit_code == 1
+    rows = {r["run"]: r for r in json.loads((tmp_path / "o" / "summary.json").read_text())["runs"]}
+    assert rows["paper.csv"]["message"] == "worker died (SIGKILL); the run was lost"
+    assert rows["paper_low.csv"]["status"] == rows["terrain_b/sg.csv.gz"]["status"] == "ok"
+
+
+def test_force_keeps_earlier_results_until_the_new_summary_is_written(
+    runs, tmp_path, monkeypatch, quick_plots
+):
+    import slipcli.batch as batch
+
+    out = tmp_path / "o"
+    assert run(runs, "--out", out).exit_code == 1  # broken.csv errors
+    before = _digest(out)
+    assert run(runs, "--out", out).exit_code == 2  # exists, no --force
+
+    def boom(*args):
+        raise KeyboardInterrupt
+
+    monkeypatch.setattr(batch, "summary_markdown", boom)
+    interrupted = run(runs, "--out", out, "--force")
+    assert interrupted.exit_code == 130 and "nothing new was written" in interrupted.output
+    assert _digest(out) == before
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["o", "runs"]
+    monkeypatch.undo()
+    (runs / "broken.csv").unlink()
+    rerun = run(runs, "--out", out, "--force")  # a rerun after a failure works
+    assert rerun.exit_code == 0, rerun.output
+    assert "broken.csv" not in (out / "summary.csv").read_text()
+    assert not (out / "broken").exists()
+
+
+@pytest.mark.parametrize(
+    ("address", "pattern"),
+    [
+        ("foo://x", r"--scheduler foo://x: not a scheduler address \(unknown address scheme"),
+        ("not a url", r"--scheduler not a url: not a scheduler address"),
+        ("tcp://127.0.0.1:1", r"--scheduler tcp://127.0.0.1:1: cannot connect \(Timed out"),
+    ],
+)
+def test_bad_or_unreachable_scheduler_keeps_earlier_results(
+    runs, tmp_path, monkeypatch, quick_plots, address, pattern
+):
+    pytest.importorskip("distributed")
+    from slipcli import workers
+
+    monkeypatch.setattr(workers, "CONNECT_TIMEOUT_S", 0.5)
+    out = tmp_path / "o"
+    run(runs, "--out", out)
+    before = _digest(out)
+    result = run(runs, "--out", out, "--force", "--scheduler", address)
+    assert result.exit_code == 2
+    assert re.search(pattern, result.output), result.output
+    assert "internal error" not in result.output and _digest(out) == before
+
+
+def test_stem_collisions_get_distinct_folders(tmp_path, quick_plots):
+    root = tmp_path / "runs"
+    (root / "terrain").mkdir(parents=True)
+    _small_log(root / "dup.csv")
+    pd.read_csv(root / "dup.csv").to_parquet(root / "dup.parquet")
+    _small_log(root / "terrain.csv")  # its folder would be the folder of terrain/ below
+    _small_log(root / "terrain" / "a.csv")
+    _small_log(root / "solo.csv")
+    result = run(root, "--out", tmp_path / "o", "--jobs", "1")
+    assert result.exit_code == 0, result.output
+    out = tmp_path / "o"
+    for folder, log in (
+        ("dup.csv", "dup.csv"),
+        ("dup.parquet", "dup.parquet"),
+        ("terrain.csv", "terrain.csv"),
+        ("terrain/a", "terrain/a.csv"),
+        ("solo", "solo.csv"),
+    ):
+        report = json.loads((out / folder / "report.json").read_text())
+        assert report["log"] == str(root / log)
+
+
+def test_earlier_outputs_are_never_read_as_logs(runs, tmp_path, quick_plots):
+    """CI runs twice into folders under the runs: the second run sees the same logs."""
+    (runs / "broken.csv").unlink()
+    est = CliRunner().invoke(
+        cli, ["estimate", str(runs / "paper.csv"), "--out", str(runs / "mine")]
+    )
+    assert est.exit_code == 0, est.output
+    first = run(runs, "--out", runs / "results1")
+    second = run(runs, "--out", runs / "results2", "--json")
+    assert first.exit_code == 0 and second.exit_code == 0, second.output
+    names = [r["run"] for r in json.loads(second.output)["runs"]]
+    assert names == ["paper.csv", "paper_low.csv", "terrain_b/sg.csv.gz"]
+
+
+def test_junit_escapes_control_characters(runs, tmp_path, quick_plots):
+    (runs / "bad\x1b[31mname.csv").write_text("t,torque_l\n0,1\x07\n")
+    junit = tmp_path / "j.xml"
+    run(runs, "--out", tmp_path / "o", "--junit", junit)
+    names = [c.get("name") for c in ElementTree.parse(junit).getroot().findall("testcase")]
+    assert "bad\\x1b[31mname.csv [B]" in names
+
+
+def test_junit_inside_the_output_folder_survives_force(runs, tmp_path, quick_plots):
+    """The README's CI example: --out results --junit results/junit.xml, run again."""
+    (runs / "broken.csv").unlink()
+    out = tmp_path / "results"
+    for extra in ([], ["--force"]):
+        result = run(runs, "--out", out, "--junit", out / "junit.xml", *extra)
+        assert result.exit_code == 0, result.output
+        assert ElementTree.parse(out / "junit.xml").getroot().get("tests") == "3"
+
+
+@pytest.mark.parametrize(
+    ("value", "shown"), [('"abc"', "'abc'"), ("-1", "-1"), ("true", "True"), ("[1]", "[1]")]
+)
+def test_bad_baseline_value_is_a_named_error(runs, tmp_path, value, shown):
+    baseline = tmp_path / "b.json"
+    baseline.write_text(f'{{"runs": [{{"run": "paper.csv", "method": "B", "rmse_m": {value}}}]}}')
+    result = run(runs, "--out", tmp_path / "o", "--baseline", baseline)
+    assert result.exit_code == 2
+    assert (
+        f"run 'paper.csv' [B]: rmse_m is {shown}, expected a number >= 0 or null" in result.output
+    )
+    assert not (tmp_path / "o").exists()
+
+
+def test_baseline_folder_and_bad_options_are_named_errors(runs, tmp_path):
+    result = run(runs, "--out", tmp_path / "o", "--baseline", tmp_path)
+    assert result.exit_code == 2 and "--baseline" in result.output
+    assert "internal error" not in result.output
+    for option, value, message in (
+        ("--timeout", "0", "--timeout must be a number of seconds > 0, got 0"),
+        ("--timeout", "nan", "--timeout must be a number of seconds > 0, got nan"),
+        ("--tolerance", "nan", "--tolerance must be a number >= 0, got nan"),
+    ):
+        result = run(runs, "--out", tmp_path / "o", option, value)
+        assert result.exit_code == 2 and message in result.output, result.output
+
+
+def test_batch_output_never_holds_the_runs(runs, tmp_path):
+    before = _digest(runs)
+    for out, problem in ((runs, "is the input"), (tmp_path, "holds the input")):
+        result = run(runs, "--out", out, "--force")
+        assert result.exit_code == 2 and problem in result.output, result.output
+    assert _digest(runs) == before
