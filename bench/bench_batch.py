@@ -1,5 +1,6 @@
 """Benchmark of issue 6: `slipcli batch` throughput with --jobs 2 against --jobs 1 on 20
-one-minute logs (simulated once into a temporary folder).
+one-minute logs (simulated once into a temporary folder), and of issue 16: the cost of one
+worker process per run (fork, pipe, join) on empty tasks.
 
 Run: python bench/bench_batch.py [--runs 20] [--repeat 3]
 """
@@ -12,8 +13,24 @@ import tempfile
 import time
 from pathlib import Path
 
+from slipcli import workers
 from slipcli.batch import run_batch
 from slipcli.pipeline import SimulateOptions, run_simulate
+
+
+def _empty(task: int) -> dict:
+    return {"task": task}
+
+
+def worker_overhead_ms(tasks: int = 200, repeat: int = 3) -> list[float]:
+    """Milliseconds per task of `workers.run_local` on tasks that do nothing (2 at a time)."""
+    walls = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        rows = workers.run_local(_empty, list(range(tasks)), 2, 5.0, lambda t, m: {"error": m})
+        walls.append((time.perf_counter() - start) / tasks * 1e3)
+        assert [r["task"] for r in rows] == list(range(tasks))
+    return walls
 
 
 def main() -> None:
@@ -21,6 +38,11 @@ def main() -> None:
     parser.add_argument("--runs", type=int, default=20)
     parser.add_argument("--repeat", type=int, default=3)
     args = parser.parse_args()
+    overhead = worker_overhead_ms()
+    print(
+        f"one worker process per run: median {statistics.median(overhead):.1f} ms per run"
+        f" ({', '.join(f'{w:.1f}' for w in overhead)})"
+    )
     with tempfile.TemporaryDirectory() as tmp:
         folder = Path(tmp) / "runs"
         folder.mkdir()
