@@ -43,7 +43,7 @@ METRICS = (
     "wo_vo_drift_rmse_m",
 )
 LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct"))} - {"distance_m"}
-COLUMNS = ("run", "method", "best_baseline", *METRICS, "status", "message")
+COLUMNS = ("run", "method", "best_baseline", *METRICS, "status", "message", "robot_file")
 _OPS = {
     ">": operator.gt,
     ">=": operator.ge,
@@ -124,6 +124,7 @@ def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = ""
             row["vo_drift_rmse_m"] = vo["tracks"]["estimate"]["rmse_m"]
             row["wo_vo_drift_rmse_m"] = vo["tracks"]["wheel_odometry"]["rmse_m"]
     row.update(status=status, message=message)
+    row["robot_file"] = job.robot or "<built-in>"  # a folder's robot.yaml overrides --robot
     return row
 
 

@@ -23,7 +23,7 @@ from slipcli.logs.mcap_records import ReadOptions
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
 from slipcli.report.markdown import summary_text
-from slipcli.robot import load_robot, render_robot
+from slipcli.robot import RobotFileError, load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
 from slipcli.sim.scenarios import SCENARIOS
 
@@ -122,6 +122,29 @@ def _progress(log_path: Path):
             started.append(stage)
 
         yield stage_started
+
+
+LONG_SIM_SAMPLES = 60_000  # show simulate's progress bar beyond 60 s simulated (~8 s)
+
+
+@contextlib.contextmanager
+def _sim_progress():
+    """`simulate`'s progress(done, total) callback: a bar on a terminal for long runs."""
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None and total >= LONG_SIM_SAMPLES:
+            bar = click.progressbar(length=total, label="simulating", file=sys.stderr)
+            bar.__enter__()
+        if bar is not None:
+            bar.update(done - bar.pos)
+
+    try:
+        yield progress if sys.stderr.isatty() else None
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
 
 
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
@@ -233,7 +256,11 @@ def estimate(
     help="paper: Sec. V run; stop_and_go: five drive-stop cycles; long: random drive.",
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Random seed (VO noise, profile)."
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Random seed (VO noise, profile), 0 to 2^32-1.",
 )
 @click.option(
     "--terrain", type=click.Choice(sorted(TERRAINS)), default="alumina", show_default=True
@@ -263,7 +290,11 @@ def estimate(
     help="Speed-dependent resistance: F_dr += coeff * |V| [N s/m].",
 )
 @click.option(
-    "--duration", "duration_s", type=float, default=None, help="Duration of the long scenario [s]."
+    "--duration",
+    "duration_s",
+    type=float,
+    default=None,
+    help="Duration of the long scenario, 15 to 3600 s. Default: 300.",
 )
 @click.option(
     "--vo-rate",
@@ -271,7 +302,7 @@ def estimate(
     type=float,
     default=1.0,
     show_default=True,
-    help="VO poses per second.",
+    help="VO poses per second, 0 (none) to 1000.",
 )
 @click.option(
     "--vo-noise", "vo_noise_m", type=float, default=0.003, show_default=True, help="VO noise [m]."
@@ -296,7 +327,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
         slipcli simulate run.csv --scenario paper --seed 1
     """
     robot = load_robot(robot_path) if robot_path else None
-    cols = run_simulate(out, SimulateOptions(**options), robot, force)
+    with _sim_progress() as progress:
+        cols = run_simulate(out, SimulateOptions(**options), robot, force, progress)
     seconds = cols["t"][-1] - cols["t"][0]
     click.echo(f"wrote {out}: {cols['t'].size} samples, {seconds:.1f} s, {options['scenario']}")
 
@@ -547,13 +579,18 @@ def robot_show(robot_path) -> None:
 @robot.command("check")
 @click.argument("file", type=click.Path(path_type=Path))
 def robot_check(file: Path) -> None:
-    """Validate a robot file; prints OK or the first problem with its line.
+    """Validate a robot file; prints OK or every problem, each with its line.
 
     Example:
 
         slipcli robot check my_robot.yaml
     """
-    loaded = load_robot(file)
+    try:
+        loaded = load_robot(file)
+    except RobotFileError as exc:
+        for problem in exc.problems[:-1]:
+            click.echo(f"Error: {problem}", err=True)
+        raise _Failure(exc.problems[-1], exc.exit_code) from None
     click.echo(f"{file}: OK ({loaded.name})")
 
 

@@ -6,7 +6,7 @@ import os
 from pathlib import Path
 
 from slipcli.data import Log
-from slipcli.errors import LogFormatError
+from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.mcap_log import read_bag
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.logs.table import TABLE_SUFFIXES, read_table
@@ -27,7 +27,7 @@ def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTI
     """
     path = Path(path)
     if not path.exists():
-        raise LogFormatError(f"{path}: no such file")
+        raise MissingInputError(f"{path}: no such file")
     if is_bag_dir(path):
         return read_bag(path, robot, options)
     if path.is_dir():

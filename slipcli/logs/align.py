@@ -46,6 +46,34 @@ def _unit_warnings(log: Log, robot: Robot) -> list[str]:
     return out
 
 
+# ~2.8 h at 1 kHz; measured ~390 B per step end to end (estimate, CSV, plots): ~4 GB.
+MAX_ESTIMATOR_SAMPLES = 10_000_000
+_TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
+# A median step this long (under 2 Hz) is no wheel logger's (or a wrong time unit): auto
+# rates refuse it rather than pick a tau of seconds.
+_SLOWEST_PLAUSIBLE_STEP_S = 0.5
+
+
+def _time_unit_hint(log_source: str, median_step_s: float, robot: Robot, tau_s: float) -> str:
+    """A hint to set log.time_unit when another unit gives a plausible median step.
+
+    Only for tables: MCAP files and bags carry their own time unit.
+    """
+    from slipcli.logs.table import TABLE_SUFFIXES  # the reader that read the log
+
+    if not log_source.lower().endswith(TABLE_SUFFIXES):
+        return ""
+    declared = robot.log.time_unit
+    for unit, scale in _TIME_SCALE.items():
+        step_s = median_step_s * scale / _TIME_SCALE[declared]
+        if unit != declared and 1e-4 <= step_s <= min(0.05, tau_s / 2):
+            return (
+                f"; the time column looks like {unit} (median step {step_s * 1e3:.3g} ms):"
+                f" set log.time_unit: {unit} in the robot file (now {declared})"
+            )
+    return ""
+
+
 # auto rates: the paper's tau (10 ms at 1 kHz) unless the log is slower than a third of it;
 # its T_2 = tau / 10; gaps bridged up to 0.1 s or 5 sample periods.
 _TAU_MIN_S = 1.0e-2
@@ -97,12 +125,28 @@ def align(log: Log, robot: Robot) -> Aligned:
     steps = np.diff(t)
     median_step = float(np.median(steps))
     rates = choose_rates(median_step, robot)
+    hint = _time_unit_hint(log.source, median_step, robot, rates.filter_tau_s)
+    if "filter_tau_s" in rates.auto and median_step >= _SLOWEST_PLAUSIBLE_STEP_S:
+        raise LogFormatError(
+            f"{log.source}: sample rate {1 / median_step:.3g} Hz is too low for the observer"
+            f" (below {1 / _SLOWEST_PLAUSIBLE_STEP_S:g} Hz no filter_tau_s is picked"
+            f" automatically: set estimator.filter_tau_s to at least"
+            f" {_round_up(2 * median_step)} s in the robot file to run it anyway){hint}"
+        )
     if median_step > rates.filter_tau_s / 2:
         raise LogFormatError(
             f"{log.source}: sample rate {1 / median_step:.3g} Hz is too low for the observer"
             f" filter tau = {rates.filter_tau_s * 1e3:g} ms (need at least"
             f" {2 / rates.filter_tau_s:.3g} Hz); set estimator.filter_tau_s to auto or to at"
-            f" least {_round_up(2 * median_step)} s in the robot file"
+            f" least {_round_up(2 * median_step)} s in the robot file{hint}"
+        )
+    span_s = float(t[-1] - t[0])
+    if span_s / rates.sample_time_s > MAX_ESTIMATOR_SAMPLES:
+        raise LogFormatError(
+            f"{log.source}: log spans {span_s:.6g} s, {span_s / rates.sample_time_s:.3g}"
+            f" estimator steps at estimator.sample_time_s = {rates.sample_time_s:g} s; at most"
+            f" {MAX_ESTIMATOR_SAMPLES:.0e} fit in memory (raise estimator.sample_time_s,"
+            f" or split the log){hint}"
         )
     worst = int(np.argmax(steps))
     if steps[worst] > rates.max_gap_s:
