@@ -99,6 +99,20 @@ def test_too_low_rate_names_the_key_and_a_value_that_works(husky_robot):
     assert align(open_log(HUSKY, fixed), fixed).filter_tau_s == 0.33
 
 
+def test_auto_refuses_a_log_slower_than_2_hz(tmp_path):
+    t = np.arange(0, 60.0, 1.0)  # 1 Hz, in seconds as declared: no wheel logger is this slow
+    frame = pd.DataFrame({"t": t, "torque_l": 0.0, "torque_r": 0.0, "enc_l": t, "enc_r": t})
+    path = _write(tmp_path, frame)
+    with pytest.raises(
+        LogFormatError,
+        match=r"sample rate 1 Hz is too low .*below 2 Hz no filter_tau_s is picked automatically:"
+        r" set estimator.filter_tau_s to at least 2.\d s",
+    ):
+        align(open_log(path, Robot()), Robot())
+    forced = _with_estimator(Robot(), filter_tau_s=2.2)
+    assert align(open_log(path, forced), forced).dt_s == pytest.approx(0.22)
+
+
 def test_gap_names_the_key_and_a_value_that_works(tmp_path, husky_robot):
     frame = pd.read_csv(HUSKY)
     gappy = pd.concat([frame.iloc[:100], frame.iloc[110:]])  # 1.69 s without rows
