@@ -40,7 +40,7 @@ log:
   drive: sides  # sides: a motor (or motors) per side, columns per side; single: one motor drives all wheels (motor_torque, motor_encoder; plant values per half of it)
   motor_torque: torque  # the one motor's torque (or current) column, drive: single
   motor_encoder: enc  # the one motor's encoder column, drive: single
-  no_load_current_a: 0.0  # no-load current, taken off the current against the motion [A] (current inputs; the same as coulomb_nm = K_t I_0: use one of the two); range 0 .. 1000
+  no_load_current_a: 0.0  # no-load current, taken off the current against the motion [A] (current inputs; the same as coulomb_nm = K_t I_0: use one of the two); range 0 .. 10000
   voltage: ''  # supply voltage column [V], for torque_input: power
   efficiency: 1.0  # motor + drive efficiency, for torque_input: power [-]; range 0.01 .. 1
   imu_accel_x: imu_ax  # IMU forward acceleration column [m/s^2] (optional)

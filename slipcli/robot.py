@@ -260,7 +260,7 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 " the same as coulomb_nm = K_t I_0: use one of the two)",
                 "nonneg",
                 low=0.0,
-                high=1000.0,
+                high=1e4,
             ),
             "voltage": _Key("supply voltage column [V], for torque_input: power"),
             "efficiency": _Key(
