@@ -314,6 +314,20 @@ _COLUMN_KEYS = (
 _REQUIRED_COLUMN_KEYS = _COLUMN_KEYS[:5]
 
 
+def _column_keys(log: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(required, optional) log keys naming columns, for the drive layout and torque input."""
+    required: tuple[str, ...] = _REQUIRED_COLUMN_KEYS
+    if log.drive == "single":
+        required = ("time", "motor_torque", "motor_encoder")
+    if log.torque_input == "power":
+        required += ("voltage",)
+    return required, (*_COLUMN_KEYS[5:], "imu_accel_x", "imu_gyro_z")
+
+
+def _column_names(value: str | tuple[str, ...]) -> tuple[str, ...]:
+    return (value,) if isinstance(value, str) else tuple(value)
+
+
 class RobotFileError(ConfigError):
     """A robot file with problems; `problems` holds every one, the message the first."""
 
@@ -449,15 +463,14 @@ def _check_consistency(robot: Robot, where: Any) -> list[str]:
         out.append(f"{where('log', 'voltage')}: name the voltage column for torque_input: power")
     if log.encoder_input == "counts" and log.counts_per_rev <= 0:
         out.append(f"{where('log', 'counts_per_rev')}: must be > 0 when encoder_input is counts")
-    for key in _REQUIRED_COLUMN_KEYS:
-        value = getattr(log, key)
-        names = (value,) if isinstance(value, str) else value
-        if not names or not all(n.strip() for n in names):
+    required, optional = _column_keys(log)
+    for key in required:
+        names = _column_names(getattr(log, key))
+        if not names or not all(c.strip() for c in names):
             out.append(f"{where('log', key)}: must name a column (it is required)")
     seen: dict[str, str] = {}
-    for key in _COLUMN_KEYS:
-        value = getattr(log, key)
-        for column in (value,) if isinstance(value, str) else value:  # a name or a list
+    for key in required + optional:
+        for column in _column_names(getattr(log, key)):
             if column and column in seen:
                 out.append(
                     f"{where('log', key)}: column '{column}' is already mapped to"

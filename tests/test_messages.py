@@ -54,8 +54,11 @@ def test_a_bag_gets_no_time_unit_hint():
 def test_a_slow_log_in_the_right_unit_gets_no_unit_hint():
     cols = simulated(scenario="paper")
     slow = {k: v[::20] for k, v in cols.items()}  # 50 Hz, in seconds as declared
+    robot = dataclasses.replace(
+        Robot(), estimator=dataclasses.replace(Robot().estimator, filter_tau_s=0.01)
+    )
     with pytest.raises(LogFormatError, match=r"sample rate 50 Hz is too low") as info:
-        align(log_from_columns("run.csv", Robot(), slow), Robot())
+        align(log_from_columns("run.csv", robot, slow), robot)
     assert "time_unit" not in str(info.value)
 
 
