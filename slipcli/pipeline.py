@@ -150,7 +150,7 @@ def run_estimate(
 MAX_SEED = 2**32 - 1
 MIN_VO_RATE_HZ = 1e-3
 # option -> (SimulateOptions field, low, high, unit); both ends allowed. The simulator
-# runs ~7,000 samples/s, so 3600 s takes about 8 minutes; VO comes at most once a sample.
+# runs 4,500-7,500 samples/s, so 3600 s takes 8-13 minutes; VO comes at most once a sample.
 SIM_RANGES: dict[str, tuple[str, float, float, str]] = {
     "--fdr": ("fdr_n", 0.0, 1e4, "N"),
     "--fdr-amplitude": ("fdr_amplitude_n", 0.0, 1e4, "N"),

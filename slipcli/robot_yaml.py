@@ -56,15 +56,20 @@ RobotLoader.add_implicit_resolver(
 )
 
 
-def parse(text: str) -> Any:
-    """The YAML document in `text` (raises yaml.YAMLError)."""
-    return yaml.load(text, Loader=RobotLoader)  # noqa: S506 (a SafeLoader subclass)
+Lines = dict[KeyPath, int]
+Repeats = list[tuple[KeyPath, int]]
 
 
-def key_lines(text: str) -> tuple[dict[KeyPath, int], list[tuple[KeyPath, int]]]:
-    """Each key path's 1-based line, and the repeats of a key within one mapping."""
-    lines: dict[KeyPath, int] = {}
-    repeats: list[tuple[KeyPath, int]] = []
+def _load(text: str) -> tuple[Any, Lines, Repeats]:
+    """Parse once: the document, each key path's 1-based line, and repeated keys."""
+    loader = RobotLoader(text)
+    try:
+        root = loader.get_single_node()
+        data = loader.construct_document(root) if root is not None else None
+    finally:
+        loader.dispose()
+    lines: Lines = {}
+    repeats: Repeats = []
 
     def walk(node: yaml.Node, path: KeyPath) -> None:
         if isinstance(node, yaml.MappingNode):
@@ -76,10 +81,19 @@ def key_lines(text: str) -> tuple[dict[KeyPath, int], list[tuple[KeyPath, int]]]
                     lines[sub] = key_node.start_mark.line + 1
                 walk(value_node, sub)
 
-    root = yaml.compose(text, Loader=RobotLoader)
     if root is not None:
         walk(root, ())
-    return lines, repeats
+    return data, lines, repeats
+
+
+def parse(text: str) -> Any:
+    """The YAML document in `text` (raises yaml.YAMLError)."""
+    return _load(text)[0]
+
+
+def key_lines(text: str) -> tuple[Lines, Repeats]:
+    """Each key path's 1-based line, and the repeats of a key within one mapping."""
+    return _load(text)[1:]
 
 
 def printable(text: str) -> str:
@@ -109,8 +123,7 @@ def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
         reason = getattr(exc, "strerror", None) or exc  # OSError's text repeats the path
         raise ConfigError(f"{name}: cannot read robot file: {reason}") from None
     try:
-        data = parse(text)
-        lines, repeats = key_lines(text)
+        data, lines, repeats = _load(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""
