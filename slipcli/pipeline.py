@@ -5,6 +5,7 @@ The CLI calls these and prints; they compute, and raise SlipError for what a use
 
 from __future__ import annotations
 
+import numbers
 from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
@@ -183,7 +184,7 @@ class SimulateOptions:
             raise ConfigError(f"--scenario '{self.scenario}' is not one of: {', '.join(SCENARIOS)}")
         if self.terrain not in TERRAINS:
             raise ConfigError(f"--terrain '{self.terrain}' is not one of: {', '.join(TERRAINS)}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
             raise ConfigError(f"--seed must be a whole number, got {self.seed!r}")
         if not 0 <= self.seed <= MAX_SEED:
             raise ConfigError(f"--seed must be between 0 and {MAX_SEED}, got {self.seed}")

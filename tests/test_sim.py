@@ -136,6 +136,7 @@ def test_bad_simulate_options(options, message):
         {"scenario": "long", "duration_s": 3600.0},
         {"seed": 2**32 - 1, "vo_rate_hz": 1000.0, "fdr_n": 0.0, "fdr_amplitude_n": 0.0},
         {"vo_rate_hz": 0.0},
+        {"seed": np.int64(3)},
     ],
 )
 def test_simulate_options_at_the_ends_of_their_ranges_pass(options):
