@@ -16,7 +16,7 @@ from typing import Any, Literal
 import yaml
 
 from slipcli.errors import ConfigError
-from slipcli.robot_yaml import key_lines, parse, printable, read_robot_yaml, set_section_values
+from slipcli.robot_yaml import by_line, load_text, printable, read_robot_yaml, set_section_values
 
 StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
 Side = Literal["motor", "wheel"]
@@ -387,18 +387,23 @@ def _check_consistency(robot: Robot, where: Any) -> list[str]:
         )
     if log.encoder_input == "counts" and log.counts_per_rev <= 0:
         out.append(f"{where('log', 'counts_per_rev')}: must be > 0 when encoder_input is counts")
+
+    def columns(key: str) -> tuple[str, ...]:  # a column name, or a list of them
+        value = getattr(log, key)
+        return (value,) if isinstance(value, str) else tuple(value)
+
     for key in _REQUIRED_COLUMN_KEYS:
-        if not getattr(log, key).strip():
+        if not any(c.strip() for c in columns(key)):
             out.append(f"{where('log', key)}: must name a column (it is required)")
     seen: dict[str, str] = {}
     for key in _COLUMN_KEYS:
-        column = getattr(log, key)
-        if column and column in seen:
-            out.append(
-                f"{where('log', key)}: column '{column}' is already mapped to log.{seen[column]};"
-                f" each input needs its own column"
-            )
-        seen.setdefault(column, key)
+        for column in columns(key):
+            if column and column in seen:
+                out.append(
+                    f"{where('log', key)}: column '{column}' is already mapped to"
+                    f" log.{seen[column]}; each input needs its own column"
+                )
+            seen.setdefault(column, key)
     if mcap.left_joint == mcap.right_joint:
         out.append(
             f"{where('mcap', 'right_joint')}: '{mcap.right_joint}' is also mcap.left_joint;"
@@ -410,16 +415,6 @@ def _check_consistency(robot: Robot, where: Any) -> list[str]:
             f" truth needs an undriven wheel"
         )
     return out
-
-
-def _by_line(problems: list[str], source: str) -> list[str]:
-    """Problems in file order (`source:LINE: ...`); those without a line first."""
-
-    def line(problem: str) -> int:
-        number = problem[len(source) + 1 :].split(":", 1)[0]
-        return int(number) if number.isdigit() else 0
-
-    return sorted(problems, key=line)
 
 
 def load_robot(path: str | Path | None) -> Robot:
@@ -435,7 +430,7 @@ def load_robot(path: str | Path | None) -> Robot:
     try:
         robot = robot_from_mapping(data, name, lines)
     except RobotFileError as exc:
-        raise RobotFileError(_by_line(twice + exc.problems, name), name) from None
+        raise RobotFileError(by_line(twice + exc.problems, name), name) from None
     if twice:
         raise RobotFileError(twice, name)
     return robot
@@ -494,5 +489,6 @@ def set_plant_values(text: str, values: dict[str, float], source: str = "<robot 
         for key, v in values.items()
     }
     out = set_section_values(text, "robot", rendered)
-    robot_from_mapping(parse(out), source, key_lines(out)[0])  # still a valid file
+    data, lines, _ = load_text(out)
+    robot_from_mapping(data, source, lines)  # still a valid file
     return out

@@ -60,7 +60,7 @@ Lines = dict[KeyPath, int]
 Repeats = list[tuple[KeyPath, int]]
 
 
-def _load(text: str) -> tuple[Any, Lines, Repeats]:
+def load_text(text: str) -> tuple[Any, Lines, Repeats]:
     """Parse once: the document, each key path's 1-based line, and repeated keys."""
     loader = RobotLoader(text)
     try:
@@ -86,14 +86,9 @@ def _load(text: str) -> tuple[Any, Lines, Repeats]:
     return data, lines, repeats
 
 
-def parse(text: str) -> Any:
-    """The YAML document in `text` (raises yaml.YAMLError)."""
-    return _load(text)[0]
-
-
 def key_lines(text: str) -> tuple[Lines, Repeats]:
     """Each key path's 1-based line, and the repeats of a key within one mapping."""
-    return _load(text)[1:]
+    return load_text(text)[1:]
 
 
 def printable(text: str) -> str:
@@ -101,6 +96,16 @@ def printable(text: str) -> str:
     if text.isprintable():
         return text
     return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in text)
+
+
+def by_line(problems: list[str], source: str) -> list[str]:
+    """Problems in file order (`source:LINE: ...`); those without a line first."""
+
+    def line(problem: str) -> int:
+        number = problem[len(source) + 1 :].split(":", 1)[0]
+        return int(number) if number.isdigit() else 0
+
+    return sorted(problems, key=line)
 
 
 def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
@@ -123,7 +128,7 @@ def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
         reason = getattr(exc, "strerror", None) or exc  # OSError's text repeats the path
         raise ConfigError(f"{name}: cannot read robot file: {reason}") from None
     try:
-        data, lines, repeats = _load(text)
+        data, lines, repeats = load_text(text)
     except yaml.YAMLError as exc:
         mark = getattr(exc, "problem_mark", None)
         line = f":{mark.line + 1}" if mark is not None else ""

@@ -80,14 +80,6 @@ def align(log: Log, robot: Robot) -> Aligned:
             f" filter tau = {est.filter_tau_s * 1e3:g} ms (need at least"
             f" {2 / est.filter_tau_s:.3g} Hz){_time_unit_hint(log.source, median_step, robot)}"
         )
-    span_s = float(t[-1] - t[0])
-    if span_s / est.sample_time_s > MAX_ESTIMATOR_SAMPLES:
-        raise LogFormatError(
-            f"{log.source}: log spans {span_s:.6g} s, {span_s / est.sample_time_s:.3g} estimator"
-            f" steps at estimator.sample_time_s = {est.sample_time_s:g} s; at most"
-            f" {MAX_ESTIMATOR_SAMPLES:.0e} fit in memory (raise estimator.sample_time_s,"
-            f" or split the log){_time_unit_hint(log.source, median_step, robot)}"
-        )
     worst = int(np.argmax(steps))
     if steps[worst] > est.max_gap_s:
         raise LogFormatError(
@@ -104,6 +96,13 @@ def align(log: Log, robot: Robot) -> Aligned:
         )
     dt = est.sample_time_s
     n = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    if n - 1 > MAX_ESTIMATOR_SAMPLES:
+        raise LogFormatError(
+            f"{log.source}: log spans {t[-1] - t[0]:.6g} s, {n - 1:.3g} estimator steps at"
+            f" estimator.sample_time_s = {dt:g} s; at most {MAX_ESTIMATOR_SAMPLES:.0e} fit in"
+            f" memory (raise estimator.sample_time_s, or split the log)"
+            f"{_time_unit_hint(log.source, median_step, robot)}"
+        )
     if n < 2:
         raise LogFormatError(f"{log.source}: log spans {t[-1] - t[0]:.3g} s, shorter than one step")
     grid = t[0] + dt * np.arange(n)
