@@ -8,6 +8,7 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import hashlib
+import numbers
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -240,7 +241,7 @@ def run_estimate(
 MAX_SEED = 2**32 - 1
 MIN_VO_RATE_HZ = 1e-3
 # option -> (SimulateOptions field, low, high, unit); both ends allowed. The simulator
-# runs ~7,000 samples/s, so 3600 s takes about 8 minutes; VO comes at most once a sample.
+# runs 4,500-7,500 samples/s, so 3600 s takes 8-13 minutes; VO comes at most once a sample.
 SIM_RANGES: dict[str, tuple[str, float, float, str]] = {
     "--fdr": ("fdr_n", 0.0, 1e4, "N"),
     "--fdr-amplitude": ("fdr_amplitude_n", 0.0, 1e4, "N"),
@@ -273,7 +274,7 @@ class SimulateOptions:
             raise ConfigError(f"--scenario '{self.scenario}' is not one of: {', '.join(SCENARIOS)}")
         if self.terrain not in TERRAINS:
             raise ConfigError(f"--terrain '{self.terrain}' is not one of: {', '.join(TERRAINS)}")
-        if isinstance(self.seed, bool) or not isinstance(self.seed, int):
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
             raise ConfigError(f"--seed must be a whole number, got {self.seed!r}")
         if not 0 <= self.seed <= MAX_SEED:
             raise ConfigError(f"--seed must be between 0 and {MAX_SEED}, got {self.seed}")

@@ -16,7 +16,7 @@ from typing import Any, Literal
 import yaml
 
 from slipcli.errors import ConfigError
-from slipcli.robot_yaml import key_lines, parse, printable, read_robot_yaml, set_section_values
+from slipcli.robot_yaml import by_line, load_text, printable, read_robot_yaml, set_section_values
 
 StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
 Side = Literal["motor", "wheel"]
@@ -490,16 +490,6 @@ def _check_consistency(robot: Robot, where: Any) -> list[str]:
     return out
 
 
-def _by_line(problems: list[str], source: str) -> list[str]:
-    """Problems in file order (`source:LINE: ...`); those without a line first."""
-
-    def line(problem: str) -> int:
-        number = problem[len(source) + 1 :].split(":", 1)[0]
-        return int(number) if number.isdigit() else 0
-
-    return sorted(problems, key=line)
-
-
 def load_robot(path: str | Path | None) -> Robot:
     """Load and validate a robot file; None gives the built-in robot (paper Table I).
 
@@ -513,7 +503,7 @@ def load_robot(path: str | Path | None) -> Robot:
     try:
         robot = robot_from_mapping(data, name, lines)
     except RobotFileError as exc:
-        raise RobotFileError(_by_line(twice + exc.problems, name), name) from None
+        raise RobotFileError(by_line(twice + exc.problems, name), name) from None
     if twice:
         raise RobotFileError(twice, name)
     return robot
@@ -573,5 +563,6 @@ def set_plant_values(text: str, values: dict[str, float], source: str = "<robot 
         for key, v in values.items()
     }
     out = set_section_values(text, "robot", rendered)
-    robot_from_mapping(parse(out), source, key_lines(out)[0])  # still a valid file
+    data, lines, _ = load_text(out)
+    robot_from_mapping(data, source, lines)  # still a valid file
     return out

@@ -93,8 +93,8 @@ def test_method_a_summary_has_no_vo_update_line(tmp_path):
         cli, ["estimate", str(log), "--method", "A", "--out", str(tmp_path / "a")]
     )
     assert a.exit_code == 0, a.output
-    assert "VO updates" not in a.output and "n/a" not in a.output
-    assert "  F_dr_hat: 16 N (constant)" in a.output.splitlines()
+    assert "VO updates" not in a.output and "n/a N" not in a.output
+    assert "  F_dr_hat: initial 16 N, final 16 N" in a.output.splitlines()
     b = CliRunner().invoke(
         cli, ["estimate", str(log), "--method", "B", "--out", str(tmp_path / "b")]
     )

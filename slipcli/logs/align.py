@@ -140,14 +140,6 @@ def align(log: Log, robot: Robot) -> Aligned:
             f" {2 / rates.filter_tau_s:.3g} Hz); set estimator.filter_tau_s to auto or to at"
             f" least {_round_up(2 * median_step)} s in the robot file{hint}"
         )
-    span_s = float(t[-1] - t[0])
-    if span_s / rates.sample_time_s > MAX_ESTIMATOR_SAMPLES:
-        raise LogFormatError(
-            f"{log.source}: log spans {span_s:.6g} s, {span_s / rates.sample_time_s:.3g}"
-            f" estimator steps at estimator.sample_time_s = {rates.sample_time_s:g} s; at most"
-            f" {MAX_ESTIMATOR_SAMPLES:.0e} fit in memory (raise estimator.sample_time_s,"
-            f" or split the log){hint}"
-        )
     worst = int(np.argmax(steps))
     if steps[worst] > rates.max_gap_s:
         raise LogFormatError(
@@ -169,6 +161,13 @@ def align(log: Log, robot: Robot) -> Aligned:
         )
     dt = rates.sample_time_s
     n = int(np.floor((t[-1] - t[0]) / dt + 1e-9)) + 1
+    if n - 1 > MAX_ESTIMATOR_SAMPLES:
+        raise LogFormatError(
+            f"{log.source}: log spans {t[-1] - t[0]:.6g} s, {n - 1:.3g} estimator steps at"
+            f" estimator.sample_time_s = {dt:g} s; at most {MAX_ESTIMATOR_SAMPLES:.0e} fit in"
+            f" memory (raise estimator.sample_time_s, or split the log)"
+            f"{hint}"
+        )
     if n < 2:
         raise LogFormatError(f"{log.source}: log spans {t[-1] - t[0]:.3g} s, shorter than one step")
     grid = t[0] + dt * np.arange(n)
