@@ -19,6 +19,7 @@ class VoTrack:
     x_m: np.ndarray
     y_m: np.ndarray
     yaw_rad: np.ndarray
+    std_m: np.ndarray | None = None  # per-pose position 1-sigma from the message covariance
 
     def along_track_m(self) -> np.ndarray:
         """Positions projected on the direction of travel in the frame of the first pose."""

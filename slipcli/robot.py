@@ -94,6 +94,21 @@ class McapMapping:
 
 
 @dataclass(frozen=True)
+class NoiseSettings:
+    """Noise levels of the `kalman` / `smoothed` methods and the wheel_kf / wheel_rts
+    baselines: a number, or "auto" (estimated per log from the VO innovations)."""
+
+    vo_std_m: float | str = "auto"
+    accel_mps2_per_rthz: float | str = "auto"
+    fdr_walk_n_per_rts: float | str = "auto"
+    wheel_speed_std_mps: float | str = "auto"
+    slip_gain: float | str = "auto"
+    zupt_std_mps: float | str = "auto"
+    baseline_accel_mps2_per_rthz: float | str = "auto"
+    baseline_wheel_speed_std_mps: float | str = "auto"
+
+
+@dataclass(frozen=True)
 class Robot:
     name: str = "paper-table-1"
     plant: Plant = Plant()
@@ -101,12 +116,14 @@ class Robot:
     log: LogMapping = LogMapping()
     mcap: McapMapping = McapMapping()
     source: str = "<built-in>"
+    noise: NoiseSettings = NoiseSettings()
 
 
 @dataclass(frozen=True)
 class _Key:
     doc: str
     check: str = ""  # "pos" (> 0), "nonneg" (>= 0), "unit" (0 < v < 1), or "" (none)
+    # An "auto_" prefix ("auto_pos") also accepts the text "auto".
     choices: tuple[str, ...] = ()
 
 
@@ -210,6 +227,37 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             ),
         },
     ),
+    "noise": (
+        "noise",
+        {
+            "vo_std_m": _Key(
+                "VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log",
+                "auto_pos",
+            ),
+            "accel_mps2_per_rthz": _Key(
+                "kalman: white acceleration density, the force model's error [m/s^2/sqrt(Hz)]",
+                "auto_pos",
+            ),
+            "fdr_walk_n_per_rts": _Key(
+                "kalman: random-walk density of F_dr [N/sqrt(s)]", "auto_pos"
+            ),
+            "wheel_speed_std_mps": _Key(
+                "kalman: wheel-speed measurement noise at no slip, 1-sigma [m/s]", "auto_pos"
+            ),
+            "slip_gain": _Key(
+                "kalman: wheel-speed std grows by slip_gain * |V_w - V_hat| [-]", "auto_nonneg"
+            ),
+            "zupt_std_mps": _Key(
+                "kalman: zero-velocity update at rest, 1-sigma [m/s]; auto: 1 mm/s", "auto_pos"
+            ),
+            "baseline_accel_mps2_per_rthz": _Key(
+                "wheel_kf/wheel_rts: white acceleration density [m/s^2/sqrt(Hz)]", "auto_pos"
+            ),
+            "baseline_wheel_speed_std_mps": _Key(
+                "wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]", "auto_pos"
+            ),
+        },
+    ),
 }
 _TOP_KEYS = ("name", *_SCHEMA)
 
@@ -238,6 +286,12 @@ def _did_you_mean(word: str, choices: tuple[str, ...] | list[str]) -> str:
 
 
 def _coerce(value: Any, default: Any, key: _Key, where: str) -> Any:
+    if key.check.startswith("auto_"):
+        if value == "auto":
+            return value
+        if isinstance(value, str):
+            raise ConfigError(f"{where}: expected a number or 'auto', got {value!r}")
+        key, default = dataclasses.replace(key, check=key.check[5:]), 0.0
     if isinstance(default, str):
         if not isinstance(value, str):
             raise ConfigError(f"{where}: expected text, got {type(value).__name__} {value!r}")

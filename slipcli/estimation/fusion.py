@@ -1,0 +1,190 @@
+"""Noise levels for the `kalman` filter and the wheel-speed + VO baselines, and the runner
+that turns aligned arrays into a fused trajectory. Numpy only; no files.
+
+Every level is a robot-file number or "auto". Auto levels are fitted per log by maximising
+the likelihood of the VO innovations (the filter's prediction of each VO pose against the
+pose, `kalman.neg_log_likelihood`): a coordinate search over log-levels starting from
+scale-free guesses taken from the log itself (VO scatter, wheel-speed scatter, force
+scatter / M), so a 3 kg car and a 300 kg rover start in the right decade. Levels are fitted
+on the first TUNE_MAX_S of the log, then the whole log is filtered with them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slipcli.estimation.kalman import (
+    SEGMENT_S,
+    TUNE_MAX_S,
+    Levels,
+    Model,
+    Segments,
+    Trajectory,
+    forward,
+    make_segments,
+    neg_log_likelihood,
+    rebuild,
+)
+from slipcli.robot import NoiseSettings
+
+
+def fit_levels(
+    seg: Segments, model: Model, start: Levels, free: tuple[str, ...]
+) -> tuple[Levels, float]:
+    """Levels maximising the likelihood of the VO innovations: a coordinate search over the
+    log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others held."""
+    best = start
+    best_nll = neg_log_likelihood(seg, model, best)
+    if not free or int(np.sum(seg.vo_kind == 2)) < 5:
+        return best, best_nll
+    for step in (10.0, 10**0.5, 10**0.25, 10**0.125):
+        for name in free:
+            for factor in (step, 1.0 / step):
+                moved = False
+                for _ in range(4):
+                    value = getattr(best, name) * factor
+                    trial = Levels(**{**best.__dict__, name: value})
+                    nll = neg_log_likelihood(seg, model, trial)
+                    if not nll < best_nll:
+                        break
+                    best, best_nll, moved = trial, nll, True
+                if moved:
+                    break
+    return best, best_nll
+
+
+def _robust_std(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    if values.size < 3:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def vo_std_guess(vo_z: np.ndarray, wheel_x_at_vo: np.ndarray) -> float:
+    """A start for the VO noise: the scatter of second differences of VO minus wheel
+    odometry at the VO times (a white error e gives std(second difference) = sqrt(6) e)."""
+    r = vo_z - wheel_x_at_vo
+    if r.size < 5:
+        return 0.01
+    return max(_robust_std(r[2:] - 2 * r[1:-1] + r[:-2]) / np.sqrt(6.0), 1e-4)
+
+
+def resolve(setting: float | str, guess: float) -> tuple[float, bool]:
+    """(value, free): a robot-file number, or the guess to be fitted for "auto"."""
+    if setting == "auto":
+        return float(guess), True
+    return float(setting), False
+
+
+@dataclass(frozen=True)
+class Fused:
+    """A fused trajectory with the levels used and the VO updates applied."""
+
+    traj: Trajectory
+    noise: dict[str, float]
+    update_time_s: np.ndarray  # VO poses used as measurements (the anchor excluded)
+    update_dx_m: np.ndarray  # estimate minus pose before each update (-innovation)
+    update_fdr_n: np.ndarray  # F_dr_hat after each update
+    filtered: Trajectory | None = None  # the filter's too, when smoothed with filtered_too
+
+
+# Robot-file key of each Levels field, for the force-model filter and for the baseline.
+KALMAN_KEYS = {
+    "vo_std_m": "vo_std_m",
+    "accel_mps2_per_rthz": "accel_mps2_per_rthz",
+    "fdr_walk_n_per_rts": "fdr_walk_n_per_rts",
+    "wheel_speed_std_mps": "wheel_speed_std_mps",
+    "slip_gain": "slip_gain",
+    "zupt_std_mps": "zupt_std_mps",
+}
+BASELINE_KEYS = {
+    "vo_std_m": "vo_std_m",
+    "accel_mps2_per_rthz": "baseline_accel_mps2_per_rthz",
+    "wheel_speed_std_mps": "baseline_wheel_speed_std_mps",
+}
+
+
+def fuse(
+    time_s: np.ndarray,
+    dt_s: float,
+    start: int,
+    force_n: np.ndarray,
+    wheel_mps: np.ndarray,
+    still: np.ndarray,
+    model: Model,
+    vo_time_s: np.ndarray,
+    vo_x_m: np.ndarray,
+    vo_std_m: np.ndarray | None,
+    settings: NoiseSettings,
+    smoothed: bool,
+    filtered_too: bool = False,
+) -> Fused:
+    """Filter (or smooth) one log: levels resolved or fitted, then the whole log run.
+
+    `force_n` is sum F_x_hat (ignored without the force model), `wheel_mps` the mean wheel
+    speed, `still` where both wheels are still; `vo_x_m` along-track, any frame (the first
+    pose used is the anchor). Arrays on the uniform fine grid; VO at its own times."""
+    n = time_s.size
+    keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
+    n_tune = min(n, int(round(TUNE_MAX_S / dt_s)) + 1)
+    cut = (lambda a: a[:n_tune]) if n_tune < n else (lambda a: a)
+    tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
+                             cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
+    guess = _guesses(tune_seg, model, time_s, wheel_mps, start, dt_s)
+    values, free = {}, []
+    for field, default in guess.items():
+        key = keys.get(field)
+        if key is None:
+            values[field] = default
+            continue
+        setting = getattr(settings, key)
+        if field == "vo_std_m" and vo_std_m is not None and setting == "auto":
+            setting = float(np.nanmedian(vo_std_m))  # only where a pose lacks one
+        values[field], is_free = resolve(setting, default)
+        if is_free and field != "vo_std_m":  # VO noise: the guess (flat likelihood, below)
+            free.append(field)
+    levels, _ = fit_levels(tune_seg, model, Levels(**values), tuple(free))
+    seg = tune_seg if n_tune == n else make_segments(
+        time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S
+    )  # fmt: skip
+    fp = forward(seg, model, levels)
+    traj = rebuild(fp, force_n, dt_s, model, smoothed, n)
+    filtered = rebuild(fp, force_n, dt_s, model, False, n) if smoothed and filtered_too else None
+    used = np.flatnonzero(seg.vo_kind == 2)
+    noise = {key: getattr(levels, field) for field, key in keys.items()}
+    return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
+                 -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip
+
+
+def _guesses(
+    seg: Segments, model: Model, time_s: np.ndarray, wheel_mps: np.ndarray, start: int,
+    dt_s: float,
+) -> dict[str, float]:  # fmt: skip
+    """Scale-free starting levels from the log (see the module docstring)."""
+    dv = np.diff(seg.wheel_end)
+    wheel_std = max(_robust_std(dv) / np.sqrt(2.0), 1e-4)
+    accel_scatter = np.std(np.diff(seg.wheel_end)) / np.sqrt(max(np.median(seg.length_s), dt_s))
+    vo_at = seg.vo_kind > 0
+    wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[: vo_at.size]
+    vo_std = vo_std_guess(seg.vo_z[vo_at], wheel_x[vo_at])
+    force_scale = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
+    if model.force_model:
+        accel = max(0.1 * np.std(seg.mean_u) / model.mass_kg, 1e-3)
+        return {
+            "vo_std_m": vo_std,
+            "accel_mps2_per_rthz": accel,
+            "fdr_walk_n_per_rts": 0.02 * force_scale,
+            "wheel_speed_std_mps": wheel_std,
+            "slip_gain": 0.5,
+            "zupt_std_mps": 1e-3,
+        }
+    return {
+        "vo_std_m": vo_std,
+        "accel_mps2_per_rthz": max(float(accel_scatter), 1e-3),
+        "fdr_walk_n_per_rts": 1.0,  # decoupled without the force model
+        "wheel_speed_std_mps": wheel_std,
+        "slip_gain": 0.0,
+        "zupt_std_mps": 1.0,  # unused without the force model
+    }
