@@ -106,6 +106,7 @@ class NoiseSettings:
     zupt_std_mps: float | str = "auto"
     baseline_accel_mps2_per_rthz: float | str = "auto"
     baseline_wheel_speed_std_mps: float | str = "auto"
+    slip_walk_mps_per_rts: float | str = "auto"
 
 
 @dataclass(frozen=True)
@@ -231,7 +232,8 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         "noise",
         {
             "vo_std_m": _Key(
-                "VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log",
+                "VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log"
+                " (the scatter of VO minus wheel odometry)",
                 "auto_pos",
             ),
             "accel_mps2_per_rthz": _Key(
@@ -255,6 +257,10 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             ),
             "baseline_wheel_speed_std_mps": _Key(
                 "wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]", "auto_pos"
+            ),
+            "slip_walk_mps_per_rts": _Key(
+                "kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]",
+                "auto_pos",
             ),
         },
     ),

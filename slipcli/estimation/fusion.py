@@ -34,7 +34,8 @@ def fit_levels(
     seg: Segments, model: Model, start: Levels, free: tuple[str, ...]
 ) -> tuple[Levels, float]:
     """Levels maximising the likelihood of the VO innovations: a coordinate search over the
-    log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others held."""
+    log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others held, each within
+    four decades of its start."""
     best = start
     best_nll = neg_log_likelihood(seg, model, best)
     if not free or int(np.sum(seg.vo_kind == 2)) < 5:
@@ -45,6 +46,8 @@ def fit_levels(
                 moved = False
                 for _ in range(4):
                     value = getattr(best, name) * factor
+                    if not 1e-4 <= value / getattr(start, name) <= 1e4:
+                        break  # at most four decades from the guess
                     trial = Levels(**{**best.__dict__, name: value})
                     nll = neg_log_likelihood(seg, model, trial)
                     if not nll < best_nll:
@@ -98,6 +101,7 @@ KALMAN_KEYS = {
     "wheel_speed_std_mps": "wheel_speed_std_mps",
     "slip_gain": "slip_gain",
     "zupt_std_mps": "zupt_std_mps",
+    "slip_walk_mps_per_rts": "slip_walk_mps_per_rts",
 }
 BASELINE_KEYS = {
     "vo_std_m": "vo_std_m",
@@ -143,7 +147,7 @@ def fuse(
         if field == "vo_std_m" and vo_std_m is not None and setting == "auto":
             setting = float(np.nanmedian(vo_std_m))  # only where a pose lacks one
         values[field], is_free = resolve(setting, default)
-        if is_free and field != "vo_std_m":  # VO noise: the guess (flat likelihood, below)
+        if is_free and field not in ("vo_std_m", "zupt_std_mps"):  # see the docstring
             free.append(field)
     levels, _ = fit_levels(tune_seg, model, Levels(**values), tuple(free))
     seg = tune_seg if n_tune == n else make_segments(
@@ -169,6 +173,7 @@ def _guesses(
     vo_at = seg.vo_kind > 0
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[: vo_at.size]
     vo_std = vo_std_guess(seg.vo_z[vo_at], wheel_x[vo_at])
+    speed_scale = max(float(np.percentile(np.abs(seg.wheel_end), 90)), 0.01)
     force_scale = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
     if model.force_model:
         accel = max(0.1 * np.std(seg.mean_u) / model.mass_kg, 1e-3)
@@ -179,6 +184,7 @@ def _guesses(
             "wheel_speed_std_mps": wheel_std,
             "slip_gain": 0.5,
             "zupt_std_mps": 1e-3,
+            "slip_walk_mps_per_rts": 0.02 * speed_scale,
         }
     return {
         "vo_std_m": vo_std,
@@ -187,4 +193,5 @@ def _guesses(
         "wheel_speed_std_mps": wheel_std,
         "slip_gain": 0.0,
         "zupt_std_mps": 1.0,  # unused without the force model
+        "slip_walk_mps_per_rts": 1.0,  # no slip state without the force model
     }

@@ -1,10 +1,13 @@
 """`kalman` / `smoothed`: the paper's motion model (eq. (2)) as a Kalman filter, and its
 Rauch-Tung-Striebel smoother. Numpy + numba only; no files.
 
-State z = [x, V, F_dr]; input u = sum F_x_hat, the driving force observer's output (eq. (1));
+State z = [x, V, F_dr, b]; input u = sum F_x_hat, the driving force observer's output (eq. (1));
 s = direction of motion. Per fine step dt (the paper's eqs. (2), (17)):
 
     a = (u - s F_dr) / M,   x+ = x + dt V + dt^2/2 a,   V+ = V + dt a,   F_dr+ = F_dr (+ walk)
+
+and b = V_w - V, the wheels' slip velocity, a random walk (added to the paper: slip is not
+white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping wheels).
 
 Macro steps. The filter runs on a coarse grid of "segments" (about 10 ms, cut also at every
 VO pose), whose prediction integrates the fine input exactly, because the model is linear in
@@ -14,16 +17,18 @@ u: over L fine steps of a segment of length T = L dt,
     V+ = V - s T/M F_dr + (dt/M) sum_k u_k
 
 Process noise (continuous white noise, discretised exactly): white acceleration of density
-q_a (the force model's error) and a random walk of F_dr of density q_f. Only the segment
-means and covariances are stored (27 floats per segment: 3 MB per minute at 10 ms, 80 MB for
-an hour), then the fine trajectory is rebuilt from the segment states plus the integrated
-input between them; for the smoother the small mismatch at a segment's end (process noise) is
-spread linearly over the segment.
+q_a (the force model's error), random walks of F_dr (density q_f) and of b (density q_b).
+Only the segment means and covariances are stored (4 + 16 floats each, filtered and
+predicted: 115 MB for an hour at 10 ms, plus 58 MB smoothed), then the fine trajectory is
+rebuilt from the segment states plus the integrated input between them; for the smoother
+the small mismatch at a segment's end (process noise) is spread linearly over the segment.
 
 Measurements (sequential scalar updates, in this order at a segment's end):
-- wheel speed V_w (mean of both wheels, eq. (3)): z = V, variance
-  sigma_w^2 + (k_slip (V_w - V_pred))^2, so where the wheels disagree with the force model
-  (slip) they count less, and where they agree they count fully;
+- wheel speed V_w (mean of both wheels, eq. (3)): z = V + b, variance
+  sigma_w^2 + (k_slip (V_w - V_pred - b_pred))^2, so where the wheels disagree with the force
+  model (slip changing) they count less, and where they agree they count fully; where the
+  force model is poor (large q_a) V follows the wheels' changes, and b, the slow part of
+  the slip, is held by VO;
 - at rest, instead, a zero-velocity update V = 0 (rest: both wheels still for the whole
   segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a locked wheel sliding keeps |V_hat| up,
   so it is not taken for rest). At rest the body does not move: no input, no resistance;
@@ -32,7 +37,8 @@ Measurements (sequential scalar updates, in this order at a segment's end):
 F_dr_hat is kept >= 0 (projected after each step).
 
 Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input,
-no ZUPT, constant wheel variance: the constant-velocity filter of wheel speed + VO.
+no ZUPT, no slip state (z = V), constant wheel variance: the constant-velocity filter of
+wheel speed + VO (F_dr and b are then decoupled and never measured).
 """
 
 from __future__ import annotations
@@ -46,6 +52,7 @@ from slipcli.estimation.compiled import compiled
 SEGMENT_S = 0.01  # macro step of the filter
 
 TUNE_MAX_S = 1200.0  # noise levels are fitted on at most this much of the log (its start)
+N = 4  # state size: x, V, F_dr, b (the slip velocity V_w - V)
 
 
 @dataclass(frozen=True)
@@ -58,6 +65,7 @@ class Levels:
     wheel_speed_std_mps: float
     slip_gain: float
     zupt_std_mps: float
+    slip_walk_mps_per_rts: float
 
     def as_dict(self) -> dict[str, float]:
         return {k: float(v) for k, v in self.__dict__.items()}
@@ -141,46 +149,50 @@ def _segment_sums(u, still, bounds, dt, sum_u, sum_wu, mean_u, still_seg):
 
 
 @compiled
-def _scalar_update(m, P, h0, h1, h2, z, r):
+def _scalar_update(m, P, h, z, r, ph):
     """One scalar measurement z = h m + noise(r); returns (innovation, its variance)."""
-    ph0 = P[0, 0] * h0 + P[0, 1] * h1 + P[0, 2] * h2  # P h'
-    ph1 = P[1, 0] * h0 + P[1, 1] * h1 + P[1, 2] * h2
-    ph2 = P[2, 0] * h0 + P[2, 1] * h1 + P[2, 2] * h2
-    s = h0 * ph0 + h1 * ph1 + h2 * ph2 + r  # S = H P H' + R
-    nu = z - (h0 * m[0] + h1 * m[1] + h2 * m[2])  # y = z - H x
-    k0, k1, k2 = ph0 / s, ph1 / s, ph2 / s  # K = P H' / S
-    m[0] += k0 * nu  # x = x + K y
-    m[1] += k1 * nu
-    m[2] += k2 * nu
-    kk = (k0, k1, k2)
-    pp = (ph0, ph1, ph2)
-    for a in range(3):  # P = P - K S K' (= (I - K H) P)
-        for b in range(3):
-            P[a, b] -= kk[a] * pp[b]
+    for a in range(N):  # P H'
+        acc = 0.0
+        for b in range(N):
+            acc += P[a, b] * h[b]
+        ph[a] = acc
+    s = r  # S = H P H' + R
+    nu = z  # y = z - H x
+    for a in range(N):
+        s += h[a] * ph[a]
+        nu -= h[a] * m[a]
+    for a in range(N):  # x = x + K y, K = P H' / S
+        m[a] += ph[a] / s * nu
+    for a in range(N):  # P = P - K S K' (= (I - K H) P)
+        for b in range(N):
+            P[a, b] -= ph[a] * ph[b] / s
     return nu, s
 
 
 @compiled
-def _transition(phi, q, t, sgn, mass, qa, qf):
-    """Phi and Q of one segment of length t (continuous white noise, exact)."""
+def _transition(phi, q, t, sgn, mass, qa, qf, qb):
+    """Phi and Q of one segment of length t (continuous white noise, discretised exactly)."""
     c = -sgn / mass
-    phi[0, 0], phi[0, 1], phi[0, 2] = 1.0, t, c * t * t / 2.0
-    phi[1, 0], phi[1, 1], phi[1, 2] = 0.0, 1.0, c * t
-    phi[2, 0], phi[2, 1], phi[2, 2] = 0.0, 0.0, 1.0
+    phi[:, :] = 0.0
+    for a in range(N):
+        phi[a, a] = 1.0
+    phi[0, 1], phi[0, 2], phi[1, 2] = t, c * t * t / 2.0, c * t
     t2, t3 = t * t, t * t * t
+    q[:, :] = 0.0
     q[0, 0] = qa * t3 / 3.0 + qf * c * c * t2 * t3 / 20.0
     q[0, 1] = qa * t2 / 2.0 + qf * c * c * t2 * t2 / 8.0
     q[0, 2] = qf * c * t3 / 6.0
     q[1, 1] = qa * t + qf * c * c * t3 / 3.0
     q[1, 2] = qf * c * t2 / 2.0
     q[2, 2] = qf * t
+    q[3, 3] = qb * t
     q[1, 0], q[2, 0], q[2, 1] = q[0, 1], q[0, 2], q[1, 2]
 
 
 @compiled
 def _filter(
     length, sum_u, sum_wu, mean_u, still, wheel_end, vo_kind, vo_z, vo_back, vo_var,
-    mass, qa, qf, var_w, slip2, var_zupt, var_vo, v_rest, force_model, m0, p0,
+    mass, qa, qf, qb, var_w, slip2, var_zupt, var_vo, v_rest, force_model, m0, p0,
     store, m_f, p_f, m_p, p_p, sgn_out, rest_out, nu_out, s_out,
 ):  # fmt: skip
     """The forward pass over the segments; returns -2 log-likelihood of the VO innovations.
@@ -191,16 +203,15 @@ def _filter(
     """
     m = m0.copy()
     P = p0.copy()
-    phi, q = np.zeros((3, 3)), np.zeros((3, 3))
-    tmp = np.zeros((3, 3))
+    phi, q, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
+    h, ph, mt = np.zeros(N), np.zeros(N), np.zeros(N)
     nll, offset = 0.0, 0.0
-    nseg = length.size
     if vo_kind[0] == 1:
         offset = m[0] - vo_z[0]
     if store:
         m_f[0] = m
         p_f[0] = P
-    for j in range(nseg):
+    for j in range(length.size):
         v, f = m[1], m[2]
         rest = False
         sgn = 0.0
@@ -213,40 +224,51 @@ def _filter(
                     sgn = 1.0 if wheel_end[j] > 0 else -1.0
                 elif mean_u[j] != 0.0:
                     sgn = 1.0 if mean_u[j] > 0 else -1.0
-        _transition(phi, q, length[j], sgn, mass, qa, qf)
-        bu0, bu1 = 0.0, 0.0
+        _transition(phi, q, length[j], sgn, mass, qa, qf, qb)
+        for a in range(N):  # x = F x + B u
+            acc = 0.0
+            for b in range(N):
+                acc += phi[a, b] * m[b]
+            mt[a] = acc
         if force_model and not rest:
-            bu0, bu1 = sum_wu[j] / mass, sum_u[j] / mass
-        x0 = phi[0, 0] * m[0] + phi[0, 1] * m[1] + phi[0, 2] * m[2] + bu0  # x = F x + B u
-        x1 = phi[1, 1] * m[1] + phi[1, 2] * m[2] + bu1
-        m[0], m[1] = x0, x1
-        for a in range(3):  # P = F P F' + Q
-            for b in range(3):
-                tmp[a, b] = phi[a, 0] * P[0, b] + phi[a, 1] * P[1, b] + phi[a, 2] * P[2, b]
-        for a in range(3):
-            for b in range(3):
-                P[a, b] = (
-                    tmp[a, 0] * phi[b, 0] + tmp[a, 1] * phi[b, 1] + tmp[a, 2] * phi[b, 2]
-                    + q[a, b]
-                )  # fmt: skip
+            mt[0] += sum_wu[j] / mass
+            mt[1] += sum_u[j] / mass
+        m[:] = mt
+        for a in range(N):  # P = F P F' + Q
+            for b in range(N):
+                acc = 0.0
+                for c in range(N):
+                    acc += phi[a, c] * P[c, b]
+                tmp[a, b] = acc
+        for a in range(N):
+            for b in range(N):
+                acc = q[a, b]
+                for c in range(N):
+                    acc += tmp[a, c] * phi[b, c]
+                P[a, b] = acc
         if store:
             m_p[j + 1] = m
             p_p[j + 1] = P
             sgn_out[j] = sgn
             rest_out[j] = rest
+        h[:] = 0.0
         if rest:
-            _scalar_update(m, P, 0.0, 1.0, 0.0, 0.0, var_zupt)  # ZUPT: z = V = 0
+            h[1] = 1.0
+            _scalar_update(m, P, h, 0.0, var_zupt, ph)  # ZUPT: z = V = 0
         else:
-            d = wheel_end[j] - m[1]
-            _scalar_update(m, P, 0.0, 1.0, 0.0, wheel_end[j], var_w + slip2 * d * d)  # V_w
+            h[1] = 1.0
+            if force_model:
+                h[3] = 1.0  # V_w = V + b
+            d = wheel_end[j] - m[1] - h[3] * m[3]
+            _scalar_update(m, P, h, wheel_end[j], var_w + slip2 * d * d, ph)  # wheel speed
         kind = vo_kind[j + 1]
         if kind == 1:
             offset = m[0] - vo_back[j + 1] * m[1] - vo_z[j + 1]  # anchor VO's frame
         elif kind == 2:
             r = vo_var[j + 1] if vo_var[j + 1] == vo_var[j + 1] else var_vo  # NaN: not given
-            nu, s = _scalar_update(
-                m, P, 1.0, -vo_back[j + 1], 0.0, vo_z[j + 1] + offset, r
-            )  # z = x(t_vo) = x - (t - t_vo) V
+            h[:] = 0.0
+            h[0], h[1] = 1.0, -vo_back[j + 1]  # z = x(t_vo) = x - (t - t_vo) V
+            nu, s = _scalar_update(m, P, h, vo_z[j + 1] + offset, r, ph)
             nll += np.log(s) + nu * nu / s
             if store:
                 nu_out[j + 1] = nu
@@ -260,19 +282,25 @@ def _filter(
 
 
 @compiled
-def _inv3(a, out):
-    """Inverse of a symmetric positive definite 3x3 matrix (cofactors)."""
-    c00 = a[1, 1] * a[2, 2] - a[1, 2] * a[2, 1]
-    c01 = a[1, 2] * a[2, 0] - a[1, 0] * a[2, 2]
-    c02 = a[1, 0] * a[2, 1] - a[1, 1] * a[2, 0]
-    det = a[0, 0] * c00 + a[0, 1] * c01 + a[0, 2] * c02
-    out[0, 0], out[1, 0], out[2, 0] = c00 / det, c01 / det, c02 / det
-    out[0, 1] = (a[0, 2] * a[2, 1] - a[0, 1] * a[2, 2]) / det
-    out[1, 1] = (a[0, 0] * a[2, 2] - a[0, 2] * a[2, 0]) / det
-    out[2, 1] = (a[0, 1] * a[2, 0] - a[0, 0] * a[2, 1]) / det
-    out[0, 2] = (a[0, 1] * a[1, 2] - a[0, 2] * a[1, 1]) / det
-    out[1, 2] = (a[0, 2] * a[1, 0] - a[0, 0] * a[1, 2]) / det
-    out[2, 2] = (a[0, 0] * a[1, 1] - a[0, 1] * a[1, 0]) / det
+def _cholesky_solve(a, b, low, out):
+    """out = a^-1 b for a symmetric positive definite a (Cholesky, in place of low)."""
+    for i in range(N):
+        for k in range(i + 1):
+            acc = a[i, k]
+            for c in range(k):
+                acc -= low[i, c] * low[k, c]
+            low[i, k] = np.sqrt(max(acc, 1e-300)) if i == k else acc / low[k, k]
+    for col in range(b.shape[1]):
+        for i in range(N):  # L y = b
+            acc = b[i, col]
+            for c in range(i):
+                acc -= low[i, c] * out[c, col]
+            out[i, col] = acc / low[i, i]
+        for i in range(N - 1, -1, -1):  # L' x = y
+            acc = out[i, col]
+            for c in range(i + 1, N):
+                acc -= low[c, i] * out[c, col]
+            out[i, col] = acc / low[i, i]
 
 
 @compiled
@@ -281,36 +309,37 @@ def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
     nb = m_f.shape[0]
     m_s[nb - 1] = m_f[nb - 1]
     p_s[nb - 1] = p_f[nb - 1]
-    phi, q = np.zeros((3, 3)), np.zeros((3, 3))
-    inv, gain, tmp = np.zeros((3, 3)), np.zeros((3, 3)), np.zeros((3, 3))
-    dm = np.zeros(3)
+    phi, q = np.zeros((N, N)), np.zeros((N, N))
+    fp, gain_t, low, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
+    dm = np.zeros(N)
     for j in range(nb - 2, -1, -1):
-        _transition(phi, q, length[j], sgn[j], mass, 0.0, 0.0)
-        _inv3(p_p[j + 1], inv)
-        for a in range(3):  # P F'
-            for b in range(3):
-                tmp[a, b] = (
-                    p_f[j, a, 0] * phi[b, 0] + p_f[j, a, 1] * phi[b, 1] + (p_f[j, a, 2] * phi[b, 2])
-                )
-        for a in range(3):  # C = P F' Pp^-1
-            for b in range(3):
-                gain[a, b] = tmp[a, 0] * inv[0, b] + tmp[a, 1] * inv[1, b] + tmp[a, 2] * inv[2, b]
-        for a in range(3):
+        _transition(phi, q, length[j], sgn[j], mass, 0.0, 0.0, 0.0)
+        for a in range(N):  # F P
+            for b in range(N):
+                acc = 0.0
+                for c in range(N):
+                    acc += phi[a, c] * p_f[j, c, b]
+                fp[a, b] = acc
+        _cholesky_solve(p_p[j + 1], fp, low, gain_t)  # C' = Pp^-1 F P, C = P F' Pp^-1
+        for a in range(N):
             dm[a] = m_s[j + 1, a] - m_p[j + 1, a]
-        for a in range(3):  # xs = x + C (xs+ - xp+)
-            m_s[j, a] = m_f[j, a] + gain[a, 0] * dm[0] + gain[a, 1] * dm[1] + gain[a, 2] * dm[2]
-        for a in range(3):  # Ps = P + C (Ps+ - Pp+) C'
-            for b in range(3):
+        for a in range(N):  # xs = x + C (xs+ - xp+)
+            acc = m_f[j, a]
+            for c in range(N):
+                acc += gain_t[c, a] * dm[c]
+            m_s[j, a] = acc
+        for a in range(N):  # Ps = P + C (Ps+ - Pp+) C'
+            for b in range(N):
                 acc = 0.0
-                for c in range(3):
-                    acc += gain[a, c] * (p_s[j + 1, c, b] - p_p[j + 1, c, b])
+                for c in range(N):
+                    acc += gain_t[c, a] * (p_s[j + 1, c, b] - p_p[j + 1, c, b])
                 tmp[a, b] = acc
-        for a in range(3):
-            for b in range(3):
-                acc = 0.0
-                for c in range(3):
-                    acc += tmp[a, c] * gain[b, c]
-                p_s[j, a, b] = p_f[j, a, b] + acc
+        for a in range(N):
+            for b in range(N):
+                acc = p_f[j, a, b]
+                for c in range(N):
+                    acc += tmp[a, c] * gain_t[c, b]
+                p_s[j, a, b] = acc
         if force_model and m_s[j, 2] < 0.0:
             m_s[j, 2] = 0.0  # F_dr >= 0
 
@@ -357,6 +386,7 @@ class Model:
     fdr0_n: float
     v0_std_mps: float
     fdr0_std_n: float
+    slip0_std_mps: float
     rest_speed_mps: float  # |V_hat| at or below this can be rest (ZUPT)
     force_model: bool = True
 
@@ -378,12 +408,13 @@ class Pass:
 
 
 def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
-    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n])
-    p0 = np.diag([1e-12, model.v0_std_mps**2, model.fdr0_std_n**2])
+    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, 0.0])
+    p0 = np.diag([1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std_mps**2])
     return (
         seg.length_s, seg.sum_u, seg.sum_wu, seg.mean_u, seg.still, seg.wheel_end,
         seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var, float(model.mass_kg),
         float(lv.accel_mps2_per_rthz) ** 2, float(lv.fdr_walk_n_per_rts) ** 2,
+        float(lv.slip_walk_mps_per_rts) ** 2,
         float(lv.wheel_speed_std_mps) ** 2, float(lv.slip_gain) ** 2,
         float(lv.zupt_std_mps) ** 2, float(lv.vo_std_m) ** 2,
         float(model.rest_speed_mps), bool(model.force_model), m0, p0,
@@ -392,7 +423,7 @@ def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
 
 def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
     """-2 log-likelihood (up to a constant) of the VO innovations: no storage, fast."""
-    e1, e3 = np.zeros((1, 3)), np.zeros((1, 3, 3))
+    e1, e3 = np.zeros((1, N)), np.zeros((1, N, N))
     z1, zb = np.zeros(1), np.zeros(1, dtype=np.bool_)
     return float(_filter(*_args(seg, model, lv), False, e1, e3, e1, e3, z1, zb, z1, z1))
 
@@ -400,8 +431,8 @@ def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
     """The filter over all segments, storing what the smoother and the rebuild need."""
     nb = seg.bounds.size
-    m_f, m_p = np.zeros((nb, 3)), np.zeros((nb, 3))
-    p_f, p_p = np.zeros((nb, 3, 3)), np.zeros((nb, 3, 3))
+    m_f, m_p = np.zeros((nb, N)), np.zeros((nb, N))
+    p_f, p_p = np.zeros((nb, N, N)), np.zeros((nb, N, N))
     m_p[0], p_p[0] = np.nan, np.nan
     sgn, rest = np.zeros(nb - 1), np.zeros(nb - 1, dtype=np.bool_)
     nu, s = np.full(nb, np.nan), np.full(nb, np.nan)

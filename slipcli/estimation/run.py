@@ -1,7 +1,9 @@
-"""`estimate(aligned, robot, method)`: Estimation A or B on aligned arrays (Fig. 5).
+"""`estimate(aligned, robot, method)`: Estimation A, B, kalman or smoothed on aligned arrays.
 
-A: driving-force observer + slip ratio estimator with a constant F_dr_hat.
+A: driving-force observer + slip ratio estimator with a constant F_dr_hat (Fig. 5).
 B: A plus the instantaneous speed observer fed by VO poses at their actual times.
+kalman: the same observer's sum F_x_hat driving eq. (2) in a Kalman filter of (x, V, F_dr)
+with wheel speed, zero-velocity and VO updates (kalman.py); smoothed: its RTS smoother.
 Wheel odometry (x_wo = (r/G) mean angle) is computed alongside as the baseline.
 
 The observer, the integrator and the slip ratios are compiled loops (numba, cached on disk
@@ -13,13 +15,20 @@ from __future__ import annotations
 
 import enum
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
-from slipcli.estimation.dfo import WheelSignals, driving_force, driving_force_reference
+from slipcli.estimation.dfo import (
+    WHEEL_STILL_MPS,
+    WheelSignals,
+    driving_force,
+    driving_force_reference,
+)
+from slipcli.estimation.fusion import fuse
+from slipcli.estimation.kalman import Model
 from slipcli.estimation.sre import (
     MotionProblem,
     MotionResult,
@@ -33,6 +42,8 @@ from slipcli.robot import Robot
 class Method(str, enum.Enum):
     A = "A"
     B = "B"
+    KALMAN = "kalman"
+    SMOOTHED = "smoothed"
 
 
 @dataclass(frozen=True)
@@ -56,6 +67,9 @@ class Estimate:
     update_fdr_n: np.ndarray
     update_full: np.ndarray
     fdr0_n: float
+    x_std_m: np.ndarray | None = None  # 1-sigma, kalman and smoothed only
+    v_std_mps: np.ndarray | None = None
+    noise: dict[str, float] = field(default_factory=dict)  # noise levels used (kalman)
 
 
 def default_method(aligned: Aligned) -> Method:
@@ -182,6 +196,8 @@ def estimate(
     """
     method = default_method(aligned) if method is None else Method(method)
     left, right = observe(aligned, robot, reference=reference)
+    if method in (Method.KALMAN, Method.SMOOTHED):
+        return _fused_estimate(aligned, robot, method, left, right)
     problem = build_problem(aligned, robot, method, (left, right))
     integrate = integrate_reference if reference else integrate_fast
     eps = robot.estimator.epsilon_mps
@@ -217,6 +233,63 @@ def estimate(
     )
 
 
+def _fused_estimate(
+    aligned: Aligned, robot: Robot, method: Method, left: WheelSignals, right: WheelSignals
+) -> Estimate:
+    """kalman / smoothed: the filter of kalman.py driven by this observer's outputs."""
+    plant, est = robot.plant, robot.estimator
+    problem = build_problem(aligned, robot, Method.A, (left, right))
+    v_wo, x_wo = wheel_odometry(aligned, left, right)
+    k0 = problem.start_index
+    still = (np.abs(left.wheel_speed_mps) < WHEEL_STILL_MPS) & (
+        np.abs(right.wheel_speed_mps) < WHEEL_STILL_MPS
+    )
+    vo = aligned.vo
+    vo_t, vo_x, vo_std = np.zeros(0), np.zeros(0), None
+    if vo is not None and vo.time_s.size >= 2:
+        vo_t, vo_x, vo_std = vo.time_s, vo.along_track_m(), vo.std_m
+    fdr0 = problem.fdr0_n
+    model = Model(
+        mass_kg=plant.mass_kg,
+        x0_m=problem.x0_m,
+        v0_mps=problem.v0_mps,
+        fdr0_n=fdr0,
+        v0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
+        fdr0_std_n=max(0.3 * fdr0, 0.01 * plant.mass_kg * 9.81),
+        slip0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
+        rest_speed_mps=est.epsilon_mps,
+    )
+    fused = fuse(aligned.time_s, aligned.dt_s, k0, problem.force_sum_n, v_wo, still, model,
+                 vo_t, vo_x, vo_std, robot.noise, smoothed=method is Method.SMOOTHED)  # fmt: skip
+    tr = fused.traj
+    x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
+    x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
+    eps = est.epsilon_mps
+    slip_l, slip_r = (slip_ratio(w.wheel_speed_mps, v, eps) for w in (left, right))
+    return Estimate(
+        method=method,
+        time_s=aligned.time_s,
+        x_m=x,
+        v_mps=v,
+        slip_l=slip_l,
+        slip_r=slip_r,
+        fdr_n=fdr,
+        moving=~tr.rest,
+        x_wo_m=x_wo,
+        v_wo_mps=v_wo,
+        force_sum_n=problem.force_sum_n,
+        start_index=k0,
+        update_time_s=fused.update_time_s,
+        update_dx_m=fused.update_dx_m,
+        update_fdr_n=fused.update_fdr_n,
+        update_full=np.ones(fused.update_time_s.size, dtype=bool),
+        fdr0_n=fdr0,
+        x_std_m=tr.x_std_m,
+        v_std_mps=tr.v_std_mps,
+        noise=fused.noise,
+    )
+
+
 def load_kernels() -> None:
     """Compile the estimator's loops (the first run after install, a few seconds) or load
     them from numba's cache, in this process. `slipcli batch` does it before starting its
@@ -224,4 +297,5 @@ def load_kernels() -> None:
     t = np.arange(20) * 1e-3
     ramp = np.linspace(0.0, 1.0, t.size)
     vo = VoTrack(t[[5, 15]], ramp[[5, 15]], np.zeros(2), np.zeros(2))
-    estimate(Aligned("warm-up", t, 1e-3, ramp, ramp, ramp, ramp, vo), Robot(), Method.B)
+    for method in (Method.B, Method.SMOOTHED):
+        estimate(Aligned("warm-up", t, 1e-3, ramp, ramp, ramp, ramp, vo), Robot(), method)
