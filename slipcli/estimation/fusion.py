@@ -29,16 +29,31 @@ from slipcli.estimation.kalman import (
 )
 from slipcli.robot import NoiseSettings
 
+# Prior spread of each fitted level around its guess, in decades (a log-normal prior: with
+# few VO poses the likelihood alone over-fits; with many it dominates).
+PRIOR_DECADES = {"vo_std_m": 0.3}
+PRIOR_DEFAULT_DECADES = 1.0
+
+
+def _objective(seg: Segments, model: Model, lv: Levels, start: Levels, free: tuple) -> float:
+    """-2 log posterior: VO-innovation likelihood plus the log-normal prior of each level."""
+    penalty = 0.0
+    for name in free:
+        spread = PRIOR_DECADES.get(name, PRIOR_DEFAULT_DECADES) * np.log(10.0)
+        penalty += (np.log(getattr(lv, name) / getattr(start, name)) / spread) ** 2
+    return neg_log_likelihood(seg, model, lv) + penalty
+
 
 def fit_levels(
     seg: Segments, model: Model, start: Levels, free: tuple[str, ...]
 ) -> tuple[Levels, float]:
-    """Levels maximising the likelihood of the VO innovations: a coordinate search over the
-    log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others held, each within
-    four decades of its start."""
+    """Levels maximising the posterior of the VO innovations (`_objective`): a coordinate
+    search over the log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others
+    held, each within four decades of its start. The order matters (a greedy search): the
+    VO noise goes last, else a large VO noise is the first "explanation" of any drift."""
     best = start
-    best_nll = neg_log_likelihood(seg, model, best)
-    if not free or int(np.sum(seg.vo_kind == 2)) < 5:
+    best_nll = _objective(seg, model, best, start, free)
+    if not free or int(np.sum(seg.vo_kind == 2)) < 3:
         return best, best_nll
     for step in (10.0, 10**0.5, 10**0.25, 10**0.125):
         for name in free:
@@ -49,7 +64,7 @@ def fit_levels(
                     if not 1e-4 <= value / getattr(start, name) <= 1e4:
                         break  # at most four decades from the guess
                     trial = Levels(**{**best.__dict__, name: value})
-                    nll = neg_log_likelihood(seg, model, trial)
+                    nll = _objective(seg, model, trial, start, free)
                     if not nll < best_nll:
                         break
                     best, best_nll, moved = trial, nll, True
@@ -87,7 +102,7 @@ class Fused:
 
     traj: Trajectory
     noise: dict[str, float]
-    update_time_s: np.ndarray  # VO poses used as measurements (the anchor excluded)
+    update_time_s: np.ndarray  # VO poses used as measurements
     update_dx_m: np.ndarray  # estimate minus pose before each update (-innovation)
     update_fdr_n: np.ndarray  # F_dr_hat after each update
     filtered: Trajectory | None = None  # the filter's too, when smoothed with filtered_too
@@ -147,8 +162,9 @@ def fuse(
         if field == "vo_std_m" and vo_std_m is not None and setting == "auto":
             setting = float(np.nanmedian(vo_std_m))  # only where a pose lacks one
         values[field], is_free = resolve(setting, default)
-        if is_free and field not in ("vo_std_m", "zupt_std_mps"):  # see the docstring
+        if is_free and field != "zupt_std_mps":
             free.append(field)
+    free.sort(key=lambda name: name == "vo_std_m")  # VO noise last: see fit_levels
     levels, _ = fit_levels(tune_seg, model, Levels(**values), tuple(free))
     seg = tune_seg if n_tune == n else make_segments(
         time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S
@@ -156,7 +172,7 @@ def fuse(
     fp = forward(seg, model, levels)
     traj = rebuild(fp, force_n, dt_s, model, smoothed, n)
     filtered = rebuild(fp, force_n, dt_s, model, False, n) if smoothed and filtered_too else None
-    used = np.flatnonzero(seg.vo_kind == 2)
+    used = np.flatnonzero(seg.vo_kind > 0)
     noise = {key: getattr(levels, field) for field, key in keys.items()}
     return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
                  -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip

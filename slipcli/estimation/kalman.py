@@ -52,7 +52,8 @@ from slipcli.estimation.compiled import compiled
 SEGMENT_S = 0.01  # macro step of the filter
 
 TUNE_MAX_S = 1200.0  # noise levels are fitted on at most this much of the log (its start)
-N = 4  # state size: x, V, F_dr, b (the slip velocity V_w - V)
+N = 5  # state size: x, V, F_dr, b (the slip velocity V_w - V), o (VO frame offset)
+VO_FRAME_STD_M = 10.0  # prior of o around the first pose's value: effectively unknown
 
 
 @dataclass(frozen=True)
@@ -205,9 +206,16 @@ def _filter(
     P = p0.copy()
     phi, q, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
     h, ph, mt = np.zeros(N), np.zeros(N), np.zeros(N)
-    nll, offset = 0.0, 0.0
-    if vo_kind[0] == 1:
-        offset = m[0] - vo_z[0]
+    nll = 0.0
+    if vo_kind[0] == 1:  # a pose at the start: o from it (its prior), then measured
+        m[4] = m[0] - vo_z[0]
+        h[:] = 0.0
+        h[0], h[4] = 1.0, -1.0
+        r = vo_var[0] if vo_var[0] == vo_var[0] else var_vo
+        nu, s = _scalar_update(m, P, h, vo_z[0], r, ph)
+        if store:
+            nu_out[0] = nu
+            s_out[0] = s
     if store:
         m_f[0] = m
         p_f[0] = P
@@ -262,14 +270,15 @@ def _filter(
             d = wheel_end[j] - m[1] - h[3] * m[3]
             _scalar_update(m, P, h, wheel_end[j], var_w + slip2 * d * d, ph)  # wheel speed
         kind = vo_kind[j + 1]
-        if kind == 1:
-            offset = m[0] - vo_back[j + 1] * m[1] - vo_z[j + 1]  # anchor VO's frame
-        elif kind == 2:
+        if kind > 0:
+            if kind == 1:  # the first pose: o's prior mean from it (VO's frame anchored)
+                m[4] = m[0] - vo_back[j + 1] * m[1] - vo_z[j + 1]
             r = vo_var[j + 1] if vo_var[j + 1] == vo_var[j + 1] else var_vo  # NaN: not given
             h[:] = 0.0
-            h[0], h[1] = 1.0, -vo_back[j + 1]  # z = x(t_vo) = x - (t - t_vo) V
-            nu, s = _scalar_update(m, P, h, vo_z[j + 1] + offset, r, ph)
-            nll += np.log(s) + nu * nu / s
+            h[0], h[1], h[4] = 1.0, -vo_back[j + 1], -1.0  # z = x(t_vo) - o = x - (t - t_vo) V - o
+            nu, s = _scalar_update(m, P, h, vo_z[j + 1], r, ph)
+            if kind == 2:
+                nll += np.log(s) + nu * nu / s
             if store:
                 nu_out[j + 1] = nu
                 s_out[j + 1] = s
@@ -408,8 +417,11 @@ class Pass:
 
 
 def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
-    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, 0.0])
-    p0 = np.diag([1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std_mps**2])
+    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, 0.0, 0.0])
+    p0 = np.diag(
+        [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std_mps**2,
+         VO_FRAME_STD_M**2]
+    )  # fmt: skip
     return (
         seg.length_s, seg.sum_u, seg.sum_wu, seg.mean_u, seg.still, seg.wheel_end,
         seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var, float(model.mass_kg),
