@@ -189,6 +189,7 @@ def _guesses(
     vo_at = seg.vo_kind > 0
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[: vo_at.size]
     vo_std = vo_std_guess(seg.vo_z[vo_at], wheel_x[vo_at])
+    has_vo = int(np.sum(seg.vo_kind == 2)) >= 1
     speed_scale = max(float(np.percentile(np.abs(seg.wheel_end), 90)), 0.01)
     force_scale = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
     if model.force_model:
@@ -200,7 +201,9 @@ def _guesses(
             "wheel_speed_std_mps": wheel_std,
             "slip_gain": 0.5,
             "zupt_std_mps": 1e-3,
-            "slip_walk_mps_per_rts": 0.02 * speed_scale,
+            # Without VO, b (slip) is unobservable: held nearly constant, so V follows the
+            # wheels' changes (and the force model's where the slip gain says so).
+            "slip_walk_mps_per_rts": (0.02 if has_vo else 4e-4) * speed_scale,
         }
     return {
         "vo_std_m": vo_std,

@@ -208,9 +208,9 @@ def _filter(
     h, ph, mt = np.zeros(N), np.zeros(N), np.zeros(N)
     nll = 0.0
     if vo_kind[0] == 1:  # a pose at the start: o from it (its prior), then measured
-        m[4] = m[0] - vo_z[0]
+        m[4] = m[0] - vo_back[0] * m[1] - vo_z[0]
         h[:] = 0.0
-        h[0], h[4] = 1.0, -1.0
+        h[0], h[1], h[4] = 1.0, -vo_back[0], -1.0
         r = vo_var[0] if vo_var[0] == vo_var[0] else var_vo
         nu, s = _scalar_update(m, P, h, vo_z[0], r, ph)
         if store:
@@ -492,4 +492,5 @@ def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: 
     rest = np.zeros(n, dtype=np.bool_)
     lengths = np.diff(bounds)
     rest[bounds[0] : bounds[-1]] = np.repeat(fp.rest, lengths)
+    rest[bounds[-1]] = fp.rest[-1] if fp.rest.size else False
     return Trajectory(x, v, f, xs, vs, rest)
