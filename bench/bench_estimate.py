@@ -1,6 +1,6 @@
-"""Benchmark of issue 3: estimator core throughput (A and B), ratio to the literal
-reference, the compiled loops' load time in a fresh process, and `slipcli estimate` end to
-end on a one-hour 1 kHz CSV (time, peak memory).
+"""Benchmark of issue 3: estimator core throughput (A, B, kalman, smoothed and the VO
+baselines), ratio to the literal reference, the compiled loops' load time in a fresh
+process, and `slipcli estimate` end to end on a one-hour 1 kHz CSV (time, peak memory).
 
 Run: python bench/bench_estimate.py [--repeat 5] [--skip-e2e]
 Prints medians; the machine is shared and noisy.
@@ -14,12 +14,14 @@ import subprocess
 import sys
 import tempfile
 import time
+import tracemalloc
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 from hour_log import hour_columns, hour_csv, time_estimate  # noqa: E402
 
+from slipcli.estimation.baselines import vo_baselines  # noqa: E402
 from slipcli.estimation.run import Method, build_problem, estimate, observe  # noqa: E402
 from slipcli.estimation.sre import integrate_fast, integrate_reference  # noqa: E402
 from slipcli.logs.align import align  # noqa: E402
@@ -98,6 +100,27 @@ def main() -> None:
             f" {n / core / 1e6:.1f} M samples/s ({core:.3f} s),"
             f" {core_ref_short / core_short:.0f}x the literal reference of both"
         )
+    for method in (Method.KALMAN, Method.SMOOTHED):
+        core = _median_time(lambda m=method: estimate(aligned, robot, m), args.repeat)
+        tracemalloc.start()
+        est = estimate(aligned, robot, method)
+        peak = tracemalloc.get_traced_memory()[1]
+        tracemalloc.stop()
+        print(
+            f"{method.value}: estimate() (observer + level fit + filter"
+            f"{' + smoother' if method is Method.SMOOTHED else ''} + rebuild)"
+            f" {n / core / 1e6:.1f} M samples/s ({core:.3f} s), peak numpy memory"
+            f" {peak / 1e6:.0f} MB"
+        )
+        print("  levels: " + ", ".join(f"{k} {v:.3g}" for k, v in est.noise.items()))
+    vo = aligned.vo
+    base = _median_time(
+        lambda: vo_baselines(aligned.time_s, est.v_wo_mps, est.x_wo_m, vo.time_s,
+                             vo.along_track_m(), None, robot.noise),
+        args.repeat,
+    )  # fmt: skip
+    rate = n / base / 1e6
+    print(f"baselines (vo_reset, wheel_kf, wheel_rts): {rate:.1f} M samples/s ({base:.3f} s)")
     if args.skip_e2e:
         return
     with tempfile.TemporaryDirectory() as tmp:

@@ -6,7 +6,8 @@ the likelihood of the VO innovations (the filter's prediction of each VO pose ag
 pose, `kalman.neg_log_likelihood`): a coordinate search over log-levels starting from
 scale-free guesses taken from the log itself (VO scatter, wheel-speed scatter, force
 scatter / M), so a 3 kg car and a 300 kg rover start in the right decade. Levels are fitted
-on the first TUNE_MAX_S of the log, then the whole log is filtered with them.
+on the log's start up to its TUNE_POSES-th VO pose (at least TUNE_MIN_S), then the whole
+log is filtered with them: each evaluation is a fast pass, but an hour has 360 000 segments.
 """
 
 from __future__ import annotations
@@ -17,7 +18,8 @@ import numpy as np
 
 from slipcli.estimation.kalman import (
     SEGMENT_S,
-    TUNE_MAX_S,
+    TUNE_MIN_S,
+    TUNE_POSES,
     Levels,
     Model,
     Segments,
@@ -147,7 +149,10 @@ def fuse(
     pose used is the anchor). Arrays on the uniform fine grid; VO at its own times."""
     n = time_s.size
     keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
-    n_tune = min(n, int(round(TUNE_MAX_S / dt_s)) + 1)
+    tune_s = TUNE_MIN_S
+    if vo_time_s.size > TUNE_POSES:
+        tune_s = max(tune_s, float(vo_time_s[TUNE_POSES] - time_s[0]))
+    n_tune = min(n, int(round(tune_s / dt_s)) + 1)
     cut = (lambda a: a[:n_tune]) if n_tune < n else (lambda a: a)
     tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
                              cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip

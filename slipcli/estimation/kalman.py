@@ -51,7 +51,8 @@ from slipcli.estimation.compiled import compiled
 
 SEGMENT_S = 0.01  # macro step of the filter
 
-TUNE_MAX_S = 1200.0  # noise levels are fitted on at most this much of the log (its start)
+TUNE_POSES = 300  # noise levels are fitted on the log's start up to this many VO poses,
+TUNE_MIN_S = 120.0  # but on at least this long a stretch (or the whole log)
 N = 5  # state size: x, V, F_dr, b (the slip velocity V_w - V), o (VO frame offset)
 VO_FRAME_STD_M = 10.0  # prior of o around the first pose's value: effectively unknown
 
@@ -106,13 +107,16 @@ def make_segments(
     n = time_s.size
     step = max(1, int(round(segment_s / dt_s)))
     regular = np.arange(start, n, step, dtype=np.int64)
+    vo_time_s = np.asarray(vo_time_s, dtype=float)
     keep = (vo_time_s >= time_s[start]) & (vo_time_s <= time_s[-1])
     vo_t, vo_x = vo_time_s[keep], vo_x_m[keep]
     vo_s = None if vo_std_m is None else vo_std_m[keep]
     vo_idx = np.searchsorted(time_s, vo_t, side="left").astype(np.int64)
     vo_idx, first = np.unique(vo_idx, return_index=True)
     vo_t, vo_x = vo_t[first], vo_x[first]
-    bounds = np.unique(np.concatenate([regular, vo_idx, np.array([n - 1], dtype=np.int64)]))
+    mask = np.zeros(n, dtype=np.bool_)
+    mask[regular], mask[vo_idx], mask[n - 1] = True, True, True
+    bounds = np.flatnonzero(mask).astype(np.int64)
     nb = bounds.size
     seg_len = np.diff(bounds).astype(float) * dt_s
     sum_u, sum_wu, mean_u = np.empty(nb - 1), np.empty(nb - 1), np.empty(nb - 1)
@@ -204,8 +208,8 @@ def _filter(
     """
     m = m0.copy()
     P = p0.copy()
-    phi, q, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
-    h, ph, mt = np.zeros(N), np.zeros(N), np.zeros(N)
+    phi, q = np.zeros((N, N)), np.zeros((N, N))
+    h, ph = np.zeros(N), np.zeros(N)
     nll = 0.0
     if vo_kind[0] == 1:  # a pose at the start: o from it (its prior), then measured
         m[4] = m[0] - vo_back[0] * m[1] - vo_z[0]
@@ -233,27 +237,21 @@ def _filter(
                 elif mean_u[j] != 0.0:
                     sgn = 1.0 if mean_u[j] > 0 else -1.0
         _transition(phi, q, length[j], sgn, mass, qa, qf, qb)
-        for a in range(N):  # x = F x + B u
-            acc = 0.0
-            for b in range(N):
-                acc += phi[a, b] * m[b]
-            mt[a] = acc
+        t01, t02, t12 = phi[0, 1], phi[0, 2], phi[1, 2]  # F: identity but for these three
+        m[0] += t01 * m[1] + t02 * m[2]  # x = F x + B u
+        m[1] += t12 * m[2]
         if force_model and not rest:
-            mt[0] += sum_wu[j] / mass
-            mt[1] += sum_u[j] / mass
-        m[:] = mt
-        for a in range(N):  # P = F P F' + Q
-            for b in range(N):
-                acc = 0.0
-                for c in range(N):
-                    acc += phi[a, c] * P[c, b]
-                tmp[a, b] = acc
+            m[0] += sum_wu[j] / mass
+            m[1] += sum_u[j] / mass
+        for b in range(N):  # P = F P F' + Q: rows (F P), then columns ((F P) F'), then Q
+            P[0, b] += t01 * P[1, b] + t02 * P[2, b]
+            P[1, b] += t12 * P[2, b]
+        for a in range(N):
+            P[a, 0] += t01 * P[a, 1] + t02 * P[a, 2]
+            P[a, 1] += t12 * P[a, 2]
         for a in range(N):
             for b in range(N):
-                acc = q[a, b]
-                for c in range(N):
-                    acc += tmp[a, c] * phi[b, c]
-                P[a, b] = acc
+                P[a, b] += q[a, b]
         if store:
             m_p[j + 1] = m
             p_p[j + 1] = P
