@@ -35,6 +35,22 @@ from slipcli.robot import NoiseSettings
 # few VO poses the likelihood alone over-fits; with many it dominates).
 PRIOR_DECADES = {"vo_std_m": 0.3}
 PRIOR_DEFAULT_DECADES = 1.0
+SLIP_TIME_S = 10.0  # the time over which the slip velocity is taken to change by its size
+
+
+def _slip_walk_guess(
+    t_vo: np.ndarray, vo_minus_wheels: np.ndarray, vo_std: float, speed_scale: float
+) -> float:
+    """A start for b's walk from how fast VO and wheel odometry part: the slip velocity's
+    size (the RMS rate of VO minus wheel odometry, less VO noise's share), over
+    sqrt(SLIP_TIME_S); kept within 0.04 % and 3 % of the speed per sqrt(s)."""
+    low, high = 4e-4 * speed_scale, 0.03 * speed_scale
+    if t_vo.size < 2:
+        return high
+    dt = np.maximum(np.diff(t_vo), 1e-3)
+    rate2 = (np.diff(vo_minus_wheels) / dt) ** 2 - 2.0 * vo_std**2 / dt**2
+    slip_speed = np.sqrt(max(float(np.median(rate2)), 0.0))
+    return float(np.clip(slip_speed / np.sqrt(SLIP_TIME_S), low, high))
 
 
 def _objective(seg: Segments, model: Model, lv: Levels, start: Levels, free: tuple) -> float:
@@ -196,6 +212,8 @@ def _guesses(
     vo_std = vo_std_guess(seg.vo_z[vo_at], wheel_x[vo_at])
     has_vo = int(np.sum(seg.vo_kind == 2)) >= 1
     speed_scale = max(float(np.percentile(np.abs(seg.wheel_end), 90)), 0.01)
+    t_vo = np.concatenate([[0.0], np.cumsum(seg.length_s)])[vo_at] - seg.vo_back_s[vo_at]
+    slip_walk = _slip_walk_guess(t_vo, seg.vo_z[vo_at] - wheel_x[vo_at], vo_std, speed_scale)
     force_scale = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
     if model.force_model:
         accel = max(0.1 * np.std(seg.mean_u) / model.mass_kg, 1e-3)
@@ -208,7 +226,7 @@ def _guesses(
             "zupt_std_mps": 1e-3,
             # Without VO, b (slip) is unobservable: held nearly constant, so V follows the
             # wheels' changes (and the force model's where the slip gain says so).
-            "slip_walk_mps_per_rts": (0.02 if has_vo else 4e-4) * speed_scale,
+            "slip_walk_mps_per_rts": slip_walk if has_vo else 4e-4 * speed_scale,
         }
     return {
         "vo_std_m": vo_std,
