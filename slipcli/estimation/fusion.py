@@ -3,11 +3,15 @@ that turns aligned arrays into a fused trajectory. Numpy only; no files.
 
 Every level is a robot-file number or "auto". Auto levels are fitted per log by maximising
 the likelihood of the VO innovations (the filter's prediction of each VO pose against the
-pose, `kalman.neg_log_likelihood`): a coordinate search over log-levels starting from
-scale-free guesses taken from the log itself (VO scatter, wheel-speed scatter, force
-scatter / M), so a 3 kg car and a 300 kg rover start in the right decade. Levels are fitted
-on the log's start up to its TUNE_POSES-th VO pose (at least TUNE_MIN_S), then the whole
-log is filtered with them: each evaluation is a fast pass, but an hour has 360 000 segments.
+pose, `kalman.neg_log_likelihood`) with a log-normal prior around scale-free guesses
+taken from the log itself (VO minus wheel odometry scatter for the VO noise, how fast they
+part for the slip walk, wheel-speed scatter, force scatter / M, F_dr_hat), so a 3 kg car
+and a 300 kg rover start in the right decade: a coordinate search over log-levels.
+The VO noise's prior is tighter (0.3 decades): the innovation likelihood alone is nearly
+flat in it (a VO noise of 26 um and one of 8 mm fitted a 10 mm-noise run about equally).
+Levels are fitted on the log's start up to its TUNE_POSES-th VO pose (at least
+TUNE_MIN_S), then the whole log is filtered with them: each evaluation is a fast pass, but
+an hour has 360 000 segments. With fewer than 3 VO measurements the guesses are used.
 """
 
 from __future__ import annotations

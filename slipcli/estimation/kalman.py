@@ -1,13 +1,14 @@
 """`kalman` / `smoothed`: the paper's motion model (eq. (2)) as a Kalman filter, and its
 Rauch-Tung-Striebel smoother. Numpy + numba only; no files.
 
-State z = [x, V, F_dr, b]; input u = sum F_x_hat, the driving force observer's output (eq. (1));
-s = direction of motion. Per fine step dt (the paper's eqs. (2), (17)):
+State z = [x, V, F_dr, b, o]; input u = sum F_x_hat, the driving force observer's output
+(eq. (1)); s = direction of motion. Per fine step dt (the paper's eqs. (2), (17)):
 
     a = (u - s F_dr) / M,   x+ = x + dt V + dt^2/2 a,   V+ = V + dt a,   F_dr+ = F_dr (+ walk)
 
 and b = V_w - V, the wheels' slip velocity, a random walk (added to the paper: slip is not
-white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping wheels).
+white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping wheels),
+and o, VO's frame offset, a constant (added: VO measures x - o).
 
 Macro steps. The filter runs on a coarse grid of "segments" (about 10 ms, cut also at every
 VO pose), whose prediction integrates the fine input exactly, because the model is linear in
@@ -18,8 +19,8 @@ u: over L fine steps of a segment of length T = L dt,
 
 Process noise (continuous white noise, discretised exactly): white acceleration of density
 q_a (the force model's error), random walks of F_dr (density q_f) and of b (density q_b).
-Only the segment means and covariances are stored (4 + 16 floats each, filtered and
-predicted: 115 MB for an hour at 10 ms, plus 58 MB smoothed), then the fine trajectory is
+Only the segment means and covariances are stored (5 + 25 floats each, filtered and
+predicted: 173 MB for an hour at 10 ms, plus 86 MB smoothed), then the fine trajectory is
 rebuilt from the segment states plus the integrated input between them; for the smoother
 the small mismatch at a segment's end (process noise) is spread linearly over the segment.
 
@@ -32,8 +33,10 @@ Measurements (sequential scalar updates, in this order at a segment's end):
 - at rest, instead, a zero-velocity update V = 0 (rest: both wheels still for the whole
   segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a locked wheel sliding keeps |V_hat| up,
   so it is not taken for rest). At rest the body does not move: no input, no resistance;
-- a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) = x - (t - t_vo) V. The first
-  pose anchors VO's frame to the estimate (as B does); later poses are measurements.
+- a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x - (t - t_vo) V - o.
+  The first pose sets o's prior mean (VO's frame anchored to the estimate, as B does) with
+  a prior std of VO_FRAME_STD_M, then is a measurement like the others; only poses after
+  the first enter the likelihood.
 F_dr_hat is kept >= 0 (projected after each step).
 
 Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input,
