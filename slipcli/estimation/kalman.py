@@ -46,6 +46,7 @@ wheel speed + VO (F_dr and b are then decoupled and never measured).
 
 from __future__ import annotations
 
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
@@ -356,12 +357,12 @@ def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
 
 @compiled
 def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, blend,
-             x_out, v_out, f_out, xs_out, vs_out):  # fmt: skip
+             x_out, v_out, f_out, xs_out, vs_out, j0, j1):  # fmt: skip
     """The fine trajectory: each segment propagated from its start state m_b[j] with the
     fine input (eqs. (2), (17)); with `blend`, the mismatch with m_end[j + 1] at the
     segment's end is spread linearly over it. Standard deviations are interpolated
-    linearly from p_a[j] (start) to p_b[j + 1] (end)."""
-    for j in range(bounds.size - 1):
+    linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1 (two threads)."""
+    for j in range(j0, j1):
         b, e = bounds[j], bounds[j + 1]
         x, v, f = m_b[j, 0], m_b[j, 1], m_b[j, 2]
         for k in range(b, e):
@@ -381,9 +382,10 @@ def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, 
                 v_out[k] += w * dv
             xs_out[k] = sx0 + w * (sx1 - sx0)
             vs_out[k] = sv0 + w * (sv1 - sv0)
-    n = bounds[-1]
-    x_out[n], v_out[n], f_out[n] = m_end[-1, 0], m_end[-1, 1], m_end[-1, 2]
-    xs_out[n], vs_out[n] = np.sqrt(p_b[-1, 0, 0]), np.sqrt(p_b[-1, 1, 1])
+    if j1 == bounds.size - 1:
+        n = bounds[-1]
+        x_out[n], v_out[n], f_out[n] = m_end[-1, 0], m_end[-1, 1], m_end[-1, 2]
+        xs_out[n], vs_out[n] = np.sqrt(p_b[-1, 0, 0]), np.sqrt(p_b[-1, 1, 1])
 
 
 @dataclass(frozen=True)
@@ -487,9 +489,12 @@ def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: 
     x, v, f = np.zeros(n), np.zeros(n), np.zeros(n)
     xs, vs = np.zeros(n), np.zeros(n)
     bounds = fp.seg.bounds
-    _rebuild(np.ascontiguousarray(force_n, dtype=float), bounds, float(dt_s),
-             float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
-             p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
+    args = (np.ascontiguousarray(force_n, dtype=float), bounds, float(dt_s),
+            float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
+            p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
+    nseg = bounds.size - 1
+    with ThreadPoolExecutor(max_workers=2) as pool:  # the loop releases the GIL
+        list(pool.map(lambda r: _rebuild(*args, *r), ((0, nseg // 2), (nseg // 2, nseg))))
     rest = np.zeros(n, dtype=np.bool_)
     lengths = np.diff(bounds)
     rest[bounds[0] : bounds[-1]] = np.repeat(fp.rest, lengths)

@@ -265,7 +265,8 @@ def _fused_estimate(
     x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
     x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
     eps = est.epsilon_mps
-    slip_l, slip_r = (slip_ratio(w.wheel_speed_mps, v, eps) for w in (left, right))
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        slip_l, slip_r = pool.map(lambda w: slip_ratio(w.wheel_speed_mps, v, eps), (left, right))
     return Estimate(
         method=method,
         time_s=aligned.time_s,
