@@ -47,14 +47,17 @@ def _slip_walk_guess(
 ) -> float:
     """A start for b's walk from how fast VO and wheel odometry part: the slip velocity's
     size (the RMS rate of VO minus wheel odometry, less VO noise's share), over
-    sqrt(SLIP_TIME_S); kept within 0.04 % and 3 % of the speed per sqrt(s)."""
+    sqrt(SLIP_TIME_S); kept within 0.04 % and 3 % of the speed per sqrt(s), and the lower
+    bound where that rate is within twice what VO noise alone gives."""
     low, high = 4e-4 * speed_scale, 0.03 * speed_scale
     if t_vo.size < 2:
         return high
     dt = np.maximum(np.diff(t_vo), 1e-3)
-    rate2 = (np.diff(vo_minus_wheels) / dt) ** 2 - 2.0 * vo_std**2 / dt**2
-    slip_speed = np.sqrt(max(float(np.median(rate2)), 0.0))
-    return float(np.clip(slip_speed / np.sqrt(SLIP_TIME_S), low, high))
+    rate2 = float(np.median((np.diff(vo_minus_wheels) / dt) ** 2))
+    noise2 = float(np.median(2.0 * vo_std**2 / dt**2))
+    if rate2 < 4.0 * noise2:
+        return low  # VO and the wheels part no faster than VO noise explains: no slip seen
+    return float(np.clip(np.sqrt(rate2 - noise2) / np.sqrt(SLIP_TIME_S), low, high))
 
 
 def _objective(seg: Segments, model: Model, lv: Levels, start: Levels, free: tuple) -> float:
