@@ -203,12 +203,12 @@ def _compare(**sim) -> dict[str, float]:
 
 
 def test_kalman_and_smoothed_beat_the_baselines_on_slippery_ground():
-    # paper run, alumina, F_dr_hat 20 % low; measured: kalman 12.0, smoothed 6.4,
+    # paper run, alumina, F_dr_hat 20 % low; measured: kalman 8.4, smoothed 5.4,
     # best causal baseline (wheel_kf) 18.3, wheel_rts 9.5 mm.
     r = _compare(scenario="paper", seed=1, vo_rate_hz=1.0, vo_noise_m=0.01)
     best_causal = min(r[name] for name in CAUSAL)
-    assert r["kalman"] < 0.75 * best_causal
-    assert r["smoothed"] < 0.8 * r["wheel_rts"]
+    assert r["kalman"] < 0.55 * best_causal
+    assert r["smoothed"] < 0.65 * r["wheel_rts"]
 
 
 def test_force_model_pays_where_vo_is_sparse():

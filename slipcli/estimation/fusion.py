@@ -52,8 +52,10 @@ def _slip_walk_guess(
     low, high = 4e-4 * speed_scale, 0.03 * speed_scale
     if t_vo.size < 2:
         return high
-    dt = np.maximum(np.diff(t_vo), 1e-3)
-    rate2 = float(np.median((np.diff(vo_minus_wheels) / dt) ** 2))
+    lag = int(np.clip(round(SLIP_TIME_S / 2 / max(np.median(np.diff(t_vo)), 1e-3)), 1,
+                      t_vo.size - 1))  # poses about 5 s apart: slip shows over noise  # fmt: skip
+    dt = np.maximum(t_vo[lag:] - t_vo[:-lag], 1e-3)
+    rate2 = float(np.median(((vo_minus_wheels[lag:] - vo_minus_wheels[:-lag]) / dt) ** 2))
     noise2 = float(np.median(2.0 * vo_std**2 / dt**2))
     if rate2 < 4.0 * noise2:
         return low  # VO and the wheels part no faster than VO noise explains: no slip seen
