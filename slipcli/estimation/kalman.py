@@ -39,9 +39,9 @@ Measurements (sequential scalar updates, in this order at a segment's end):
   the first enter the likelihood.
 F_dr_hat is kept >= 0 (projected after each step).
 
-Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input,
-no ZUPT, no slip state (z = V), constant wheel variance: the constant-velocity filter of
-wheel speed + VO (F_dr and b are then decoupled and never measured).
+Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input, no
+ZUPT, no slip state (z = V), constant wheel variance: the constant-velocity filter of wheel
+speed + VO (F_dr and b then decoupled, never measured).
 """
 
 from __future__ import annotations
@@ -54,7 +54,6 @@ import numpy as np
 from slipcli.estimation.compiled import compiled
 
 SEGMENT_S = 0.01  # macro step of the filter
-
 TUNE_POSES = 300  # noise levels are fitted on the log's start up to this many VO poses,
 TUNE_MIN_S = 120.0  # but on at least this long a stretch (or the whole log)
 N = 5  # state size: x, V, F_dr, b (the slip velocity V_w - V), o (VO frame offset)
