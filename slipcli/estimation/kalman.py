@@ -204,7 +204,6 @@ def _filter(
     store, m_f, p_f, m_p, p_p, sgn_out, rest_out, nu_out, s_out,
 ):  # fmt: skip
     """The forward pass over the segments; returns -2 log-likelihood of the VO innovations.
-
     With `store`, filtered (m_f, p_f: boundary j) and predicted (m_p, p_p: boundary j + 1
     before its updates) means and covariances, the direction s and rest flag per segment,
     and each boundary's VO innovation and its variance are written.
