@@ -72,9 +72,6 @@ class Levels:
     zupt_std_mps: float
     slip_walk_mps_per_rts: float
 
-    def as_dict(self) -> dict[str, float]:
-        return {k: float(v) for k, v in self.__dict__.items()}
-
 
 @dataclass(frozen=True)
 class Segments:
