@@ -57,3 +57,13 @@ mcap:
   truth_joint: ''  # joint name of the undriven truth wheel (JointState truth)
   truth_wheel_radius_m: 0.0  # radius of the undriven truth wheel [m]; range 0 .. 5
   time_source: header  # header: message header.stamp (default); log: the recorder's log time
+noise:
+  vo_std_m: auto  # VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log (the scatter of VO minus wheel odometry); range 1e-06 .. 100
+  accel_mps2_per_rthz: auto  # kalman: white acceleration density, the force model's error [m/s^2/sqrt(Hz)]; range 1e-06 .. 100
+  fdr_walk_n_per_rts: auto  # kalman: random-walk density of F_dr [N/sqrt(s)]; range 1e-06 .. 10000
+  wheel_speed_std_mps: auto  # kalman: wheel-speed measurement noise at no slip, 1-sigma [m/s]; range 1e-06 .. 10
+  slip_gain: auto  # kalman: wheel-speed std grows by slip_gain * |V_w - V_hat| [-]; range 0 .. 100
+  zupt_std_mps: auto  # kalman: zero-velocity update at rest, 1-sigma [m/s]; auto: 1 mm/s; range 1e-06 .. 1
+  baseline_accel_mps2_per_rthz: auto  # wheel_kf/wheel_rts: white acceleration density [m/s^2/sqrt(Hz)]; range 1e-06 .. 100
+  baseline_wheel_speed_std_mps: auto  # wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]; range 1e-06 .. 10
+  slip_walk_mps_per_rts: auto  # kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]; range 1e-06 .. 10

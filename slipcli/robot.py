@@ -106,6 +106,22 @@ class McapMapping:
 
 
 @dataclass(frozen=True)
+class NoiseSettings:
+    """Noise levels of the `kalman` / `smoothed` methods and the wheel_kf / wheel_rts
+    baselines: a number, or "auto" (estimated per log from the VO innovations)."""
+
+    vo_std_m: float | str = "auto"
+    accel_mps2_per_rthz: float | str = "auto"
+    fdr_walk_n_per_rts: float | str = "auto"
+    wheel_speed_std_mps: float | str = "auto"
+    slip_gain: float | str = "auto"
+    zupt_std_mps: float | str = "auto"
+    baseline_accel_mps2_per_rthz: float | str = "auto"
+    baseline_wheel_speed_std_mps: float | str = "auto"
+    slip_walk_mps_per_rts: float | str = "auto"
+
+
+@dataclass(frozen=True)
 class Robot:
     name: str = "paper-table-1"
     plant: Plant = Plant()
@@ -113,13 +129,15 @@ class Robot:
     log: LogMapping = LogMapping()
     mcap: McapMapping = McapMapping()
     source: str = "<built-in>"
+    noise: NoiseSettings = NoiseSettings()
 
 
 @dataclass(frozen=True)
 class _Key:
     doc: str
     check: str = ""  # "pos" (> 0), "nonneg" (>= 0), "unit" (0 < v < 1), or "" (none)
-    # also "auto_pos" (> 0 or the word auto) and "columns" (a column name or a list of them)
+    # An "auto_" prefix ("auto_pos") also accepts the text "auto"; "columns": a column name or
+    # a list of them.
     choices: tuple[str, ...] = ()
     low: float | None = None  # physical range of a number, both ends included
     high: float | None = None
@@ -301,6 +319,66 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             ),
         },
     ),
+    "noise": (
+        "noise",
+        {
+            "vo_std_m": _Key(
+                "VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log"
+                " (the scatter of VO minus wheel odometry)",
+                "auto_pos",
+                low=1e-06,
+                high=100.0,
+            ),
+            "accel_mps2_per_rthz": _Key(
+                "kalman: white acceleration density, the force model's error [m/s^2/sqrt(Hz)]",
+                "auto_pos",
+                low=1e-06,
+                high=100.0,
+            ),
+            "fdr_walk_n_per_rts": _Key(
+                "kalman: random-walk density of F_dr [N/sqrt(s)]",
+                "auto_pos",
+                low=1e-06,
+                high=10000.0,
+            ),
+            "wheel_speed_std_mps": _Key(
+                "kalman: wheel-speed measurement noise at no slip, 1-sigma [m/s]",
+                "auto_pos",
+                low=1e-06,
+                high=10.0,
+            ),
+            "slip_gain": _Key(
+                "kalman: wheel-speed std grows by slip_gain * |V_w - V_hat| [-]",
+                "auto_nonneg",
+                low=0.0,
+                high=100.0,
+            ),
+            "zupt_std_mps": _Key(
+                "kalman: zero-velocity update at rest, 1-sigma [m/s]; auto: 1 mm/s",
+                "auto_pos",
+                low=1e-06,
+                high=1.0,
+            ),
+            "baseline_accel_mps2_per_rthz": _Key(
+                "wheel_kf/wheel_rts: white acceleration density [m/s^2/sqrt(Hz)]",
+                "auto_pos",
+                low=1e-06,
+                high=100.0,
+            ),
+            "baseline_wheel_speed_std_mps": _Key(
+                "wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]",
+                "auto_pos",
+                low=1e-06,
+                high=10.0,
+            ),
+            "slip_walk_mps_per_rts": _Key(
+                "kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]",
+                "auto_pos",
+                low=1e-06,
+                high=10.0,
+            ),
+        },
+    ),
 }
 _TOP_KEYS = ("name", *_SCHEMA)
 
@@ -345,10 +423,12 @@ def _did_you_mean(word: str, choices: tuple[str, ...] | list[str]) -> str:
 
 
 def _coerce(value: Any, default: Any, key: _Key, where: str) -> Any:
-    if key.check == "auto_pos":
+    if key.check.startswith("auto_"):
         if value == "auto":
             return value
-        return _coerce(value, 0.0, dataclasses.replace(key, check="pos"), where)
+        if isinstance(value, str):
+            raise ConfigError(f"{where}: expected a number or 'auto', got {value!r}")
+        key, default = dataclasses.replace(key, check=key.check[5:]), 0.0
     if key.check == "columns":
         names = [value] if isinstance(value, str) else value
         if not isinstance(names, list) or not names or not all(isinstance(c, str) for c in names):

@@ -45,19 +45,21 @@ class Scored:
 
 
 def baseline_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[Scored]:
-    """The VO baselines on the estimate's time base, from the same wheel speeds and the same
-    fused VO poses (those inside the estimated span); none without VO."""
+    """The VO baselines (vo_reset, wheel_kf, wheel_rts) on the estimate's time base, from the
+    same wheel speeds and the same fused VO poses (those inside the estimated span), with the
+    robot's `noise` settings; none without VO. Plain wheel odometry comes with the estimate."""
     vo, t = aligned.vo, est.time_s
     if vo is None:
         return []
     inside = (vo.time_s >= t[est.start_index]) & (vo.time_s <= t[-1])
     if np.count_nonzero(inside) < 2:
         return []
-    along = vo.along_track_m()[inside]
+    std = None if vo.std_m is None else vo.std_m[inside]
     tracks = vo_baselines(
-        t, est.v_wo_mps, est.x_wo_m, vo.time_s[inside], along - along[0], None, robot
-    )
-    return [Scored(tr.name, tr.x_m, tr.v_mps) for tr in tracks]
+        t, est.v_wo_mps, est.x_wo_m, vo.time_s[inside], vo.along_track_m()[inside], std,
+        robot.noise,
+    )  # fmt: skip
+    return [Scored(tr.name, tr.x_m, tr.v_mps) for tr in tracks if tr.name != "wheel_odometry"]
 
 
 def error_stats(error: np.ndarray, unit: str = "m") -> dict[str, float]:
@@ -97,7 +99,8 @@ def split_vo(vo: VoTrack | None, every: int | None) -> tuple[VoTrack | None, VoT
     held = (index % every == every - 1) & (index > 0)
 
     def pick(mask: np.ndarray) -> VoTrack:
-        return VoTrack(vo.time_s[mask], vo.x_m[mask], vo.y_m[mask], vo.yaw_rad[mask])
+        std = None if vo.std_m is None else vo.std_m[mask]
+        return VoTrack(vo.time_s[mask], vo.x_m[mask], vo.y_m[mask], vo.yaw_rad[mask], std)
 
     return pick(~held), pick(held)
 

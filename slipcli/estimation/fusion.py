@@ -1,0 +1,248 @@
+"""Noise levels for the `kalman` filter and the wheel-speed + VO baselines, and the runner
+that turns aligned arrays into a fused trajectory. Numpy only; no files.
+
+Every level is a robot-file number or "auto". Auto levels are fitted per log by maximising
+the likelihood of the VO innovations (the filter's prediction of each VO pose against the
+pose, `kalman.neg_log_likelihood`) with a log-normal prior around scale-free guesses
+taken from the log itself (VO minus wheel odometry scatter for the VO noise, how fast they
+part for the slip walk, wheel-speed scatter, force scatter / M, F_dr_hat), so a 3 kg car
+and a 300 kg rover start in the right decade: a coordinate search over log-levels.
+The VO noise's prior is tighter (0.3 decades): the innovation likelihood alone is nearly
+flat in it (a VO noise of 26 um and one of 8 mm fitted a 10 mm-noise run about equally).
+Levels are fitted on the log's start up to its TUNE_POSES-th VO pose (at least
+TUNE_MIN_S), then the whole log is filtered with them: each evaluation is a fast pass, but
+an hour has 360 000 segments. With fewer than 3 VO measurements the guesses are used.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slipcli.estimation.kalman import (
+    SEGMENT_S,
+    TUNE_MIN_S,
+    TUNE_POSES,
+    Levels,
+    Model,
+    Segments,
+    Trajectory,
+    forward,
+    make_segments,
+    neg_log_likelihood,
+    rebuild,
+)
+from slipcli.robot import NoiseSettings
+
+# Prior spread of each fitted level around its guess, in decades (a log-normal prior: with
+# few VO poses the likelihood alone over-fits; with many it dominates).
+PRIOR_DECADES = {"vo_std_m": 0.3}
+PRIOR_DEFAULT_DECADES = 1.0
+SLIP_TIME_S = 10.0  # the time over which the slip velocity is taken to change by its size
+
+
+def _slip_walk_guess(
+    t_vo: np.ndarray, vo_minus_wheels: np.ndarray, vo_std: float, speed_scale: float
+) -> float:
+    """A start for b's walk from how fast VO and wheel odometry part: the slip velocity's
+    size (the RMS rate of VO minus wheel odometry, less VO noise's share), over
+    sqrt(SLIP_TIME_S); kept within 0.04 % and 3 % of the speed per sqrt(s), and the lower
+    bound where that rate is within twice what VO noise alone gives."""
+    low, high = 4e-4 * speed_scale, 0.03 * speed_scale
+    if t_vo.size < 2:
+        return high
+    lag = int(np.clip(round(SLIP_TIME_S / 2 / max(np.median(np.diff(t_vo)), 1e-3)), 1,
+                      t_vo.size - 1))  # poses about 5 s apart: slip shows over noise  # fmt: skip
+    dt = np.maximum(t_vo[lag:] - t_vo[:-lag], 1e-3)
+    rate2 = float(np.median(((vo_minus_wheels[lag:] - vo_minus_wheels[:-lag]) / dt) ** 2))
+    noise2 = float(np.median(2.0 * vo_std**2 / dt**2))
+    if rate2 < 4.0 * noise2:
+        return low  # VO and the wheels part no faster than VO noise explains: no slip seen
+    return float(np.clip(np.sqrt(rate2 - noise2) / np.sqrt(SLIP_TIME_S), low, high))
+
+
+def _objective(seg: Segments, model: Model, lv: Levels, start: Levels, free: tuple) -> float:
+    """-2 log posterior: VO-innovation likelihood plus the log-normal prior of each level."""
+    penalty = 0.0
+    for name in free:
+        spread = PRIOR_DECADES.get(name, PRIOR_DEFAULT_DECADES) * np.log(10.0)
+        penalty += (np.log(getattr(lv, name) / getattr(start, name)) / spread) ** 2
+    return neg_log_likelihood(seg, model, lv) + penalty
+
+
+def fit_levels(
+    seg: Segments, model: Model, start: Levels, free: tuple[str, ...]
+) -> tuple[Levels, float]:
+    """Levels maximising the posterior of the VO innovations (`_objective`): a coordinate
+    search over the log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others
+    held, each within four decades of its start. The order matters (a greedy search): the
+    VO noise goes last, else a large VO noise is the first "explanation" of any drift."""
+    best = start
+    best_nll = _objective(seg, model, best, start, free)
+    if not free or int(np.sum(seg.vo_kind == 2)) < 3:
+        return best, best_nll
+    for step in (10.0, 10**0.5, 10**0.25, 10**0.125):
+        for name in free:
+            for factor in (step, 1.0 / step):
+                moved = False
+                for _ in range(4):
+                    value = getattr(best, name) * factor
+                    if not 1e-4 <= value / getattr(start, name) <= 1e4:
+                        break  # at most four decades from the guess
+                    trial = Levels(**{**best.__dict__, name: value})
+                    nll = _objective(seg, model, trial, start, free)
+                    if not nll < best_nll:
+                        break
+                    best, best_nll, moved = trial, nll, True
+                if moved:
+                    break
+    return best, best_nll
+
+
+def _robust_std(values: np.ndarray) -> float:
+    values = values[np.isfinite(values)]
+    if values.size < 3:
+        return 0.0
+    return float(1.4826 * np.median(np.abs(values - np.median(values))))
+
+
+def vo_std_guess(vo_z: np.ndarray, wheel_x_at_vo: np.ndarray) -> float:
+    """A start for the VO noise: the scatter of second differences of VO minus wheel
+    odometry at the VO times (a white error e gives std(second difference) = sqrt(6) e)."""
+    r = vo_z - wheel_x_at_vo
+    if r.size < 5:
+        return 0.01
+    return max(_robust_std(r[2:] - 2 * r[1:-1] + r[:-2]) / np.sqrt(6.0), 1e-4)
+
+
+def resolve(setting: float | str, guess: float) -> tuple[float, bool]:
+    """(value, free): a robot-file number, or the guess to be fitted for "auto"."""
+    if setting == "auto":
+        return float(guess), True
+    return float(setting), False
+
+
+@dataclass(frozen=True)
+class Fused:
+    """A fused trajectory with the levels used and the VO updates applied."""
+
+    traj: Trajectory
+    noise: dict[str, float]
+    update_time_s: np.ndarray  # VO poses used as measurements
+    update_dx_m: np.ndarray  # estimate minus pose before each update (-innovation)
+    update_fdr_n: np.ndarray  # F_dr_hat after each update
+    filtered: Trajectory | None = None  # the filter's too, when smoothed with filtered_too
+
+
+# Robot-file key of each Levels field, for the force-model filter and for the baseline.
+KALMAN_KEYS = {
+    "vo_std_m": "vo_std_m",
+    "accel_mps2_per_rthz": "accel_mps2_per_rthz",
+    "fdr_walk_n_per_rts": "fdr_walk_n_per_rts",
+    "wheel_speed_std_mps": "wheel_speed_std_mps",
+    "slip_gain": "slip_gain",
+    "zupt_std_mps": "zupt_std_mps",
+    "slip_walk_mps_per_rts": "slip_walk_mps_per_rts",
+}
+BASELINE_KEYS = {
+    "vo_std_m": "vo_std_m",
+    "accel_mps2_per_rthz": "baseline_accel_mps2_per_rthz",
+    "wheel_speed_std_mps": "baseline_wheel_speed_std_mps",
+}
+
+
+def fuse(
+    time_s: np.ndarray,
+    dt_s: float,
+    start: int,
+    force_n: np.ndarray,
+    wheel_mps: np.ndarray,
+    still: np.ndarray,
+    model: Model,
+    vo_time_s: np.ndarray,
+    vo_x_m: np.ndarray,
+    vo_std_m: np.ndarray | None,
+    settings: NoiseSettings,
+    smoothed: bool,
+    filtered_too: bool = False,
+) -> Fused:
+    """Filter (or smooth) one log: levels resolved or fitted, then the whole log run.
+
+    `force_n` is sum F_x_hat (ignored without the force model), `wheel_mps` the mean wheel
+    speed, `still` where both wheels are still; `vo_x_m` along-track, any frame (the first
+    pose used is the anchor). Arrays on the uniform fine grid; VO at its own times."""
+    n = time_s.size
+    keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
+    tune_s = TUNE_MIN_S
+    if vo_time_s.size > TUNE_POSES:
+        tune_s = max(tune_s, float(vo_time_s[TUNE_POSES] - time_s[0]))
+    n_tune = min(n, int(round(tune_s / dt_s)) + 1)
+    cut = (lambda a: a[:n_tune]) if n_tune < n else (lambda a: a)
+    tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
+                             cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
+    guess = _guesses(tune_seg, model, time_s, wheel_mps, start, dt_s)
+    values, free = {}, []
+    for field, default in guess.items():
+        key = keys.get(field)
+        if key is None:
+            values[field] = default
+            continue
+        setting = getattr(settings, key)
+        if field == "vo_std_m" and vo_std_m is not None and setting == "auto":
+            setting = float(np.nanmedian(vo_std_m))  # only where a pose lacks one
+        values[field], is_free = resolve(setting, default)
+        if is_free and field != "zupt_std_mps":
+            free.append(field)
+    free.sort(key=lambda name: name == "vo_std_m")  # VO noise last: see fit_levels
+    levels, _ = fit_levels(tune_seg, model, Levels(**values), tuple(free))
+    seg = tune_seg if n_tune == n else make_segments(
+        time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S
+    )  # fmt: skip
+    fp = forward(seg, model, levels)
+    traj = rebuild(fp, force_n, dt_s, model, smoothed, n)
+    filtered = rebuild(fp, force_n, dt_s, model, False, n) if smoothed and filtered_too else None
+    used = np.flatnonzero(seg.vo_kind > 0)
+    noise = {key: getattr(levels, field) for field, key in keys.items()}
+    return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
+                 -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip
+
+
+def _guesses(
+    seg: Segments, model: Model, time_s: np.ndarray, wheel_mps: np.ndarray, start: int,
+    dt_s: float,
+) -> dict[str, float]:  # fmt: skip
+    """Scale-free starting levels from the log (see the module docstring)."""
+    dv = np.diff(seg.wheel_end)
+    wheel_std = max(_robust_std(dv) / np.sqrt(2.0), 1e-4)
+    accel_scatter = np.std(np.diff(seg.wheel_end)) / np.sqrt(max(np.median(seg.length_s), dt_s))
+    vo_at = seg.vo_kind > 0
+    wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[: vo_at.size]
+    vo_std = vo_std_guess(seg.vo_z[vo_at], wheel_x[vo_at])
+    has_vo = int(np.sum(seg.vo_kind == 2)) >= 1
+    speed_scale = max(float(np.percentile(np.abs(seg.wheel_end), 90)), 0.01)
+    t_vo = np.concatenate([[0.0], np.cumsum(seg.length_s)])[vo_at] - seg.vo_back_s[vo_at]
+    slip_walk = _slip_walk_guess(t_vo, seg.vo_z[vo_at] - wheel_x[vo_at], vo_std, speed_scale)
+    force_scale = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
+    if model.force_model:
+        accel = max(0.1 * np.std(seg.mean_u) / model.mass_kg, 1e-3)
+        return {
+            "vo_std_m": vo_std,
+            "accel_mps2_per_rthz": accel,
+            "fdr_walk_n_per_rts": 0.02 * force_scale,
+            "wheel_speed_std_mps": wheel_std,
+            "slip_gain": 0.5,
+            "zupt_std_mps": 1e-3,
+            # Without VO, b (slip) is unobservable: held nearly constant, so V follows the
+            # wheels' changes (and the force model's where the slip gain says so).
+            "slip_walk_mps_per_rts": slip_walk if has_vo else 4e-4 * speed_scale,
+        }
+    return {
+        "vo_std_m": vo_std,
+        "accel_mps2_per_rthz": max(float(accel_scatter), 1e-3),
+        "fdr_walk_n_per_rts": 1.0,  # decoupled without the force model
+        "wheel_speed_std_mps": wheel_std,
+        "slip_gain": 0.0,
+        "zupt_std_mps": 1.0,  # unused without the force model
+        "slip_walk_mps_per_rts": 1.0,  # no slip state without the force model
+    }
