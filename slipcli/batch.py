@@ -462,6 +462,9 @@ def run_batch(
             tick = progress(len(job_list)) if progress else (lambda _: None)
             rows = execute(job_list, jobs or os.cpu_count() or 1, client, tick, timeout_s)
             _tidy(tmp)
+            for row in rows:  # a file name that is not UTF-8: its bytes as backslash escapes
+                for key in ("run", "message"):
+                    row[key] = row[key].encode("utf-8", "backslashreplace").decode("utf-8")
             apply_checks(rows, parsed, base, tolerance)
             aggs = aggregates(rows)
             frame = pd.DataFrame([*rows, *aggs], columns=list(COLUMNS))

@@ -148,7 +148,8 @@ def run_estimate(
         progress("writing")
         write_table(trajectory_columns(est, truth, aligned.start_ns), tmp / "trajectory.csv")
         (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
-        (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
+        markdown = report_markdown(report)  # a log name that is not UTF-8: backslash escapes
+        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
         progress("plotting")
         overview_figure(est, aligned, truth, vo_interval_errors(est, aligned), tmp / "overview.png")
         if mcap_out is not None:

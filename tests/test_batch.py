@@ -381,3 +381,17 @@ def test_batch_output_never_holds_the_runs(runs, tmp_path):
         result = run(runs, "--out", out, "--force")
         assert result.exit_code == 2 and problem in result.output, result.output
     assert _digest(runs) == before
+
+
+def test_file_name_that_is_not_utf8_is_escaped_in_every_summary(runs, tmp_path, quick_plots):
+    """The batch's own files hold any name (the readers' handling of such names is theirs)."""
+    shutil.copy(runs / "paper.csv", os.fsdecode(bytes(runs) + b"/caf\xe9.csv"))
+    junit = tmp_path / "j.xml"
+    result = run(runs, "--out", tmp_path / "o", "--junit", junit)
+    assert result.exit_code == 1 and "wrote " in result.output  # broken.csv errors
+    names = [c.get("name") for c in ElementTree.parse(junit).getroot().findall("testcase")]
+    assert "caf\\udce9.csv [B]" in names
+    assert "caf\\udce9.csv" in (tmp_path / "o" / "summary.csv").read_text()
+    assert "caf\\udce9.csv" in (tmp_path / "o" / "summary.md").read_text()
+    rows = json.loads((tmp_path / "o" / "summary.json").read_text())["runs"]
+    assert len(rows) == 5 and rows[0]["run"] == "broken.csv"
