@@ -1,10 +1,9 @@
-"""Run a batch's tasks in worker processes, one process per task, so that nothing a task
-does can stop the others: a task over its time limit is killed, a worker that dies (killed,
-out of memory, a crash in compiled code) becomes that task's failure, and an interrupt of
-the parent (SIGINT, SIGTERM: any exception) kills every worker before it propagates.
-
-Workers are forked, so they inherit the compiled estimator loops; a fork costs a few ms
-against seconds per run. The same on a Dask cluster, as far as Dask allows.
+"""Run a batch's tasks in worker processes so that nothing a task does can stop the others:
+a task over its time limit is killed with its worker, a worker that dies (killed, out of
+memory, a crash in compiled code) becomes that task's failure and is replaced, and an
+interrupt of the parent (SIGINT, SIGTERM: any exception) kills every worker before it
+propagates. Workers are forked, so they inherit the compiled estimator loops.
+The same on a Dask cluster, as far as Dask allows.
 """
 
 from __future__ import annotations
@@ -14,6 +13,7 @@ import signal
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
+from dataclasses import dataclass
 from multiprocessing.connection import Connection, wait
 from typing import Any, TypeVar
 
@@ -24,13 +24,20 @@ Result = dict[str, Any]
 Failed = Callable[[Any, str], Result]  # (task, message) -> the task's error row
 
 
-def _child(fn: Callable[[Any], Result], task: Any, conn: Connection) -> None:
+def _serve(fn: Callable[[Any], Result], conn: Connection) -> None:
+    """A worker: tasks in, results out, until told to stop (None) or the parent is gone."""
     # The parent decides when workers stop: a Ctrl-C reaches the whole process group,
     # and the parent kills its workers itself.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
     signal.signal(signal.SIGTERM, signal.SIG_DFL)
-    conn.send(fn(task))
-    conn.close()
+    while True:
+        try:
+            task = conn.recv()
+        except EOFError:
+            return
+        if task is None:
+            return
+        conn.send(fn(task))
 
 
 def _death(exitcode: int | None) -> str:
@@ -43,6 +50,14 @@ def _death(exitcode: int | None) -> str:
     return f"worker exited with code {exitcode} before reporting; the run was lost"
 
 
+@dataclass
+class _Worker:
+    proc: Any
+    conn: Connection
+    index: int | None = None  # the task it is running
+    started: float = 0.0
+
+
 def run_local(
     fn: Callable[[Any], Result],
     tasks: Sequence[Any],
@@ -53,53 +68,74 @@ def run_local(
 ) -> list[Result]:
     """`fn(task)` for every task in at most `workers` processes at once; results in order.
 
-    `fn` must not raise (a raise is reported like a dead worker)."""
+    A worker runs one task at a time and keeps its warm caches for the next (a fresh
+    process per run made a batch about 30 % slower: matplotlib and numba first calls); one
+    that dies or overruns `timeout_s` is killed, its task becomes `failed(task, why)`, and a
+    fresh worker takes its place. `fn` must not raise (a raise is reported like a death)."""
     context = multiprocessing.get_context("fork")
     results: list[Result | None] = [None] * len(tasks)
     waiting = deque(range(len(tasks)))
-    running: dict[Connection, tuple[int, Any, float]] = {}
+    pool: list[_Worker] = []
 
-    def finish(conn: Connection, result: Result) -> None:
-        index, proc, _ = running.pop(conn)
-        conn.close()
-        proc.join()
-        results[index] = result
+    def spawn() -> _Worker:
+        here, there = context.Pipe()
+        proc = context.Process(target=_serve, args=(fn, there), daemon=True)
+        proc.start()
+        there.close()  # the worker holds the only other end: its death is an EOF
+        worker = _Worker(proc, here)
+        pool.append(worker)
+        return worker
+
+    def retire(worker: _Worker) -> None:
+        worker.proc.kill()
+        worker.proc.join()
+        worker.conn.close()
+        pool.remove(worker)
+
+    def finish(worker: _Worker, result: Result) -> None:
+        results[worker.index] = result
+        worker.index = None
         progress(1)
 
     try:
-        while waiting or running:
-            while waiting and len(running) < max(1, workers):
+        while waiting or any(w.index is not None for w in pool):
+            while waiting and (any(w.index is None for w in pool) or len(pool) < max(1, workers)):
+                idle = [w for w in pool if w.index is None]
+                worker = idle[0] if idle else spawn()
                 index = waiting.popleft()
-                receive, send = context.Pipe(duplex=False)
-                proc = context.Process(target=_child, args=(fn, tasks[index], send), daemon=True)
-                proc.start()
-                send.close()  # the worker holds the only write end: its death is an EOF
-                running[receive] = (index, proc, time.monotonic())
+                try:
+                    worker.conn.send(tasks[index])
+                except OSError:  # it died while idle: the task goes to another worker
+                    waiting.appendleft(index)
+                    retire(worker)
+                    continue
+                worker.index, worker.started = index, time.monotonic()
+            busy = [w for w in pool if w.index is not None]
             limit = None
             if timeout_s is not None:
-                first = min(started for _, _, started in running.values())
+                first = min(w.started for w in busy)
                 limit = max(0.0, first + timeout_s - time.monotonic())
-            for conn in wait(list(running), timeout=limit):
-                index, proc, _ = running[conn]
+            ready = wait([w.conn for w in busy], timeout=limit)
+            for worker in [w for w in busy if w.conn in ready]:
                 try:
-                    result = conn.recv()
+                    result = worker.conn.recv()
                 except (EOFError, OSError):
-                    proc.join()
-                    result = failed(tasks[index], _death(proc.exitcode))
-                finish(conn, result)
+                    worker.proc.join()
+                    result = failed(tasks[worker.index], _death(worker.proc.exitcode))
+                    finish(worker, result)
+                    retire(worker)
+                    continue
+                finish(worker, result)
             if timeout_s is not None:
                 now = time.monotonic()
-                for conn, (index, proc, started) in list(running.items()):
-                    if now - started >= timeout_s:
-                        proc.kill()
+                for worker in [w for w in busy if w.index is not None]:
+                    if now - worker.started >= timeout_s:
                         message = f"timed out after {timeout_s:g} s; the run was stopped"
-                        finish(conn, failed(tasks[index], message))
+                        finish(worker, failed(tasks[worker.index], message))
+                        retire(worker)
     finally:
-        for _, proc, _ in running.values():
-            proc.kill()
-        for conn, (_, proc, _) in running.items():
-            proc.join()
-            conn.close()
+        for worker in list(pool):  # idle ones hold nothing; busy ones: interrupted
+            retire(worker)
     return [r for r in results if r is not None]
 
 
