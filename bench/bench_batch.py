@@ -1,6 +1,6 @@
 """Benchmark of issue 6: `slipcli batch` throughput with --jobs 2 against --jobs 1 on 20
-one-minute logs (simulated once into a temporary folder), and of issue 16: the cost of one
-worker process per run (fork, pipe, join) on empty tasks.
+one-minute logs (simulated once into a temporary folder), and of issue 16: the cost per run
+of the worker machinery (timeouts, dead-worker detection) on empty tasks.
 
 Run: python bench/bench_batch.py [--runs 20] [--repeat 3]
 """
@@ -40,7 +40,7 @@ def main() -> None:
     args = parser.parse_args()
     overhead = worker_overhead_ms()
     print(
-        f"one worker process per run: median {statistics.median(overhead):.1f} ms per run"
+        f"worker machinery: median {statistics.median(overhead):.2f} ms per run"
         f" ({', '.join(f'{w:.1f}' for w in overhead)})"
     )
     with tempfile.TemporaryDirectory() as tmp:
