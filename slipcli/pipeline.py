@@ -224,7 +224,8 @@ def run_estimate(
             tmp / f"trajectory.{trajectory_format}",
         )
         (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
-        (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
+        markdown = report_markdown(report)  # a log name that is not UTF-8: backslash escapes
+        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
         progress("plotting")
         intervals = vo_interval_errors(est, aligned)
         note = None if health.ok else f"Health check failed: {health.summary()}"
