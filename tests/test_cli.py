@@ -66,7 +66,8 @@ def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
     assert result.exit_code == 0, result.output
     report = json.loads(result.output)
     assert report["method"] == "A" and report["fdr"]["final_n"] == 14.0
-    assert report["position"]["estimate"]["final_error_m"] > 1.0  # Fig. 8
+    # Fig. 8: the error accumulates (2 m without the traction bound V_hat <= V_w, 0.24 m with)
+    assert report["position"]["estimate"]["final_error_m"] > 0.2
 
 
 def test_estimate_without_truth_reports_vo_intervals(tmp_path):

@@ -121,7 +121,13 @@ def test_wheel_side_current_and_counts_convert(tmp_path, paper):
     # 4096 counts per wheel turn is coarser than the 14-bit motor encoder: 1.5 mrad at the motor
     assert np.max(np.abs(log.angle_l_rad - paper["enc_l"])) < 2 * np.pi / cpr * g
     x = estimate(log, robot, Method.A).x_m
-    assert abs(x[-1] - _estimate_x(paper)[-1]) < 0.01
+    # against the same angles in radians: the estimate depends on the encoder's resolution
+    same = dict(paper)
+    for side in ("l", "r"):
+        same[f"enc_{side}"] = np.round(paper[f"enc_{side}"] / g / (2 * np.pi) * cpr) * (
+            2 * np.pi / cpr * g
+        )
+    assert abs(x[-1] - _estimate_x(same)[-1]) < 0.01
 
 
 def test_velocity_input_integrates_to_angle(tmp_path, paper):

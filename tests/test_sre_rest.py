@@ -117,16 +117,16 @@ def test_fdr_gain_bounded_for_short_noisy_intervals(monkeypatch):
 @pytest.mark.parametrize("reference_path", [False, True])
 def test_traction_sign_bounds_v_hat_by_the_wheels(reference_path):
     """F_dr_hat 4 N low: without the bound V_hat outruns the wheels under a pushing force
-    (A's position 4 m off by the end); with it V_hat <= V_w while sum F_x_hat > 0 and
-    >= V_w while < 0 (wherever |V_w| > epsilon), and A ends within wheel odometry's error."""
+    (A's position 4 m off by the end); with it V_hat <= V_w + still while the wheels drive
+    (|V_w| > epsilon), and A ends within wheel odometry's error."""
     cols = simulated(scenario="paper", fdr_amplitude_n=0.0)
     aligned = aligned_from(cols)
     est = estimate(aligned, robot_with_fdr(12.0), Method.A, reference=reference_path)
     wheel, force, v = est.v_wo_mps, est.force_sum_n, est.v_mps
-    where = est.moving & (np.abs(wheel) > 0.01)
-    assert np.all(v[where & (force > 0)] <= wheel[where & (force > 0)])
-    assert np.all(v[where & (force < 0)] >= wheel[where & (force < 0)])
-    assert np.count_nonzero(v[where] == wheel[where]) > 1000  # the bound is active
+    still = observe(aligned, Robot())[0].still_mps
+    drives = est.moving & (wheel > 0.01) & (force >= 0.5 * 12.0)
+    assert np.all(v[drives] <= wheel[drives] + still * (1 + 1e-9))
+    assert np.count_nonzero(np.isclose(v[drives], wheel[drives] + still, rtol=0, atol=1e-12)) > 1000
     truth = truth_on_grid(est, aligned)["x_m"]
     assert 0 < est.x_m[-1] - truth[-1] <= est.x_wo_m[-1] - truth[-1]
 
@@ -236,14 +236,12 @@ def test_vo_weight_interpolates_at_the_pose_time():
 # --- slip ratios and F_x_hat against the simulator's truth ---------------------------------
 
 # (window s, slip max error, force-sum RMS error N): 1.5x the measured 0.0086/0.107,
-# 0.0150/0.214, 0.0019/0.025, 0.128/0.831 (true mean F_dr, no VO). Braking: the observer's
-# force turns negative a few ms before V_w falls below V_hat, and the traction bound then
-# lifts V_hat to V_w (0.094 without the bound).
+# 0.0150/0.214, 0.0019/0.025, 0.0935/0.831 (true mean F_dr, no VO).
 PHASES = {
     "cruise at 0.1 m/s": ((3.0, 5.9), 0.013, 0.16),
     "acceleration after the step": ((6.05, 7.0), 0.023, 0.32),
     "cruise at 0.3 m/s": ((9.0, 10.9), 0.003, 0.04),
-    "deceleration (braking slip)": ((11.03, 11.12), 0.19, 1.25),
+    "deceleration (braking slip)": ((11.03, 11.12), 0.14, 1.25),
 }
 
 

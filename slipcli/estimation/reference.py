@@ -154,12 +154,11 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     else:
                         lam[i], v_i[i], mode[i] = step
                 v = (v_i[0] + v_i[1]) / 2
-                # eq. (5): F_x = mu(lambda) N, mu odd and increasing: sgn F_x = sgn(V_w - V)
-                pushing, braking = force[k] > 0.0, force[k] < 0.0
-                if abs(wheel[k]) > p.epsilon_mps and (
-                    (pushing and v > wheel[k]) or (braking and v < wheel[k])
-                ):
-                    v = float(wheel[k])
+                # eq. (5): while the wheels drive in s, V_hat may not outrun them (but by
+                # their resolution)
+                outruns = s * (v - wheel[k]) > p.still_mps
+                if pushes and d == s and abs(wheel[k]) > p.epsilon_mps and outruns:
+                    v = float(wheel[k] + s * p.still_mps)
                     v_i, mode = [v, v], [UNSET, UNSET]
                 if s * v <= 0.0:
                     v = 0.0

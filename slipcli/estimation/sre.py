@@ -24,13 +24,13 @@ drive in s (an F_dr_hat above the truth cannot park a driving robot, and VO then
 it), and otherwise stops the robot.
 
 The traction sign (eq. (5), F_x = mu(lambda) N with mu odd and increasing through 0):
-the driving force has the sign of V_w - V, so while the wheels push the body forward
-(sum F_x_hat > 0) it cannot outrun them, and while they brake it (< 0) it cannot fall behind
-them: each moving step bounds V_hat by the mean wheel speed on that side, where |V_w| >
-epsilon (below it eq. (4) measures slip against epsilon, and wheels creeping after a stop
-carry the observer's phantom Coulomb force, whose sign says nothing about slip). The slip ratio
-estimator alone has no such bound; with F_dr_hat too low, V_hat then overtook the wheels
-(negative slip under a pushing force) and the position ran away by dF t^2 / (2M). The
+the driving force has the sign of V_w - V, so while the wheels drive the body in s (as
+above) it cannot outrun them: each such step bounds s V_hat by s V_w + still_mps (the
+wheel speed's resolution), where |V_w| > epsilon. The slip ratio estimator alone has no
+such bound; with F_dr_hat too low, V_hat overtook the wheels (negative slip under a
+pushing force) and the position ran away by dF t^2 / (2M). Only this side: the braking
+side (V >= V_w while the force brakes) lifted V_hat at the force's sign noise (coarse
+encoders make F_x_hat noisy by +-10 N) and a few ms early at the onset of braking. The
 price: while the bound holds V_hat at V_w, dx no longer grows as dF T1^2 / (2M), so the
 observer's F_dr corrections are smaller than the paper's dead-beat ones (F_dr_hat converges
 over more updates, while the position is closer to the truth; see the README).
@@ -241,10 +241,8 @@ def _integrate(
                     v = 0.0
             else:
                 v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
-                if abs(wheel[k]) > eps and (
-                    (force[k] > 0.0 and v > wheel[k]) or (force[k] < 0.0 and v < wheel[k])
-                ):
-                    v = wheel[k]  # the traction sign, eq. (5)
+                if pushes and d == s and abs(wheel[k]) > eps and s * (v - wheel[k]) > still:
+                    v = wheel[k] + s * still  # the traction sign, eq. (5), to V_w's resolution
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
                     v = 0.0
                     if not (pushes and d == s):
