@@ -40,6 +40,16 @@ def test_gzip_bomb_is_refused_with_the_limit(tmp_path):
     assert grown_kb < 1_000_000  # well under a GB
 
 
+def test_gzip_bomb_in_info(tmp_path):
+    from slipcli.logs.info import log_info
+
+    path = tmp_path / "bomb.csv.gz"
+    with gzip.open(path, "wb", compresslevel=9) as f:
+        f.write(HEADER + b"0.001,0,0,0,0\n" * 8_000_000)  # 112 MB of rows
+    with pytest.raises(LogFormatError, match=r"^\S*bomb.csv.gz: expands to more than 64 MB"):
+        log_info(path, Robot())
+
+
 def test_ordinary_csv_gz_reads_as_before(tmp_path):
     t = np.arange(2000) * 1e-3
     rows = "\n".join(f"{x:.3f},{np.sin(x):.6f},{np.cos(x):.6f},{x:.6f},{x:.6f}" for x in t)

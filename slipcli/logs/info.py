@@ -33,6 +33,7 @@ from slipcli.logs.mcap_records import (
     scan_chunk,
 )
 from slipcli.logs.mcap_types import Channel
+from slipcli.logs.table import csv_source
 from slipcli.robot import Robot
 
 
@@ -192,10 +193,12 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
         wanted = [c for c in required_columns(robot) if c in columns]
         table = pq.read_table(path, columns=wanted)
     else:
-        with pacsv.open_csv(path) as reader:
+        with csv_source(path) as source, pacsv.open_csv(source) as reader:
             columns = reader.schema.names
         wanted = [c for c in required_columns(robot) if c in columns]
-        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(include_columns=wanted))
+        options = pacsv.ConvertOptions(include_columns=wanted)
+        with csv_source(path) as source:
+            table = pacsv.read_csv(source, convert_options=options)
     rows = table.num_rows if wanted else None
     info: dict[str, Any] = {"log": str(path), "kind": "table", "columns": columns, "rows": rows}
     time_s = None
@@ -257,6 +260,8 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
         raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
     try:
         return table_info(path, robot)
+    except LogFormatError:
+        raise
     except (OSError, ValueError) as exc:
         raise LogFormatError(f"{path}: cannot read: {str(exc).splitlines()[0]}") from None
 

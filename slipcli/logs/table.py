@@ -29,15 +29,12 @@ GZIP_MAX_RATIO = 64
 GZIP_MIN_LIMIT_BYTES = 64_000_000
 
 
-class _GzipTooLarge(Exception):
-    """A .csv.gz expanding beyond its limit."""
-
-
 class _BoundedGzip(io.RawIOBase):
-    """A .csv.gz's text, raising _GzipTooLarge past `limit` bytes."""
+    """A .csv.gz's text, refused (LogFormatError, through pyarrow) past `limit` bytes."""
 
     def __init__(self, path: Path, limit: int):
         self._file = gzip.open(path, "rb")  # noqa: SIM115 (closed by close())
+        self.path = path
         self.limit = limit
         self._total = 0
 
@@ -48,7 +45,11 @@ class _BoundedGzip(io.RawIOBase):
         n = self._file.readinto(buffer)
         self._total += n
         if self._total > self.limit:
-            raise _GzipTooLarge
+            raise LogFormatError(
+                f"{self.path}: expands to more than {self.limit / 1e6:.0f} MB, slipcli's limit"
+                f" for a .csv.gz ({GZIP_MAX_RATIO}x its size, at least"
+                f" {GZIP_MIN_LIMIT_BYTES / 1e6:.0f} MB); decompress it and read the .csv"
+            )
         return n
 
     def close(self) -> None:
@@ -58,7 +59,7 @@ class _BoundedGzip(io.RawIOBase):
 
 def csv_source(path: Path) -> contextlib.AbstractContextManager[Path | _BoundedGzip]:
     """What pyarrow should read: the path, or for .csv.gz its text with the expansion bound
-    (reading past it raises _GzipTooLarge)."""
+    (reading past it raises a LogFormatError saying so)."""
     if not path.name.lower().endswith(".gz"):
         return contextlib.nullcontext(path)
     limit = max(GZIP_MAX_RATIO * path.stat().st_size, GZIP_MIN_LIMIT_BYTES)
@@ -87,13 +88,6 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
         options = pacsv.ConvertOptions(include_columns=include)
         with csv_source(path) as source:
             return pacsv.read_csv(source, convert_options=options), names
-    except _GzipTooLarge:
-        limit = max(GZIP_MAX_RATIO * path.stat().st_size, GZIP_MIN_LIMIT_BYTES)
-        raise LogFormatError(
-            f"{path}: expands to more than {limit / 1e6:.0f} MB, slipcli's limit for a .csv.gz"
-            f" ({GZIP_MAX_RATIO}x its size, at least {GZIP_MIN_LIMIT_BYTES / 1e6:.0f} MB);"
-            " decompress it and read the .csv"
-        ) from None
     except (pa.ArrowInvalid, pa.ArrowException, UnicodeDecodeError, EOFError, zlib.error) as exc:
         message = _first_line(exc)
         if "Empty CSV file" in message:
