@@ -4,20 +4,19 @@ from __future__ import annotations
 
 import gzip
 import resource
-import time
 
 import numpy as np
 import pytest
 
 from slipcli.errors import LogFormatError
-from slipcli.logs import open_log
+from slipcli.logs import open_log, table
 from slipcli.logs.table import GZIP_MAX_RATIO, GZIP_MIN_LIMIT_BYTES
 from slipcli.robot import Robot
 
 HEADER = b"t,torque_l,torque_r,enc_l,enc_r\n"
 
 
-def test_gzip_bomb_is_refused_with_the_limit(tmp_path):
+def test_gzip_bomb_is_refused_with_the_limit(tmp_path, monkeypatch):
     path = tmp_path / "bomb.csv.gz"
     with gzip.open(path, "wb", compresslevel=9) as f:
         f.write(HEADER)
@@ -27,15 +26,23 @@ def test_gzip_bomb_is_refused_with_the_limit(tmp_path):
     size = path.stat().st_size
     limit = max(GZIP_MAX_RATIO * size, GZIP_MIN_LIMIT_BYTES)
     assert limit < 700_000_000
+    read = []
+    original = table._BoundedGzip.readinto
+
+    def counted(self, buffer):
+        n = original(self, buffer)
+        read.append(self._total)
+        return n
+
+    monkeypatch.setattr(table._BoundedGzip, "readinto", counted)
     before = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss
-    start = time.perf_counter()
     with pytest.raises(
         LogFormatError,
         match=rf"bomb.csv.gz: expands to more than {limit / 1e6:.0f} MB, slipcli's limit for a"
         rf" .csv.gz \({GZIP_MAX_RATIO}x its size, at least 64 MB\)",
     ):
         open_log(path, Robot())
-    assert time.perf_counter() - start < 10
+    assert limit - 8_000_000 < max(read) <= limit  # it stopped at the limit, not after 700 MB
     grown_kb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss - before
     assert grown_kb < 1_000_000  # well under a GB
 
