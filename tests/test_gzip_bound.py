@@ -71,5 +71,8 @@ def test_corrupt_gzip_is_a_named_error(tmp_path):
     data = bytearray(gzip.compress(HEADER + b"0,0,0,0,0\n" * 1000))
     data[30:40] = b"\xff" * 10
     path.write_bytes(bytes(data))
-    with pytest.raises(LogFormatError, match=r"bad.csv.gz: "):
-        open_log(path, Robot())
+    from slipcli.logs.info import log_info
+
+    for read in (open_log, log_info):
+        with pytest.raises(LogFormatError, match=r"bad.csv.gz: not a readable gzip file \("):
+            read(path, Robot())

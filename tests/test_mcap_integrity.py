@@ -481,3 +481,14 @@ def test_bag_metadata_that_does_not_read(tmp_path, cols, text, message):
     (folder / "metadata.yaml").write_text(text)
     with pytest.raises(LogFormatError, match=message):
         open_log(folder, Robot())
+
+
+def test_info_with_a_damaged_summary_scans_the_file(tmp_path, cols):
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols)
+    data = bytearray(path.read_bytes())
+    summary_start = int.from_bytes(data[-8 - 20 : -8 - 12], "little")  # from the Footer
+    data[summary_start + 40] ^= 0xFF
+    (tmp_path / "bad_summary.mcap").write_bytes(bytes(data))
+    info = log_info(tmp_path / "bad_summary.mcap", Robot())
+    assert info["note"].startswith("summary section damaged (CRC mismatch")
+    assert info["topics"]["/joint_states"]["count"] == cols["t"].size  # counted by the scan

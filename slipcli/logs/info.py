@@ -7,9 +7,10 @@ joint topic, to list its joint names); a file without a summary is scanned.
 from __future__ import annotations
 
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -48,6 +49,29 @@ class _Summary:
     first_chunk: dict[int, int]  # channel id -> byte offset of the first chunk holding it
 
 
+_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4  # op, length, summary_start, summary_offset_start, crc
+
+
+def _summary_crc_ok(f: BinaryIO, size: int) -> bool:
+    """Whether the summary section matches the Footer's CRC of it (True if the file has no
+    Footer, no summary, or no stored CRC: mcap's reader then decides)."""
+    footer_at = size - len(MAGIC) - _FOOTER_BYTES
+    if footer_at < len(MAGIC):
+        return True
+    f.seek(footer_at)
+    footer = f.read(_FOOTER_BYTES)
+    if footer[0] != 0x02 or f.read(len(MAGIC)) != MAGIC:
+        return True
+    start, _, crc = struct.unpack_from("<QQI", footer, 9)
+    if start == 0 or crc == 0:
+        return True
+    if not len(MAGIC) <= start <= footer_at:
+        return False
+    f.seek(start)
+    # the CRC covers the summary and the Footer up to its own crc field
+    return zlib.crc32(f.read(footer_at + _FOOTER_BYTES - 4 - start)) == crc
+
+
 def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
     """The file's summary, or None and why not (no summary, or one that does not read)."""
     from mcap.exceptions import McapError
@@ -56,10 +80,13 @@ def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
     with open(file, "rb") as f:
         if f.read(len(MAGIC)) != MAGIC:
             raise LogFormatError(f"{file}: not an MCAP file (no MCAP magic bytes at the start)")
+        if not _summary_crc_ok(f, file.stat().st_size):
+            return None, "summary section damaged (CRC mismatch or offsets outside the file)"
         f.seek(0)
         try:
             summary = make_reader(f).get_summary()
-        except (McapError, struct.error, ValueError, EOFError) as exc:
+        except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError) as exc:
+            # MemoryError: mcap's reader allocates what a damaged length field says
             return None, f"summary section unreadable ({type(exc).__name__})"
     if summary is None or summary.statistics is None:
         return None, "no summary section (recording cut off?)"

@@ -42,7 +42,10 @@ class _BoundedGzip(io.RawIOBase):
         return True
 
     def readinto(self, buffer) -> int:
-        n = self._file.readinto(buffer)
+        try:
+            n = self._file.readinto(buffer)
+        except (zlib.error, EOFError, gzip.BadGzipFile) as exc:
+            raise LogFormatError(f"{self.path}: not a readable gzip file ({exc})") from None
         self._total += n
         if self._total > self.limit:
             raise LogFormatError(
