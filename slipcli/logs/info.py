@@ -230,6 +230,9 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     info: dict[str, Any] = {"log": str(path), "kind": "table", "columns": columns, "rows": rows}
     time_s = None
     if m.time in wanted and table.num_rows > 1:
+        kind = table.column(m.time).type
+        if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
+            raise LogFormatError(f"{path}: column '{m.time}': not numbers ({kind})")
         raw = table.column(m.time).to_numpy(zero_copy_only=False)
         time_s, start_ns = relative_time(raw, m.time_unit)
         if np.all(np.isfinite(time_s)):

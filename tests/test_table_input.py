@@ -1,4 +1,5 @@
-"""The .csv.gz expansion bound: a small file cannot make slipcli read gigabytes."""
+"""Hostile table input: the .csv.gz expansion bound (a small file cannot make slipcli read
+gigabytes), damaged gzip, and `info` on a time column that is not numbers."""
 
 from __future__ import annotations
 
@@ -76,3 +77,12 @@ def test_corrupt_gzip_is_a_named_error(tmp_path):
     for read in (open_log, log_info):
         with pytest.raises(LogFormatError, match=r"bad.csv.gz: not a readable gzip file \("):
             read(path, Robot())
+
+
+def test_info_on_a_time_column_that_is_not_numbers(tmp_path):
+    from slipcli.logs.info import log_info
+
+    path = tmp_path / "bytes.csv"
+    path.write_bytes(HEADER + b"0.0,0,0,0,0\n\xff\xfe,0,0,0,0\n0.002,0,0,0,0\n")
+    with pytest.raises(LogFormatError, match=r"bytes.csv: column 't': not numbers \(binary\)"):
+        log_info(path, Robot())
