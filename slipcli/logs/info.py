@@ -7,9 +7,10 @@ joint topic, to list its joint names); a file without a summary is scanned.
 from __future__ import annotations
 
 import struct
+import zlib
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import Any, BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -33,6 +34,7 @@ from slipcli.logs.mcap_records import (
     scan_chunk,
 )
 from slipcli.logs.mcap_types import Channel
+from slipcli.logs.table import csv_source
 from slipcli.robot import Robot
 
 
@@ -47,6 +49,29 @@ class _Summary:
     first_chunk: dict[int, int]  # channel id -> byte offset of the first chunk holding it
 
 
+_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4  # op, length, summary_start, summary_offset_start, crc
+
+
+def _summary_crc_ok(f: BinaryIO, size: int) -> bool:
+    """Whether the summary section matches the Footer's CRC of it (True if the file has no
+    Footer, no summary, or no stored CRC: mcap's reader then decides)."""
+    footer_at = size - len(MAGIC) - _FOOTER_BYTES
+    if footer_at < len(MAGIC):
+        return True
+    f.seek(footer_at)
+    footer = f.read(_FOOTER_BYTES)
+    if footer[0] != 0x02 or f.read(len(MAGIC)) != MAGIC:
+        return True
+    start, _, crc = struct.unpack_from("<QQI", footer, 9)
+    if start == 0 or crc == 0:
+        return True
+    if not len(MAGIC) <= start <= footer_at:
+        return False
+    f.seek(start)
+    # the CRC covers the summary and the Footer up to its own crc field
+    return zlib.crc32(f.read(footer_at + _FOOTER_BYTES - 4 - start)) == crc
+
+
 def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
     """The file's summary, or None and why not (no summary, or one that does not read)."""
     from mcap.exceptions import McapError
@@ -55,10 +80,13 @@ def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
     with open(file, "rb") as f:
         if f.read(len(MAGIC)) != MAGIC:
             raise LogFormatError(f"{file}: not an MCAP file (no MCAP magic bytes at the start)")
+        if not _summary_crc_ok(f, file.stat().st_size):
+            return None, "summary section damaged (CRC mismatch or offsets outside the file)"
         f.seek(0)
         try:
             summary = make_reader(f).get_summary()
-        except (McapError, struct.error, ValueError, EOFError) as exc:
+        except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError) as exc:
+            # MemoryError: mcap's reader allocates what a damaged length field says
             return None, f"summary section unreadable ({type(exc).__name__})"
     if summary is None or summary.statistics is None:
         return None, "no summary section (recording cut off?)"
@@ -192,14 +220,19 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
         wanted = [c for c in required_columns(robot) if c in columns]
         table = pq.read_table(path, columns=wanted)
     else:
-        with pacsv.open_csv(path) as reader:
+        with csv_source(path) as source, pacsv.open_csv(source) as reader:
             columns = reader.schema.names
         wanted = [c for c in required_columns(robot) if c in columns]
-        table = pacsv.read_csv(path, convert_options=pacsv.ConvertOptions(include_columns=wanted))
+        options = pacsv.ConvertOptions(include_columns=wanted)
+        with csv_source(path) as source:
+            table = pacsv.read_csv(source, convert_options=options)
     rows = table.num_rows if wanted else None
     info: dict[str, Any] = {"log": str(path), "kind": "table", "columns": columns, "rows": rows}
     time_s = None
     if m.time in wanted and table.num_rows > 1:
+        kind = table.column(m.time).type
+        if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
+            raise LogFormatError(f"{path}: column '{m.time}': not numbers ({kind})")
         raw = table.column(m.time).to_numpy(zero_copy_only=False)
         time_s, start_ns = relative_time(raw, m.time_unit)
         if np.all(np.isfinite(time_s)):
@@ -257,6 +290,8 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
         raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
     try:
         return table_info(path, robot)
+    except LogFormatError:
+        raise
     except (OSError, ValueError) as exc:
         raise LogFormatError(f"{path}: cannot read: {str(exc).splitlines()[0]}") from None
 
