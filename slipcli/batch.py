@@ -21,7 +21,8 @@ from xml.etree import ElementTree
 
 from slipcli import workers
 from slipcli.errors import ConfigError, NoVoError, SlipError
-from slipcli.estimation.run import Method, load_kernels
+from slipcli.estimation.methods import BATCH_METHODS, METHOD_SETS
+from slipcli.estimation.run import load_kernels
 from slipcli.logs import SUPPORTED, is_bag_dir
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report.files import (
@@ -62,11 +63,6 @@ _OPS = {
     "==": operator.eq,
     "!=": operator.ne,
 }
-
-
-# --method values beyond single methods: both = A and B (the paper's), all = every method.
-METHOD_SETS = {"both": ("A", "B"), "all": tuple(m.value for m in Method)}
-BATCH_METHODS = (*(m.value for m in Method), *METHOD_SETS)
 
 
 @dataclass(frozen=True)

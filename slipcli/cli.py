@@ -18,18 +18,13 @@ from typing import Any
 import click
 
 from slipcli import __version__
-from slipcli.batch import BATCH_METHODS, run_batch
 from slipcli.errors import SlipError
-from slipcli.estimation.run import Method
-from slipcli.logs.info import format_info, log_info
-from slipcli.logs.mcap_records import ReadOptions
-from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
-from slipcli.report import files
-from slipcli.report.files import to_json
-from slipcli.report.markdown import summary_text
-from slipcli.robot import RobotFileError, load_robot, render_robot
-from slipcli.sim.plant import TERRAINS
-from slipcli.sim.scenarios import SCENARIOS
+from slipcli.estimation.methods import BATCH_METHODS, Method
+from slipcli.report import ledger as files
+from slipcli.sim.names import SCENARIOS, TERRAINS
+
+# Everything else is imported inside the command that needs it: `slipcli --help` and tab
+# completion must not load numpy, numba, pandas or matplotlib (seconds on a busy machine).
 
 LONG_LOG_BYTES = 20_000_000  # show a progress bar for logs bigger than this (on a terminal)
 
@@ -108,10 +103,16 @@ skip_damaged_option = click.option(
     "--skip-damaged",
     "read_options",
     is_flag=True,
-    callback=lambda ctx, param, value: ReadOptions(skip_damaged=value),
+    callback=lambda ctx, param, value: _read_options(value),
     help="Read past damaged MCAP chunks (bad CRC, size or records) with a warning counting"
     " what was lost, instead of failing.",
 )
+
+
+def _read_options(skip_damaged: bool) -> Any:
+    from slipcli.logs.mcap_records import ReadOptions
+
+    return ReadOptions(skip_damaged=skip_damaged)
 
 
 def json_option(what: str) -> Callable:
@@ -192,6 +193,8 @@ def _sim_progress():
 
 
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
+    from slipcli.report.markdown import summary_text
+
     written = ", ".join(sorted(p.name for p in out_dir.iterdir() if not p.name.startswith(".")))
     return summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
 
@@ -269,6 +272,9 @@ def estimate(
 
         slipcli estimate sample_logs/paper.csv --method B --fdr 14
     """
+    from slipcli.pipeline import run_estimate
+    from slipcli.report.files import to_json
+
     with _progress(log) as progress:
         run = run_estimate(
             log,
@@ -370,6 +376,9 @@ def simulate(out: Path, robot_path, force, **options) -> None:
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
+    from slipcli.pipeline import SimulateOptions, run_simulate
+    from slipcli.robot import load_robot
+
     robot = load_robot(robot_path) if robot_path else None
     inputs = [robot_path] if robot_path else []
     with _sim_progress() as progress:
@@ -394,6 +403,10 @@ def info(log: Path, robot_path, as_json, read_options) -> None:
 
         slipcli info run.mcap --robot my_robot.yaml
     """
+    from slipcli.logs.info import format_info, log_info
+    from slipcli.report.files import to_json
+    from slipcli.robot import load_robot
+
     described = log_info(log, load_robot(robot_path), read_options)
     click.echo(to_json(described) if as_json else format_info(described), nl=not as_json)
 
@@ -485,6 +498,9 @@ def batch(
 
         slipcli batch runs/ --fail-if 'rmse_m > 0.05' --junit report.xml
     """
+    from slipcli.batch import run_batch
+    from slipcli.report.files import to_json
+
     bar = None
 
     def progress(total: int):
@@ -582,6 +598,9 @@ def tune_fdr(
 
         slipcli tune-fdr run1.csv run2.mcap --robot my_robot.yaml --write tuned.yaml
     """
+    from slipcli.pipeline import run_tune
+    from slipcli.report.files import to_json
+
     result = run_tune(
         list(logs),
         robot_path,
@@ -630,6 +649,8 @@ def robot_show(robot_path) -> None:
 
         slipcli robot show > my_robot.yaml
     """
+    from slipcli.robot import load_robot, render_robot
+
     click.echo(render_robot(load_robot(robot_path)), nl=False)
 
 
@@ -642,6 +663,8 @@ def robot_check(file: Path) -> None:
 
         slipcli robot check my_robot.yaml
     """
+    from slipcli.robot import RobotFileError, load_robot
+
     try:
         loaded = load_robot(file)
     except RobotFileError as exc:

@@ -50,8 +50,9 @@ from slipcli.robot import (
     set_plant_values,
     with_overrides,
 )
+from slipcli.sim.names import SCENARIOS
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
-from slipcli.sim.scenarios import SCENARIOS, scenario
+from slipcli.sim.scenarios import scenario
 
 Progress = Callable[[str], None]
 

@@ -184,7 +184,7 @@ def quick_plots(monkeypatch):
     import slipcli.pipeline as pipeline
 
     monkeypatch.setattr(
-        pipeline, "overview_figure", lambda *a, **k: Path(a[-1]).write_bytes(b"png")
+        pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png")
     )
 
 

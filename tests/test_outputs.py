@@ -58,7 +58,9 @@ def data(tmp_path):
 @pytest.fixture
 def quick_plots(monkeypatch):
     """The overview plot is the slowest part of a run and irrelevant here."""
-    monkeypatch.setattr(pipeline, "overview_figure", lambda *a: Path(a[-1]).write_bytes(b"png"))
+    monkeypatch.setattr(
+        pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png")
+    )
 
 
 @pytest.mark.parametrize(
@@ -198,8 +200,8 @@ def test_two_runs_on_one_out_cannot_both_succeed(data, monkeypatch):
     out = data.parent / "out"
     calls = []
 
-    def racing(*args):
-        Path(args[-1]).write_bytes(b"png")
+    def racing(*args, **kwargs):
+        Path(args[4]).write_bytes(b"png")
         if not calls:
             calls.append(1)
             pipeline.run_estimate(data / "run.csv", out_dir=out)

@@ -212,3 +212,12 @@ def test_cli_shows_a_bar_only_on_a_terminal_for_long_runs(monkeypatch):
     monkeypatch.setattr(cli_module.sys.stderr, "isatty", lambda: False, raising=False)
     with cli_module._sim_progress() as progress:
         assert progress is None
+
+
+def test_cli_names_are_the_simulators():
+    """The CLI lists scenario and terrain names from sim/names.py without loading numpy."""
+    from slipcli.sim import names, scenarios
+
+    assert set(names.TERRAINS) == set(TERRAINS)
+    for name in names.SCENARIOS:
+        assert scenarios.scenario(name, 0, 20.0).duration_s > 0

@@ -13,7 +13,6 @@ run on two threads at once, and wheel odometry is computed while the integrator 
 
 from __future__ import annotations
 
-import enum
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -30,18 +29,12 @@ from slipcli.estimation.dfo import (
 )
 from slipcli.estimation.fusion import fuse
 from slipcli.estimation.kalman import Model
+from slipcli.estimation.methods import Method
 from slipcli.estimation.reference import integrate_reference
 from slipcli.estimation.sre import MotionProblem, MotionResult, integrate_fast, slip_ratio
 from slipcli.robot import Robot
 
 ZUPT_MIN_MPS = 1e-3  # kalman/smoothed: wheels slower than this count as still (see below)
-
-
-class Method(str, enum.Enum):
-    A = "A"
-    B = "B"
-    KALMAN = "kalman"
-    SMOOTHED = "smoothed"
 
 
 @dataclass(frozen=True)

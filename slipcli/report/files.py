@@ -29,6 +29,7 @@ import pyarrow.parquet as pq
 
 from slipcli import __version__
 from slipcli.errors import OutputError, SlipError
+from slipcli.report.ledger import COMPLETED, LEFT_BEHIND
 
 TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
 
@@ -105,8 +106,6 @@ def _umask_mode(mode: int) -> int:
 
 # What this process finished and what it could not clean up: the CLI reports both after an
 # interrupt, so its message tells the truth about what was left.
-COMPLETED: list[Path] = []
-LEFT_BEHIND: list[Path] = []
 
 # A folder slipcli wrote carries this file, listing every file slipcli put there; --force
 # replaces only such a folder, and only when it holds nothing else.

@@ -67,9 +67,6 @@ def _long(seed: int, duration_s: float) -> Scenario:
     return Scenario("long", "random cruise speeds, steps and stops", duration_s, tuple(knots))
 
 
-SCENARIOS = ("paper", "stop_and_go", "long")
-
-
 def scenario(name: str, seed: int = 0, duration_s: float | None = None) -> Scenario:
     """The scenario called `name`; `duration_s` applies to `long` (default 300 s)."""
     if name == "paper":
