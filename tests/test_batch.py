@@ -183,9 +183,7 @@ def quick_plots(monkeypatch):
     inherit the patch)."""
     import slipcli.pipeline as pipeline
 
-    monkeypatch.setattr(
-        pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png")
-    )
+    monkeypatch.setattr(pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png"))
 
 
 def _small_log(path: Path, rows: int = 3001) -> None:

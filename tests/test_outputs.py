@@ -58,9 +58,7 @@ def data(tmp_path):
 @pytest.fixture
 def quick_plots(monkeypatch):
     """The overview plot is the slowest part of a run and irrelevant here."""
-    monkeypatch.setattr(
-        pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png")
-    )
+    monkeypatch.setattr(pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png"))
 
 
 @pytest.mark.parametrize(
