@@ -39,6 +39,8 @@ class Truth:
     slip_l: np.ndarray | None = None
     slip_r: np.ndarray | None = None
     fdr_n: np.ndarray | None = None
+    y_m: np.ndarray | None = None  # planar truth: x_m, y_m, yaw_rad in the world frame
+    yaw_rad: np.ndarray | None = None
 
 
 @dataclass(frozen=True)

@@ -48,6 +48,7 @@ from slipcli.robot import (
     set_plant_values,
     with_overrides,
 )
+from slipcli.sim.planar import PlanarScenario, simulate_planar
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
 from slipcli.sim.scenarios import scenario
 
@@ -266,6 +267,8 @@ def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[
         vo_dropout=opts.vo_dropout,
         seed=opts.seed,
     )
+    if isinstance(sc, PlanarScenario):
+        return simulate_planar(cfg, sc)
     return simulate(cfg)
 
 

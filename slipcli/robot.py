@@ -39,6 +39,9 @@ class Plant:
     mass_kg: float = 30.6
     driving_resistance_n: float = 16.0
     driving_resistance_speed_ns_per_m: float = 0.0
+    track_width_m: float = 0.4
+    track_width_factor: float = 1.0
+    turning_resistance_ns_per_rad: float = 0.0
 
     @property
     def r_over_g_m(self) -> float:
@@ -105,6 +108,19 @@ class McapMapping:
 
 
 @dataclass(frozen=True)
+class HeadingSettings:
+    """Noise of the planar layer's heading filter and 2-D VO correction (estimation.heading)."""
+
+    wheel_yaw_rate_noise_rad_per_sqrt_s: float = 2.0e-3
+    wheel_yaw_rate_error_ratio: float = 0.05
+    gyro_noise_rad_per_sqrt_s: float = 1.0e-3
+    gyro_bias_walk_rad_s_per_sqrt_s: float = 1.0e-4
+    vo_yaw_noise_rad: float = 5.0e-3
+    vo_position_noise_m: float = 5.0e-3
+    drift_ratio: float = 0.02
+
+
+@dataclass(frozen=True)
 class Robot:
     name: str = "paper-table-1"
     plant: Plant = Plant()
@@ -112,6 +128,7 @@ class Robot:
     log: LogMapping = LogMapping()
     mcap: McapMapping = McapMapping()
     source: str = "<built-in>"
+    heading: HeadingSettings = HeadingSettings()
 
 
 @dataclass(frozen=True)
@@ -137,6 +154,15 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "driving_resistance_speed_ns_per_m": _Key(
                 "b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]",
                 "nonneg",
+            ),
+            "track_width_m": _Key("W, distance between the left and right wheels [m]", "pos"),
+            "track_width_factor": _Key(
+                "chi, effective track width over W (ICR factor; 1: differential drive,"
+                " > 1: skid-steer) [-]",
+                "pos",
+            ),
+            "turning_resistance_ns_per_rad": _Key(
+                "c in F_dr + c |yaw rate|, turning resistance (skid-steer) [N s/rad]", "nonneg"
             ),
         },
     ),
@@ -252,6 +278,22 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "header: message header.stamp (default); log: the recorder's log time",
                 choices=("header", "log"),
             ),
+        },
+    ),
+    "heading": (
+        "heading",
+        {
+            "wheel_yaw_rate_noise_rad_per_sqrt_s": _Key(
+                "wheel yaw rate noise density, floor [rad/sqrt(s)]", "pos"
+            ),
+            "wheel_yaw_rate_error_ratio": _Key(
+                "wheel yaw rate error per unit of yaw rate (slip, ICR) [-]", "nonneg"
+            ),
+            "gyro_noise_rad_per_sqrt_s": _Key("gyro angle random walk [rad/sqrt(s)]", "pos"),
+            "gyro_bias_walk_rad_s_per_sqrt_s": _Key("gyro bias random walk [rad/s/sqrt(s)]", "pos"),
+            "vo_yaw_noise_rad": _Key("1-sigma noise of a VO pose's yaw [rad]", "pos"),
+            "vo_position_noise_m": _Key("1-sigma noise of a VO pose's x and y [m]", "pos"),
+            "drift_ratio": _Key("2-D dead-reckoning drift per metre travelled [m/m]", "pos"),
         },
     ),
 }

@@ -20,6 +20,14 @@ import numpy as np
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
 from slipcli.estimation.dfo import WheelSignals, driving_force, driving_force_reference
+from slipcli.estimation.heading import estimate_heading, wheel_yaw_rate
+from slipcli.estimation.planar import (
+    Planar,
+    gyro_on_grid,
+    planar_layer,
+    vo_along_track,
+    vo_index,
+)
 from slipcli.estimation.sre import (
     MotionProblem,
     MotionResult,
@@ -56,6 +64,7 @@ class Estimate:
     update_fdr_n: np.ndarray
     update_full: np.ndarray
     fdr0_n: float
+    planar: Planar | None = None  # x, y, yaw (estimation.planar)
 
 
 def default_method(aligned: Aligned) -> Method:
@@ -110,6 +119,27 @@ def wheel_odometry(
     return v_wo, x_wo
 
 
+def _vo_along(
+    aligned: Aligned, robot: Robot, left: WheelSignals, right: WheelSignals
+) -> np.ndarray:
+    """VO positions along the path for B (estimation.planar.vo_along_track), with the causal
+    heading of the wheels (no slip correction yet), VO yaw and the gyro."""
+    p, vo = robot.plant, aligned.vo
+    rate = wheel_yaw_rate(
+        left.wheel_speed_mps, right.wheel_speed_mps, p.track_width_m, p.track_width_factor
+    )
+    head = estimate_heading(
+        aligned.dt_s,
+        rate,
+        robot.heading,
+        gyro_rad_s=gyro_on_grid(aligned),
+        vo_index=vo_index(vo, aligned.time_s),
+        vo_yaw_rad=vo.yaw_rad,
+    )
+    _, x_wo = wheel_odometry(aligned, left, right)
+    return vo_along_track(vo, aligned.time_s, x_wo, head.yaw_rad)
+
+
 def build_problem(
     aligned: Aligned,
     robot: Robot,
@@ -137,7 +167,7 @@ def build_problem(
                 f"{aligned.source}: method B needs VO poses and the log has"
                 f" {0 if vo is None else vo.time_s.size}; use --method A"
             )
-        along = vo.along_track_m()
+        along = _vo_along(aligned, robot, left, right)
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         vo_time, vo_x = vo.time_s[keep], along[keep]
         if vo_time.size < 2:
@@ -149,6 +179,16 @@ def build_problem(
         vo_index = np.searchsorted(t, vo_time, side="left").astype(np.int64)
         vo_weight = np.where(vo_index > 0, (vo_time - t[np.maximum(vo_index - 1, 0)]) / dt, 1.0)
     force_sum = left.force_n + right.force_n
+    c_turn = plant.turning_resistance_ns_per_rad
+    if c_turn > 0:  # F_dr + c |Omega|: the turning part moved to the force side of eq. (2)
+        rate = wheel_yaw_rate(
+            left.wheel_speed_mps,
+            right.wheel_speed_mps,
+            plant.track_width_m,
+            plant.track_width_factor,
+        )
+        v_w = 0.5 * (left.wheel_speed_mps + right.wheel_speed_mps)
+        force_sum = force_sum - c_turn * np.abs(rate) * np.sign(v_w)
     return MotionProblem(
         dt_s=dt,
         mass_kg=plant.mass_kg,
@@ -196,6 +236,19 @@ def estimate(
         slip_l, slip_r = pool.map(
             lambda wheel: slip_ratio(wheel.wheel_speed_mps, v, eps), (left, right)
         )
+    planar = planar_layer(
+        aligned,
+        robot,
+        along_m=x,
+        v_hat_mps=v,
+        v_wo_mps=v_wo,
+        x_wo_m=x_wo,
+        v_l_mps=left.wheel_speed_mps,
+        v_r_mps=right.wheel_speed_mps,
+        start_index=k0,
+        fused_vo=method is Method.B,
+        smooth=False,
+    )
     return Estimate(
         method=method,
         time_s=aligned.time_s,
@@ -214,6 +267,7 @@ def estimate(
         update_fdr_n=result.update_fdr_n,
         update_full=result.update_full,
         fdr0_n=problem.fdr0_n,
+        planar=planar,
     )
 
 

@@ -168,7 +168,7 @@ def motor_torque_nm(
     return torque
 
 
-EXTRA_TRUTH_COLUMNS = ("gt_slip_l", "gt_slip_r", "gt_fdr")
+EXTRA_TRUTH_COLUMNS = ("gt_slip_l", "gt_slip_r", "gt_fdr", "gt_y", "gt_yaw")
 
 
 def _names(columns: str | tuple[str, ...]) -> tuple[str, ...]:
@@ -378,7 +378,8 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
             vo = VoTrack(time_s[rows], optional[m.vo_x][rows], np.nan_to_num(vy), yaw)
     truth = None
     names = {"x_m": m.truth_x, "v_mps": m.truth_v}
-    names.update(zip(("slip_l", "slip_r", "fdr_n"), EXTRA_TRUTH_COLUMNS, strict=True))
+    extra = ("slip_l", "slip_r", "fdr_n", "y_m", "yaw_rad")
+    names.update(zip(extra, EXTRA_TRUTH_COLUMNS, strict=True))
     present = {
         k: optional[c] for k, c in names.items() if c in optional and np.isfinite(optional[c]).any()
     }

@@ -170,8 +170,18 @@ def simulate(cfg: SimConfig) -> dict[str, np.ndarray]:
     return {k: np.round(v, decimals.get(k, 6)) for k, v in out.items()}
 
 
-def _vo(t: np.ndarray, x: np.ndarray, cfg: SimConfig, rng: np.random.Generator) -> dict:
-    """VO poses every 1/rate s (the first at t = 0, never dropped), NaN elsewhere."""
+def _vo(
+    t: np.ndarray,
+    x: np.ndarray,
+    cfg: SimConfig,
+    rng: np.random.Generator,
+    y: np.ndarray | None = None,
+    yaw: np.ndarray | None = None,
+) -> dict:
+    """VO poses every 1/rate s (the first at t = 0, never dropped), NaN elsewhere.
+
+    `y`, `yaw`: the true planar pose (sim.planar); the straight plant's are 0.
+    """
     n = t.size
     vo_x, vo_y, vo_yaw = np.full(n, np.nan), np.full(n, np.nan), np.full(n, np.nan)
     if cfg.vo_rate_hz > 0:
@@ -182,6 +192,11 @@ def _vo(t: np.ndarray, x: np.ndarray, cfg: SimConfig, rng: np.random.Generator) 
         vo_x[kept] = x[kept] + noise * rng.standard_normal(kept.size)
         vo_y[kept] = noise * rng.standard_normal(kept.size)
         vo_yaw[kept] = 0.002 * rng.standard_normal(kept.size)
+        if y is not None and yaw is not None:
+            vo_y[kept] += y[kept]
+            vo_yaw[kept] += yaw[kept]
         # VO's frame is its first keyframe: that pose is exact by definition.
         vo_x[0], vo_y[0], vo_yaw[0] = x[0], 0.0, 0.0
+        if y is not None and yaw is not None:
+            vo_y[0], vo_yaw[0] = y[0], yaw[0]
     return {"vo_x": vo_x, "vo_y": vo_y, "vo_yaw": vo_yaw}

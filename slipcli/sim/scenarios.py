@@ -7,6 +7,8 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slipcli.sim.planar import PLANAR_SCENARIOS, PlanarScenario, planar_scenario
+
 STEP_S = 1e-3  # a "sudden" change of the reference takes one control period
 
 
@@ -67,10 +69,12 @@ def _long(seed: int, duration_s: float) -> Scenario:
     return Scenario("long", "random cruise speeds, steps and stops", duration_s, tuple(knots))
 
 
-SCENARIOS = ("paper", "stop_and_go", "long")
+SCENARIOS = ("paper", "stop_and_go", "long", *PLANAR_SCENARIOS)  # planar: sim.planar
 
 
-def scenario(name: str, seed: int = 0, duration_s: float | None = None) -> Scenario:
+def scenario(
+    name: str, seed: int = 0, duration_s: float | None = None
+) -> Scenario | PlanarScenario:
     """The scenario called `name`; `duration_s` applies to `long` (default 300 s)."""
     if name == "paper":
         return _paper()
@@ -78,4 +82,6 @@ def scenario(name: str, seed: int = 0, duration_s: float | None = None) -> Scena
         return _stop_and_go()
     if name == "long":
         return _long(seed, 300.0 if duration_s is None else duration_s)
+    if name in PLANAR_SCENARIOS:
+        return planar_scenario(name, seed)
     raise ValueError(name)
