@@ -27,6 +27,7 @@ from slipcli.evaluation.metrics import (
     truth_on_grid,
     vo_interval_errors,
 )
+from slipcli.evaluation.planar import planar_metrics
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
@@ -134,6 +135,10 @@ def trajectory_columns(
         )
     if "v_mps" in truth:
         cols.update(gt_v=truth["v_mps"], err_v=est.v_mps - truth["v_mps"])
+    if est.planar is not None:
+        # x, y, yaw: the planar pose (estimation.planar); s: the distance along the path that
+        # the longitudinal methods estimate (and err_x, gt_x score). Straight runs: x == s.
+        cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
     out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
     out["moving"] = est.moving.astype(np.int8)
     return _order(out)
@@ -192,6 +197,9 @@ def run_estimate(
             report["holdout"]["every"] = holdout_vo
             report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
         health = check_health(est, aligned, robot)
+        planar = planar_metrics(est, aligned, robot)
+        if planar is not None:
+            report["planar"] = planar
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,

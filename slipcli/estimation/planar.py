@@ -144,10 +144,8 @@ def _offsets(
         pc = cov[j - 1] + np.eye(2) * ((drift_ratio * dist[j - 1]) ** 2 + 1e-12)
         pred_cov[j] = pc
         dj = d[j - 1].copy()
-        if smooth:
-            h_rows = np.eye(2)
-        else:
-            h_rows = np.array([[-np.sin(yaw_i[j]), np.cos(yaw_i[j])]])
+        across = np.array([[-np.sin(yaw_i[j]), np.cos(yaw_i[j])]])
+        h_rows = np.eye(2) if smooth else across
         z = h_rows @ np.array([rx[j], ry[j]])
         s = h_rows @ pc @ h_rows.T + np.eye(h_rows.shape[0]) * r
         gain = pc @ h_rows.T @ np.linalg.inv(s)

@@ -20,8 +20,9 @@ from typing import Any
 
 import numpy as np
 
-from slipcli.data import Aligned, VoTrack
+from slipcli.data import Aligned, Truth, VoTrack
 from slipcli.estimation.baselines import vo_baselines
+from slipcli.estimation.planar import vo_along_track
 from slipcli.estimation.run import Estimate
 from slipcli.robot import Robot
 
@@ -53,11 +54,18 @@ def baseline_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[Score
     inside = (vo.time_s >= t[est.start_index]) & (vo.time_s <= t[-1])
     if np.count_nonzero(inside) < 2:
         return []
-    along = vo.along_track_m()[inside]
+    along = _vo_along(est, vo)[inside]
     tracks = vo_baselines(
         t, est.v_wo_mps, est.x_wo_m, vo.time_s[inside], along - along[0], None, robot
     )
     return [Scored(tr.name, tr.x_m, tr.v_mps) for tr in tracks]
+
+
+def _vo_along(est: Estimate, vo: VoTrack) -> np.ndarray:
+    """VO along the path as the longitudinal methods see it (estimation.planar)."""
+    if est.planar is None:
+        return vo.along_track_m()
+    return vo_along_track(vo, est.time_s, est.x_wo_m, est.planar.yaw_rad)
 
 
 def error_stats(error: np.ndarray, unit: str = "m") -> dict[str, float]:
@@ -116,9 +124,20 @@ def truth_on_grid(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]:
         if values is not None:
             ok = np.isfinite(values)
             out[name] = np.interp(est.time_s, truth.time_s[ok], values[ok])
+    if truth.y_m is not None and truth.yaw_rad is not None and truth.x_m is not None:
+        out["x_m"] = _distance_along(est.time_s, truth)  # planar truth: the path's distance
     if "x_m" in out:
         out["x_m"] = out["x_m"] - out["x_m"][0] + est.x_wo_m[0]
     return out
+
+
+def _distance_along(time_s: np.ndarray, truth: Truth) -> np.ndarray:
+    """A planar truth's signed distance along its path: increments on its own heading."""
+    ok = np.isfinite(truth.x_m) & np.isfinite(truth.y_m) & np.isfinite(truth.yaw_rad)
+    x, y, yaw = truth.x_m[ok], truth.y_m[ok], np.unwrap(truth.yaw_rad[ok])
+    mid = 0.5 * (yaw[1:] + yaw[:-1])
+    steps = np.diff(x) * np.cos(mid) + np.diff(y) * np.sin(mid)
+    return np.interp(time_s, truth.time_s[ok], np.concatenate(([0.0], np.cumsum(steps))))
 
 
 def _distance_m(est: Estimate, truth: dict[str, np.ndarray], dt_s: float) -> float:
@@ -141,7 +160,7 @@ def vo_interval_errors(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]
         return {}
     t = est.time_s
     keep = (vo.time_s >= t[est.start_index]) & (vo.time_s <= t[-1])
-    times, along = vo.time_s[keep], vo.along_track_m()[keep]
+    times, along = vo.time_s[keep], _vo_along(est, vo)[keep]
     if times.size < 2:
         return {}
     d_vo = np.diff(along)

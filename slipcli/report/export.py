@@ -89,19 +89,24 @@ def write_mcap(
 
 
 def write_tum(est: Estimate, path: Path, start_ns: int = 0) -> None:
-    """Every sample as `t x y z qx qy qz qw` (space separated, no header)."""
+    """Every sample as `t x y z qx qy qz qw` (space separated, no header): the planar pose
+    (x, y, yaw about z) when the estimate has one, else the distance on the x axis."""
     n = est.time_s.size
     zeros, ones = np.zeros(n), np.ones(n)
+    x, y, qz, qw = est.x_m, zeros, zeros, ones
+    if est.planar is not None:
+        half = 0.5 * est.planar.yaw_rad
+        x, y, qz, qw = est.planar.x_m, est.planar.y_m, np.sin(half), np.cos(half)
     table = pa.table(
         {
             "t": np.round(est.time_s + start_ns * 1e-9, 6),
-            "x": np.round(est.x_m, 6),
-            "y": zeros,
+            "x": np.round(x, 6),
+            "y": np.round(y, 6),
             "z": zeros,
             "qx": zeros,
             "qy": zeros,
-            "qz": zeros,
-            "qw": ones,
+            "qz": np.round(qz, 9),
+            "qw": np.round(qw, 9),
         }
     )
     options = pacsv.WriteOptions(include_header=False, delimiter=" ", quoting_style="none")

@@ -1,0 +1,320 @@
+"""Planar motion: the planar plant's truth, the heading filter and smoother, the planar layer
+over the longitudinal estimate, the 2-D scores (against evo's APE) and the TUM pose."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+
+import numpy as np
+import pytest
+from conftest import aligned_from, simulated
+
+from slipcli.data import VoTrack
+from slipcli.errors import ConfigError
+from slipcli.estimation import run as run_module
+from slipcli.estimation.heading import estimate_heading, wrap
+from slipcli.estimation.planar import dead_reckon, planar_layer, vo_along_track
+from slipcli.estimation.run import Method, estimate, observe
+from slipcli.evaluation.planar import (
+    PlanarScored,
+    planar_errors,
+    planar_metrics,
+    planar_tracks,
+    planar_truth,
+)
+from slipcli.pipeline import run_estimate
+from slipcli.robot import HeadingSettings, Plant, Robot, load_robot
+from slipcli.sim.planar import DIFF_DRIVE, SKID_STEER
+
+C = Plant().r_over_g_m
+
+
+def _wheel_rate(cols: dict, width: float = 0.4) -> np.ndarray:
+    return np.gradient(cols["enc_r"] - cols["enc_l"], cols["t"]) * C / width
+
+
+# ---- the planar plant -----------------------------------------------------------------
+
+
+def test_planar_truth_is_the_integral_of_speed_along_heading():
+    cols = simulated(scenario="figure8", seed=1)
+    t, yaw = cols["t"], cols["gt_yaw"]
+    mid = 0.5 * (yaw[1:] + yaw[:-1])
+    v_mid = 0.5 * (cols["gt_v"][1:] + cols["gt_v"][:-1])
+    x = np.concatenate(([0.0], np.cumsum(v_mid * np.cos(mid) * np.diff(t))))
+    y = np.concatenate(([0.0], np.cumsum(v_mid * np.sin(mid) * np.diff(t))))
+    assert np.max(np.hypot(x - cols["gt_x"], y - cols["gt_y"])) < 2e-4  # over ~11 m
+    assert np.ptp(cols["gt_y"]) > 1.0 and np.ptp(np.unwrap(yaw)) > 5.0  # it does turn
+
+
+def test_differential_drive_turn_in_place_follows_the_wheels():
+    """No skid moment, no forward speed: the wheels' yaw rate is the body's (within 1 %)."""
+    cols = simulated(scenario="square", seed=0)
+    wz = np.gradient(cols["gt_yaw"], cols["t"])
+    turning = (np.abs(wz) > 0.3) & (np.abs(cols["gt_v"]) < 1e-3)
+    assert np.count_nonzero(turning) > 10_000
+    ratio = np.median(_wheel_rate(cols)[turning] / wz[turning])
+    assert ratio == pytest.approx(1.0, abs=0.01)
+    # four quarter turns
+    assert np.unwrap(cols["gt_yaw"])[-1] == pytest.approx(2 * np.pi, abs=0.15)
+
+
+def test_slip_makes_arcs_wider_and_skid_steer_wider_still():
+    """On alumina the wheels slip ~12 % at cruise: wheel yaw rate over the body's is
+    1 / (1 - lambda) for a differential drive; skid-steer's lateral skidding adds more."""
+    diff = simulated(scenario="figure8", seed=1)
+    skid = simulated(scenario="skid_turns", seed=1)
+    chis = []
+    for cols in (diff, skid):
+        wz = np.gradient(cols["gt_yaw"], cols["t"])
+        arc = (np.abs(wz) > 0.1) & (cols["gt_v"] > 0.05)
+        chis.append(np.median(_wheel_rate(cols)[arc] / wz[arc]))
+    slip = np.median(0.5 * (diff["gt_slip_l"] + diff["gt_slip_r"])[diff["gt_v"] > 0.15])
+    assert chis[0] == pytest.approx(1 / (1 - slip), rel=0.02)
+    assert chis[1] > chis[0] + 0.2
+    assert SKID_STEER.skid_moment_nm > DIFF_DRIVE.skid_moment_nm == 0.0
+
+
+def test_gyro_reads_yaw_rate_plus_bias_and_vo_has_planar_noise():
+    cols = simulated(scenario="figure8", seed=2, vo_noise_m=0.01)
+    wz = np.gradient(cols["gt_yaw"], cols["t"])
+    assert np.median(cols["imu_wz"] - wz) == pytest.approx(DIFF_DRIVE.gyro_bias_rad_s, abs=3e-4)
+    rows = np.flatnonzero(np.isfinite(cols["vo_x"]))[1:]
+    err = np.hypot(cols["vo_x"][rows] - cols["gt_x"][rows], cols["vo_y"][rows] - cols["gt_y"][rows])
+    assert np.sqrt(np.mean(err**2)) == pytest.approx(0.01 * np.sqrt(2), rel=0.3)
+    assert np.std(wrap(cols["vo_yaw"][rows] - cols["gt_yaw"][rows])) == pytest.approx(
+        0.002, rel=0.3
+    )
+
+
+# ---- heading filter against a textbook implementation -----------------------------------
+
+
+def _textbook(dt, rate, gyro, s_wheel, index, vo_yaw, h: HeadingSettings, p0_yaw, smooth):
+    """Plain matrix Kalman filter and RTS smoother on [yaw, bias] (numpy, per sample)."""
+    n = rate.size
+    has_gyro = gyro is not None
+    f = np.array([[1.0, -dt], [0.0, 1.0]]) if has_gyro else np.eye(2)
+    q = np.diag([h.gyro_noise_rad_per_sqrt_s**2 * dt, h.gyro_bias_walk_rad_s_per_sqrt_s**2 * dt])
+    x = np.zeros(2)
+    p = np.diag([p0_yaw, 0.02**2 if has_gyro else 0.0])
+    xs, ps, xp, pp = [], [], [], []
+    for k in range(n):
+        if k > 0:
+            u = np.array([gyro[k - 1] * dt, 0.0]) if has_gyro else np.array([rate[k - 1] * dt, 0])
+            x = f @ x + u
+            qk = q if has_gyro else np.diag([s_wheel[k - 1] * dt, 0.0])
+            p = f @ p @ f.T + qk
+        xp.append(x.copy())
+        pp.append(p.copy())
+        if has_gyro:
+            hm = np.array([[0.0, 1.0]])
+            s = hm @ p @ hm.T + s_wheel[k] / dt
+            kg = p @ hm.T / s
+            x = x + (kg * (gyro[k] - rate[k] - x[1])).ravel()
+            p = (np.eye(2) - kg @ hm) @ p
+        for j in np.flatnonzero(index == k):
+            hm = np.array([[1.0, 0.0]])
+            s = hm @ p @ hm.T + h.vo_yaw_noise_rad**2
+            kg = p @ hm.T / s
+            x = x + (kg * wrap(vo_yaw[j] - x[0])).ravel()
+            p = (np.eye(2) - kg @ hm) @ p
+        xs.append(x.copy())
+        ps.append(p.copy())
+    xs, ps = np.array(xs), np.array(ps)
+    if smooth:
+        for k in range(n - 2, -1, -1):
+            c = ps[k] @ f.T @ np.linalg.pinv(pp[k + 1])
+            xs[k] = xs[k] + c @ (xs[k + 1] - xp[k + 1])
+            ps[k] = ps[k] + c @ (ps[k + 1] - pp[k + 1]) @ c.T
+    return xs[:, 0], np.sqrt(ps[:, 0, 0]), xs[:, 1]
+
+
+@pytest.mark.parametrize("with_gyro", [True, False])
+@pytest.mark.parametrize("smooth", [False, True])
+def test_heading_filter_equals_textbook_kalman_and_rts(with_gyro, smooth):
+    rng = np.random.default_rng(7)
+    n, dt = 400, 0.01
+    rate = 0.3 * np.sin(np.arange(n) * 0.02) + 0.01 * rng.standard_normal(n)
+    gyro = rate + 0.01 + 0.002 * rng.standard_normal(n) if with_gyro else None
+    index = np.array([0, 57, 120, 121, 260, 399], dtype=np.int64)
+    vo_yaw = wrap(np.cumsum(rate)[index] * dt + 3.0 + 0.01 * rng.standard_normal(index.size))
+    h = HeadingSettings()
+    got = estimate_heading(
+        dt, rate, h, gyro_rad_s=gyro, vo_index=index, vo_yaw_rad=vo_yaw, smooth=smooth
+    )
+    s_wheel = h.wheel_yaw_rate_noise_rad_per_sqrt_s + h.wheel_yaw_rate_error_ratio * np.abs(rate)
+    yaw, std, bias = _textbook(dt, rate, gyro, s_wheel**2, index, vo_yaw, h, 10.0, smooth)
+    np.testing.assert_allclose(got.yaw_rad, yaw, atol=1e-9)
+    np.testing.assert_allclose(got.yaw_std_rad, std, atol=1e-9)
+    if with_gyro:
+        np.testing.assert_allclose(got.gyro_bias_rad_s, bias, atol=1e-9)
+    assert abs(got.yaw_rad[-1]) > 3.0  # wrapped innovations, continuous output
+
+
+def test_heading_and_gyro_bias_recovered_on_a_figure8():
+    cols = simulated(scenario="figure8", seed=5)
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method.B)
+    truth = planar_truth(est, a)
+    err = wrap(est.planar.yaw_rad - truth["yaw_rad"])
+    assert np.sqrt(np.mean(err**2)) < np.radians(0.15)  # measured 0.05 deg
+    bias = est.planar.gyro_bias_rad_s[a.time_s > 20.0]
+    assert np.median(bias) == pytest.approx(DIFF_DRIVE.gyro_bias_rad_s, abs=5e-4)
+    # without the gyro: wheels (slip-corrected) and VO only, still well below wheel odometry
+    cols.pop("imu_wz")
+    a2 = aligned_from(cols)
+    est2 = estimate(a2, Robot(), Method.B)
+    e2 = wrap(est2.planar.yaw_rad - planar_truth(est2, a2)["yaw_rad"])
+    e_wo = wrap(est2.planar.yaw_wo_rad - planar_truth(est2, a2)["yaw_rad"])
+    assert np.sqrt(np.mean(e2**2)) < 0.1 * np.sqrt(np.mean(e_wo**2))
+
+
+# ---- planar layer ------------------------------------------------------------------------
+
+
+def test_straight_line_log_gives_todays_x_within_1_um(monkeypatch):
+    """A straight run (VO y = yaw = 0, identical wheels): B's x as with the first-pose
+    projection of VO, and the planar x equal to it; y and yaw stay 0."""
+    cols = simulated(scenario="paper", seed=3)
+    vo = np.isfinite(cols["vo_x"])
+    cols["vo_y"] = np.where(vo, 0.0, np.nan)
+    cols["vo_yaw"] = np.where(vo, 0.0, np.nan)
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method.B)
+    monkeypatch.setattr(run_module, "_vo_along", lambda aligned, *_: aligned.vo.along_track_m())
+    before = estimate(a, Robot(), Method.B)
+    assert np.max(np.abs(est.x_m - before.x_m)) < 1e-6
+    assert np.max(np.abs(est.planar.x_m - before.x_m)) < 1e-6
+    assert np.max(np.abs(est.planar.y_m)) < 1e-6 and np.max(np.abs(est.planar.yaw_rad)) < 1e-9
+
+
+def test_vo_along_track_is_the_arc_on_a_circle():
+    """Exact VO on a 0.8 m circle every 1 s at 0.2 m/s: VO along the path is the arc length
+    (the first pose's direction would fold it back after a quarter turn)."""
+    t = np.arange(0, 20.001, 0.001)
+    s = 0.2 * t
+    yaw = s / 0.8
+    x, y = dead_reckon(s, yaw)
+    k = np.arange(0, t.size, 1000)
+    vo = VoTrack(t[k], x[k], y[k], yaw[k])
+    along = vo_along_track(vo, t, 0.97 * s, yaw)  # wheel odometry 3 % long: cancels
+    np.testing.assert_allclose(along, s[k], atol=2e-6)
+    assert abs(vo.along_track_m()[-1] - s[-1]) > 3.0
+
+
+def test_turning_resistance_is_not_read_as_fdr():
+    """skid_turns with its c_turn = 10 N s/rad and its ICR factor (about 1.6, measured in
+    test_slip_makes_arcs_wider...) in the robot file: B's F_dr_hat is the straight F_dr
+    (measured 15.6 N for 16 N); without c_turn, B reads turning as F_dr (measured 17.0 N)."""
+    cols = simulated(scenario="skid_turns", seed=3, fdr_amplitude_n=0.0)
+    a = aligned_from(cols)
+    plain = estimate(a, Robot(), Method.B)
+    robot = dataclasses.replace(
+        Robot(),
+        plant=dataclasses.replace(
+            Plant(), turning_resistance_ns_per_rad=10.0, track_width_factor=1.6
+        ),
+    )
+    turned = estimate(a, robot, Method.B)
+    full = turned.update_full
+    assert np.mean(turned.update_fdr_n[full]) == pytest.approx(16.0, abs=0.5)
+    assert np.mean(plain.update_fdr_n[plain.update_full]) > 16.0 + 0.8
+
+
+@pytest.mark.parametrize("scenario,seed", [("figure8", 11), ("square", 12), ("skid_turns", 13)])
+def test_smoothed_planar_beats_vo_reset_and_wheel_heading(scenario, seed):
+    """Issue 15's check on unseen runs (until `smoothed` merges: B's distance with the planar
+    smoother): 2-D position RMSE below wheel odometry reset at each VO pose, heading RMSE
+    below wheel odometry's."""
+    cols = simulated(scenario=scenario, seed=seed, vo_noise_m=0.005)
+    robot = Robot()
+    a = aligned_from(cols, robot)
+    est = estimate(a, robot, Method.B)
+    left, right = observe(a, robot)
+    sm = planar_layer(
+        a,
+        robot,
+        along_m=est.x_m,
+        v_hat_mps=est.v_mps,
+        v_wo_mps=est.v_wo_mps,
+        x_wo_m=est.x_wo_m,
+        v_l_mps=left.wheel_speed_mps,
+        v_r_mps=right.wheel_speed_mps,
+        start_index=est.start_index,
+        fused_vo=True,
+        smooth=True,
+    )
+    truth = planar_truth(est, a)
+    tracks = {tr.name: planar_errors(tr, truth) for tr in planar_tracks(est, a, robot)}
+    mine = planar_errors(PlanarScored("smoothed", sm.x_m, sm.y_m, sm.yaw_rad), truth)
+    assert mine["position"]["rmse_m"] < tracks["vo_reset"]["position"]["rmse_m"]
+    assert mine["heading"]["rmse_rad"] < tracks["wheel_odometry"]["heading"]["rmse_rad"]
+
+
+# ---- outputs -----------------------------------------------------------------------------
+
+
+def test_tum_pose_scored_by_evo_equals_report_rmse(tmp_path):
+    evo_file = pytest.importorskip("evo.tools.file_interface")
+    from evo.core import metrics, sync
+
+    cols = simulated(scenario="figure8", seed=6)
+    from slipcli.report.files import write_table
+
+    log = tmp_path / "f8.csv"
+    write_table(cols, log)
+    run = run_estimate(log, out_dir=tmp_path / "out", tum_out=tmp_path / "est.tum")
+    truth = planar_truth(run.estimate, run.aligned)
+    half = 0.5 * truth["yaw_rad"]
+    gt = np.column_stack(
+        [run.estimate.time_s, truth["x_m"], truth["y_m"], 0 * half, 0 * half, 0 * half]
+        + [np.sin(half), np.cos(half)]
+    )
+    np.savetxt(tmp_path / "gt.tum", gt, fmt="%.9f")
+    ref = evo_file.read_tum_trajectory_file(str(tmp_path / "gt.tum"))
+    est = evo_file.read_tum_trajectory_file(str(tmp_path / "est.tum"))
+    ref, est = sync.associate_trajectories(ref, est, max_diff=1e-4)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    rmse = ape.get_statistic(metrics.StatisticsType.rmse)
+    report = run.report["planar"]["tracks"]["estimate"]["position"]["rmse_m"]
+    assert rmse == pytest.approx(report, rel=0.01)
+    saved = json.loads((tmp_path / "out" / "report.json").read_text())
+    assert saved["planar"]["tracks"]["vo_reset"]["position"]["rmse_m"] > 0
+
+
+def test_trajectory_has_pose_columns_and_distance():
+    cols = simulated(scenario="square", seed=0)
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method.B)
+    from slipcli.pipeline import trajectory_columns
+
+    out = trajectory_columns(est, {})
+    assert {"y", "yaw", "s"} <= set(out)
+    np.testing.assert_allclose(out["x"], np.round(est.planar.x_m, 6))
+    np.testing.assert_allclose(out["s"], np.round(est.x_m, 6))
+    assert planar_metrics(est, a, Robot())["frame"] == "vo"
+
+
+@pytest.mark.parametrize(
+    "key,value,message",
+    [
+        ("track_width_m", 0, r"robot\.track_width_m: must be > 0"),
+        ("track_width_factor", -1.5, r"robot\.track_width_factor: must be > 0"),
+        ("turning_resistance_ns_per_rad", -2, r"turning_resistance_ns_per_rad: must be >= 0"),
+    ],
+)
+def test_bad_planar_robot_keys(tmp_path, key, value, message):
+    path = tmp_path / "robot.yaml"
+    path.write_text(f"robot:\n  {key}: {value}\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=message):
+        load_robot(path)
+
+
+def test_bad_heading_noise_key(tmp_path):
+    path = tmp_path / "robot.yaml"
+    path.write_text("heading:\n  vo_yaw_noise_rad: 0\n", encoding="utf-8")
+    with pytest.raises(ConfigError, match=r"robot.yaml:2: heading\.vo_yaw_noise_rad: must be > 0"):
+        load_robot(path)
