@@ -27,7 +27,7 @@ from slipcli.evaluation.metrics import (
     truth_on_grid,
     vo_interval_errors,
 )
-from slipcli.evaluation.planar import planar_metrics
+from slipcli.evaluation.planar import planar_metrics, planar_truth
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
@@ -40,7 +40,7 @@ from slipcli.report.files import (
     write_table,
 )
 from slipcli.report.markdown import report_markdown
-from slipcli.report.plots import overview_figure
+from slipcli.report.plots import overview_figure, path_figure
 from slipcli.robot import (
     Plant,
     Robot,
@@ -105,6 +105,7 @@ class EstimateRun:
 
 
 TRAJECTORY_FORMATS = ("csv", "parquet")
+TURNING_RAD = 0.1  # a run whose heading spans more than this also gets path.png
 
 
 def trajectory_columns(
@@ -222,6 +223,8 @@ def run_estimate(
         intervals = vo_interval_errors(est, aligned)
         note = None if health.ok else f"Health check failed: {health.summary()}"
         overview_figure(est, aligned, truth, intervals, tmp / "overview.png", note)
+        if est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD:
+            path_figure(est, aligned, planar_truth(est, aligned), tmp / "path.png")
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force) as part:
                 write_mcap(est, part, aligned.start_ns)

@@ -237,8 +237,6 @@ def test_smoothed_planar_beats_vo_reset_and_wheel_heading(scenario, seed):
         a,
         robot,
         along_m=est.x_m,
-        v_hat_mps=est.v_mps,
-        v_wo_mps=est.v_wo_mps,
         x_wo_m=est.x_wo_m,
         v_l_mps=left.wheel_speed_mps,
         v_r_mps=right.wheel_speed_mps,
@@ -283,6 +281,7 @@ def test_tum_pose_scored_by_evo_equals_report_rmse(tmp_path):
     assert rmse == pytest.approx(report, rel=0.01)
     saved = json.loads((tmp_path / "out" / "report.json").read_text())
     assert saved["planar"]["tracks"]["vo_reset"]["position"]["rmse_m"] > 0
+    assert (tmp_path / "out" / "path.png").stat().st_size > 10_000  # a turning run: top-down plot
 
 
 def test_trajectory_has_pose_columns_and_distance():

@@ -1,9 +1,8 @@
 """Heading: a Kalman filter and RTS smoother on [yaw, gyro bias]; numpy and numba, no files.
 
 Sources, all on the estimator's time base:
-- the wheels' yaw rate, Omega_w = (V_w,r - V_w,l) / (chi W) (the paper's robot kinematics
-  with track width W and ICR factor chi), scaled by the slip the longitudinal estimate
-  shows, V_hat / V_w (`slip_corrected_rate`);
+- the wheels' yaw rate, Omega_w = (V_w,r - V_w,l) / (chi W) (differential-drive kinematics
+  with track width W and ICR factor chi; not slip-corrected, see estimation.planar);
 - VO yaw at the poses (innovations wrapped to +-pi; the output is continuous, unwrapped);
 - a gyro, when the log has one, with a random-walk bias state.
 
@@ -40,21 +39,6 @@ def wheel_yaw_rate(
 ) -> np.ndarray:
     """Omega_w = (V_w,r - V_w,l) / (chi W): yaw rate of wheels that roll without slip."""
     return (v_r_mps - v_l_mps) / (factor * track_width_m)
-
-
-def slip_corrected_rate(
-    rate_rad_s: np.ndarray, v_hat_mps: np.ndarray, v_wo_mps: np.ndarray, min_speed_mps: float
-) -> np.ndarray:
-    """Omega_w V_hat / V_w: both wheels' ground speeds scaled by the estimated common slip.
-
-    One body speed gives one slip per wheel pair (eq. (4) with V_hat for both wheels), so the
-    slip that differs between the wheels is not observable here; the common part is. Where
-    |V_w| < min_speed_mps (standing, turning in place) the rate is left as the wheels say.
-    """
-    moving = np.abs(v_wo_mps) >= min_speed_mps
-    scale = np.ones_like(rate_rad_s)
-    scale[moving] = np.clip(v_hat_mps[moving] / v_wo_mps[moving], 0.5, 1.5)
-    return rate_rad_s * scale
 
 
 def wrap(angle: np.ndarray | float) -> np.ndarray | float:

@@ -2,8 +2,12 @@
 
 The longitudinal methods estimate the distance travelled along the path, x_hat (eqs. (2),
 (16)-(19)); this layer turns it into a pose:
-1. heading from the wheels' yaw rate (slip-corrected with V_hat / V_w), VO yaw and a gyro
-   (estimation.heading): causal for A, B and kalman, smoothed (RTS) for smoothed;
+1. heading from the wheels' yaw rate, VO yaw and a gyro (estimation.heading): causal for A,
+   B and kalman, smoothed (RTS) for smoothed. The wheels' rate is not corrected by the
+   method's slip: one body speed leaves the slip that differs between the wheels
+   unobservable, and scaling by the common slip V_hat / V_w made the heading worse on the
+   planar bench (median 0.36 deg against 0.11 deg for B, F_dr_hat right or 20 % off):
+   V_hat's errors are larger than the slip they would correct;
 2. x, y = the increments of x_hat along the heading (midpoint yaw per step);
 3. with VO, the first pose anchors the frame (x, y, yaw in the VO poses' frame; without VO
    the start pose's: x forward, y left, yaw counter-clockwise); then the 2-D residuals to the
@@ -27,12 +31,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from slipcli.data import Aligned, VoTrack
-from slipcli.estimation.heading import (
-    estimate_heading,
-    slip_corrected_rate,
-    wheel_yaw_rate,
-    wrap,
-)
+from slipcli.estimation.heading import estimate_heading, wheel_yaw_rate, wrap
 from slipcli.robot import Robot
 
 MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the heading
@@ -197,8 +196,6 @@ def planar_layer(
     robot: Robot,
     *,
     along_m: np.ndarray,
-    v_hat_mps: np.ndarray,
-    v_wo_mps: np.ndarray,
     x_wo_m: np.ndarray,
     v_l_mps: np.ndarray,
     v_r_mps: np.ndarray,
@@ -214,7 +211,7 @@ def planar_layer(
     t, dt = aligned.time_s, aligned.dt_s
     p = robot.plant
     raw = wheel_yaw_rate(v_l_mps, v_r_mps, p.track_width_m, p.track_width_factor)
-    rate = slip_corrected_rate(raw, v_hat_mps, v_wo_mps, robot.estimator.epsilon_mps)
+    rate = raw
     gyro = gyro_on_grid(aligned)
     vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
     index = vo_index(vo, t) if vo is not None else None

@@ -240,14 +240,12 @@ def estimate(
         aligned,
         robot,
         along_m=x,
-        v_hat_mps=v,
-        v_wo_mps=v_wo,
         x_wo_m=x_wo,
         v_l_mps=left.wheel_speed_mps,
         v_r_mps=right.wheel_speed_mps,
         start_index=k0,
-        fused_vo=method is Method.B,
-        smooth=False,
+        fused_vo=method is not Method.A,
+        smooth=method.value == "smoothed",
     )
     return Estimate(
         method=method,

@@ -171,3 +171,36 @@ def tune_figure(curve, fitted, errors, path: Path) -> None:
         fig.savefig(path, dpi=90)
     finally:
         plt.close(fig)
+
+
+def plot_path(ax, est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray] | None) -> None:
+    """Top-down path (y over x, equal axes): estimate, wheel odometry, VO poses, truth."""
+    pl = est.planar
+    s = slice(None, None, _stride(est.time_s.size))
+    ax.plot(pl.x_wo_m[s], pl.y_wo_m[s], color="tab:red", lw=0.8, label="wheel odometry")
+    ax.plot(pl.x_m[s], pl.y_m[s], color="tab:blue", lw=1.0, label=f"estimate ({est.method.value})")
+    if truth is not None:
+        ax.plot(truth["x_m"][s], truth["y_m"][s], color="k", lw=0.8, ls="--", label="truth")
+    vo = aligned.vo
+    if vo is not None and vo.time_s.size:
+        ax.plot(vo.x_m, vo.y_m, "o", ms=3, mfc="none", mec="tab:green", mew=0.6, zorder=1)
+        ax.lines[-1].set_label("VO")
+    ax.set_aspect("equal", adjustable="datalim")
+    ax.set_xlabel("x [m]")
+    ax.set_ylabel("y [m]")
+
+
+def path_figure(
+    est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray] | None, path: Path
+) -> None:
+    """The top-down path alone, saved as PNG (path.png)."""
+    fig, ax = plt.subplots(figsize=(7, 7))
+    try:
+        plot_path(ax, est, aligned, truth)
+        ax.grid(True, lw=0.3)
+        ax.legend(loc="best", fontsize=7)
+        ax.set_title(f"{Path(aligned.source).name}: path, Estimation {est.method.value}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)
