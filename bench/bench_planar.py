@@ -108,11 +108,13 @@ def main() -> None:
         print(f"{run:28s}" + "".join(f"{row[n][0]:11.1f} /{row[n][1]:6.2f}" for n in names))
     med = {n: [statistics.median(r[n][i] for r in table.values()) for i in (0, 1)] for n in names}
     print(f"{'median':28s}" + "".join(f"{med[n][0]:11.1f} /{med[n][1]:6.2f}" for n in names))
-    best = "smoothed" if "smoothed" in names else "B+smooth"
-    wins = sum(r[best][0] < r["vo_reset"][0] for r in table.values())
-    head = sum(r[best][1] < r["wheel_odometry"][1] for r in table.values())
-    print(f"{best} beats vo_reset on 2-D position in {wins}/{len(table)} runs;")
-    print(f"heading RMSE below wheel odometry's in {head}/{len(table)} runs")
+    for best in [n for n in ("smoothed", "B+smooth", "wheel+smooth", "B") if n in names]:
+        wins = sum(r[best][0] < r["vo_reset"][0] for r in table.values())
+        head = sum(r[best][1] < r["wheel_odometry"][1] for r in table.values())
+        print(
+            f"{best}: 2-D position below vo_reset's in {wins}/{len(table)} runs, heading RMSE"
+            f" below wheel odometry's in {head}/{len(table)}"
+        )
     print(f"({time.perf_counter() - t0:.0f} s)")
 
 

@@ -1,8 +1,9 @@
 """Results for other tools: an MCAP that opens in Foxglove beside the robot's own data, and a
 TUM trajectory (`t x y z qx qy qz qw`) for evo and other evaluation tools.
 
-The estimate is a distance along the direction of travel; both exports place it on the x
-axis of a frame `slipcli` whose origin is where the estimate starts.
+Both exports write the planar pose (x, y, yaw about z; estimation.planar) in the frame
+`slipcli`: the VO poses' frame for VO-fused methods, else the start pose's. An estimate
+without a planar track is a distance on the x axis.
 """
 
 from __future__ import annotations
@@ -56,6 +57,11 @@ def write_mcap(
         "v_wo": est.v_wo_mps,
     }
     values = {k: np.round(v[rows], 6).tolist() for k, v in series.items()}
+    px, py, qz, qw = values["x"], [0.0] * rows.size, [0.0] * rows.size, [1.0] * rows.size
+    if est.planar is not None:  # the planar pose (x, y, yaw about z)
+        half = 0.5 * est.planar.yaw_rad[rows]
+        px, py = np.round(est.planar.x_m[rows], 6).tolist(), np.round(est.planar.y_m[rows], 6)
+        py, qz, qw = py.tolist(), np.sin(half).tolist(), np.cos(half).tolist()
     with open(path, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile="", library="slipcli")
@@ -77,8 +83,8 @@ def write_mcap(
                 "timestamp": stamp,
                 "frame_id": "slipcli",
                 "pose": {
-                    "position": {"x": values["x"][i], "y": 0.0, "z": 0.0},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                    "position": {"x": px[i], "y": py[i], "z": 0.0},
+                    "orientation": {"x": 0.0, "y": 0.0, "z": qz[i], "w": qw[i]},
                 },
             }
             writer.add_message(pose_ch, t_ns, json.dumps(pose).encode(), t_ns)
