@@ -130,7 +130,12 @@ def write_json_mcap(path: Path, cols: dict, compression=CompressionType.LZ4):
                     "frame_id": "odom",
                     "pose": {
                         "position": {"x": cols["vo_x"][k], "y": cols["vo_y"][k], "z": 0},
-                        "orientation": {"x": 0, "y": 0, "z": 0, "w": 1},
+                        "orientation": {
+                            "x": 0,
+                            "y": 0,
+                            "z": float(np.sin(0.5 * cols["vo_yaw"][k])),
+                            "w": float(np.cos(0.5 * cols["vo_yaw"][k])),
+                        },
                     },
                 }
                 writer.add_message(cp, ns, json.dumps(pose).encode(), ns)

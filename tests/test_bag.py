@@ -369,7 +369,12 @@ def test_posestamped_vo_and_jointstate_truth(tmp_path, cols):
                         "header": {"stamp": stamp(t), "frame_id": "map"},
                         "pose": {
                             "position": {"x": cols["vo_x"][k], "y": cols["vo_y"][k], "z": 0.0},
-                            "orientation": {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0},
+                            "orientation": {  # VO yaw: the planar layer reads it
+                                "x": 0.0,
+                                "y": 0.0,
+                                "z": float(np.sin(0.5 * cols["vo_yaw"][k])),
+                                "w": float(np.cos(0.5 * cols["vo_yaw"][k])),
+                            },
                         },
                     },
                     log_time=ns,
