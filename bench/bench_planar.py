@@ -22,7 +22,7 @@ import time
 
 import numpy as np
 
-from slipcli.estimation.planar import planar_layer
+from slipcli.estimation.planar import heading_of, planar_layer
 from slipcli.estimation.run import Method, estimate, observe
 from slipcli.evaluation.planar import PlanarScored, planar_errors, planar_tracks, planar_truth
 from slipcli.logs.align import align
@@ -54,17 +54,9 @@ def runs(count: int) -> list[tuple[str, SimulateOptions, bool]]:
 
 
 def smooth_layer(a, robot, along, est, left, right):
-    return planar_layer(
-        a,
-        robot,
-        along_m=along,
-        x_wo_m=est.x_wo_m,
-        v_l_mps=left.wheel_speed_mps,
-        v_r_mps=right.wheel_speed_mps,
-        start_index=est.start_index,
-        fused_vo=True,
-        smooth=True,
-    )
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    head = heading_of(a, robot, *speeds, fused_vo=True, smooth=True)
+    return planar_layer(a, robot, head, along, est.start_index, fused_vo=True, smooth=True)
 
 
 def score(name: str, opts: SimulateOptions, gyro: bool) -> dict[str, tuple[float, float]]:

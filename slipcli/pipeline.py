@@ -27,7 +27,7 @@ from slipcli.evaluation.metrics import (
     truth_on_grid,
     vo_interval_errors,
 )
-from slipcli.evaluation.planar import planar_metrics, planar_truth
+from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_truth
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
@@ -224,7 +224,10 @@ def run_estimate(
         note = None if health.ok else f"Health check failed: {health.summary()}"
         overview_figure(est, aligned, truth, intervals, tmp / "overview.png", note)
         if est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD:
-            path_figure(est, aligned, planar_truth(est, aligned), tmp / "path.png")
+            wheels = planar_tracks(est, aligned, robot)[1]
+            path_figure(
+                est, aligned, planar_truth(est, aligned), (wheels.x_m, wheels.y_m), tmp / "path.png"
+            )
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force) as part:
                 write_mcap(est, part, aligned.start_ns)

@@ -14,7 +14,7 @@ from slipcli.data import VoTrack
 from slipcli.errors import ConfigError
 from slipcli.estimation import run as run_module
 from slipcli.estimation.heading import estimate_heading, wrap
-from slipcli.estimation.planar import dead_reckon, planar_layer, vo_along_track
+from slipcli.estimation.planar import dead_reckon, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.run import Method, estimate, observe
 from slipcli.evaluation.planar import (
     PlanarScored,
@@ -167,7 +167,8 @@ def test_heading_and_gyro_bias_recovered_on_a_figure8():
     a2 = aligned_from(cols)
     est2 = estimate(a2, Robot(), Method.B)
     e2 = wrap(est2.planar.yaw_rad - planar_truth(est2, a2)["yaw_rad"])
-    e_wo = wrap(est2.planar.yaw_wo_rad - planar_truth(est2, a2)["yaw_rad"])
+    wheels = planar_tracks(est2, a2, Robot())[1]
+    e_wo = wrap(wheels.yaw_rad - planar_truth(est2, a2)["yaw_rad"])
     assert np.sqrt(np.mean(e2**2)) < 0.1 * np.sqrt(np.mean(e_wo**2))
 
 
@@ -233,17 +234,9 @@ def test_smoothed_planar_beats_vo_reset_and_wheel_heading(scenario, seed):
     a = aligned_from(cols, robot)
     est = estimate(a, robot, Method.B)
     left, right = observe(a, robot)
-    sm = planar_layer(
-        a,
-        robot,
-        along_m=est.x_m,
-        x_wo_m=est.x_wo_m,
-        v_l_mps=left.wheel_speed_mps,
-        v_r_mps=right.wheel_speed_mps,
-        start_index=est.start_index,
-        fused_vo=True,
-        smooth=True,
-    )
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    head = heading_of(a, robot, *speeds, fused_vo=True, smooth=True)
+    sm = planar_layer(a, robot, head, est.x_m, est.start_index, fused_vo=True, smooth=True)
     truth = planar_truth(est, a)
     tracks = {tr.name: planar_errors(tr, truth) for tr in planar_tracks(est, a, robot)}
     mine = planar_errors(PlanarScored("smoothed", sm.x_m, sm.y_m, sm.yaw_rad), truth)

@@ -26,12 +26,14 @@ reads as a lateral error. Projecting every pose on the first pose's direction
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from slipcli.data import Aligned, VoTrack
-from slipcli.estimation.heading import estimate_heading, wheel_yaw_rate, wrap
+from slipcli.estimation.compiled import compiled
+from slipcli.estimation.heading import HeadingResult, estimate_heading, wheel_yaw_rate, wrap
 from slipcli.robot import Robot
 
 MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the heading
@@ -39,16 +41,13 @@ MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the he
 
 @dataclass(frozen=True)
 class Planar:
-    """The pose track on the estimator's time base, and wheel odometry's in the same frame."""
+    """The pose track on the estimator's time base (wheel odometry's: `wheel_odometry_planar`)."""
 
     x_m: np.ndarray
     y_m: np.ndarray
     yaw_rad: np.ndarray
     yaw_std_rad: np.ndarray
     gyro_bias_rad_s: np.ndarray | None
-    x_wo_m: np.ndarray
-    y_wo_m: np.ndarray
-    yaw_wo_rad: np.ndarray
 
 
 def gyro_on_grid(aligned: Aligned) -> np.ndarray | None:
@@ -81,10 +80,27 @@ def dead_reckon(
     along_m: np.ndarray, yaw_rad: np.ndarray, x0_m: float = 0.0, y0_m: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
     """x, y from the increments of a distance along the path and the heading (midpoint)."""
-    ds = np.diff(along_m)
-    mid = 0.5 * (yaw_rad[1:] + yaw_rad[:-1])
-    x = np.concatenate(([x0_m], x0_m + np.cumsum(ds * np.cos(mid))))
-    y = np.concatenate(([y0_m], y0_m + np.cumsum(ds * np.sin(mid))))
+    return _reckon(
+        np.ascontiguousarray(along_m, dtype=float),
+        np.ascontiguousarray(yaw_rad, dtype=float),
+        float(x0_m),
+        float(y0_m),
+    )
+
+
+@compiled
+def _reckon(along, yaw, x0, y0):
+    n = along.shape[0]
+    x, y = np.empty(n), np.empty(n)
+    x[0], y[0] = x0, y0
+    for k in range(1, n):
+        ds = along[k] - along[k - 1]
+        if ds == 0.0:
+            x[k], y[k] = x[k - 1], y[k - 1]
+            continue
+        mid = 0.5 * (yaw[k] + yaw[k - 1])
+        x[k] = x[k - 1] + ds * math.cos(mid)
+        y[k] = y[k - 1] + ds * math.sin(mid)
     return x, y
 
 
@@ -130,31 +146,54 @@ def _offsets(
     rx = vo.x_m - np.interp(t, time_s, x)
     ry = vo.y_m - np.interp(t, time_s, y)
     yaw_i = np.interp(t, time_s, yaw)
-    dist = np.abs(np.diff(np.interp(t, time_s, path_m)))
-    r = noise_m**2
-    m = t.size
-    d = np.zeros((m, 2))
-    cov = np.zeros((m, 2, 2))
-    pred_cov = np.zeros((m, 2, 2))
-    d[0] = (rx[0], ry[0])
-    cov[0] = np.eye(2) * r
-    pred_cov[0] = cov[0]
+    q = (drift_ratio * np.abs(np.diff(np.interp(t, time_s, path_m)))) ** 2 + 1e-12
+    return _offset_filter(rx, ry, yaw_i, q, noise_m**2, smooth)
+
+
+@compiled
+def _offset_filter(rx, ry, yaw, q, r, smooth):
+    """2-D random-walk offset d, P = [[a, b], [b, c]]; H = I (smooth) or the across-heading
+    row (-sin, cos); RTS with C = P_f P_p^-1 (F = I)."""
+    m = rx.shape[0]
+    dx, dy = np.empty(m), np.empty(m)
+    fa, fb, fc = np.empty(m), np.empty(m), np.empty(m)
+    dx[0], dy[0] = rx[0], ry[0]
+    a, b, c = r, 0.0, r
+    fa[0], fb[0], fc[0] = a, b, c
     for j in range(1, m):
-        pc = cov[j - 1] + np.eye(2) * ((drift_ratio * dist[j - 1]) ** 2 + 1e-12)
-        pred_cov[j] = pc
-        dj = d[j - 1].copy()
-        across = np.array([[-np.sin(yaw_i[j]), np.cos(yaw_i[j])]])
-        h_rows = np.eye(2) if smooth else across
-        z = h_rows @ np.array([rx[j], ry[j]])
-        s = h_rows @ pc @ h_rows.T + np.eye(h_rows.shape[0]) * r
-        gain = pc @ h_rows.T @ np.linalg.inv(s)
-        d[j] = dj + gain @ (z - h_rows @ dj)
-        cov[j] = (np.eye(2) - gain @ h_rows) @ pc
+        a += q[j - 1]
+        c += q[j - 1]
+        ex, ey = rx[j] - dx[j - 1], ry[j] - dy[j - 1]
+        if smooth:  # S = P + R I, K = P S^-1
+            sa, sb, sc = a + r, b, c + r
+            det = sa * sc - sb * sb
+            ia, ib, ic = sc / det, -sb / det, sa / det
+            ka, kb = a * ia + b * ib, a * ib + b * ic
+            kc, kd = b * ia + c * ib, b * ib + c * ic
+            dx[j] = dx[j - 1] + ka * ex + kb * ey
+            dy[j] = dy[j - 1] + kc * ex + kd * ey
+            a, b, c = a - (ka * a + kb * b), b - (ka * b + kb * c), c - (kc * b + kd * c)
+        else:
+            hx, hy = -math.sin(yaw[j]), math.cos(yaw[j])
+            ph_x, ph_y = a * hx + b * hy, b * hx + c * hy
+            s = hx * ph_x + hy * ph_y + r
+            gx, gy = ph_x / s, ph_y / s
+            inn = hx * ex + hy * ey
+            dx[j] = dx[j - 1] + gx * inn
+            dy[j] = dy[j - 1] + gy * inn
+            a, b, c = a - gx * ph_x, b - gx * ph_y, c - gy * ph_y
+        fa[j], fb[j], fc[j] = a, b, c
     if smooth:
         for j in range(m - 2, -1, -1):
-            c = cov[j] @ np.linalg.inv(pred_cov[j + 1])
-            d[j] = d[j] + c @ (d[j + 1] - d[j])  # random walk: the prediction is d[j] itself
-    return d[:, 0], d[:, 1]
+            pa, pb, pc = fa[j] + q[j], fb[j], fc[j] + q[j]
+            det = pa * pc - pb * pb
+            ia, ib, ic = pc / det, -pb / det, pa / det
+            ca, cb = fa[j] * ia + fb[j] * ib, fa[j] * ib + fb[j] * ic
+            cc, cd = fb[j] * ia + fc[j] * ib, fb[j] * ib + fc[j] * ic
+            ex, ey = dx[j + 1] - dx[j], dy[j + 1] - dy[j]
+            dx[j] += ca * ex + cb * ey
+            dy[j] += cc * ex + cd * ey
+    return dx, dy
 
 
 def correct_to_vo(
@@ -175,8 +214,20 @@ def correct_to_vo(
         u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
         ui = np.interp(vo.time_s, time_s, u)
         return x + np.interp(u, ui, ox), y + np.interp(u, ui, oy)
-    j = np.maximum(np.searchsorted(vo.time_s, time_s, side="right") - 1, 0)
-    return x + ox[j], y + oy[j]
+    return _hold_offsets(time_s, vo.time_s, ox, oy, x, y)
+
+
+@compiled
+def _hold_offsets(time_s, vo_time, ox, oy, x, y):
+    """x, y plus the latest pose's offset (the first pose's before it)."""
+    n, m = time_s.shape[0], vo_time.shape[0]
+    xo, yo = np.empty(n), np.empty(n)
+    j = 0
+    for k in range(n):
+        while j + 1 < m and vo_time[j + 1] <= time_s[k]:
+            j += 1
+        xo[k], yo[k] = x[k] + ox[j], y[k] + oy[j]
+    return xo, yo
 
 
 def anchor_to(
@@ -191,55 +242,86 @@ def anchor_to(
     return pose[0] + c * dx - s * dy, pose[1] + s * dx + c * dy, yaw + rot
 
 
+def heading_of(
+    aligned: Aligned,
+    robot: Robot,
+    v_l_mps: np.ndarray,
+    v_r_mps: np.ndarray,
+    *,
+    fused_vo: bool,
+    smooth: bool,
+) -> HeadingResult:
+    """The heading on the time base from the wheels' speeds, the gyro and (`fused_vo`) the
+    VO poses' yaw: causal, or smoothed (estimation.heading)."""
+    p = robot.plant
+    rate = wheel_yaw_rate(v_l_mps, v_r_mps, p.track_width_m, p.track_width_factor)
+    vo = vo_in_span(aligned.vo, aligned.time_s, 0) if fused_vo else None
+    return estimate_heading(
+        aligned.dt_s,
+        rate,
+        robot.heading,
+        gyro_rad_s=gyro_on_grid(aligned),
+        vo_index=None if vo is None else vo_index(vo, aligned.time_s),
+        vo_yaw_rad=None if vo is None else vo.yaw_rad,
+        smooth=smooth,
+    )
+
+
 def planar_layer(
     aligned: Aligned,
     robot: Robot,
-    *,
+    heading: HeadingResult,
     along_m: np.ndarray,
-    x_wo_m: np.ndarray,
-    v_l_mps: np.ndarray,
-    v_r_mps: np.ndarray,
     start_index: int,
+    *,
     fused_vo: bool,
     smooth: bool,
 ) -> Planar:
-    """The planar track of a longitudinal estimate (module docstring).
+    """The planar track of a longitudinal estimate `along_m` with `heading` (module docstring).
 
     `fused_vo`: the method fuses VO (B, kalman, smoothed): heading and position corrected to
     the poses; A uses VO for nothing, so its pose is wheels (and gyro) only, in the start frame.
+    `smooth`: the offline method (smoothed): the 2-D residuals are smoothed, not filtered.
     """
-    t, dt = aligned.time_s, aligned.dt_s
-    p = robot.plant
-    raw = wheel_yaw_rate(v_l_mps, v_r_mps, p.track_width_m, p.track_width_factor)
-    rate = raw
-    gyro = gyro_on_grid(aligned)
-    vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
-    index = vo_index(vo, t) if vo is not None else None
-    yaw_vo = vo.yaw_rad if vo is not None else None
-    head = estimate_heading(
-        dt, rate, robot.heading, gyro_rad_s=gyro, vo_index=index, vo_yaw_rad=yaw_vo, smooth=smooth
-    )
-    yaw = head.yaw_rad
+    t = aligned.time_s
+    yaw = heading.yaw_rad
     x, y = dead_reckon(along_m, yaw)
+    vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
     if vo is not None:
         path = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(along_m)))))
         x, y = correct_to_vo(vo, t, x, y, yaw, path, robot, smooth)
-    yaw_wo = np.concatenate(([0.0], np.cumsum(raw[:-1] * dt)))
-    x_wo, y_wo = dead_reckon(x_wo_m, yaw_wo)
-    first = aligned.vo
-    if first is not None and first.time_s.size and fused_vo:
-        k = float(np.interp(first.time_s[0], t, np.arange(t.size)))
-        pose = (float(first.x_m[0]), float(first.y_m[0]), float(np.nan_to_num(first.yaw_rad[0])))
-        x_wo, y_wo, yaw_wo = anchor_to(x_wo, y_wo, yaw_wo, k, pose)
-    return Planar(x, y, yaw, head.yaw_std_rad, head.gyro_bias_rad_s, x_wo, y_wo, yaw_wo)
+    return Planar(x, y, yaw, heading.yaw_std_rad, heading.gyro_bias_rad_s)
+
+
+def wheel_yaw(aligned: Aligned, robot: Robot) -> np.ndarray:
+    """Wheel odometry's yaw: (r/G)(d theta_r - d theta_l) / (chi W) since the first sample."""
+    p = robot.plant
+    d = (aligned.angle_r_rad - aligned.angle_r_rad[0]) - (
+        aligned.angle_l_rad - aligned.angle_l_rad[0]
+    )
+    return d * (p.r_over_g_m / (p.track_width_factor * p.track_width_m))
+
+
+def wheel_odometry_planar(
+    aligned: Aligned, robot: Robot, x_wo_m: np.ndarray, anchor: VoTrack | None
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Baseline: wheel odometry in 2-D (x_wo increments along the wheels' yaw), in the start
+    frame, or moved rigidly onto the first pose of `anchor` (VO frame)."""
+    yaw = wheel_yaw(aligned, robot)
+    x, y = dead_reckon(x_wo_m, yaw)
+    if anchor is None or anchor.time_s.size == 0:
+        return x, y, yaw
+    k = float(np.interp(anchor.time_s[0], aligned.time_s, np.arange(aligned.n)))
+    pose = (float(anchor.x_m[0]), float(anchor.y_m[0]), float(np.nan_to_num(anchor.yaw_rad[0])))
+    return anchor_to(x, y, yaw, k, pose)
 
 
 def vo_reset_planar(
-    vo: VoTrack, time_s: np.ndarray, x_wo_m: np.ndarray, yaw_rate_rad_s: np.ndarray, dt_s: float
+    vo: VoTrack, time_s: np.ndarray, x_wo_m: np.ndarray, yaw_wo_rad: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """Baseline: wheel odometry (x_wo increments, uncorrected wheel yaw rate) reset to the full
-    VO pose (x, y, yaw) at each pose; before the first pose, anchored to it."""
-    yaw_wo = np.concatenate(([0.0], np.cumsum(yaw_rate_rad_s[:-1] * dt_s)))
+    """Baseline: wheel odometry (x_wo increments along the wheels' yaw) reset to the full VO
+    pose (x, y, yaw) at each pose; before the first pose, anchored to it."""
+    yaw_wo = yaw_wo_rad
     x_dr, y_dr = dead_reckon(x_wo_m, yaw_wo)
     idx = np.arange(time_s.size)
     kf = np.interp(vo.time_s, time_s, idx)
@@ -254,4 +336,11 @@ def vo_reset_planar(
     return x, y, yaw_wo + rot[j]
 
 
-__all__ = ["Planar", "planar_layer", "vo_reset_planar", "vo_along_track", "wrap"]
+__all__ = [
+    "Planar",
+    "planar_layer",
+    "vo_along_track",
+    "vo_reset_planar",
+    "wheel_odometry_planar",
+    "wrap",
+]

@@ -20,14 +20,8 @@ import numpy as np
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
 from slipcli.estimation.dfo import WheelSignals, driving_force, driving_force_reference
-from slipcli.estimation.heading import estimate_heading, wheel_yaw_rate
-from slipcli.estimation.planar import (
-    Planar,
-    gyro_on_grid,
-    planar_layer,
-    vo_along_track,
-    vo_index,
-)
+from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
+from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.sre import (
     MotionProblem,
     MotionResult,
@@ -120,24 +114,11 @@ def wheel_odometry(
 
 
 def _vo_along(
-    aligned: Aligned, robot: Robot, left: WheelSignals, right: WheelSignals
+    aligned: Aligned, robot: Robot, left: WheelSignals, right: WheelSignals, heading: HeadingResult
 ) -> np.ndarray:
-    """VO positions along the path for B (estimation.planar.vo_along_track), with the causal
-    heading of the wheels (no slip correction yet), VO yaw and the gyro."""
-    p, vo = robot.plant, aligned.vo
-    rate = wheel_yaw_rate(
-        left.wheel_speed_mps, right.wheel_speed_mps, p.track_width_m, p.track_width_factor
-    )
-    head = estimate_heading(
-        aligned.dt_s,
-        rate,
-        robot.heading,
-        gyro_rad_s=gyro_on_grid(aligned),
-        vo_index=vo_index(vo, aligned.time_s),
-        vo_yaw_rad=vo.yaw_rad,
-    )
+    """VO positions along the path for B (estimation.planar.vo_along_track) on `heading`."""
     _, x_wo = wheel_odometry(aligned, left, right)
-    return vo_along_track(vo, aligned.time_s, x_wo, head.yaw_rad)
+    return vo_along_track(aligned.vo, aligned.time_s, x_wo, heading.yaw_rad)
 
 
 def build_problem(
@@ -145,8 +126,11 @@ def build_problem(
     robot: Robot,
     method: Method,
     wheels: tuple[WheelSignals, WheelSignals] | None = None,
+    heading: HeadingResult | None = None,
 ) -> MotionProblem:
-    """Set up the integration from the observer's outputs (run here unless given)."""
+    """Set up the integration from the observer's outputs (run here unless given); B's VO
+    along the path uses `heading` (the causal one of estimation.planar, made here unless
+    given)."""
     plant, est = robot.plant, robot.estimator
     left, right = observe(aligned, robot) if wheels is None else wheels
     c = plant.r_over_g_m
@@ -167,7 +151,10 @@ def build_problem(
                 f"{aligned.source}: method B needs VO poses and the log has"
                 f" {0 if vo is None else vo.time_s.size}; use --method A"
             )
-        along = _vo_along(aligned, robot, left, right)
+        if heading is None:
+            speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+            heading = heading_of(aligned, robot, *speeds, fused_vo=True, smooth=False)
+        along = _vo_along(aligned, robot, left, right, heading)
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         vo_time, vo_x = vo.time_s[keep], along[keep]
         if vo_time.size < 2:
@@ -222,7 +209,10 @@ def estimate(
     """
     method = default_method(aligned) if method is None else Method(method)
     left, right = observe(aligned, robot, reference=reference)
-    problem = build_problem(aligned, robot, method, (left, right))
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    fused, smooth = method is not Method.A, method.value == "smoothed"
+    heading = heading_of(aligned, robot, *speeds, fused_vo=fused, smooth=smooth)
+    problem = build_problem(aligned, robot, method, (left, right), heading)
     integrate = integrate_reference if reference else integrate_fast
     eps = robot.estimator.epsilon_mps
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -236,17 +226,7 @@ def estimate(
         slip_l, slip_r = pool.map(
             lambda wheel: slip_ratio(wheel.wheel_speed_mps, v, eps), (left, right)
         )
-    planar = planar_layer(
-        aligned,
-        robot,
-        along_m=x,
-        x_wo_m=x_wo,
-        v_l_mps=left.wheel_speed_mps,
-        v_r_mps=right.wheel_speed_mps,
-        start_index=k0,
-        fused_vo=method is not Method.A,
-        smooth=method.value == "smoothed",
-    )
+    planar = planar_layer(aligned, robot, heading, x, k0, fused_vo=fused, smooth=smooth)
     return Estimate(
         method=method,
         time_s=aligned.time_s,

@@ -15,8 +15,14 @@ from typing import Any
 import numpy as np
 
 from slipcli.data import Aligned
-from slipcli.estimation.heading import wheel_yaw_rate, wrap
-from slipcli.estimation.planar import anchor_to, vo_in_span, vo_reset_planar
+from slipcli.estimation.heading import wrap
+from slipcli.estimation.planar import (
+    anchor_to,
+    vo_in_span,
+    vo_reset_planar,
+    wheel_odometry_planar,
+    wheel_yaw,
+)
 from slipcli.estimation.run import Estimate
 from slipcli.evaluation.metrics import error_stats
 from slipcli.robot import Robot
@@ -53,18 +59,15 @@ def planar_truth(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray] | Non
 def planar_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[PlanarScored]:
     """The estimate, plain wheel odometry and (with VO) wheel odometry reset at each pose."""
     pl = est.planar
+    vo = vo_in_span(aligned.vo, est.time_s, est.start_index)
+    anchor = vo if est.method.value != "A" else None
+    x_wo, y_wo, yaw_wo = wheel_odometry_planar(aligned, robot, est.x_wo_m, anchor)
     tracks = [
         PlanarScored("estimate", pl.x_m, pl.y_m, pl.yaw_rad),
-        PlanarScored("wheel_odometry", pl.x_wo_m, pl.y_wo_m, pl.yaw_wo_rad),
+        PlanarScored("wheel_odometry", x_wo, y_wo, yaw_wo),
     ]
-    vo = vo_in_span(aligned.vo, est.time_s, est.start_index)
     if vo is not None and vo.time_s.size >= 2:
-        p = robot.plant
-        c = p.r_over_g_m
-        v_l = np.gradient(aligned.angle_l_rad, aligned.time_s) * c
-        v_r = np.gradient(aligned.angle_r_rad, aligned.time_s) * c
-        rate = wheel_yaw_rate(v_l, v_r, p.track_width_m, p.track_width_factor)
-        x, y, yaw = vo_reset_planar(vo, est.time_s, est.x_wo_m, rate, aligned.dt_s)
+        x, y, yaw = vo_reset_planar(vo, est.time_s, est.x_wo_m, wheel_yaw(aligned, robot))
         tracks.append(PlanarScored("vo_reset", x, y, yaw))
     return tracks
 

@@ -173,11 +173,18 @@ def tune_figure(curve, fitted, errors, path: Path) -> None:
         plt.close(fig)
 
 
-def plot_path(ax, est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray] | None) -> None:
-    """Top-down path (y over x, equal axes): estimate, wheel odometry, VO poses, truth."""
+def plot_path(
+    ax,
+    est: Estimate,
+    aligned: Aligned,
+    truth: dict[str, np.ndarray] | None,
+    wheels: tuple[np.ndarray, np.ndarray],
+) -> None:
+    """Top-down path (y over x, equal axes): estimate, wheel odometry (`wheels`: x, y), VO
+    poses, truth."""
     pl = est.planar
     s = slice(None, None, _stride(est.time_s.size))
-    ax.plot(pl.x_wo_m[s], pl.y_wo_m[s], color="tab:red", lw=0.8, label="wheel odometry")
+    ax.plot(wheels[0][s], wheels[1][s], color="tab:red", lw=0.8, label="wheel odometry")
     ax.plot(pl.x_m[s], pl.y_m[s], color="tab:blue", lw=1.0, label=f"estimate ({est.method.value})")
     if truth is not None:
         ax.plot(truth["x_m"][s], truth["y_m"][s], color="k", lw=0.8, ls="--", label="truth")
@@ -191,12 +198,16 @@ def plot_path(ax, est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray] 
 
 
 def path_figure(
-    est: Estimate, aligned: Aligned, truth: dict[str, np.ndarray] | None, path: Path
+    est: Estimate,
+    aligned: Aligned,
+    truth: dict[str, np.ndarray] | None,
+    wheels: tuple[np.ndarray, np.ndarray],
+    path: Path,
 ) -> None:
     """The top-down path alone, saved as PNG (path.png)."""
     fig, ax = plt.subplots(figsize=(7, 7))
     try:
-        plot_path(ax, est, aligned, truth)
+        plot_path(ax, est, aligned, truth, wheels)
         ax.grid(True, lw=0.3)
         ax.legend(loc="best", fontsize=7)
         ax.set_title(f"{Path(aligned.source).name}: path, Estimation {est.method.value}")
