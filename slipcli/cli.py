@@ -7,8 +7,11 @@ This is the one place where a SlipError becomes `Error: ...` and an exit code
 from __future__ import annotations
 
 import contextlib
+import os
+import signal
 import sys
-from collections.abc import Callable
+import threading
+from collections.abc import Callable, Iterator
 from pathlib import Path
 from typing import Any
 
@@ -19,10 +22,12 @@ from slipcli.batch import BATCH_METHODS, run_batch
 from slipcli.errors import SlipError
 from slipcli.estimation.run import Method
 from slipcli.logs.info import format_info, log_info
+from slipcli.logs.mcap_records import ReadOptions
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
+from slipcli.report import files
 from slipcli.report.files import to_json
 from slipcli.report.markdown import summary_text
-from slipcli.robot import load_robot, render_robot
+from slipcli.robot import RobotFileError, load_robot, render_robot
 from slipcli.sim.plant import TERRAINS
 from slipcli.sim.scenarios import SCENARIOS
 
@@ -35,13 +40,51 @@ class _Failure(click.ClickException):
         self.exit_code = exit_code
 
 
+class _Terminated(BaseException):
+    """SIGTERM, raised like KeyboardInterrupt so every `finally` and temp-folder cleanup runs."""
+
+
+def _stop(signum: int, _frame: Any) -> None:
+    # Stop once; a second signal while cleaning up would leave temporary folders behind.
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    raise KeyboardInterrupt if signum == signal.SIGINT else _Terminated
+
+
+@contextlib.contextmanager
+def _signal_handlers() -> Iterator[None]:
+    """SIGINT and SIGTERM raise in the main thread for the command's duration."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    before = {s: signal.signal(s, _stop) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, handler in before.items():
+            signal.signal(s, handler)
+
+
+def _left_after_interrupt() -> str:
+    """The truth about outputs after an interrupt, from what report.files recorded."""
+    text = "unfinished outputs were removed, earlier outputs kept"
+    if files.LEFT_BEHIND:
+        text = "could not remove " + ", ".join(map(str, files.LEFT_BEHIND))
+    if files.COMPLETED:
+        return f"{text}; finished before the interrupt: {', '.join(map(str, files.COMPLETED))}"
+    return f"{text}; nothing new was written"
+
+
 class SlipGroup(click.Group):
     """Turns library errors into one-line messages with the documented exit codes."""
 
     def invoke(self, ctx: click.Context) -> Any:
         debug = bool(ctx.params.get("debug"))
+        files.COMPLETED.clear()
+        files.LEFT_BEHIND.clear()
         try:
-            return super().invoke(ctx)
+            with _signal_handlers():
+                return super().invoke(ctx)
         except SlipError as exc:
             if debug:
                 raise
@@ -49,7 +92,9 @@ class SlipGroup(click.Group):
         except (click.ClickException, click.exceptions.Exit, click.Abort):
             raise
         except KeyboardInterrupt:
-            raise _Failure("interrupted; no partial output was left", 130) from None
+            raise _Failure(f"interrupted (SIGINT); {_left_after_interrupt()}", 130) from None
+        except _Terminated:
+            raise _Failure(f"terminated (SIGTERM); {_left_after_interrupt()}", 143) from None
         except Exception as exc:
             if debug:
                 raise
@@ -59,6 +104,14 @@ class SlipGroup(click.Group):
 
 
 force_option = click.option("--force", is_flag=True, help="Replace existing outputs.")
+skip_damaged_option = click.option(
+    "--skip-damaged",
+    "read_options",
+    is_flag=True,
+    callback=lambda ctx, param, value: ReadOptions(skip_damaged=value),
+    help="Read past damaged MCAP chunks (bad CRC, size or records) with a warning counting"
+    " what was lost, instead of failing.",
+)
 
 
 def json_option(what: str) -> Callable:
@@ -115,6 +168,29 @@ def _progress(log_path: Path):
         yield stage_started
 
 
+LONG_SIM_SAMPLES = 60_000  # show simulate's progress bar beyond 60 s simulated (~8 s)
+
+
+@contextlib.contextmanager
+def _sim_progress():
+    """`simulate`'s progress(done, total) callback: a bar on a terminal for long runs."""
+    bar = None
+
+    def progress(done: int, total: int) -> None:
+        nonlocal bar
+        if bar is None and total >= LONG_SIM_SAMPLES:
+            bar = click.progressbar(length=total, label="simulating", file=sys.stderr)
+            bar.__enter__()
+        if bar is not None:
+            bar.update(done - bar.pos)
+
+    try:
+        yield progress if sys.stderr.isatty() else None
+    finally:
+        if bar is not None:
+            bar.__exit__(None, None, None)
+
+
 def _summary(report: dict[str, Any], out_dir: Path) -> str:
     written = ", ".join(sorted(p.name for p in out_dir.iterdir() if not p.name.startswith(".")))
     return summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
@@ -169,6 +245,7 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     help="trajectory file type; Parquet is about 20x faster to write and 5x smaller.",
 )
 @json_option("the report")
+@skip_damaged_option
 def estimate(
     log: Path,
     robot_path,
@@ -181,6 +258,7 @@ def estimate(
     holdout_vo,
     trajectory_format,
     as_json,
+    read_options,
 ) -> None:
     """Estimate position, velocity, slip and F_dr from LOG and write a report.
 
@@ -204,6 +282,7 @@ def estimate(
             holdout_vo=holdout_vo,
             trajectory_format=trajectory_format,
             progress=progress,
+            read_options=read_options,
         )
     _warn(run.report["warnings"])
     click.echo(
@@ -221,7 +300,11 @@ def estimate(
     help="paper: Sec. V run; stop_and_go: five drive-stop cycles; long: random drive.",
 )
 @click.option(
-    "--seed", type=int, default=0, show_default=True, help="Random seed (VO noise, profile)."
+    "--seed",
+    type=int,
+    default=0,
+    show_default=True,
+    help="Random seed (VO noise, profile), 0 to 2^32-1.",
 )
 @click.option(
     "--terrain", type=click.Choice(sorted(TERRAINS)), default="alumina", show_default=True
@@ -251,7 +334,11 @@ def estimate(
     help="Speed-dependent resistance: F_dr += coeff * |V| [N s/m].",
 )
 @click.option(
-    "--duration", "duration_s", type=float, default=None, help="Duration of the long scenario [s]."
+    "--duration",
+    "duration_s",
+    type=float,
+    default=None,
+    help="Duration of the long scenario, 15 to 3600 s. Default: 300.",
 )
 @click.option(
     "--vo-rate",
@@ -259,7 +346,7 @@ def estimate(
     type=float,
     default=1.0,
     show_default=True,
-    help="VO poses per second.",
+    help="VO poses per second, 0 (none) to 1000.",
 )
 @click.option(
     "--vo-noise", "vo_noise_m", type=float, default=0.003, show_default=True, help="VO noise [m]."
@@ -284,7 +371,11 @@ def simulate(out: Path, robot_path, force, **options) -> None:
         slipcli simulate run.csv --scenario paper --seed 1
     """
     robot = load_robot(robot_path) if robot_path else None
-    cols = run_simulate(out, SimulateOptions(**options), robot, force)
+    inputs = [robot_path] if robot_path else []
+    with _sim_progress() as progress:
+        cols = run_simulate(
+            out, SimulateOptions(**options), robot, force, progress=progress, inputs=inputs
+        )
     seconds = cols["t"][-1] - cols["t"][0]
     click.echo(f"wrote {out}: {cols['t'].size} samples, {seconds:.1f} s, {options['scenario']}")
 
@@ -293,7 +384,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
 @click.argument("log", type=click.Path(path_type=Path))
 @robot_option
 @json_option("the description")
-def info(log: Path, robot_path, as_json) -> None:
+@skip_damaged_option
+def info(log: Path, robot_path, as_json, read_options) -> None:
     """Describe LOG: duration, topics or columns, and what feeds each slipcli input.
 
     For MCAP files and ROS 2 bags this reads only the summary (instant on large files).
@@ -302,7 +394,7 @@ def info(log: Path, robot_path, as_json) -> None:
 
         slipcli info run.mcap --robot my_robot.yaml
     """
-    described = log_info(log, load_robot(robot_path))
+    described = log_info(log, load_robot(robot_path), read_options)
     click.echo(to_json(described) if as_json else format_info(described), nl=not as_json)
 
 
@@ -356,8 +448,17 @@ def info(log: Path, robot_path, as_json) -> None:
     metavar="ADDRESS",
     help="Run on an existing Dask distributed cluster (pip install 'slipcli[dask]').",
 )
+@click.option(
+    "--timeout",
+    "timeout_s",
+    type=float,
+    default=None,
+    metavar="SECONDS",
+    help="Stop a run that takes longer; it becomes an error row. Default: no limit.",
+)
 @force_option
 @json_option("the summary")
+@skip_damaged_option
 def batch(
     folder,
     robot_path,
@@ -369,8 +470,10 @@ def batch(
     baseline,
     tolerance,
     scheduler,
+    timeout_s,
     force,
     as_json,
+    read_options,
 ) -> None:
     """Estimate every log under FOLDER and gate the results, e.g. in CI.
 
@@ -405,7 +508,9 @@ def batch(
             junit=junit,
             scheduler=scheduler,
             force=force,
+            timeout_s=timeout_s,
             progress=progress,
+            read_options=read_options,
         )
     finally:
         if bar is not None:
@@ -465,7 +570,10 @@ def _batch_summary(result) -> str:
 @out_option("FIRST_LOG.tune.slipcli/ (tune.json, tune.png)")
 @force_option
 @json_option("the result")
-def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json) -> None:
+@skip_damaged_option
+def tune_fdr(
+    logs, robot_path, reference, model, write, out_dir, force, as_json, read_options
+) -> None:
     """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
 
     Several logs are fitted together (one terrain, one robot) and one by one.
@@ -482,6 +590,7 @@ def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json)
         write=write,
         out_dir=out_dir,
         force=force,
+        read_options=read_options,
     )
     if as_json:
         click.echo(to_json(result.report), nl=False)
@@ -527,15 +636,29 @@ def robot_show(robot_path) -> None:
 @robot.command("check")
 @click.argument("file", type=click.Path(path_type=Path))
 def robot_check(file: Path) -> None:
-    """Validate a robot file; prints OK or the first problem with its line.
+    """Validate a robot file; prints OK or every problem, each with its line.
 
     Example:
 
         slipcli robot check my_robot.yaml
     """
-    loaded = load_robot(file)
+    try:
+        loaded = load_robot(file)
+    except RobotFileError as exc:
+        for problem in exc.problems[:-1]:
+            click.echo(f"Error: {problem}", err=True)
+        raise _Failure(exc.problems[-1], exc.exit_code) from None
     click.echo(f"{file}: OK ({loaded.name})")
 
 
 def main() -> None:
-    cli(prog_name="slipcli")
+    try:
+        cli(prog_name="slipcli")
+    except SystemExit as exc:
+        if exc.code in (130, 143):
+            # Interrupted: outputs are cleaned up and the message printed; skip the
+            # interpreter's teardown of numba, pandas and matplotlib (0.5-2 s on a busy machine).
+            sys.stdout.flush()
+            sys.stderr.flush()
+            os._exit(exc.code)
+        raise

@@ -8,7 +8,8 @@ from __future__ import annotations
 import dataclasses
 import datetime
 import hashlib
-from collections.abc import Callable
+import numbers
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -30,6 +31,7 @@ from slipcli.evaluation.metrics import (
 from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_truth
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report.export import write_log_mcap, write_mcap, write_tum
 from slipcli.report.files import (
     TABLE_FORMATS,
@@ -51,7 +53,7 @@ from slipcli.robot import (
 )
 from slipcli.sim.planar import PlanarScenario, simulate_planar
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
-from slipcli.sim.scenarios import scenario
+from slipcli.sim.scenarios import SCENARIOS, scenario
 
 Progress = Callable[[str], None]
 
@@ -94,6 +96,20 @@ def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
 def default_out_dir(log_path: Path) -> Path:
     """Results go next to the log, named after it: run.csv -> run.slipcli/."""
     return log_path.parent / f"{log_stem(log_path)}.slipcli"
+
+
+def _check_extras(out: Path, extras: list[Path], force: bool, inputs: list[Path]) -> None:
+    """Single-file outputs beside a result folder: never an input, never inside the folder
+    (it is replaced as a whole), never two outputs on one file."""
+    seen: list[Path] = []
+    for extra in extras:
+        check_target(extra, force, inputs)
+        real = extra.resolve()
+        if real.is_relative_to(out.resolve()):
+            raise OutputError(f"{extra}: lies inside the output folder {out}; write it elsewhere")
+        if real in seen:
+            raise OutputError(f"{extra}: named for two outputs; give each its own file")
+        seen.append(real)
 
 
 @dataclass(frozen=True)
@@ -164,6 +180,7 @@ def run_estimate(
     holdout_vo: int | None = None,
     trajectory_format: str = "csv",
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
@@ -180,12 +197,11 @@ def run_estimate(
     log_path = Path(log_path)
     robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
-    extras = [Path(p) for p in (mcap_out, tum_out) if p is not None]
-    for extra in extras:
-        check_target(extra, force)
-    with atomic_dir(out, force) as tmp:
+    inputs = [log_path] + ([Path(robot_path)] if robot_path is not None else [])
+    _check_extras(out, [Path(p) for p in (mcap_out, tum_out) if p is not None], force, inputs)
+    with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
-        aligned = align(open_log(log_path, robot), robot)
+        aligned = align(open_log(log_path, robot, read_options), robot)
         if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
             raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
         fused, withheld = split_vo(aligned.vo, holdout_vo)
@@ -218,7 +234,8 @@ def run_estimate(
             tmp / f"trajectory.{trajectory_format}",
         )
         (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
-        (tmp / "report.md").write_text(report_markdown(report), encoding="utf-8")
+        markdown = report_markdown(report)  # a log name that is not UTF-8: backslash escapes
+        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
         progress("plotting")
         intervals = vo_interval_errors(est, aligned)
         note = None if health.ok else f"Health check failed: {health.summary()}"
@@ -229,12 +246,26 @@ def run_estimate(
                 est, aligned, planar_truth(est, aligned), (wheels.x_m, wheels.y_m), tmp / "path.png"
             )
         if mcap_out is not None:
-            with atomic_file(Path(mcap_out), force) as part:
+            with atomic_file(Path(mcap_out), force, inputs) as part:
                 write_mcap(est, part, aligned.start_ns)
         if tum_out is not None:
-            with atomic_file(Path(tum_out), force) as part:
+            with atomic_file(Path(tum_out), force, inputs) as part:
                 write_tum(est, part, aligned.start_ns)
     return EstimateRun(report, est, aligned, out)
+
+
+MAX_SEED = 2**32 - 1
+MIN_VO_RATE_HZ = 1e-3
+# option -> (SimulateOptions field, low, high, unit); both ends allowed. The simulator
+# runs 4,500-7,500 samples/s, so 3600 s takes 8-13 minutes; VO comes at most once a sample.
+SIM_RANGES: dict[str, tuple[str, float, float, str]] = {
+    "--fdr": ("fdr_n", 0.0, 1e4, "N"),
+    "--fdr-amplitude": ("fdr_amplitude_n", 0.0, 1e4, "N"),
+    "--fdr-speed-coeff": ("fdr_speed_coeff_ns_per_m", 0.0, 1e4, "N s/m"),
+    "--duration": ("duration_s", 15.0, 3600.0, "s"),
+    "--vo-rate": ("vo_rate_hz", 0.0, 1000.0, "Hz"),
+    "--vo-noise": ("vo_noise_m", 0.0, 10.0, "m"),
+}
 
 
 @dataclass(frozen=True)
@@ -251,22 +282,53 @@ class SimulateOptions:
     vo_dropout: float = 0.0
 
     def check(self) -> None:
-        """Refuse options the simulator cannot honour (named as on the command line)."""
-        for name, value in (
-            ("--fdr", self.fdr_n),
-            ("--vo-rate", self.vo_rate_hz),
-            ("--vo-noise", self.vo_noise_m),
-        ):
-            if value < 0:
-                raise ConfigError(f"{name} must be >= 0, got {value:g}")
+        """Refuse options the simulator cannot honour (named as on the command line).
+
+        Ranges: SIM_RANGES; NaN and infinity fail every range.
+        """
+        if self.scenario not in SCENARIOS:
+            raise ConfigError(f"--scenario '{self.scenario}' is not one of: {', '.join(SCENARIOS)}")
+        if self.terrain not in TERRAINS:
+            raise ConfigError(f"--terrain '{self.terrain}' is not one of: {', '.join(TERRAINS)}")
+        if isinstance(self.seed, bool) or not isinstance(self.seed, numbers.Integral):
+            raise ConfigError(f"--seed must be a whole number, got {self.seed!r}")
+        if not 0 <= self.seed <= MAX_SEED:
+            raise ConfigError(f"--seed must be between 0 and {MAX_SEED}, got {self.seed}")
+        for option, (field, low, high, unit) in SIM_RANGES.items():
+            value = getattr(self, field)
+            if value is None:
+                continue
+            if not low <= value <= high:
+                raise ConfigError(
+                    f"{option} must be between {low:g} and {high:g} {unit}, got {value:g}"
+                )
         if not 0 <= self.vo_dropout < 1:
             raise ConfigError(f"--vo-dropout must be in [0, 1), got {self.vo_dropout:g}")
-        if self.duration_s is not None and self.duration_s < 15:
-            raise ConfigError(f"--duration must be at least 15 s, got {self.duration_s:g}")
+        if 0 < self.vo_rate_hz < MIN_VO_RATE_HZ:
+            raise ConfigError(
+                f"--vo-rate must be 0 (no VO) or at least {MIN_VO_RATE_HZ:g} Hz,"
+                f" got {self.vo_rate_hz:g}"
+            )
+        if self.duration_s is not None and self.scenario != "long":
+            raise ConfigError(
+                f"--duration applies to --scenario long only ({self.scenario} has a fixed length)"
+            )
+        if self.fdr_amplitude_n > self.fdr_n:
+            raise ConfigError(
+                f"--fdr-amplitude {self.fdr_amplitude_n:g} N is larger than --fdr"
+                f" {self.fdr_n:g} N, so F_dr would turn negative; lower --fdr-amplitude"
+            )
 
 
-def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[str, np.ndarray]:
-    """Simulate a scenario; returns the log's columns (canonical names, with truth)."""
+def simulate_columns(
+    opts: SimulateOptions,
+    plant: Plant | None = None,
+    progress: Callable[[int, int], None] | None = None,
+) -> dict[str, np.ndarray]:
+    """Simulate a scenario; returns the log's columns (canonical names, with truth).
+
+    `progress(done, total)` is called every few thousand samples.
+    """
     sc = scenario(opts.scenario, opts.seed, opts.duration_s)
     cfg = SimConfig(
         plant=plant or Plant(),
@@ -283,13 +345,20 @@ def simulate_columns(opts: SimulateOptions, plant: Plant | None = None) -> dict[
     )
     if isinstance(sc, PlanarScenario):
         return simulate_planar(cfg, sc)
-    return simulate(cfg)
+    return simulate(cfg, progress)
 
 
 def run_simulate(
-    out_path: str | Path, opts: SimulateOptions, robot: Robot | None = None, force: bool = False
+    out_path: str | Path,
+    opts: SimulateOptions,
+    robot: Robot | None = None,
+    force: bool = False,
+    progress: Callable[[int, int], None] | None = None,
+    inputs: Sequence[str | Path] = (),
 ) -> dict[str, np.ndarray]:
-    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP)."""
+    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP).
+
+    `inputs` (the robot file) are never written over."""
     out_path = Path(out_path)
     as_mcap = out_path.name.lower().endswith(".mcap")
     if not as_mcap and not out_path.name.lower().endswith(TABLE_FORMATS):
@@ -298,8 +367,8 @@ def run_simulate(
         )
     opts.check()
     plant = robot.plant if robot else Plant()
-    with atomic_file(out_path, force) as tmp:
-        cols = simulate_columns(opts, plant)
+    with atomic_file(out_path, force, [Path(p) for p in inputs]) as tmp:
+        cols = simulate_columns(opts, plant, progress)
         if as_mcap:
             write_log_mcap(cols, tmp, plant.gear_ratio)
         else:
@@ -324,6 +393,7 @@ def run_tune(
     out_dir: str | Path | None = None,
     force: bool = False,
     progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|) to logs with a position reference."""
     from slipcli.evaluation.tune import error_curve, fit, prepare
@@ -336,11 +406,11 @@ def run_tune(
     paths = [Path(p) for p in log_paths]
     robot = load_robot(robot_path)
     out = Path(out_dir) if out_dir else default_out_dir(paths[0]).with_suffix(".tune.slipcli")
-    if write is not None:
-        check_target(Path(write), force)
-    with atomic_dir(out, force) as tmp:
+    inputs = paths + ([Path(robot_path)] if robot_path is not None else [])
+    _check_extras(out, [Path(write)] if write is not None else [], force, inputs)
+    with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
-        aligned = [align(open_log(p, robot), robot) for p in paths]
+        aligned = [align(open_log(p, robot, read_options), robot) for p in paths]
         runs = [prepare(str(p), a, robot, reference) for p, a in zip(paths, aligned, strict=True)]
         start = np.array([robot.plant.driving_resistance_n])
         if model == "linear":
@@ -399,7 +469,7 @@ def run_tune(
             values = {"driving_resistance_n": together.params[0]}
             if model == "linear":
                 values["driving_resistance_speed_ns_per_m"] = together.params[1]
-            with atomic_file(Path(write), force) as part:
+            with atomic_file(Path(write), force, inputs) as part:
                 part.write_text(set_plant_values(text, values, str(write)), encoding="utf-8")
             written = Path(write)
     return TuneRun(report, out, written)

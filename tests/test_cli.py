@@ -42,6 +42,7 @@ def test_estimate_writes_all_outputs(paper_log):
     assert result.exit_code == 0, result.output
     out = paper_log.parent / "paper.slipcli"
     assert sorted(p.name for p in out.iterdir()) == [
+        ".slipcli-output",
         "overview.png",
         "report.json",
         "report.md",
@@ -68,8 +69,10 @@ def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     assert report["method"] == "A" and report["fdr"]["final_n"] == 14.0
-    assert report["position"]["tracks"]["estimate"]["final_error_m"] > 1.0  # Fig. 8
-    assert "12.6x wheel odometry's" in result.stderr and not report["health"]["ok"]
+    # F_dr 2 N too low: A runs ahead (0.24 m since bfix's traction bound; Fig. 8 shows more)
+    assert report["position"]["tracks"]["estimate"]["final_error_m"] > 0.1
+    # plausible (RMSE 0.14 m against wheel odometry's 0.16 m): no health finding
+    assert report["health"]["ok"] and "Warning" not in result.stderr
 
 
 def test_estimate_without_truth_reports_vo_intervals(tmp_path):
@@ -90,10 +93,9 @@ def test_existing_output_needs_force(paper_log):
 
 
 def test_unwritable_output_location(paper_log, tmp_path):
+    (tmp_path / "file").write_text("")
     _one_line_error(
-        run("estimate", paper_log, "--out", tmp_path / "no" / "such" / "dir"),
-        2,
-        r"folder .* does not exist",
+        run("estimate", paper_log, "--out", tmp_path / "file" / "dir"), 2, r"file is not a folder"
     )
 
 
@@ -122,7 +124,7 @@ def test_internal_error_is_one_line_unless_debug(paper_log, monkeypatch):
 @pytest.mark.parametrize(
     ("args", "code", "pattern"),
     [
-        (["estimate", "missing.csv"], 1, r"missing.csv: no such file"),
+        (["estimate", "missing.csv"], 2, r"missing.csv: no such file"),
         (["estimate", "."], 1, r"is a directory"),
         (["estimate", "log.txt"], 1, r"unknown log type"),
         (

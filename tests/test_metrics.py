@@ -91,7 +91,8 @@ def test_holdout_vo_scores_every_track_on_withheld_poses(tmp_path):
     assert report["reference"] == "vo_holdout"
     assert block["every"] == 3 and block["poses_withheld"] == len(range(2, n_vo, 3))
     assert block["poses_fused"] + block["poses_withheld"] == n_vo
-    assert set(block["tracks"]) == {"estimate", "wheel_odometry", *block["fair_baselines"]}
+    every = {"estimate", "wheel_odometry", "vo_reset", "wheel_kf", "wheel_rts"}
+    assert set(block["tracks"]) == every and set(block["fair_baselines"]) < every
     assert block["best_baseline"] in block["fair_baselines"]
     # the withheld poses never reach the estimator: B made fewer VO updates than poses fused
     assert report["fdr"]["vo_updates"] == block["poses_fused"] - 1

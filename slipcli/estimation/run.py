@@ -1,7 +1,9 @@
-"""`estimate(aligned, robot, method)`: Estimation A or B on aligned arrays (Fig. 5).
+"""`estimate(aligned, robot, method)`: Estimation A, B, kalman or smoothed on aligned arrays.
 
-A: driving-force observer + slip ratio estimator with a constant F_dr_hat.
+A: driving-force observer + slip ratio estimator with a constant F_dr_hat (Fig. 5).
 B: A plus the instantaneous speed observer fed by VO poses at their actual times.
+kalman: the same observer's sum F_x_hat driving eq. (2) in a Kalman filter of (x, V, F_dr)
+with wheel speed, zero-velocity and VO updates (kalman.py); smoothed: its RTS smoother.
 Wheel odometry (x_wo = (r/G) mean angle) is computed alongside as the baseline.
 
 The observer, the integrator and the slip ratios are compiled loops (numba, cached on disk
@@ -11,30 +13,38 @@ run on two threads at once, and wheel odometry is computed while the integrator 
 
 from __future__ import annotations
 
+import dataclasses
 import enum
 from concurrent.futures import ThreadPoolExecutor
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
-from slipcli.estimation.dfo import WheelSignals, driving_force, driving_force_reference
-from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
-from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
-from slipcli.estimation.sre import (
-    MotionProblem,
-    MotionResult,
-    integrate_fast,
-    integrate_reference,
-    slip_ratio,
+from slipcli.estimation.dfo import (
+    WheelSignals,
+    driving_force,
+    driving_force_reference,
+    encoder_quantum_rad,
+    still_speed_mps,
 )
+from slipcli.estimation.fusion import fuse
+from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
+from slipcli.estimation.kalman import Model
+from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
+from slipcli.estimation.reference import integrate_reference
+from slipcli.estimation.sre import MotionProblem, MotionResult, integrate_fast, slip_ratio
 from slipcli.robot import Robot
+
+ZUPT_MIN_MPS = 1e-3  # kalman/smoothed: wheels slower than this count as still (see below)
 
 
 class Method(str, enum.Enum):
     A = "A"
     B = "B"
+    KALMAN = "kalman"
+    SMOOTHED = "smoothed"
 
 
 @dataclass(frozen=True)
@@ -58,6 +68,9 @@ class Estimate:
     update_fdr_n: np.ndarray
     update_full: np.ndarray
     fdr0_n: float
+    x_std_m: np.ndarray | None = None  # 1-sigma, kalman and smoothed only
+    v_std_mps: np.ndarray | None = None
+    noise: dict[str, float] = field(default_factory=dict)  # noise levels used (kalman)
     planar: Planar | None = None  # x, y, yaw (estimation.planar)
 
 
@@ -89,15 +102,25 @@ def _start(v_wo0: float, v_wo: np.ndarray, robot: Robot, source: str) -> tuple[i
 def observe(
     aligned: Aligned, robot: Robot, *, reference: bool = False
 ) -> tuple[WheelSignals, WheelSignals]:
-    """The driving force observer (Fig. 4) on both wheels, on two threads."""
+    """The driving force observer (Fig. 4) on both wheels, on two threads.
+
+    The still threshold comes from the encoder's resolution (dfo.still_speed_mps).
+    """
     observer = driving_force_reference if reference else driving_force
     dt, tau = aligned.dt_s, aligned.filter_tau_s
+    counts_quantum = 0.0
+    if robot.log.encoder_input == "counts":
+        counts_quantum = 2 * np.pi / robot.log.counts_per_rev
+        if robot.log.encoder_side == "wheel":
+            counts_quantum *= robot.plant.gear_ratio
+    quantum = encoder_quantum_rad((aligned.angle_l_rad, aligned.angle_r_rad), counts_quantum)
+    still = still_speed_mps(quantum, tau, robot.plant.r_over_g_m)
     wheels = (
         (aligned.torque_l_nm, aligned.angle_l_rad),
         (aligned.torque_r_nm, aligned.angle_r_rad),
     )
     with ThreadPoolExecutor(max_workers=2) as pool:
-        left, right = pool.map(lambda wheel: observer(*wheel, dt, tau, robot.plant), wheels)
+        left, right = pool.map(lambda wheel: observer(*wheel, dt, tau, robot.plant, still), wheels)
     return left, right
 
 
@@ -197,6 +220,8 @@ def build_problem(
         vo_weight=vo_weight,
         vo_time_s=vo_time,
         vo_x_m=vo_x,
+        wheel_speed_mps=0.5 * (left.wheel_speed_mps + right.wheel_speed_mps),
+        still_mps=left.still_mps,
     )
 
 
@@ -210,8 +235,13 @@ def estimate(
     method = default_method(aligned) if method is None else Method(method)
     left, right = observe(aligned, robot, reference=reference)
     speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
-    fused, smooth = method is not Method.A, method.value == "smoothed"
+    fused, smooth = method is not Method.A, method is Method.SMOOTHED
     heading = heading_of(aligned, robot, *speeds, fused_vo=fused, smooth=smooth)
+    if method in (Method.KALMAN, Method.SMOOTHED):
+        est = _fused_estimate(aligned, robot, method, left, right, heading)
+        planar = planar_layer(aligned, robot, heading, est.x_m, est.start_index, fused_vo=True,
+                              smooth=smooth)  # fmt: skip
+        return dataclasses.replace(est, planar=planar)
     problem = build_problem(aligned, robot, method, (left, right), heading)
     integrate = integrate_reference if reference else integrate_fast
     eps = robot.estimator.epsilon_mps
@@ -249,6 +279,70 @@ def estimate(
     )
 
 
+def _fused_estimate(
+    aligned: Aligned,
+    robot: Robot,
+    method: Method,
+    left: WheelSignals,
+    right: WheelSignals,
+    heading: HeadingResult,
+) -> Estimate:
+    """kalman / smoothed: the filter of kalman.py driven by this observer's outputs."""
+    plant, est = robot.plant, robot.estimator
+    problem = build_problem(aligned, robot, Method.A, (left, right))
+    v_wo, x_wo = wheel_odometry(aligned, left, right)
+    k0 = problem.start_index
+    # Zero-velocity update where both wheels are still: the observer's encoder-resolution
+    # threshold, but never below ZUPT_MIN_MPS (creep that slow moves the body < 1 mm/s).
+    floor_l, floor_r = max(left.still_mps, ZUPT_MIN_MPS), max(right.still_mps, ZUPT_MIN_MPS)
+    still = (np.abs(left.wheel_speed_mps) <= floor_l) & (np.abs(right.wheel_speed_mps) <= floor_r)
+    vo = aligned.vo
+    vo_t, vo_x, vo_std = np.zeros(0), np.zeros(0), None
+    if vo is not None and vo.time_s.size >= 2:
+        vo_t, vo_x, vo_std = vo.time_s, _vo_along(aligned, robot, left, right, heading), vo.std_m
+    fdr0 = problem.fdr0_n
+    model = Model(
+        mass_kg=plant.mass_kg,
+        x0_m=problem.x0_m,
+        v0_mps=problem.v0_mps,
+        fdr0_n=fdr0,
+        v0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
+        fdr0_std_n=max(0.3 * fdr0, 0.01 * plant.mass_kg * 9.81),
+        slip0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
+        rest_speed_mps=est.epsilon_mps,
+    )
+    fused = fuse(aligned.time_s, aligned.dt_s, k0, problem.force_sum_n, v_wo, still, model,
+                 vo_t, vo_x, vo_std, robot.noise, smoothed=method is Method.SMOOTHED)  # fmt: skip
+    tr = fused.traj
+    x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
+    x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
+    eps = est.epsilon_mps
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        slip_l, slip_r = pool.map(lambda w: slip_ratio(w.wheel_speed_mps, v, eps), (left, right))
+    return Estimate(
+        method=method,
+        time_s=aligned.time_s,
+        x_m=x,
+        v_mps=v,
+        slip_l=slip_l,
+        slip_r=slip_r,
+        fdr_n=fdr,
+        moving=~tr.rest,
+        x_wo_m=x_wo,
+        v_wo_mps=v_wo,
+        force_sum_n=problem.force_sum_n,
+        start_index=k0,
+        update_time_s=fused.update_time_s,
+        update_dx_m=fused.update_dx_m,
+        update_fdr_n=fused.update_fdr_n,
+        update_full=np.ones(fused.update_time_s.size, dtype=bool),
+        fdr0_n=fdr0,
+        x_std_m=tr.x_std_m,
+        v_std_mps=tr.v_std_mps,
+        noise=fused.noise,
+    )
+
+
 def load_kernels() -> None:
     """Compile the estimator's loops (the first run after install, a few seconds) or load
     them from numba's cache, in this process. `slipcli batch` does it before starting its
@@ -256,4 +350,5 @@ def load_kernels() -> None:
     t = np.arange(20) * 1e-3
     ramp = np.linspace(0.0, 1.0, t.size)
     vo = VoTrack(t[[5, 15]], ramp[[5, 15]], np.zeros(2), np.zeros(2))
-    estimate(Aligned("warm-up", t, 1e-3, ramp, ramp, ramp, ramp, vo), Robot(), Method.B)
+    for method in (Method.B, Method.SMOOTHED):
+        estimate(Aligned("warm-up", t, 1e-3, ramp, ramp, ramp, ramp, vo), Robot(), method)

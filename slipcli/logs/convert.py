@@ -11,7 +11,7 @@ import dataclasses
 import numpy as np
 
 from slipcli.data import Imu, Log, Truth, VoTrack
-from slipcli.errors import LogFormatError
+from slipcli.errors import ConfigError, LogFormatError
 from slipcli.robot import Robot
 
 _TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
@@ -87,7 +87,10 @@ def update_rows(raw: np.ndarray) -> tuple[np.ndarray, int]:
     n = raw.size
     if n < 3:
         return np.arange(n), 1
-    starts = np.concatenate(([0], np.flatnonzero(raw[1:] != raw[:-1]) + 1))
+    changes = np.flatnonzero(raw[1:] != raw[:-1])
+    if changes.size > 0.9 * n:  # most runs are one row long: not held (the common case, fast)
+        return np.arange(n), 1
+    starts = np.concatenate(([0], changes + 1))
     lengths = np.diff(np.append(starts, n))
     inner = lengths[1:-1]
     typical = int(np.percentile(inner, 10)) if inner.size >= 3 else 1
@@ -157,6 +160,11 @@ def motor_torque_nm(
     else:
         omega = np.zeros_like(raw) if omega_rad_s is None else omega_rad_s
         if m.torque_input == "power":
+            if voltage_v is None:
+                raise ConfigError(
+                    "log.torque_input: power needs a voltage column (log.voltage); this log"
+                    " has none to read"
+                )
             # T = eta V I / omega, faded out towards rest: omega / (omega^2 + omega_0^2)
             omega_0 = POWER_MIN_SPEED_MPS / robot.plant.r_over_g_m
             return m.efficiency * voltage_v * raw * omega / (omega**2 + omega_0**2)
@@ -258,7 +266,7 @@ def _drive(
     """One side (or the single motor): encoder angles averaged over its wheels, torques summed
     over its motors (eq. (2) sums F_x over the driven wheels; one column per motor)."""
     angle = np.mean([motor_angle_rad(e, time_s, robot) for e in _columns(encoder)], axis=0)
-    omega = np.gradient(angle, time_s)
+    omega = None if robot.log.torque_input == "torque" else np.gradient(angle, time_s)
     total = sum(motor_torque_nm(c, robot, omega, voltage_v) for c in _columns(torque))
     return np.asarray(total, dtype=float), angle
 
@@ -318,7 +326,7 @@ def log_from_arrays(
 
 # IMU bias: the median forward acceleration while both wheels stand (at least this many rows).
 _MIN_STILL_ROWS = 10
-_STILL_SPEED_MPS = 0.01
+_STILL_SPEED_MPS = 0.003  # below half a Husky speed quantum (1/127 m/s)
 
 
 def imu_track(
@@ -415,8 +423,10 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     accel, gyro = optional.get(m.imu_accel_x), optional.get(m.imu_gyro_z)
     if accel is None and gyro is None:
         return log
-    wheel_speed = (
-        0.5 * np.gradient(log.angle_l_rad + log.angle_r_rad, time_s) * robot.plant.r_over_g_m
-    )
+    # a row is still when neither wheel turns over the intervals on either side of it
+    step = np.zeros(time_s.size + 1)
+    step[1:-1] = np.maximum(np.abs(np.diff(log.angle_l_rad)), np.abs(np.diff(log.angle_r_rad)))
+    step[1:-1] *= robot.plant.r_over_g_m / np.diff(time_s)
+    wheel_speed = np.maximum(step[:-1], step[1:])
     imu = imu_track(time_s, accel, gyro, wheel_speed, source, warnings)
     return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(warnings))
