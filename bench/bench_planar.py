@@ -74,10 +74,9 @@ def score(name: str, opts: SimulateOptions, gyro: bool) -> dict[str, tuple[float
     tracks["B+smooth"] = PlanarScored("B+smooth", sm.x_m, sm.y_m, sm.yaw_rad)
     wh = smooth_layer(a, robot, est.x_wo_m, est, left, right)
     tracks["wheel+smooth"] = PlanarScored("wheel+smooth", wh.x_m, wh.y_m, wh.yaw_rad)
-    if "smoothed" in Method.__members__:
-        sm_est = estimate(a, robot, Method("smoothed"))
-        p = sm_est.planar
-        tracks["smoothed"] = PlanarScored("smoothed", p.x_m, p.y_m, p.yaw_rad)
+    for method in [m for m in Method if m.value in ("kalman", "smoothed")]:
+        p = estimate(a, robot, method).planar
+        tracks[method.value] = PlanarScored(method.value, p.x_m, p.y_m, p.yaw_rad)
     out = {}
     for key, tr in tracks.items():
         e = planar_errors(tr, truth)

@@ -310,3 +310,18 @@ def test_bad_heading_noise_key(tmp_path):
     path.write_text("heading:\n  vo_yaw_noise_rad: 0\n", encoding="utf-8")
     with pytest.raises(ConfigError, match=r"robot.yaml:2: heading\.vo_yaw_noise_rad: must be > 0"):
         load_robot(path)
+
+
+@pytest.mark.parametrize("scenario,seed", [("figure8", 21), ("skid_turns", 22)])
+def test_smoothed_method_beats_vo_reset_in_2d(scenario, seed):
+    """Issue 15's done-when with the merged `smoothed` (bench_planar: median 3.2 mm against
+    vo_reset's 15.0 mm on 18 runs): 2-D position and heading on unseen runs."""
+    cols = simulated(scenario=scenario, seed=seed, vo_noise_m=0.005, terrain="concrete")
+    robot = Robot()
+    a = aligned_from(cols, robot)
+    est = estimate(a, robot, Method("smoothed"))
+    truth = planar_truth(est, a)
+    tracks = {tr.name: planar_errors(tr, truth) for tr in planar_tracks(est, a, robot)}
+    mine = tracks["estimate"]
+    assert mine["position"]["rmse_m"] < 0.6 * tracks["vo_reset"]["position"]["rmse_m"]
+    assert mine["heading"]["rmse_rad"] < tracks["wheel_odometry"]["heading"]["rmse_rad"]
