@@ -10,6 +10,9 @@ robot:
   mass_kg: 30.6  # M, robot mass [kg]; range 0.01 .. 100000
   driving_resistance_n: 16.0  # F_dr, mean driving resistance [N]; range 0 .. 1e+06
   driving_resistance_speed_ns_per_m: 0.0  # b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]; range 0 .. 100000
+  track_width_m: 0.4  # W, distance between the left and right wheels [m]; range 0.01 .. 100
+  track_width_factor: 1.0  # chi, effective track width over W (ICR factor; 1: differential drive, > 1: skid-steer) [-]; range 0.5 .. 10
+  turning_resistance_ns_per_rad: 0.0  # c in F_dr + c |yaw rate|, turning resistance (skid-steer) [N s/rad]; range 0 .. 100000
 estimator:
   sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]; auto: filter_tau_s / 10; range 1e-05 .. 1
   filter_tau_s: 0.01  # tau of the observer's first-order filters [s]; auto: the larger of 10 ms and 3 log sample periods (median); range 0.0001 .. 10
@@ -67,3 +70,11 @@ noise:
   baseline_accel_mps2_per_rthz: auto  # wheel_kf/wheel_rts: white acceleration density [m/s^2/sqrt(Hz)]; range 1e-06 .. 100
   baseline_wheel_speed_std_mps: auto  # wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]; range 1e-06 .. 10
   slip_walk_mps_per_rts: auto  # kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]; range 1e-06 .. 10
+heading:
+  wheel_yaw_rate_noise_rad_per_sqrt_s: 0.002  # wheel yaw rate noise density, floor [rad/sqrt(s)]; range 1e-06 .. 10
+  wheel_yaw_rate_error_ratio: 0.05  # wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; range 0 .. 10
+  gyro_noise_rad_per_sqrt_s: 0.001  # gyro angle random walk [rad/sqrt(s)]; range 1e-07 .. 10
+  gyro_bias_walk_rad_s_per_sqrt_s: 0.0001  # gyro bias random walk [rad/s/sqrt(s)]; range 1e-08 .. 10
+  vo_yaw_noise_rad: 0.005  # 1-sigma noise of a VO pose's yaw [rad]; range 1e-06 .. 3.2
+  vo_position_noise_m: 0.005  # 1-sigma noise of a VO pose's x and y [m]; range 1e-06 .. 100
+  drift_ratio: 0.02  # 2-D dead-reckoning drift per metre travelled [m/m]; range 1e-06 .. 10

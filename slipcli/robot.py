@@ -40,6 +40,9 @@ class Plant:
     mass_kg: float = 30.6
     driving_resistance_n: float = 16.0
     driving_resistance_speed_ns_per_m: float = 0.0
+    track_width_m: float = 0.4
+    track_width_factor: float = 1.0
+    turning_resistance_ns_per_rad: float = 0.0
 
     @property
     def r_over_g_m(self) -> float:
@@ -106,6 +109,19 @@ class McapMapping:
 
 
 @dataclass(frozen=True)
+class HeadingSettings:
+    """Noise of the planar layer's heading filter and 2-D VO correction (estimation.heading)."""
+
+    wheel_yaw_rate_noise_rad_per_sqrt_s: float = 2.0e-3
+    wheel_yaw_rate_error_ratio: float = 0.05
+    gyro_noise_rad_per_sqrt_s: float = 1.0e-3
+    gyro_bias_walk_rad_s_per_sqrt_s: float = 1.0e-4
+    vo_yaw_noise_rad: float = 5.0e-3
+    vo_position_noise_m: float = 5.0e-3
+    drift_ratio: float = 0.02
+
+
+@dataclass(frozen=True)
 class NoiseSettings:
     """Noise levels of the `kalman` / `smoothed` methods and the wheel_kf / wheel_rts
     baselines: a number, or "auto" (estimated per log from the VO innovations)."""
@@ -130,6 +146,7 @@ class Robot:
     mcap: McapMapping = McapMapping()
     source: str = "<built-in>"
     noise: NoiseSettings = NoiseSettings()
+    heading: HeadingSettings = HeadingSettings()
 
 
 @dataclass(frozen=True)
@@ -176,6 +193,22 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "nonneg",
                 low=0.0,
                 high=1e5,
+            ),
+            "track_width_m": _Key(
+                "W, distance between the left and right wheels [m]", "pos", low=0.01, high=100.0
+            ),
+            "track_width_factor": _Key(
+                "chi, effective track width over W (ICR factor; 1: differential drive,"
+                " > 1: skid-steer) [-]",
+                "pos",
+                low=0.5,
+                high=10.0,
+            ),
+            "turning_resistance_ns_per_rad": _Key(
+                "c in F_dr + c |yaw rate|, turning resistance (skid-steer) [N s/rad]",
+                "nonneg",
+                low=0.0,
+                high=100000.0,
             ),
         },
     ),
@@ -376,6 +409,35 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "auto_pos",
                 low=1e-06,
                 high=10.0,
+            ),
+        },
+    ),
+    "heading": (
+        "heading",
+        {
+            "wheel_yaw_rate_noise_rad_per_sqrt_s": _Key(
+                "wheel yaw rate noise density, floor [rad/sqrt(s)]", "pos", low=1e-06, high=10.0
+            ),
+            "wheel_yaw_rate_error_ratio": _Key(
+                "wheel yaw rate error per unit of yaw rate (slip, ICR) [-]",
+                "nonneg",
+                low=0.0,
+                high=10.0,
+            ),
+            "gyro_noise_rad_per_sqrt_s": _Key(
+                "gyro angle random walk [rad/sqrt(s)]", "pos", low=1e-07, high=10.0
+            ),
+            "gyro_bias_walk_rad_s_per_sqrt_s": _Key(
+                "gyro bias random walk [rad/s/sqrt(s)]", "pos", low=1e-08, high=10.0
+            ),
+            "vo_yaw_noise_rad": _Key(
+                "1-sigma noise of a VO pose's yaw [rad]", "pos", low=1e-06, high=3.2
+            ),
+            "vo_position_noise_m": _Key(
+                "1-sigma noise of a VO pose's x and y [m]", "pos", low=1e-06, high=100.0
+            ),
+            "drift_ratio": _Key(
+                "2-D dead-reckoning drift per metre travelled [m/m]", "pos", low=1e-06, high=10.0
             ),
         },
     ),

@@ -13,6 +13,7 @@ run on two threads at once, and wheel odometry is computed while the integrator 
 
 from __future__ import annotations
 
+import dataclasses
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
@@ -28,8 +29,10 @@ from slipcli.estimation.dfo import (
     still_speed_mps,
 )
 from slipcli.estimation.fusion import fuse
+from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
 from slipcli.estimation.kalman import Model
 from slipcli.estimation.methods import Method
+from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.reference import integrate_reference
 from slipcli.estimation.sre import MotionProblem, MotionResult, integrate_fast, slip_ratio
 from slipcli.robot import Robot
@@ -61,6 +64,7 @@ class Estimate:
     x_std_m: np.ndarray | None = None  # 1-sigma, kalman and smoothed only
     v_std_mps: np.ndarray | None = None
     noise: dict[str, float] = field(default_factory=dict)  # noise levels used (kalman)
+    planar: Planar | None = None  # x, y, yaw (estimation.planar)
 
 
 def default_method(aligned: Aligned) -> Method:
@@ -125,13 +129,24 @@ def wheel_odometry(
     return v_wo, x_wo
 
 
+def _vo_along(
+    aligned: Aligned, robot: Robot, left: WheelSignals, right: WheelSignals, heading: HeadingResult
+) -> np.ndarray:
+    """VO positions along the path for B (estimation.planar.vo_along_track) on `heading`."""
+    _, x_wo = wheel_odometry(aligned, left, right)
+    return vo_along_track(aligned.vo, aligned.time_s, x_wo, heading.yaw_rad)
+
+
 def build_problem(
     aligned: Aligned,
     robot: Robot,
     method: Method,
     wheels: tuple[WheelSignals, WheelSignals] | None = None,
+    heading: HeadingResult | None = None,
 ) -> MotionProblem:
-    """Set up the integration from the observer's outputs (run here unless given)."""
+    """Set up the integration from the observer's outputs (run here unless given); B's VO
+    along the path uses `heading` (the causal one of estimation.planar, made here unless
+    given)."""
     plant, est = robot.plant, robot.estimator
     left, right = observe(aligned, robot) if wheels is None else wheels
     c = plant.r_over_g_m
@@ -152,7 +167,10 @@ def build_problem(
                 f"{aligned.source}: method B needs VO poses and the log has"
                 f" {0 if vo is None else vo.time_s.size}; use --method A"
             )
-        along = vo.along_track_m()
+        if heading is None:
+            speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+            heading = heading_of(aligned, robot, *speeds, fused_vo=True, smooth=False)
+        along = _vo_along(aligned, robot, left, right, heading)
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         vo_time, vo_x = vo.time_s[keep], along[keep]
         if vo_time.size < 2:
@@ -164,6 +182,16 @@ def build_problem(
         vo_index = np.searchsorted(t, vo_time, side="left").astype(np.int64)
         vo_weight = np.where(vo_index > 0, (vo_time - t[np.maximum(vo_index - 1, 0)]) / dt, 1.0)
     force_sum = left.force_n + right.force_n
+    c_turn = plant.turning_resistance_ns_per_rad
+    if c_turn > 0:  # F_dr + c |Omega|: the turning part moved to the force side of eq. (2)
+        rate = wheel_yaw_rate(
+            left.wheel_speed_mps,
+            right.wheel_speed_mps,
+            plant.track_width_m,
+            plant.track_width_factor,
+        )
+        v_w = 0.5 * (left.wheel_speed_mps + right.wheel_speed_mps)
+        force_sum = force_sum - c_turn * np.abs(rate) * np.sign(v_w)
     return MotionProblem(
         dt_s=dt,
         mass_kg=plant.mass_kg,
@@ -199,9 +227,15 @@ def estimate(
     """
     method = default_method(aligned) if method is None else Method(method)
     left, right = observe(aligned, robot, reference=reference)
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    fused, smooth = method is not Method.A, method is Method.SMOOTHED
+    heading = heading_of(aligned, robot, *speeds, fused_vo=fused, smooth=smooth)
     if method in (Method.KALMAN, Method.SMOOTHED):
-        return _fused_estimate(aligned, robot, method, left, right)
-    problem = build_problem(aligned, robot, method, (left, right))
+        est = _fused_estimate(aligned, robot, method, left, right, heading)
+        planar = planar_layer(aligned, robot, heading, est.x_m, est.start_index, fused_vo=True,
+                              smooth=smooth)  # fmt: skip
+        return dataclasses.replace(est, planar=planar)
+    problem = build_problem(aligned, robot, method, (left, right), heading)
     integrate = integrate_reference if reference else integrate_fast
     eps = robot.estimator.epsilon_mps
     with ThreadPoolExecutor(max_workers=2) as pool:
@@ -215,6 +249,7 @@ def estimate(
         slip_l, slip_r = pool.map(
             lambda wheel: slip_ratio(wheel.wheel_speed_mps, v, eps), (left, right)
         )
+    planar = planar_layer(aligned, robot, heading, x, k0, fused_vo=fused, smooth=smooth)
     return Estimate(
         method=method,
         time_s=aligned.time_s,
@@ -233,11 +268,17 @@ def estimate(
         update_fdr_n=result.update_fdr_n,
         update_full=result.update_full,
         fdr0_n=problem.fdr0_n,
+        planar=planar,
     )
 
 
 def _fused_estimate(
-    aligned: Aligned, robot: Robot, method: Method, left: WheelSignals, right: WheelSignals
+    aligned: Aligned,
+    robot: Robot,
+    method: Method,
+    left: WheelSignals,
+    right: WheelSignals,
+    heading: HeadingResult,
 ) -> Estimate:
     """kalman / smoothed: the filter of kalman.py driven by this observer's outputs."""
     plant, est = robot.plant, robot.estimator
@@ -251,7 +292,7 @@ def _fused_estimate(
     vo = aligned.vo
     vo_t, vo_x, vo_std = np.zeros(0), np.zeros(0), None
     if vo is not None and vo.time_s.size >= 2:
-        vo_t, vo_x, vo_std = vo.time_s, vo.along_track_m(), vo.std_m
+        vo_t, vo_x, vo_std = vo.time_s, _vo_along(aligned, robot, left, right, heading), vo.std_m
     fdr0 = problem.fdr0_n
     model = Model(
         mass_kg=plant.mass_kg,
