@@ -52,9 +52,11 @@ METRICS = (
     "fdr_mean_n",
     "vo_drift_rmse_m",
     "wo_vo_drift_rmse_m",
+    "health_findings",
 )
 LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct"))} - {"distance_m"}
-COLUMNS = ("run", "method", "best_baseline", *METRICS, "status", "message", "robot_file")
+LOWER_IS_BETTER.add("health_findings")
+COLUMNS = ("run", "method", "best_baseline", *METRICS, "health", "status", "message", "robot_file")
 _OPS = {
     ">": operator.gt,
     ">=": operator.ge,
@@ -115,6 +117,7 @@ def robot_for(log: Path, default: Path | None) -> Path | None:
 
 def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = "") -> dict:
     row: dict[str, Any] = {"run": job.name, "method": job.method, "best_baseline": None}
+    row["health"] = None
     row.update({m: None for m in METRICS})
     if report is not None:
         row.update(
@@ -132,6 +135,10 @@ def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = ""
             row["best_baseline"] = pos["best_baseline"]
             if pos["best_baseline"] is not None:
                 row["baseline_rmse_m"] = pos["tracks"][pos["best_baseline"]]["rmse_m"]
+        health = report.get("health")
+        if health:  # findings of evaluation.health: a count to gate on, and their names
+            found = [name for name, on in health["flags"].items() if on]
+            row["health_findings"], row["health"] = len(found), " ".join(found)
         vo = report.get("vo_intervals")
         if vo:
             row["vo_drift_rmse_m"] = vo["tracks"]["estimate"]["rmse_m"]

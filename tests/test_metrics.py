@@ -140,3 +140,23 @@ def test_report_names_version_input_checksum_and_robot_file(tmp_path):
     assert report["input_sha256"] == hashlib.sha256(data).hexdigest()
     assert report["robot_file"] == str(robot)
     assert report["created_utc"].endswith("+00:00")
+
+
+def test_batch_gates_on_health_findings_and_report_md_shows_them(tmp_path):
+    """A torque constant 8x too high: the health checks find it, batch can gate on it."""
+    root = tmp_path / "runs"
+    root.mkdir()
+    frame = pd.read_csv(SAMPLE_LOGS / "paper.csv")
+    frame.to_csv(root / "good.csv", index=False)
+    frame[["torque_l", "torque_r"]] *= 8
+    frame.to_csv(root / "bad.csv", index=False)
+    result = CliRunner().invoke(
+        cli, ["batch", str(root), "--out", str(tmp_path / "o"), "--fail-if", "health_findings > 0"]
+    )
+    assert result.exit_code == 1, result.output
+    rows = {r["run"]: r for r in json.loads((tmp_path / "o" / "summary.json").read_text())["runs"]}
+    assert rows["good.csv"]["health_findings"] == 0 and rows["good.csv"]["status"] == "ok"
+    assert rows["bad.csv"]["health_findings"] > 0 and rows["bad.csv"]["status"] == "fail"
+    assert "health_findings > 0" in rows["bad.csv"]["message"]
+    md = (tmp_path / "o" / "bad" / "report.md").read_text()
+    assert "## Health" in md and "**findings: " in md and "## Time base" in md

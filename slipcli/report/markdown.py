@@ -104,10 +104,46 @@ def report_markdown(report: dict[str, Any]) -> str:
                 continue
             lines.append(f"| {side} | {fmt(stats['rmse_ratio'])} | {fmt(stats['max_ratio'])} |")
         lines.append("")
+    lines += health_lines(report) + rates_lines(report)
     if report.get("warnings"):
         lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
     lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
     return "\n".join(lines)
+
+
+def health_lines(report: dict[str, Any]) -> list[str]:
+    """## Health: which plausibility checks (evaluation.health) found something, with figures."""
+    health = report.get("health")
+    if not health:
+        return []
+    found = [name for name, on in health["flags"].items() if on]
+    head = "no finding" if not found else "**findings: " + ", ".join(found) + "**"
+    lines = ["## Health", "", f"Checks of the estimate against what the log shows: {head}.", ""]
+    lines += ["| figure | value |", "|---|---|"]
+    lines += [f"| {k} | {fmt(v)} |" for k, v in health["figures"].items()]
+    return [*lines, ""]
+
+
+def rates_lines(report: dict[str, Any]) -> list[str]:
+    """## Time base: the rates chosen for this log, and each signal's real update rate."""
+    rates = report.get("rates")
+    if not rates:
+        return []
+    auto = set(rates.get("auto", ()))
+    lines = ["## Time base", "", f"Log rate {fmt(rates.get('log_rate_hz'))} Hz (median)."]
+    for key in ("sample_time_s", "filter_tau_s", "max_gap_s"):
+        if key in rates:
+            how = "auto" if key in auto else "robot file"
+            lines.append(f"- estimator.{key}: {fmt(rates[key])} s ({how})")
+    signals = rates.get("signals") or {}
+    if signals:
+        lines += ["", "| signal | rows [Hz] | updates [Hz] | held |", "|---|---|---|---|"]
+        for name, sig in signals.items():
+            held = "yes" if sig.get("held") else "no"
+            lines.append(
+                f"| {name} | {fmt(sig.get('rows_hz'))} | {fmt(sig.get('update_hz'))} | {held} |"
+            )
+    return [*lines, ""]
 
 
 def fdr_line(fdr: dict[str, Any]) -> str:
@@ -142,4 +178,8 @@ def summary_text(report: dict[str, Any]) -> str:
         if "best_baseline" in block:
             lines.append(f"    {comparison_line(block, method)}")
     lines.append(f"  F_dr_hat: {fdr_line(report['fdr'])}")
+    health = report.get("health")
+    if health:
+        found = [name for name, on in health["flags"].items() if on]
+        lines.append(f"  health: {'FINDINGS: ' + ', '.join(found) if found else 'no finding'}")
     return "\n".join(lines)
