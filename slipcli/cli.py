@@ -18,7 +18,7 @@ from typing import Any
 import click
 
 from slipcli import __version__
-from slipcli.errors import SlipError
+from slipcli.errors import SlipError, printable
 from slipcli.estimation.methods import BATCH_METHODS, Method
 from slipcli.report import ledger as files
 from slipcli.sim.names import SCENARIOS, TERRAINS
@@ -83,7 +83,7 @@ class SlipGroup(click.Group):
         except SlipError as exc:
             if debug:
                 raise
-            raise _Failure(str(exc), exc.exit_code) from None
+            raise _Failure(printable(str(exc)), exc.exit_code) from None
         except (click.ClickException, click.exceptions.Exit, click.Abort):
             raise
         except KeyboardInterrupt:
@@ -147,7 +147,7 @@ def cli(debug: bool) -> None:
 
 def _warn(lines) -> None:
     for line in lines:
-        click.echo(f"Warning: {line}", err=True)
+        click.echo(f"Warning: {printable(line)}", err=True)
 
 
 @contextlib.contextmanager

@@ -31,3 +31,11 @@ class NoVoError(ConfigError):
 
 class MissingInputError(ConfigError, LogFormatError):
     """An input path that does not exist: a usage error (exit code 2)."""
+
+
+def printable(text: str) -> str:
+    """`text` with control characters (e.g. terminal escapes in a file name) shown as escapes,
+    so a message can never drive the user's terminal."""
+    if text.isprintable():
+        return text
+    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in text)

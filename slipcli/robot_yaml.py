@@ -12,7 +12,7 @@ from typing import Any
 
 import yaml
 
-from slipcli.errors import ConfigError
+from slipcli.errors import ConfigError, printable
 
 MAX_FILE_BYTES = 1_000_000  # a robot file is a few KB; refuse anything near this
 MAX_DEPTH = 20  # sections hold keys: two levels; deep nesting only exhausts the stack
@@ -89,13 +89,6 @@ def load_text(text: str) -> tuple[Any, Lines, Repeats]:
 def key_lines(text: str) -> tuple[Lines, Repeats]:
     """Each key path's 1-based line, and the repeats of a key within one mapping."""
     return load_text(text)[1:]
-
-
-def printable(text: str) -> str:
-    """`text` with control characters (e.g. terminal escapes) shown as escapes."""
-    if text.isprintable():
-        return text
-    return "".join(c if c.isprintable() else c.encode("unicode_escape").decode() for c in text)
 
 
 def by_line(problems: list[str], source: str) -> list[str]:

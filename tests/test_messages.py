@@ -136,3 +136,15 @@ def test_time_in_ms_end_to_end(tmp_path):
         cli, ["estimate", str(tmp_path / "ms.csv"), "--robot", str(tmp_path / "ms.yaml")]
     )
     assert fixed.exit_code == 0, fixed.output
+
+
+def test_terminal_escapes_in_a_log_name_are_shown_escaped(tmp_path):
+    """A file name carrying an escape sequence must not reach the terminal raw."""
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    name = tmp_path / "run\x1b[2Jclear.csv"
+    result = CliRunner().invoke(cli, ["estimate", str(name)])
+    assert result.exit_code == 2
+    assert "\x1b" not in result.output and "run\\x1b[2Jclear.csv: no such file" in result.output
