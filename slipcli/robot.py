@@ -40,6 +40,8 @@ class Plant:
     mass_kg: float = 30.6
     driving_resistance_n: float = 16.0
     driving_resistance_speed_ns_per_m: float = 0.0
+    # Below this motor speed Coulomb friction is not fully developed (Stribeck, creep).
+    coulomb_creep_rad_s: float = 1.5
 
     @property
     def r_over_g_m(self) -> float:
@@ -176,6 +178,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "nonneg",
                 low=0.0,
                 high=1e5,
+            ),
+            "coulomb_creep_rad_s": _Key(
+                "motor speed below which T_fr is not fully developed; the observer takes the"
+                " smallest friction consistent with the data there (0: full T_fr) [rad/s]",
+                "nonneg",
+                low=0.0,
+                high=1e4,
             ),
         },
     ),

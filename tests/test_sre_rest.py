@@ -3,6 +3,8 @@ threshold, the estimator's constants, and slip / force against the simulator's t
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from conftest import aligned_from, robot_with_fdr, simulated
@@ -40,9 +42,15 @@ def _creeping_log(speed_mps: float, seconds: float = 3.0) -> Aligned:
 def test_creeping_wheels_with_phantom_friction_do_not_drive_backwards(reference_path):
     """Wheels creeping forward at 1.5 mm/s with no torque: the observer subtracts full
     Coulomb friction (sum F_x_hat = -28.5 N, beyond F_dr_hat = 16 N); the body must stay
-    at rest, never start against the wheels' direction."""
+    at rest, never start against the wheels' direction. (The default creep band removes
+    this phantom force, test_creep.py; without the band, plant.coulomb_creep_rad_s = 0,
+    the rest rules alone must hold the body.)"""
     aligned = _creeping_log(1.5e-3)
-    est = estimate(aligned, Robot(), Method.A, reference=reference_path)
+    robot = Robot()
+    robot = dataclasses.replace(
+        robot, plant=dataclasses.replace(robot.plant, coulomb_creep_rad_s=0)
+    )
+    est = estimate(aligned, robot, Method.A, reference=reference_path)
     late = est.time_s > 0.5
     assert np.all(est.force_sum_n[late] < -20.0)  # the phantom force is there
     assert np.all(est.v_mps == 0.0) and not est.moving.any()

@@ -13,6 +13,17 @@ At standstill sgn(omega) is undefined: the Coulomb term is then static friction 
 size up to T_fr. While the wheel is still (|V_w| <= still_mps) the observer takes the
 smallest force consistent with the data: static friction absorbs up to T_fr of the torque.
 
+Real friction is not T_fr sgn(omega) at creep speeds either: below a transition speed
+(Stribeck; the simulator's T_fr tanh(omega / 0.5 rad/s)) it is partial, of a size the
+model does not know. Subtracting the full T_fr from a wheel creeping at 0.1-2 mm/s after a
+stop makes a phantom force of T_fr G/r per wheel (-28 N for the paper's robot, issue 12
+cause 5). So the same rule holds in the creep band |omega| <= plant.coulomb_creep_rad_s
+(creep_mps = (r/G) times it, 2.4 mm/s for the paper's robot): friction is the value in
+[-T_fr, T_fr] nearest the residual torque, i.e. F_x_hat = 0 unless the residual exceeds
+T_fr. Outside the band, and for any residual above T_fr, this is the paper's eq. (1).
+The band acts where max(still_mps, creep_mps) >= |V_w|; `still_mps` alone is what the rest
+rules of the integrators use ("the wheels turn").
+
 The still threshold `still_speed_mps` is the speed resolution of LPF[omega]: one encoder
 quantum q per filter time constant, (r/G) q / tau. A single count in one sample raises
 LPF[omega] to at most 4 tau q / (2 tau + T_2)^2 < q / tau, so quantisation jitter of a
@@ -69,6 +80,7 @@ class WheelSignals:
     omega_rad_s: np.ndarray | None = None  # LPF[omega], motor side
     omega_dot_rad_s2: np.ndarray | None = None  # d/dt LPF[omega]
     still_mps: float = 0.0  # |V_w| at or below this: not turning (`still_speed_mps`)
+    creep_mps: float = 0.0  # |V_w| at or below this: friction not fully developed
 
 
 def driving_force(
@@ -78,6 +90,7 @@ def driving_force(
     tau_s: float,
     plant: Plant,
     still_mps: float,
+    creep_mps: float = 0.0,
 ) -> WheelSignals:
     """Estimate one wheel's driving force F_x from its motor torque and encoder angle.
 
@@ -96,12 +109,14 @@ def driving_force(
         float(plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad),
         float(plant.inertia_kgm2 / tau_s),
         float(plant.coulomb_nm),
-        float(still_mps / plant.r_over_g_m),
+        float(max(still_mps, creep_mps) / plant.r_over_g_m),
         float(plant.r_over_g_m),
         speed_out,
         force_out,
     )
-    return WheelSignals(speed_out, force_out, plant.r_over_g_m, still_mps=still_mps)
+    return WheelSignals(
+        speed_out, force_out, plant.r_over_g_m, still_mps=still_mps, creep_mps=creep_mps
+    )
 
 
 @compiled
@@ -133,6 +148,7 @@ def driving_force_reference(
     tau_s: float,
     plant: Plant,
     still_mps: float,
+    creep_mps: float = 0.0,
 ) -> WheelSignals:
     """Literal per-sample loop of Fig. 4 (slow; for tests and the reference estimate)."""
     n = angle_rad.size
@@ -147,7 +163,7 @@ def driving_force_reference(
         lt = alpha * lt + beta * (torque_nm[k] + torque_prev)  # LPF[T]
         w_dot = (raw - w) / tau_s
         residual = lt - plant.inertia_kgm2 * w_dot - plant.viscous_nms_per_rad * w
-        if abs(w) <= still_mps / plant.r_over_g_m:
+        if abs(w) <= max(still_mps, creep_mps) / plant.r_over_g_m:
             friction = min(max(residual, -plant.coulomb_nm), plant.coulomb_nm)
         else:
             friction = plant.coulomb_nm * (1.0 if w > 0 else -1.0)
@@ -155,5 +171,5 @@ def driving_force_reference(
         force[k] = (residual - friction) / plant.r_over_g_m
         raw_prev, torque_prev = raw, float(torque_nm[k])
     return WheelSignals(
-        plant.r_over_g_m * omega, force, plant.r_over_g_m, omega, omega_dot, still_mps
+        plant.r_over_g_m * omega, force, plant.r_over_g_m, omega, omega_dot, still_mps, creep_mps
     )

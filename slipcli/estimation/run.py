@@ -100,7 +100,8 @@ def observe(
 ) -> tuple[WheelSignals, WheelSignals]:
     """The driving force observer (Fig. 4) on both wheels, on two threads.
 
-    The still threshold comes from the encoder's resolution (dfo.still_speed_mps).
+    The still threshold comes from the encoder's resolution (dfo.still_speed_mps), the
+    creep band from the robot file's plant.coulomb_creep_rad_s.
     """
     observer = driving_force_reference if reference else driving_force
     dt, tau = aligned.dt_s, aligned.filter_tau_s
@@ -111,12 +112,15 @@ def observe(
             counts_quantum *= robot.plant.gear_ratio
     quantum = encoder_quantum_rad((aligned.angle_l_rad, aligned.angle_r_rad), counts_quantum)
     still = still_speed_mps(quantum, tau, robot.plant.r_over_g_m)
+    creep = robot.plant.coulomb_creep_rad_s * robot.plant.r_over_g_m  # dfo: the creep band
     wheels = (
         (aligned.torque_l_nm, aligned.angle_l_rad),
         (aligned.torque_r_nm, aligned.angle_r_rad),
     )
     with ThreadPoolExecutor(max_workers=2) as pool:
-        left, right = pool.map(lambda wheel: observer(*wheel, dt, tau, robot.plant, still), wheels)
+        left, right = pool.map(
+            lambda wheel: observer(*wheel, dt, tau, robot.plant, still, creep), wheels
+        )
     return left, right
 
 
