@@ -10,6 +10,7 @@ robot:
   mass_kg: 30.6  # M, robot mass [kg]; range 0.01 .. 100000
   driving_resistance_n: 16.0  # F_dr, mean driving resistance [N]; range 0 .. 1e+06
   driving_resistance_speed_ns_per_m: 0.0  # b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]; range 0 .. 100000
+  coulomb_creep_rad_s: 1.5  # motor speed below which T_fr is not fully developed; the observer takes the smallest friction consistent with the data there (0: full T_fr) [rad/s]; range 0 .. 10000
 estimator:
   sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]; auto: filter_tau_s / 10; range 1e-05 .. 1
   filter_tau_s: 0.01  # tau of the observer's first-order filters [s]; auto: the larger of 10 ms and 3 log sample periods (median); range 0.0001 .. 10
