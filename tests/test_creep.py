@@ -1,5 +1,6 @@
-"""The observer's creep band (issue 12 cause 5): below plant.coulomb_creep_rad_s friction is
-the value in [-T_fr, T_fr] nearest the residual torque, not the full T_fr sgn(omega)."""
+"""The observer's creep band (issue 12 cause 5): below plant.coulomb_creep_rad_s a turning
+wheel's friction is the value in [0, T_fr] sgn(omega) nearest the residual torque, not the
+full T_fr sgn(omega)."""
 
 from __future__ import annotations
 
@@ -38,13 +39,38 @@ def test_creep_band_is_the_robot_key_in_wheel_speed():
 
 def test_creeping_wheel_without_torque_has_no_phantom_force():
     """1.5 mm/s creep, zero torque: full Coulomb makes -T_fr G/r per wheel (-28.5 N in all);
-    in the creep band the residual is far below T_fr, so F_x_hat is exactly 0."""
+    in the creep band friction absorbs the residual, all but the inertial kick J omega_dot of
+    each new count (one quantum per ~1 s here, 0.21 N at most)."""
     aligned = _creeping_log(1.5e-3)
     late = aligned.time_s > 0.5
     banded = estimate(aligned, Robot(), Method.A).force_sum_n
     paper = estimate(aligned, _full_coulomb(Robot()), Method.A).force_sum_n
-    assert np.all(banded[late] == 0.0)
+    assert np.max(np.abs(banded[late])) < 0.25
     np.testing.assert_allclose(paper[late], -2 * 0.023 / C, rtol=0.02)
+
+
+@pytest.mark.parametrize(
+    ("torque_nm", "force_n"),
+    [
+        (0.01, 0.0),  # friction absorbs a residual below T_fr in the direction of turning
+        (-0.01, -0.01 / C),  # but never helps the turning: a braking residual stays a force
+        (0.03, (0.03 - 0.023) / C),  # above T_fr: eq. (1), full Coulomb
+    ],
+)
+@pytest.mark.parametrize("reference_path", [False, True])
+def test_friction_in_the_band_opposes_the_turning(torque_nm, force_n, reference_path):
+    aligned = _creeping_log(1.5e-3)
+    aligned = dataclasses.replace(
+        aligned,
+        torque_l_nm=np.full(aligned.time_s.size, torque_nm),
+        torque_r_nm=np.full(aligned.time_s.size, torque_nm),
+    )
+    left, right = observe(aligned, Robot(), reference=reference_path)
+    late = aligned.time_s > 0.5
+    assert np.all(np.abs(left.wheel_speed_mps[late]) <= left.creep_mps)
+    # to the inertial kick J omega_dot of each new count (0.10 N measured)
+    np.testing.assert_allclose(left.force_n[late], force_n, rtol=0, atol=0.15)
+    np.testing.assert_array_equal(left.force_n, right.force_n)
 
 
 def test_no_phantom_force_where_the_simulated_robot_rests(stop_and_go):

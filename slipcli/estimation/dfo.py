@@ -17,12 +17,15 @@ Real friction is not T_fr sgn(omega) at creep speeds either: below a transition 
 (Stribeck; the simulator's T_fr tanh(omega / 0.5 rad/s)) it is partial, of a size the
 model does not know. Subtracting the full T_fr from a wheel creeping at 0.1-2 mm/s after a
 stop makes a phantom force of T_fr G/r per wheel (-28 N for the paper's robot, issue 12
-cause 5). So the same rule holds in the creep band |omega| <= plant.coulomb_creep_rad_s
-(creep_mps = (r/G) times it, 2.4 mm/s for the paper's robot): friction is the value in
-[-T_fr, T_fr] nearest the residual torque, i.e. F_x_hat = 0 unless the residual exceeds
-T_fr. Outside the band, and for any residual above T_fr, this is the paper's eq. (1).
-The band acts where max(still_mps, creep_mps) >= |V_w|; `still_mps` alone is what the rest
-rules of the integrators use ("the wheels turn").
+cause 5). So in the creep band still_mps < |V_w| <= creep_mps (creep_mps = (r/G)
+plant.coulomb_creep_rad_s, 2.4 mm/s for the paper's robot, where the simulator's friction
+has reached 99.5 % of T_fr) the observer takes the smallest friction consistent with the
+data again, now knowing its sign: friction opposes the turning, so it is the value in
+[0, T_fr] sgn(omega) nearest the residual torque (F_x_hat = 0 for a creeping wheel whose
+residual lies in that range). Above the band, and whenever the residual exceeds T_fr in
+the direction of turning, this is the paper's eq. (1). `still_mps` alone is what the rest
+rules of the integrators use ("the wheels turn"); plant.coulomb_creep_rad_s = 0 gives the
+paper's full T_fr sgn(omega) down to the still threshold.
 
 The still threshold `still_speed_mps` is the speed resolution of LPF[omega]: one encoder
 quantum q per filter time constant, (r/G) q / tau. A single count in one sample raises
@@ -109,6 +112,7 @@ def driving_force(
         float(plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad),
         float(plant.inertia_kgm2 / tau_s),
         float(plant.coulomb_nm),
+        float(still_mps / plant.r_over_g_m),
         float(max(still_mps, creep_mps) / plant.r_over_g_m),
         float(plant.r_over_g_m),
         speed_out,
@@ -121,7 +125,19 @@ def driving_force(
 
 @compiled
 def _observe(
-    torque, angle, dt, alpha, beta, k_omega, k_raw, coulomb, still, r_over_g, speed_out, force_out
+    torque,
+    angle,
+    dt,
+    alpha,
+    beta,
+    k_omega,
+    k_raw,
+    coulomb,
+    still,
+    creep,
+    r_over_g,
+    speed_out,
+    force_out,
 ):
     """The loop of `driving_force`: both filters, the residual and the friction per sample."""
     n = angle.size
@@ -134,6 +150,10 @@ def _observe(
         residual = torque_f + k_omega * omega - k_raw * raw
         if abs(omega) <= still:
             friction = min(max(residual, -coulomb), coulomb)
+        elif abs(omega) <= creep:  # partial friction, against the turning
+            friction = (
+                min(max(residual, 0.0), coulomb) if omega > 0 else max(min(residual, 0.0), -coulomb)
+            )
         else:
             friction = coulomb if omega > 0 else -coulomb
         speed_out[k] = r_over_g * omega
@@ -163,8 +183,12 @@ def driving_force_reference(
         lt = alpha * lt + beta * (torque_nm[k] + torque_prev)  # LPF[T]
         w_dot = (raw - w) / tau_s
         residual = lt - plant.inertia_kgm2 * w_dot - plant.viscous_nms_per_rad * w
-        if abs(w) <= max(still_mps, creep_mps) / plant.r_over_g_m:
+        if abs(w) <= still_mps / plant.r_over_g_m:
             friction = min(max(residual, -plant.coulomb_nm), plant.coulomb_nm)
+        elif abs(w) <= max(still_mps, creep_mps) / plant.r_over_g_m:
+            # the friction of a turning wheel opposes the turning, of unknown size <= T_fr
+            low, high = (0.0, plant.coulomb_nm) if w > 0 else (-plant.coulomb_nm, 0.0)
+            friction = min(max(residual, low), high)
         else:
             friction = plant.coulomb_nm * (1.0 if w > 0 else -1.0)
         omega[k], omega_dot[k] = w, w_dot
