@@ -13,6 +13,7 @@ robot:
   track_width_m: 0.4  # W, distance between the left and right wheels [m]; range 0.01 .. 100
   track_width_factor: 1.0  # chi, effective track width over W (ICR factor; 1: differential drive, > 1: skid-steer) [-]; range 0.5 .. 10
   turning_resistance_ns_per_rad: 0.0  # c in F_dr + c |yaw rate|, turning resistance (skid-steer) [N s/rad]; range 0 .. 100000
+  coulomb_creep_rad_s: 1.5  # motor speed below which T_fr is not fully developed; the observer takes the smallest friction consistent with the data there (0: full T_fr) [rad/s]; range 0 .. 10000
 estimator:
   sample_time_s: 0.001  # T_2, the estimator's uniform time step [s]; auto: filter_tau_s / 10; range 1e-05 .. 1
   filter_tau_s: 0.01  # tau of the observer's first-order filters [s]; auto: the larger of 10 ms and 3 log sample periods (median); range 0.0001 .. 10

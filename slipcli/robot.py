@@ -43,6 +43,8 @@ class Plant:
     track_width_m: float = 0.4
     track_width_factor: float = 1.0
     turning_resistance_ns_per_rad: float = 0.0
+    # Below this motor speed Coulomb friction is not fully developed (Stribeck, creep).
+    coulomb_creep_rad_s: float = 1.5
 
     @property
     def r_over_g_m(self) -> float:
@@ -209,6 +211,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "nonneg",
                 low=0.0,
                 high=100000.0,
+            ),
+            "coulomb_creep_rad_s": _Key(
+                "motor speed below which T_fr is not fully developed; the observer takes the"
+                " smallest friction consistent with the data there (0: full T_fr) [rad/s]",
+                "nonneg",
+                low=0.0,
+                high=1e4,
             ),
         },
     ),
