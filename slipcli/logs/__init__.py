@@ -9,10 +9,11 @@ from slipcli.data import Log
 from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.mcap_log import read_bag
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.logs.rosbags_reader import is_rosbags_input, read_rosbag
 from slipcli.logs.table import TABLE_SUFFIXES, read_table
 from slipcli.robot import Robot
 
-SUPPORTED = (*TABLE_SUFFIXES, ".mcap")
+SUPPORTED = (*TABLE_SUFFIXES, ".mcap", ".db3", ".bag")
 
 
 def is_bag_dir(path: Path) -> bool:
@@ -24,11 +25,14 @@ def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTI
     """Read any supported log; every failure is a LogFormatError naming the file.
 
     `options.skip_damaged`: read past damaged MCAP chunks (with a warning) instead of failing.
+    ROS 1 `.bag` files and ROS 2 sqlite3 bags (`.db3`, or a folder) are read with rosbags.
     """
     path = Path(path)
     if not path.exists():
         raise MissingInputError(f"{path}: no such file")
     if is_bag_dir(path):
+        if is_rosbags_input(path):
+            return read_rosbag(path, robot)
         return read_bag(path, robot, options)
     if path.is_dir():
         raise LogFormatError(
@@ -46,4 +50,6 @@ def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTI
         )
     if path.name.lower().endswith(".mcap"):
         return read_bag(path, robot, options)
+    if is_rosbags_input(path):
+        return read_rosbag(path, robot)
     return read_table(path, robot)

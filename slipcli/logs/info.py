@@ -166,6 +166,27 @@ def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
     for t in topics.values():
         t["rate_hz"] = t["count"] / duration if duration > 0 else 0.0
     mm = robot.mcap
+    inputs = bag_inputs(topics, names, robot)
+    return {
+        "log": str(path),
+        "kind": "ROS 2 bag" if path.is_dir() else "MCAP",
+        "files": [str(f) for f in files],
+        "start_s": start * 1e-9,
+        "end_s": end * 1e-9,
+        "duration_s": duration,
+        "topics": topics,
+        "joint_names": list(names),
+        "inputs": inputs,
+        "time_source": f"{mm.time_source} (robot file mcap.time_source)",
+        "note": note,
+    }
+
+
+def bag_inputs(
+    topics: dict[str, dict[str, Any]], names: tuple[str, ...], robot: Robot
+) -> dict[str, dict[str, Any]]:
+    """Which topic (and joint) feeds each slipcli input, and whether it is there."""
+    mm = robot.mcap
     inputs = {}
 
     def feed(name: str, topic: str, detail: str, required: bool) -> None:
@@ -193,18 +214,30 @@ def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
             )
     feed("vo", mm.vo_topic, "pose (projected on the direction of travel)", False)
     feed("truth", mm.truth_topic, "", False)
+    return inputs
+
+
+def rosbag_info(path: Path, robot: Robot) -> dict[str, Any]:
+    """`bag_info` for ROS 1 bags and ROS 2 sqlite3 bags (counts from the bag's index)."""
+    from slipcli.logs.rosbags_reader import kind_of, rosbag_summary
+
+    s = rosbag_summary(path, robot.mcap.joint_topic)
+    topics = s["topics"]
+    duration = max(0.0, (s["end_ns"] - s["start_ns"]) * 1e-9)
+    for t in topics.values():
+        t["rate_hz"] = t["count"] / duration if duration > 0 else 0.0
     return {
         "log": str(path),
-        "kind": "ROS 2 bag" if path.is_dir() else "MCAP",
-        "files": [str(f) for f in files],
-        "start_s": start * 1e-9,
-        "end_s": end * 1e-9,
+        "kind": kind_of(path),
+        "files": [str(f) for f in s["files"]],
+        "start_s": s["start_ns"] * 1e-9,
+        "end_s": s["end_ns"] * 1e-9,
         "duration_s": duration,
         "topics": topics,
-        "joint_names": list(names),
-        "inputs": inputs,
-        "time_source": f"{mm.time_source} (robot file mcap.time_source)",
-        "note": note,
+        "joint_names": list(s["names"]),
+        "inputs": bag_inputs(topics, s["names"], robot),
+        "time_source": f"{robot.mcap.time_source} (robot file mcap.time_source)",
+        "note": None,
     }
 
 
@@ -284,6 +317,10 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
     path = Path(path)
     if not path.exists():
         raise LogFormatError(f"{path}: no such file")
+    from slipcli.logs.rosbags_reader import is_rosbags_input
+
+    if (path.is_file() or is_bag_dir(path)) and is_rosbags_input(path):
+        return rosbag_info(path, robot)
     if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
         return bag_info(path, robot, options)
     if path.is_dir() or not path.name.lower().endswith(SUPPORTED):

@@ -42,12 +42,23 @@ def _sorted_unique(time_s: np.ndarray, what: str, source: str, warnings: list[st
     return order[keep]
 
 
-def read_bag(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> Log:
-    """Read an MCAP file or ROS 2 bag folder into a Log, mapped by `robot.mcap`."""
+def bag_topics(robot: Robot) -> set[str]:
+    """The topics the robot file's `mcap` section reads."""
+    mm = robot.mcap
+    return {mm.joint_topic, mm.vo_topic} | {t for t in (mm.torque_topic, mm.truth_topic) if t}
+
+
+def read_bag(
+    path: Path,
+    robot: Robot,
+    options: ReadOptions = DEFAULT_OPTIONS,
+    scanned: Scan | None = None,
+) -> Log:
+    """Read an MCAP file or ROS 2 bag folder into a Log, mapped by `robot.mcap`; `scanned`:
+    the bag's messages already gathered (ROS 1 / sqlite3 bags, see rosbags_reader)."""
     mm = robot.mcap
     source = str(path)
-    topics = {mm.joint_topic, mm.vo_topic} | {t for t in (mm.torque_topic, mm.truth_topic) if t}
-    sc = scan(path, topics, options)
+    sc = scanned or scan(path, bag_topics(robot), options)
     warnings = list(sc.warnings)
     joint_ch = sc.by_topic(mm.joint_topic)
     if joint_ch is None:

@@ -1,0 +1,209 @@
+"""ROS 2 sqlite3 bags and ROS 1 bags, read with the `rosbags` library.
+
+The wanted topics' raw messages are gathered into the same `Scan` an MCAP file gives (ROS 1
+payloads converted to CDR by rosbags byte for byte), so the MCAP reader's mapping, checks,
+fast JointState path and error messages apply unchanged. No temporary file is written.
+
+Inputs: a `.bag` file (ROS 1), a `.db3` file, or a bag folder whose metadata.yaml names
+`sqlite3` storage (ROS 2, e.g. Humble's default).
+"""
+
+from __future__ import annotations
+
+import sqlite3
+import struct
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slipcli.errors import LogFormatError
+from slipcli.logs.mcap_types import Channel, Group, Messages, Scan
+from slipcli.robot import Robot
+
+MAX_METADATA_BYTES = 10_000_000
+
+
+def _storage_identifier(meta: Path) -> str:
+    """`storage_identifier` of a ROS 2 metadata.yaml ('' if unreadable: the MCAP reader then
+    reports what is wrong with it)."""
+    import yaml
+
+    try:
+        if meta.stat().st_size > MAX_METADATA_BYTES:
+            return ""
+        text = meta.read_text(encoding="utf-8")
+        if any(isinstance(e, yaml.AliasEvent) for e in yaml.parse(text, Loader=yaml.SafeLoader)):
+            return ""
+        info = yaml.safe_load(text)
+    except (OSError, yaml.YAMLError, UnicodeDecodeError):
+        return ""
+    bag = info.get("rosbag2_bagfile_information") if isinstance(info, dict) else None
+    storage = bag.get("storage_identifier") if isinstance(bag, dict) else None
+    return storage if isinstance(storage, str) else ""
+
+
+def is_rosbags_input(path: Path) -> bool:
+    """A ROS 1 `.bag`, a `.db3` file, or a ROS 2 bag folder with sqlite3 storage."""
+    if path.is_dir():
+        meta = path / "metadata.yaml"
+        return meta.is_file() and _storage_identifier(meta) == "sqlite3"
+    return path.name.lower().endswith((".bag", ".db3"))
+
+
+def kind_of(path: Path) -> str:
+    return "ROS 1 bag" if path.name.lower().endswith(".bag") else "ROS 2 bag (sqlite3)"
+
+
+def _errors() -> tuple[type[BaseException], ...]:
+    from rosbags.highlevel import AnyReaderError
+    from rosbags.rosbag1 import ReaderError as ReaderError1
+    from rosbags.rosbag2 import ReaderError as ReaderError2
+    from rosbags.serde import SerdeError
+    from rosbags.typesys import TypesysError
+
+    return (
+        AnyReaderError,
+        ReaderError1,
+        ReaderError2,
+        SerdeError,
+        TypesysError,
+        sqlite3.Error,
+        struct.error,
+        OSError,
+        ValueError,
+        KeyError,
+        TypeError,
+        AssertionError,
+        EOFError,
+    )
+
+
+def _failure(path: Path, exc: BaseException) -> LogFormatError:
+    text = (str(exc).splitlines() or [""])[0] or type(exc).__name__
+    hint = ""
+    if "index" in text.lower() and kind_of(path) == "ROS 1 bag":
+        hint = " (recording cut off? `rosbag reindex` rebuilds the index)"
+    elif isinstance(exc, sqlite3.DatabaseError):
+        hint = " (not an SQLite database, or a damaged one)"
+    return LogFormatError(f"{path}: cannot read the {kind_of(path)}: {text}{hint}")
+
+
+def _open(path: Path) -> Any:
+    """An open rosbags AnyReader (ROS 1 bags carry their definitions; ROS 2 sqlite3 bags
+    before Iron do not, so Humble's standard types are the default)."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.typesys import Stores, get_typestore
+
+    ros1 = path.name.lower().endswith(".bag")
+    store = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_HUMBLE)
+    reader = AnyReader([path], default_typestore=store)
+    reader.open()
+    return reader
+
+
+def _cdr_store(reader: Any) -> Any:
+    """The typestore of the CDR payloads: the bag's own for ROS 2; for ROS 1 the bag's
+    definitions with ROS 2's Header (no `seq`), which rosbags' ROS 1 -> CDR conversion
+    writes (the way `rosbags-convert` does it)."""
+    from rosbags.typesys import Stores, get_typestore
+
+    if reader.is2:
+        return reader.typestore
+    store = get_typestore(Stores.EMPTY)
+    header = get_typestore(Stores.ROS2_HUMBLE).fielddefs["std_msgs/msg/Header"]
+    store.register({**reader.typestore.fielddefs, "std_msgs/msg/Header": header})
+    return store
+
+
+def rosbags_scan(path: Path, topics: set[str] | None) -> Scan:
+    """Every topic of the bag as a channel (one per topic, counts from the bag's index) and
+    the messages of `topics` (all if None) as CDR, in time order; errors name `path`."""
+    try:
+        reader = _open(path)
+    except _errors() as exc:
+        raise _failure(path, exc) from None
+    try:
+        return _scan(path, reader, topics)
+    except _errors() as exc:
+        raise _failure(path, exc) from None
+    finally:
+        reader.close()
+
+
+def _scan(path: Path, reader: Any, topics: set[str] | None) -> Scan:
+    ros1 = not reader.is2
+    store = _cdr_store(reader)
+    by_topic: dict[str, list[Any]] = {}
+    for conn in reader.connections:
+        by_topic.setdefault(conn.topic, []).append(conn)
+    channels: dict[int, Channel] = {}
+    counts: dict[int, int] = {}
+    ids: dict[str, int] = {}
+    for cid, (topic, conns) in enumerate(sorted(by_topic.items()), start=1):
+        msgtype = conns[0].msgtype
+        wanted = topics is None or topic in topics
+        schema = store.generate_msgdef(msgtype, ros_version=2)[0].encode() if wanted else b""
+        channels[cid] = Channel(cid, topic, "cdr", msgtype, "ros2msg", schema, cid)
+        counts[cid] = sum(c.msgcount for c in conns)
+        ids[topic] = cid
+    wanted_conns = [c for c in reader.connections if topics is None or c.topic in topics]
+    payloads: dict[int, list[bytes]] = {ids[c.topic]: [] for c in wanted_conns}
+    stamps: dict[int, list[int]] = {cid: [] for cid in payloads}
+    if wanted_conns:
+        convert = store.ros1_to_cdr
+        for conn, log_ns, data in reader.messages(connections=wanted_conns):
+            cid = ids[conn.topic]
+            payloads[cid].append(bytes(convert(data, conn.msgtype)) if ros1 else data)
+            stamps[cid].append(log_ns)
+    messages: dict[int, Messages] = {}
+    for cid, parts in payloads.items():
+        if not parts:
+            continue
+        lengths = np.fromiter(map(len, parts), dtype=np.int64, count=len(parts))
+        offsets = np.zeros(len(parts), dtype=np.int64)
+        np.cumsum(lengths[:-1], out=offsets[1:])
+        buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
+        log_ns = np.array(stamps[cid], dtype=np.int64)
+        messages[cid] = Messages([Group(buf, offsets, lengths, log_ns, path)])
+        counts[cid] = len(parts)
+    return Scan(path, channels, messages, counts, [])
+
+
+def read_rosbag(path: Path, robot: Robot) -> Any:
+    """A ROS 1 / ROS 2 sqlite3 bag as a `Log`, mapped by `robot.mcap` like an MCAP file."""
+    from slipcli.logs.mcap_log import bag_topics, read_bag
+
+    return read_bag(path, robot, scanned=rosbags_scan(path, bag_topics(robot)))
+
+
+def rosbag_summary(path: Path, joint_topic: str) -> dict[str, Any]:
+    """For `slipcli info`: time span, topics with types and counts, and the joint names of
+    the joint topic's first message (read from the bag's index; one message decoded)."""
+    try:
+        reader = _open(path)
+    except _errors() as exc:
+        raise _failure(path, exc) from None
+    try:
+        topics: dict[str, dict[str, Any]] = {}
+        for conn in reader.connections:
+            encoding = "cdr" if reader.is2 else "ros1"
+            entry = topics.setdefault(
+                conn.topic, {"type": conn.msgtype, "encoding": encoding, "count": 0}
+            )
+            entry["count"] += conn.msgcount
+        count = sum(t["count"] for t in topics.values())
+        start = reader.start_time if count else 0
+        end = max(start, reader.end_time - 1) if count else 0
+        names: tuple[str, ...] = ()
+        joint_conns = [c for c in reader.connections if c.topic == joint_topic]
+        if joint_conns and joint_conns[0].msgtype.endswith("JointState"):
+            for conn, _, data in reader.messages(connections=joint_conns):
+                names = tuple(reader.deserialize(data, conn.msgtype).name)
+                break
+    except _errors() as exc:
+        raise _failure(path, exc) from None
+    finally:
+        reader.close()
+    files = [path] if path.is_file() else sorted(path.glob("*.db3"))
+    return {"topics": topics, "start_ns": start, "end_ns": end, "names": names, "files": files}
