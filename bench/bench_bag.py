@@ -3,7 +3,11 @@ mcap_ros2's iter_decoded_messages on the same file (values compared), and `slipc
 end to end on a one-hour 1 kHz bag. Issue 16: reading a bag where JointState, Imu and four
 other topics interleave at 1 kHz each (the record walk must stay linear in records).
 
+Issue 17: the same 10-minute JointState + VO messages as a ROS 2 sqlite3 bag and a ROS 1
+bag (read through rosbags), against the MCAP.
+
 Run: python bench/bench_bag.py [--minutes 10] [--mixed-minutes 10] [--repeat 3] [--skip-e2e]
+     [--skip-rosbags]
 Files are written once into a temporary folder by the real mcap writer, with CDR payloads
 built from one mcap_ros2-serialised template message.
 """
@@ -170,6 +174,101 @@ def mixed(minutes: float, repeat: int, tmp: Path) -> None:
     path.unlink()
 
 
+def write_rosbags(folder: Path, cols: dict) -> tuple[Path, Path]:
+    """The benchmark's JointState and VO messages as a ROS 2 sqlite3 bag folder and a ROS 1
+    bag, written by rosbags (ROS 1 payloads converted from the CDR ones by rosbags)."""
+    from mcap_ros2._dynamic import serialize_dynamic
+    from rosbags.rosbag1 import Writer as Writer1
+    from rosbags.rosbag2 import StoragePlugin
+    from rosbags.rosbag2 import Writer as Writer2
+    from rosbags.typesys import Stores, get_typestore
+
+    joint = _joint_payloads(cols)
+    ns = np.round(cols["t"] * 1e9).astype(np.int64).tolist()
+    od_name = "nav_msgs/msg/Odometry"
+    encode_od = serialize_dynamic(od_name, msgdef(od_name))[od_name]
+    vo = {
+        int(k): encode_od(odom_msg(float(cols["t"][k]), cols["vo_x"][k], cols["vo_y"][k]))
+        for k in np.flatnonzero(np.isfinite(cols["vo_x"]))
+    }
+    js_name = "sensor_msgs/msg/JointState"
+    ros2 = get_typestore(Stores.ROS2_HUMBLE)
+    ros1 = get_typestore(Stores.ROS1_NOETIC)
+    to_ros1 = get_typestore(Stores.EMPTY)  # ROS 1 types, ROS 2 Header: what CDR holds
+    to_ros1.register(
+        {**ros1.fielddefs, "std_msgs/msg/Header": ros2.fielddefs["std_msgs/msg/Header"]}
+    )
+    sqlite_bag, ros1_bag = folder / "humble", folder / "run.bag"
+    with (
+        Writer2(sqlite_bag, version=8, storage_plugin=StoragePlugin.SQLITE3) as w2,
+        Writer1(ros1_bag) as w1,
+    ):
+        j2 = w2.add_connection("/joint_states", js_name, typestore=ros2)
+        o2 = w2.add_connection("/vo/odom", od_name, typestore=ros2)
+        j1 = w1.add_connection("/joint_states", js_name, typestore=ros1)
+        o1 = w1.add_connection("/vo/odom", od_name, typestore=ros1)
+        for k, t in enumerate(ns):
+            data = joint[k].tobytes()
+            w2.write(j2, t, data)
+            w1.write(j1, t, to_ros1.cdr_to_ros1(data, js_name))
+            if k in vo:
+                w2.write(o2, t, vo[k])
+                w1.write(o1, t, to_ros1.cdr_to_ros1(vo[k], od_name))
+    return sqlite_bag, ros1_bag
+
+
+def rosbags_rows(mcap: Path, cols: dict, repeat: int, tmp: Path) -> None:
+    """open_log on the same messages as MCAP, ROS 2 sqlite3 and ROS 1 bag; and, for the
+    sqlite3 bag, converting it to MCAP with rosbags.convert first (the other design)."""
+    from rosbags.convert.converter import convert
+
+    from slipcli.logs import open_log
+    from slipcli.robot import Robot
+
+    start = time.perf_counter()
+    sqlite_bag, ros1_bag = write_rosbags(tmp, cols)
+    print(f"rosbags wrote the sqlite3 and ROS 1 bags in {time.perf_counter() - start:.0f} s")
+    reference = open_log(mcap, Robot())
+    for name, path in (("MCAP", mcap), ("ROS 2 sqlite3", sqlite_bag), ("ROS 1", ros1_bag)):
+        times = []
+        for _ in range(repeat):
+            start = time.perf_counter()
+            log = open_log(path, Robot())
+            times.append(time.perf_counter() - start)
+        same = np.array_equal(log.angle_l_rad, reference.angle_l_rad) and np.array_equal(
+            log.vo.x_m, reference.vo.x_m
+        )
+        size = sum(f.stat().st_size for f in ([path] if path.is_file() else path.iterdir()))
+        n = log.time_s.size
+        print(
+            f"open_log {name} ({size / 1e6:.0f} MB): median {statistics.median(times):.2f} s"
+            f" ({n / statistics.median(times) / 1e6:.2f} M msg/s); same as MCAP: {same}"
+        )
+    start = time.perf_counter()
+    out = tmp / "converted"
+    convert(
+        srcs=[sqlite_bag],
+        dst=out,
+        dst_storage="mcap",
+        dst_version=8,
+        compress=None,
+        compress_mode="file",
+        default_typestore=None,
+        typestore=None,
+        exclude_topics=[],
+        include_topics=["/joint_states", "/vo/odom"],
+        exclude_msgtypes=[],
+        include_msgtypes=[],
+    )
+    converted = time.perf_counter() - start
+    start = time.perf_counter()
+    open_log(out, Robot())
+    print(
+        f"  (rosbags.convert sqlite3 -> MCAP {converted:.2f} s, then open_log"
+        f" {time.perf_counter() - start:.2f} s)"
+    )
+
+
 def ours(path: Path):
     sc = scan(path, {"/joint_states"})
     ch = sc.by_topic("/joint_states")
@@ -196,6 +295,7 @@ def main() -> None:
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--mixed-minutes", type=float, default=10.0)
     parser.add_argument("--skip-e2e", action="store_true")
+    parser.add_argument("--skip-rosbags", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         if args.mixed_minutes > 0:
@@ -222,6 +322,8 @@ def main() -> None:
         )
         print(f"mcap_ros2 iter_decoded_messages: {n / slow / 1e3:.0f} k msg/s ({slow:.1f} s)")
         print(f"ratio {slow / fast:.0f}x; values identical: {same}")
+        if not args.skip_rosbags:
+            rosbags_rows(small, cols, args.repeat, Path(tmp))
         if args.skip_e2e:
             return
         hour = Path(tmp) / "hour.mcap"
