@@ -239,3 +239,17 @@ def test_info_lists_topics_counts_and_joints(bags, kind, cols):
     assert info["inputs"]["vo"]["status"] == "ok"
     text = format_info(info)
     assert "/joint_states" in text and "6001" in text
+
+
+def test_batch_finds_ros1_and_sqlite_bags(bags, tmp_path):
+    from slipcli.batch import discover
+
+    root = tmp_path / "runs"
+    root.mkdir()
+    (root / "a.bag").write_bytes(bags["ros1"].read_bytes())
+    folder = root / "b"
+    folder.mkdir()
+    for f in bags["sqlite"].iterdir():
+        (folder / f.name).write_bytes(f.read_bytes())
+    # the bag folder is one log; its .db3 is not found again on its own
+    assert discover(root) == [root / "a.bag", folder]
