@@ -253,3 +253,29 @@ def test_batch_finds_ros1_and_sqlite_bags(bags, tmp_path):
         (folder / f.name).write_bytes(f.read_bytes())
     # the bag folder is one log; its .db3 is not found again on its own
     assert discover(root) == [root / "a.bag", folder]
+
+
+def test_ros1_joint_states_of_two_layouts(tmp_path, cols):
+    """Every third message names a third joint: those take rosbags' converter, the rest the
+    bulk byte move; both give the values of an all-alike bag."""
+    from rosbags.rosbag1 import Writer
+
+    short = {k: v[:300] for k, v in cols.items()}
+    plain = write_ros1_bag(tmp_path / "plain.bag", short)
+    path = tmp_path / "mixed.bag"
+    js_type = "sensor_msgs/msg/JointState"
+    with Writer(path) as writer:
+        conn = writer.add_connection("/joint_states", js_type, typestore=ROS1)
+        for k, t in enumerate(short["t"].tolist()):
+            ns = int(round(t * 1e9))
+            msg = _joint_state(ROS1, ns, short, k)
+            if k % 3 == 1:
+                msg.name.append("caster")
+                msg.position = np.append(msg.position, 7.0)
+                msg.effort = np.append(msg.effort, 0.5)
+            writer.write(conn, ns, ROS1.serialize_ros1(msg, js_type))
+    got, want = open_log(path, Robot()), open_log(plain, Robot())
+    assert got.time_s.size == 300
+    np.testing.assert_array_equal(got.time_s, want.time_s)
+    np.testing.assert_array_equal(got.angle_r_rad, want.angle_r_rad)
+    np.testing.assert_array_equal(got.torque_l_nm, want.torque_l_nm)

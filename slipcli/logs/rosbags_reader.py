@@ -151,23 +151,106 @@ def _scan(path: Path, reader: Any, topics: set[str] | None) -> Scan:
     payloads: dict[int, list[bytes]] = {ids[c.topic]: [] for c in wanted_conns}
     stamps: dict[int, list[int]] = {cid: [] for cid in payloads}
     if wanted_conns:
-        convert = store.ros1_to_cdr
         for conn, log_ns, data in reader.messages(connections=wanted_conns):
             cid = ids[conn.topic]
-            payloads[cid].append(bytes(convert(data, conn.msgtype)) if ros1 else data)
+            payloads[cid].append(data)
             stamps[cid].append(log_ns)
     messages: dict[int, Messages] = {}
     for cid, parts in payloads.items():
         if not parts:
             continue
-        lengths = np.fromiter(map(len, parts), dtype=np.int64, count=len(parts))
-        offsets = np.zeros(len(parts), dtype=np.int64)
-        np.cumsum(lengths[:-1], out=offsets[1:])
-        buf = np.frombuffer(b"".join(parts), dtype=np.uint8)
+        buf, offsets, lengths = _packed(parts)
+        if ros1:
+            buf, offsets, lengths = to_cdr(buf, offsets, lengths, channels[cid].schema_name, store)
         log_ns = np.array(stamps[cid], dtype=np.int64)
         messages[cid] = Messages([Group(buf, offsets, lengths, log_ns, path)])
         counts[cid] = len(parts)
     return Scan(path, channels, messages, counts, [])
+
+
+def _packed(parts: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Payloads as one uint8 buffer with each one's offset and length."""
+    lengths = np.fromiter(map(len, parts), dtype=np.int64, count=len(parts))
+    offsets = np.zeros(len(parts), dtype=np.int64)
+    np.cumsum(lengths[:-1], out=offsets[1:])
+    return np.frombuffer(b"".join(parts), dtype=np.uint8), offsets, lengths
+
+
+def to_cdr(
+    buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, msgtype: str, store: Any
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """ROS 1 payloads as CDR: JointState messages laid out like the first one (checked byte
+    for byte, as the CDR fast path does) by moving their bytes with numpy, every other one
+    by rosbags' converter."""
+    cdr = np.zeros(offsets.size, dtype=object)
+    done = np.zeros(offsets.size, dtype=bool)
+    if msgtype == "sensor_msgs/msg/JointState":
+        done, rows = _joint_states_to_cdr(buf, offsets, lengths, store)
+        if done.all():
+            size = rows.shape[1]
+            return rows.reshape(-1), np.arange(done.size) * size, np.full(done.size, size)
+        cdr[done] = [r.tobytes() for r in rows]
+    for i in np.flatnonzero(~done).tolist():
+        raw = buf[offsets[i] : offsets[i] + lengths[i]].tobytes()
+        cdr[i] = bytes(store.ros1_to_cdr(raw, msgtype))
+    return _packed(cdr.tolist())
+
+
+def _ros1_joint_layout(raw: bytes) -> tuple[np.ndarray, list[tuple[int, int]]] | None:
+    """Offsets of a ROS 1 JointState's fixed bytes (frame_id, names, array sizes) and its
+    three arrays as (offset, count); None if it does not parse exactly."""
+    try:
+        fixed = [range(12, 16 + struct.unpack_from("<I", raw, 12)[0])]
+        pos = fixed[0].stop
+        count = struct.unpack_from("<I", raw, pos)[0]
+        start = pos
+        pos += 4
+        for _ in range(count):
+            pos += 4 + struct.unpack_from("<I", raw, pos)[0]
+        fixed.append(range(start, pos))
+        arrays = []
+        for _ in range(3):
+            n = struct.unpack_from("<I", raw, pos)[0]
+            fixed.append(range(pos, pos + 4))
+            arrays.append((pos + 4, n))
+            pos += 4 + 8 * n
+    except struct.error:
+        return None
+    if pos != len(raw):
+        return None
+    return np.concatenate([np.arange(r.start, r.stop) for r in fixed]), arrays
+
+
+def _joint_states_to_cdr(
+    buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, store: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which messages are shaped like the first, and their CDR (one row each)."""
+    from slipcli.logs.mcap_cdr import joint_layout
+
+    done = np.zeros(offsets.size, dtype=bool)
+    none = np.zeros((0, 0), dtype=np.uint8)
+    first = buf[offsets[0] : offsets[0] + lengths[0]].tobytes()
+    parsed = _ros1_joint_layout(first)
+    template = bytes(store.ros1_to_cdr(first, "sensor_msgs/msg/JointState"))
+    layout = joint_layout(template)
+    if parsed is None or layout is None:
+        return done, none
+    fixed, arrays = parsed
+    cdr_arrays = (layout.position, layout.velocity, layout.effort)
+    if [n for _, n in arrays] != [n for _, n in cdr_arrays]:
+        return done, none
+    # CDR byte <- ROS 1 byte: the stamp, then the arrays' values
+    dst = [np.arange(4, 12)] + [np.arange(at, at + 8 * n) for at, n in cdr_arrays]
+    src = [np.arange(4, 12)] + [np.arange(at, at + 8 * n) for at, n in arrays]
+    dst_i, src_i = np.concatenate(dst), np.concatenate(src)
+    same = lengths == lengths[0]
+    cand = offsets[same]
+    reference = np.frombuffer(first, dtype=np.uint8)[fixed]
+    match = (buf[cand[:, None] + fixed] == reference).all(axis=1)
+    done[np.flatnonzero(same)[match]] = True
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (int(done.sum()), 1))
+    rows[:, dst_i] = buf[offsets[done][:, None] + src_i]
+    return done, rows
 
 
 def read_rosbag(path: Path, robot: Robot) -> Any:
