@@ -21,7 +21,7 @@ from xml.etree import ElementTree
 
 from slipcli import workers
 from slipcli.errors import ConfigError, NoVoError, SlipError
-from slipcli.estimation.methods import BATCH_METHODS, METHOD_SETS
+from slipcli.estimation.methods import BATCH_METHODS, METHOD_SETS, Method
 from slipcli.estimation.run import load_kernels
 from slipcli.logs import SUPPORTED, is_bag_dir
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
@@ -179,19 +179,32 @@ class Gate:
     metric: str
     op: str
     value: float
+    method: str | None = None  # 'kalman:rmse_m > 0.01' applies to kalman rows only
 
     def failed(self, row: dict) -> bool:
         """`--fail-if 'rmse_m > 0.05'` fails a run whose rmse_m is above 0.05, or missing."""
+        if self.method is not None and row["method"] != self.method:
+            return False
         got = row.get(self.metric)
         missing = got is None or (isinstance(got, float) and math.isnan(got))
         return missing or _OPS[self.op](got, self.value)
 
 
 def parse_gate(text: str) -> Gate:
-    match = re.fullmatch(r"\s*([a-z_]+)\s*(>=|<=|==|!=|>|<)\s*([-+0-9.eE]+)\s*", text)
+    match = re.fullmatch(
+        r"\s*(?:([A-Za-z]+)\s*:)?\s*([a-z_]+)\s*(>=|<=|==|!=|>|<)\s*([-+0-9.eE]+)\s*", text
+    )
     if not match:
-        raise ConfigError(f"--fail-if '{text}': expected METRIC OP NUMBER, e.g. 'rmse_m > 0.05'")
-    metric, op, value = match.groups()
+        raise ConfigError(
+            f"--fail-if '{text}': expected [METHOD:]METRIC OP NUMBER, e.g. 'rmse_m > 0.05'"
+            " or 'kalman:improvement < 2'"
+        )
+    method, metric, op, value = match.groups()
+    methods = [m.value for m in Method]
+    if method is not None and method not in methods:
+        raise ConfigError(
+            f"--fail-if '{text}': unknown method '{method}'; methods are: {', '.join(methods)}"
+        )
     if metric not in METRICS:
         raise ConfigError(
             f"--fail-if '{text}': unknown metric '{metric}'; metrics are: {', '.join(METRICS)}"
@@ -200,7 +213,7 @@ def parse_gate(text: str) -> Gate:
         number = float(value)
     except ValueError:
         raise ConfigError(f"--fail-if '{text}': '{value}' is not a number") from None
-    return Gate(text.strip(), metric, op, number)
+    return Gate(text.strip(), metric, op, number, method)
 
 
 def load_baseline(path: Path) -> dict[tuple[str, str], dict]:

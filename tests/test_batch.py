@@ -95,7 +95,7 @@ def test_unknown_metric_is_usage_error(runs, tmp_path):
     result = run(runs, "--out", tmp_path / "o", "--fail-if", "rmse > 1")
     assert result.exit_code == 2
     assert "unknown metric 'rmse'; metrics are: duration_s" in result.output
-    with pytest.raises(ConfigError, match="expected METRIC OP NUMBER"):
+    with pytest.raises(ConfigError, match=r"expected \[METHOD:\]METRIC OP NUMBER"):
         parse_gate("rmse_m is big")
 
 
@@ -405,3 +405,13 @@ def test_file_name_that_is_not_utf8_is_escaped_in_every_summary(runs, tmp_path, 
     assert "caf\\udce9.csv" in (tmp_path / "o" / "summary.md").read_text()
     rows = json.loads((tmp_path / "o" / "summary.json").read_text())["runs"]
     assert len(rows) == 5 and rows[0]["run"] == "broken.csv"
+
+
+def test_method_qualified_gates_apply_to_that_method_only():
+    gate = parse_gate("kalman: rmse_m > 0.01")
+    assert gate.method == "kalman" and gate.metric == "rmse_m"
+    assert gate.failed({"method": "kalman", "rmse_m": 0.02})
+    assert not gate.failed({"method": "B", "rmse_m": 0.02})  # B rows are not its business
+    assert not gate.failed({"method": "kalman", "rmse_m": 0.005})
+    with pytest.raises(ConfigError, match="unknown method 'kalmann'; methods are: A, B, kalman"):
+        parse_gate("kalmann:rmse_m > 1")
