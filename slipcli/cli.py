@@ -230,7 +230,17 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     "tum_out",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
+    help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo"
+    " (B: its continuous track, report.json 'tum').",
+)
+@click.option(
+    "--tum-all",
+    "tum_all",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    metavar="DIR",
+    help="Also write a folder of TUM files: estimate, wheel_odometry, each VO baseline, vo and"
+    " truth (when the log has it), for e.g. 'evo_ape tum truth.tum estimate.tum'.",
 )
 @click.option(
     "--holdout-vo",
@@ -258,6 +268,7 @@ def estimate(
     force,
     mcap_out,
     tum_out,
+    tum_all,
     holdout_vo,
     trajectory_format,
     as_json,
@@ -285,6 +296,7 @@ def estimate(
             force=force,
             mcap_out=mcap_out,
             tum_out=tum_out,
+            tum_all=tum_all,
             holdout_vo=holdout_vo,
             trajectory_format=trajectory_format,
             progress=progress,

@@ -270,7 +270,7 @@ def test_tum_pose_scored_by_evo_equals_report_rmse(tmp_path):
     ape = metrics.APE(metrics.PoseRelation.translation_part)
     ape.process_data((ref, est))
     rmse = ape.get_statistic(metrics.StatisticsType.rmse)
-    report = run.report["planar"]["tracks"]["estimate"]["position"]["rmse_m"]
+    report = run.report["tum"]["planar_position_rmse_m"]  # B's TUM track: its continuous one
     assert rmse == pytest.approx(report, rel=0.01)
     saved = json.loads((tmp_path / "out" / "report.json").read_text())
     assert saved["planar"]["tracks"]["vo_reset"]["position"]["rmse_m"] > 0

@@ -1,0 +1,144 @@
+"""Exports for other tools: --tum-all read back with evo (its APE equals the report's rmse),
+B's continuous TUM track, and the refusals of the export options."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import simulated
+
+from slipcli.errors import OutputError
+from slipcli.estimation.methods import Method
+from slipcli.estimation.run import Estimate
+from slipcli.pipeline import run_estimate
+from slipcli.report.export import continuous
+from slipcli.report.files import write_table
+
+
+def _evo_rmse(folder, name: str) -> float:
+    evo_file = pytest.importorskip("evo.tools.file_interface")
+    from evo.core import metrics, sync
+
+    ref = evo_file.read_tum_trajectory_file(str(folder / "truth.tum"))
+    est = evo_file.read_tum_trajectory_file(str(folder / f"{name}.tum"))
+    ref, est = sync.associate_trajectories(ref, est, max_diff=1e-4)
+    ape = metrics.APE(metrics.PoseRelation.translation_part)
+    ape.process_data((ref, est))
+    return float(ape.get_statistic(metrics.StatisticsType.rmse))
+
+
+@pytest.fixture(scope="module")
+def straight(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("straight")
+    write_table(simulated(scenario="paper", seed=2), tmp / "run.csv")
+    run = run_estimate(tmp / "run.csv", out_dir=tmp / "out", tum_all=tmp / "tum")
+    return run, tmp
+
+
+@pytest.fixture(scope="module")
+def planar(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("planar")
+    write_table(simulated(scenario="figure8", seed=6), tmp / "f8.csv")
+    run = run_estimate(
+        tmp / "f8.csv", out_dir=tmp / "out", tum_all=tmp / "tum", tum_out=tmp / "est.tum"
+    )
+    return run, tmp
+
+
+def test_tum_all_straight_scored_by_evo_equals_report(straight):
+    run, tmp = straight
+    folder = tmp / "tum"
+    names = {"estimate", "wheel_odometry", "vo_reset", "wheel_kf", "wheel_rts", "vo", "truth"}
+    assert {p.stem for p in folder.glob("*.tum")} == names
+    assert not (folder / "along").exists()
+    stats = run.report["position"]["tracks"]
+    for name in ("wheel_odometry", "vo_reset", "wheel_kf", "wheel_rts"):
+        assert _evo_rmse(folder, name) == pytest.approx(stats[name]["rmse_m"], rel=0.01), name
+    tum = run.report["tum"]
+    assert run.report["method"] == "B" and "pre-update pose" in tum["estimate_track"]
+    assert _evo_rmse(folder, "estimate") == pytest.approx(tum["position_rmse_m"], rel=0.01)
+    # the continuous track takes each correction in late: never better than B's own track
+    # (measured 1.24x here, 1.2-1.5x on paper, stop_and_go and long runs)
+    ratio = tum["position_rmse_m"] / stats["estimate"]["rmse_m"]
+    assert 1.1 < ratio < 1.4
+
+
+def test_tum_all_planar_scored_by_evo_equals_report(planar):
+    run, tmp = planar
+    folder = tmp / "tum"
+    assert {p.stem for p in folder.glob("*.tum")} == {
+        "estimate", "wheel_odometry", "vo_reset", "vo", "truth"
+    }  # fmt: skip
+    stats = run.report["planar"]["tracks"]
+    for name in ("wheel_odometry", "vo_reset"):
+        rmse = stats[name]["position"]["rmse_m"]
+        assert _evo_rmse(folder, name) == pytest.approx(rmse, rel=0.01), name
+    tum = run.report["tum"]
+    assert _evo_rmse(folder, "estimate") == pytest.approx(tum["planar_position_rmse_m"], rel=0.01)
+    along = run.report["position"]["tracks"]
+    for name in ("wheel_odometry", "vo_reset", "wheel_kf", "wheel_rts"):
+        rmse = along[name]["rmse_m"]
+        assert _evo_rmse(folder / "along", name) == pytest.approx(rmse, rel=0.01), name
+    assert _evo_rmse(folder / "along", "estimate") == pytest.approx(
+        tum["position_rmse_m"], rel=0.01
+    )
+    # --tum is --tum-all's estimate.tum
+    assert (tmp / "est.tum").read_bytes() == (folder / "estimate.tum").read_bytes()
+
+
+def test_b_tum_track_has_no_reset_jumps(straight):
+    run, tmp = straight
+    est = run.estimate
+    raw_step = np.max(np.abs(np.diff(est.x_m)))
+    tum = np.loadtxt(tmp / "tum" / "estimate.tum")
+    truth = np.loadtxt(tmp / "tum" / "truth.tum")
+    step = np.max(np.abs(np.diff(tum[:, 1])))
+    truth_step = np.max(np.abs(np.diff(truth[:, 1])))
+    assert raw_step > 10 * truth_step  # B's resets: millimetres within one sample
+    assert step < 1.5 * truth_step + 2e-6  # the TUM track moves no faster than the robot
+
+
+def test_continuous_keeps_the_pre_update_pose_and_takes_the_correction_in():
+    """Drift growing at 4 mm/s between VO poses 1 s apart, reset at each: the continuous track
+    holds the pre-update pose at each reset and takes the 4 mm correction in until the next,
+    so it runs a constant 4 mm ahead of the truth, and after the last pose closes up in 1 s."""
+    t = np.arange(0, 5.0005, 0.001)
+    true_x = 0.2 * t + 0.01 * np.sin(t)
+    updates = np.array([1.0, 2.0, 3.0, 4.0])
+    prev = np.concatenate(([0.0], updates))[np.searchsorted(updates, t, side="right")]
+    drift = 0.004 * (t - prev) * np.where(prev < 4.0, 1.0, 0.0)
+    k = np.searchsorted(t, updates)
+    drift[k] = 0.0  # reset at the update sample
+    est = Estimate(
+        method=Method.B, time_s=t, x_m=true_x + drift, v_mps=t, slip_l=t, slip_r=t, fdr_n=t,
+        moving=t > 0, x_wo_m=t, v_wo_mps=t, force_sum_n=t, start_index=0,
+        update_time_s=t[k], update_dx_m=np.zeros(4), update_fdr_n=np.zeros(4),
+        update_full=np.ones(4, bool), fdr0_n=16.0,
+    )  # fmt: skip
+    out = continuous(est.x_m, t, est)
+    # each reset is found as the step less the step before it: off by x'' dt^2 (1e-8 m here)
+    tol = 0.01 * 0.001**2
+    assert np.array_equal(out[: k[0]], est.x_m[: k[0]])  # before the first pose: as estimated
+    np.testing.assert_allclose(out[k[0] : k[-1]] - true_x[k[0] : k[-1]], 0.004, atol=tol)
+    closing = 0.004 * (1.0 - (t[k[-1] :] - 4.0))
+    np.testing.assert_allclose(out[k[-1] :] - true_x[k[-1] :], closing, atol=tol)
+    assert np.max(np.abs(np.diff(out))) < np.max(np.abs(np.diff(true_x))) + 1e-5  # no jumps
+    as_a = dataclasses.replace(est, method=Method.A)
+    assert np.array_equal(continuous(est.x_m, t, as_a), est.x_m)  # A does not jump
+
+
+def test_tum_all_inside_the_output_folder_is_refused(tmp_path):
+    write_table(simulated(scenario="paper", seed=2), tmp_path / "run.csv")
+    with pytest.raises(OutputError, match="--tum-all must not be or lie inside"):
+        run_estimate(tmp_path / "run.csv", out_dir=tmp_path / "out", tum_all=tmp_path / "out" / "t")
+    assert not (tmp_path / "out").exists()
+
+
+def test_tum_all_existing_folder_needs_force(tmp_path):
+    write_table(simulated(scenario="paper", seed=2), tmp_path / "run.csv")
+    (tmp_path / "tum").mkdir()
+    with pytest.raises(OutputError, match="tum: already exists; use --force"):
+        run_estimate(tmp_path / "run.csv", out_dir=tmp_path / "out", tum_all=tmp_path / "tum")
+    assert not (tmp_path / "out").exists()
