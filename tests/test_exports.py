@@ -7,7 +7,7 @@ import dataclasses
 
 import numpy as np
 import pytest
-from conftest import simulated
+from conftest import SAMPLE_LOGS, simulated
 
 from slipcli.errors import OutputError
 from slipcli.estimation.methods import Method
@@ -142,3 +142,31 @@ def test_tum_all_existing_folder_needs_force(tmp_path):
     with pytest.raises(OutputError, match="tum: already exists; use --force"):
         run_estimate(tmp_path / "run.csv", out_dir=tmp_path / "out", tum_all=tmp_path / "tum")
     assert not (tmp_path / "out").exists()
+
+
+# ---- info: start times as dates ----------------------------------------------------------
+
+
+def test_info_prints_epoch_start_as_iso_utc(tmp_path):
+    from slipcli.logs.info import format_info, log_info
+    from slipcli.robot import Robot
+
+    t = 1651608966.734769 + np.arange(0, 2.0, 0.01)  # 2022-05-03 20:16:06.734769 UTC
+    cols = {"t": t, "torque_l": 0 * t, "torque_r": 0 * t, "enc_l": 0 * t, "enc_r": 0 * t}
+    write_table(cols, tmp_path / "run.csv")
+    info = log_info(tmp_path / "run.csv", Robot())
+    assert info["start_utc"] == "2022-05-03T20:16:06.734769Z"
+    assert info["end_utc"] == "2022-05-03T20:16:08.724769Z"
+    assert "(start 2022-05-03T20:16:06.734769Z, end 2022-05-03T20:16:08.724769Z)" in format_info(
+        info
+    )
+
+
+def test_info_keeps_relative_time_in_seconds():
+    from slipcli.logs.info import format_info, iso_utc, log_info
+    from slipcli.robot import Robot
+
+    info = log_info(SAMPLE_LOGS / "paper.csv", Robot())
+    assert info["start_utc"] is None
+    assert "(start 0.000000 s, end 14.000000 s; not dates)" in format_info(info)
+    assert iso_utc(0.0) is None and iso_utc(float("nan")) is None

@@ -285,24 +285,45 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
     if not path.exists():
         raise LogFormatError(f"{path}: no such file")
     if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
-        return bag_info(path, robot, options)
+        return with_dates(bag_info(path, robot, options))
     if path.is_dir() or not path.name.lower().endswith(SUPPORTED):
         raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
     try:
-        return table_info(path, robot)
+        return with_dates(table_info(path, robot))
     except LogFormatError:
         raise
     except (OSError, ValueError) as exc:
         raise LogFormatError(f"{path}: cannot read: {str(exc).splitlines()[0]}") from None
 
 
+EPOCH_FROM_S = 1e8  # stamps from 1973 on are dates (epoch seconds); smaller: time since start
+
+
+def iso_utc(seconds: float) -> str | None:
+    """Epoch seconds as an ISO 8601 UTC date to the microsecond; None for a relative time."""
+    import datetime
+
+    if not np.isfinite(seconds) or seconds < EPOCH_FROM_S:
+        return None
+    stamp = datetime.datetime.fromtimestamp(round(seconds, 6), datetime.timezone.utc)
+    return stamp.isoformat(timespec="microseconds").replace("+00:00", "Z")
+
+
+def with_dates(info: dict[str, Any]) -> dict[str, Any]:
+    """`start_utc` and `end_utc` beside `start_s` and `end_s` (None for relative times)."""
+    if "start_s" in info:
+        info["start_utc"], info["end_utc"] = iso_utc(info["start_s"]), iso_utc(info["end_s"])
+    return info
+
+
 def format_info(info: dict[str, Any]) -> str:
     lines = [f"{info['log']} ({info['kind']})"]
     if "duration_s" in info:
-        lines.append(
-            f"  duration {info['duration_s']:.3f} s  (start {info['start_s']:.6f},"
-            f" end {info['end_s']:.6f})"
-        )
+        if info.get("start_utc"):
+            span = f"start {info['start_utc']}, end {info['end_utc']}"
+        else:  # a relative time column: seconds since the log's own zero
+            span = f"start {info['start_s']:.6f} s, end {info['end_s']:.6f} s; not dates"
+        lines.append(f"  duration {info['duration_s']:.3f} s  ({span})")
     if info.get("note"):
         lines.append(f"  note: {info['note']}")
     if "topics" in info:
