@@ -103,7 +103,8 @@ skip_damaged_option = click.option(
     "--skip-damaged",
     "read_options",
     is_flag=True,
-    callback=lambda ctx, param, value: _read_options(value),
+    # not while completing a Tab: ReadOptions would import the readers (seconds)
+    callback=lambda ctx, param, value: None if ctx.resilient_parsing else _read_options(value),
     help="Read past damaged MCAP chunks (bad CRC, size or records) with a warning counting"
     " what was lost, instead of failing.",
 )
@@ -129,6 +130,29 @@ def out_option(default_help: str) -> Callable:
     )
 
 
+def version_line() -> str:
+    """slipcli's version and its main dependencies', from the installed package metadata
+    (nothing heavy is imported)."""
+    import platform
+    from importlib import metadata
+
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    deps = ", ".join(f"{name} {version(name)}" for name in ("numpy", "numba", "mcap"))
+    return f"slipcli {__version__} (Python {platform.python_version()}, {deps})"
+
+
+def _print_version(ctx: click.Context) -> None:
+    if ctx.resilient_parsing:  # tab completion
+        return
+    click.echo(version_line())
+    ctx.exit()
+
+
 robot_option = click.option(
     "--robot",
     "robot_path",
@@ -140,7 +164,14 @@ robot_option = click.option(
 
 @click.group(cls=SlipGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
-@click.version_option(__version__, prog_name="slipcli")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=lambda ctx, _param, value: _print_version(ctx) if value else None,
+    help="Show slipcli's version and those of Python, numpy, numba and mcap, and exit.",
+)
 def cli(debug: bool) -> None:
     """Localize wheeled robots from motor torque and encoder logs by slip ratio estimation."""
 

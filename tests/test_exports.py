@@ -170,3 +170,48 @@ def test_info_keeps_relative_time_in_seconds():
     assert info["start_utc"] is None
     assert "(start 0.000000 s, end 14.000000 s; not dates)" in format_info(info)
     assert iso_utc(0.0) is None and iso_utc(float("nan")) is None
+
+
+# ---- --version and tab completion: no heavy imports ------------------------------------
+
+
+def _imported(env_extra: dict[str, str], *args: str) -> tuple[str, set[str]]:
+    """stdout and the top-level modules a `python -m slipcli ARGS` run imported."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, **env_extra}
+    proc = subprocess.run(
+        [sys.executable, "-X", "importtime", "-c", "from slipcli.cli import main; main()", *args],
+        capture_output=True, text=True, env=env, check=False, timeout=60,
+    )  # fmt: skip
+    assert proc.returncode == 0, proc.stderr[-500:]
+    modules = {
+        line.split("|")[-1].strip().split(".")[0]
+        for line in proc.stderr.splitlines()
+        if line.startswith("import time:")
+    }
+    return proc.stdout, modules
+
+
+HEAVY = {"numpy", "numba", "pandas", "matplotlib", "pyarrow", "mcap", "scipy"}
+
+
+def test_version_names_the_dependencies_without_importing_them():
+    from importlib import metadata
+
+    from slipcli import __version__
+
+    out, modules = _imported({}, "--version")
+    for name in ("numpy", "numba", "mcap"):
+        assert f"{name} {metadata.version(name)}" in out
+    assert out.startswith(f"slipcli {__version__} (Python ")
+    assert not modules & HEAVY
+
+
+def test_tab_completion_of_estimate_options_stays_light():
+    words = {"COMP_WORDS": "slipcli estimate --tum", "COMP_CWORD": "2"}
+    out, modules = _imported({"_SLIPCLI_COMPLETE": "bash_complete", **words})
+    assert "plain,--tum-all" in out.splitlines()
+    assert not modules & HEAVY  # the --skip-damaged callback once loaded the readers here
