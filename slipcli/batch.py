@@ -467,6 +467,8 @@ def run_batch(
     the new summary is written; `timeout_s` limits each run."""
     import pandas as pd
 
+    from slipcli.report.plots import summary_figure
+
     folder = Path(folder)
     if not folder.is_dir():
         raise ConfigError(f"{folder}: not a folder")
@@ -506,6 +508,7 @@ def run_batch(
             summary = {"runs": rows, "aggregates": aggs, "gates": [g.text for g in parsed]}
             (tmp / "summary.json").write_text(to_json(summary), encoding="utf-8")
             (tmp / "summary.md").write_text(summary_markdown(rows, aggs), encoding="utf-8")
+            summary_figure(rows, tmp / "summary.png")
             if junit_path is not None and junit_inside:
                 inside = tmp / junit_path.resolve().relative_to(out.resolve())
                 inside.parent.mkdir(parents=True, exist_ok=True)

@@ -215,3 +215,33 @@ def test_tab_completion_of_estimate_options_stays_light():
     out, modules = _imported({"_SLIPCLI_COMPLETE": "bash_complete", **words})
     assert "plain,--tum-all" in out.splitlines()
     assert not modules & HEAVY  # the --skip-damaged callback once loaded the readers here
+
+
+# ---- batch summary.png -----------------------------------------------------------------
+
+
+def test_batch_writes_summary_png(tmp_path):
+    import shutil
+
+    from click.testing import CliRunner
+    from PIL import Image
+
+    from slipcli.cli import cli
+
+    (tmp_path / "runs").mkdir()
+    shutil.copy(SAMPLE_LOGS / "paper.csv", tmp_path / "runs" / "paper.csv")
+    (tmp_path / "runs" / "broken.csv").write_text("t,torque_l\n0,1\n")
+    args = ["batch", str(tmp_path / "runs"), "--out", str(tmp_path / "out"), "--jobs", "1"]
+    result = CliRunner().invoke(cli, args)
+    assert result.exit_code == 1, result.output  # the broken run fails the batch
+    with Image.open(tmp_path / "out" / "summary.png") as image:
+        width, height = image.size
+    assert width == 810 and 250 < height < 400  # 9 in at 90 dpi; two runs, one method
+
+
+def test_summary_figure_without_a_reference_says_so(tmp_path):
+    from slipcli.report.plots import summary_figure
+
+    rows = [{"run": "a.csv", "method": "B", "rmse_m": None}]
+    summary_figure(rows, tmp_path / "s.png")
+    assert (tmp_path / "s.png").stat().st_size > 5_000

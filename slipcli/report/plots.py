@@ -215,3 +215,59 @@ def path_figure(
         fig.savefig(path, dpi=90)
     finally:
         plt.close(fig)
+
+
+METHOD_COLORS = {"A": "tab:orange", "B": "tab:blue", "kalman": "tab:purple", "smoothed": "tab:cyan"}
+
+
+def summary_figure(rows: list[dict], path: Path) -> None:
+    """`batch`'s summary.png, like evo_res: per run, each method's position rmse (bars) beside
+    its best fair baseline's (black diamond) and plain wheel odometry's (grey cross), on a
+    log axis so that wheel odometry does not flatten the rest. Reference: the truth, or the
+    withheld VO poses (`--holdout-vo`); runs without either are listed as not scored."""
+    scored = [r for r in rows if r.get("rmse_m") is not None and np.isfinite(r["rmse_m"])]
+    runs = list(dict.fromkeys(r["run"] for r in rows))
+    methods = list(dict.fromkeys(r["method"] for r in scored)) or ["-"]
+    height = 0.8 / len(methods)  # one bar per method, the group 0.8 of a run's row
+    fig, ax = plt.subplots(figsize=(9, 1.8 + max(1, len(runs)) * (0.3 + 0.25 * len(methods))))
+    try:
+        for j, method in enumerate(methods):
+            mine = {r["run"]: r for r in scored if r["method"] == method}
+            y = np.array([i for i, run in enumerate(runs) if run in mine], dtype=float)
+            y += (j - (len(methods) - 1) / 2) * height
+            picked = [mine[run] for run in runs if run in mine]
+            if not picked:
+                continue
+            color = METHOD_COLORS.get(method, "tab:gray")
+            ax.barh(y, [r["rmse_m"] for r in picked], height=height * 0.9, color=color,
+                    label=f"{method}")  # fmt: skip
+            base = [(yy, r["baseline_rmse_m"]) for yy, r in zip(y, picked, strict=True)
+                    if r.get("baseline_rmse_m") is not None]  # fmt: skip
+            if base:
+                ax.plot(*zip(*[(b, yy) for yy, b in base], strict=True), "D", color="k", ms=4,
+                        label="best fair baseline" if j == 0 else None)  # fmt: skip
+            wo = [(r["wo_rmse_m"], yy) for yy, r in zip(y, picked, strict=True)
+                  if r.get("wo_rmse_m") is not None]  # fmt: skip
+            if wo:
+                ax.plot(*zip(*wo, strict=True), "x", color="0.45", ms=5,
+                        label="wheel odometry" if j == 0 else None)  # fmt: skip
+        labels = [run if any(r["run"] == run for r in scored) else f"{run} (not scored)"
+                  for run in runs]  # fmt: skip
+        ax.set_yticks(range(len(runs)), labels, fontsize=8)
+        ax.invert_yaxis()
+        if scored:
+            ax.set_xscale("log")
+            keys = ("rmse_m", "baseline_rmse_m", "wo_rmse_m")
+            values = [r[k] for r in scored for k in keys if r.get(k) is not None and r[k] > 0]
+            ax.set_xlim(min(values) / 2, max(values) * 1.5)  # bars from 0 start at the edge
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        else:
+            ax.text(0.5, 0.5, "no run has truth or withheld VO poses", ha="center",
+                    transform=ax.transAxes)  # fmt: skip
+        ax.set_xlabel("position rmse [m] (log scale): vs truth, else at withheld VO poses")
+        ax.grid(True, axis="x", which="both", lw=0.3)
+        ax.set_title("slipcli batch: position rmse per run, by method")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        plt.close(fig)
