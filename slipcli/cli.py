@@ -257,6 +257,12 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     help="Also write the result as MCAP (Foxglove: pose and state time series).",
 )
 @click.option(
+    "--mcap-out-with-input",
+    "mcap_with_input",
+    is_flag=True,
+    help="--mcap-out also holds a copy of every topic of the input MCAP file or ROS 2 bag.",
+)
+@click.option(
     "--tum",
     "tum_out",
     type=click.Path(dir_okay=False, path_type=Path),
@@ -298,6 +304,7 @@ def estimate(
     out_dir,
     force,
     mcap_out,
+    mcap_with_input,
     tum_out,
     tum_all,
     holdout_vo,
@@ -326,6 +333,7 @@ def estimate(
             out_dir=out_dir,
             force=force,
             mcap_out=mcap_out,
+            mcap_with_input=mcap_with_input,
             tum_out=tum_out,
             tum_all=tum_all,
             holdout_vo=holdout_vo,

@@ -32,16 +32,7 @@ from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_trut
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
-from slipcli.report.export import (
-    along_tracks,
-    check_tum_all,
-    planar_tum_tracks,
-    tum_block,
-    write_log_mcap,
-    write_mcap,
-    write_tum_all,
-    write_tum_track,
-)
+from slipcli.report import export
 from slipcli.report.files import (
     TABLE_FORMATS,
     atomic_dir,
@@ -186,6 +177,7 @@ def run_estimate(
     out_dir: str | Path | None = None,
     force: bool = False,
     mcap_out: str | Path | None = None,
+    mcap_with_input: bool = False,
     tum_out: str | Path | None = None,
     tum_all: str | Path | None = None,
     holdout_vo: int | None = None,
@@ -195,7 +187,8 @@ def run_estimate(
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
-    `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove) and TUM (for evo);
+    `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove; `mcap_with_input`:
+    beside a copy of the input MCAP's or bag's topics) and TUM (for evo);
     `tum_all` a folder of TUM files, one per track the report scores; --tum is its
     estimate.tum (`tum_block` says which track and space that is).
     `holdout_vo` K withholds every K-th VO pose from fusion and scores every track on them.
@@ -212,9 +205,10 @@ def run_estimate(
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
     inputs = [log_path] + ([Path(robot_path)] if robot_path is not None else [])
     _check_extras(out, [Path(p) for p in (mcap_out, tum_out) if p is not None], force, inputs)
+    sources = export.mcap_sources(log_path, mcap_with_input, mcap_out)
     if tum_all is not None:
         extras = [Path(p) for p in (mcap_out, tum_out) if p is not None]
-        check_tum_all(out, Path(tum_all), extras, force, inputs)
+        export.check_tum_all(out, Path(tum_all), extras, force, inputs)
     with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
         aligned = align(open_log(log_path, robot, read_options), robot)
@@ -243,11 +237,11 @@ def run_estimate(
             "health": health.to_dict(),
             "rates": aligned.rates,
         }
-        along = along_tracks(est, aligned, baselines)
+        along = export.along_tracks(est, aligned, baselines)
         turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
         two_d = planar is not None or turning  # --tum-all writes 2-D poses
-        planar_files = planar_tum_tracks(est, aligned, robot) if two_d else None
-        report["tum"] = tum_block(est, along, planar_files)
+        planar_files = export.planar_tum_tracks(est, aligned, robot) if two_d else None
+        report["tum"] = export.tum_block(est, along, planar_files)
         report["robot_yaml"] = render_robot(robot)
         truth = truth_on_grid(est, aligned)
         progress("writing")
@@ -269,13 +263,13 @@ def run_estimate(
             )
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force, inputs) as part:
-                write_mcap(est, part, aligned.start_ns)
+                export.write_mcap(est, part, aligned.start_ns, copy_from=sources)
         if tum_out is not None:
             with atomic_file(Path(tum_out), force, inputs) as part:
-                write_tum_track(part, *(planar_files or along)["estimate"], aligned.start_ns)
+                export.write_tum_track(part, *(planar_files or along)["estimate"], aligned.start_ns)
         if tum_all is not None:
             with atomic_dir(Path(tum_all), force, inputs) as folder:
-                write_tum_all(folder, planar_files, along, aligned.start_ns)
+                export.write_tum_all(folder, planar_files, along, aligned.start_ns)
     return EstimateRun(report, est, aligned, out)
 
 
@@ -395,7 +389,7 @@ def run_simulate(
     with atomic_file(out_path, force, [Path(p) for p in inputs]) as tmp:
         cols = simulate_columns(opts, plant, progress)
         if as_mcap:
-            write_log_mcap(cols, tmp, plant.gear_ratio)
+            export.write_log_mcap(cols, tmp, plant.gear_ratio)
         else:
             write_table(cols, tmp)
     return cols

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 from conftest import SAMPLE_LOGS, simulated
 
-from slipcli.errors import OutputError
+from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.methods import Method
 from slipcli.estimation.run import Estimate
 from slipcli.pipeline import run_estimate
@@ -245,3 +245,64 @@ def test_summary_figure_without_a_reference_says_so(tmp_path):
     rows = [{"run": "a.csv", "method": "B", "rmse_m": None}]
     summary_figure(rows, tmp_path / "s.png")
     assert (tmp_path / "s.png").stat().st_size > 5_000
+
+
+# ---- --mcap-out-with-input -------------------------------------------------------------
+
+
+def _messages(path) -> dict[str, list[tuple[int, bytes]]]:
+    from mcap.reader import make_reader
+
+    out: dict[str, list[tuple[int, bytes]]] = {}
+    with open(path, "rb") as f:
+        for _, channel, message in make_reader(f).iter_messages(log_time_order=False):
+            out.setdefault(channel.topic, []).append((message.log_time, message.data))
+    return out
+
+
+def test_mcap_out_with_input_copies_every_input_message(tmp_path):
+    from slipcli.pipeline import SimulateOptions, run_simulate
+
+    log = tmp_path / "run.mcap"
+    run_simulate(log, SimulateOptions(scenario="paper", seed=2))
+    before = log.read_bytes()
+    run_estimate(
+        log, out_dir=tmp_path / "out", mcap_out=tmp_path / "res.mcap", mcap_with_input=True
+    )
+    assert log.read_bytes() == before  # the input is never touched
+    source, result = _messages(log), _messages(tmp_path / "res.mcap")
+    assert set(result) == set(source) | {"/slipcli/pose", "/slipcli/state"}
+    for topic, messages in source.items():
+        assert result[topic] == messages, topic  # same times, same bytes, same order
+    plain = tmp_path / "plain.mcap"
+    run_estimate(log, out_dir=tmp_path / "out2", mcap_out=plain)
+    assert set(_messages(plain)) == {"/slipcli/pose", "/slipcli/state"}
+
+
+def test_mcap_out_with_input_needs_mcap_out(tmp_path):
+    with pytest.raises(ConfigError, match="--mcap-out-with-input copies the input into --mcap"):
+        run_estimate(SAMPLE_LOGS / "paper.csv", out_dir=tmp_path / "o", mcap_with_input=True)
+    assert not (tmp_path / "o").exists()
+
+
+def test_mcap_out_with_input_of_a_table_is_refused(tmp_path):
+    with pytest.raises(ConfigError, match="paper.csv: --mcap-out-with-input copies the topics"):
+        run_estimate(
+            SAMPLE_LOGS / "paper.csv",
+            out_dir=tmp_path / "o",
+            mcap_out=tmp_path / "r.mcap",
+            mcap_with_input=True,
+        )
+    assert not (tmp_path / "o").exists() and not (tmp_path / "r.mcap").exists()
+
+
+def test_cli_export_options_are_wired(tmp_path):
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    args = ["estimate", str(SAMPLE_LOGS / "paper.csv"), "--out", str(tmp_path / "o")]
+    result = CliRunner().invoke(cli, [*args, "--mcap-out-with-input"])
+    assert result.exit_code == 2 and "give it" in result.output
+    result = CliRunner().invoke(cli, [*args, "--tum-all", str(tmp_path / "o" / "t")])
+    assert result.exit_code != 0 and "--tum-all must not be or lie inside" in result.output

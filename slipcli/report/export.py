@@ -16,6 +16,7 @@ report.json `tum` gives that track's rmse beside B's own.
 from __future__ import annotations
 
 import json
+import struct
 from pathlib import Path
 from typing import Any
 
@@ -24,7 +25,7 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 
 from slipcli.data import Aligned
-from slipcli.errors import OutputError
+from slipcli.errors import ConfigError, LogFormatError, OutputError
 from slipcli.estimation.planar import vo_along_track
 from slipcli.estimation.run import Estimate
 from slipcli.evaluation.metrics import Scored, truth_on_grid
@@ -53,11 +54,73 @@ def _stride(est: Estimate, rate_hz: float) -> int:
     return max(1, int(round(1.0 / (rate_hz * dt))))
 
 
+def mcap_sources(log_path: Path, with_input: bool, mcap_out: str | Path | None) -> list[Path]:
+    """--mcap-out-with-input: the input's MCAP files to copy (none without the flag)."""
+    if not with_input:
+        return []
+    if mcap_out is None:
+        raise ConfigError("--mcap-out-with-input copies the input into --mcap-out FILE; give it")
+    from slipcli.logs import is_bag_dir
+    from slipcli.logs.mcap_files import mcap_files
+
+    if not (is_bag_dir(log_path) or log_path.name.lower().endswith(".mcap")):
+        raise ConfigError(
+            f"{log_path}: --mcap-out-with-input copies the topics of an MCAP file or ROS 2 bag;"
+            " this log is a table"
+        )
+    return mcap_files(log_path)
+
+
+def copy_topics(writer: Any, sources: list[Path]) -> int:
+    """Every message of the MCAP files `sources` (schemas, channels, times kept) into the
+    open `writer`; returns the number copied. A file mcap cannot read: LogFormatError."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    copied = 0
+    for source in sources:
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        try:
+            with open(source, "rb") as f:
+                for schema, channel, message in make_reader(f).iter_messages():
+                    if schema is not None and schema.id not in schemas:
+                        schemas[schema.id] = writer.register_schema(
+                            schema.name, schema.encoding, schema.data
+                        )
+                    if channel.id not in channels:
+                        channels[channel.id] = writer.register_channel(
+                            channel.topic,
+                            channel.message_encoding,
+                            schemas.get(channel.schema_id, 0),
+                            channel.metadata,
+                        )
+                    writer.add_message(
+                        channels[channel.id],
+                        message.log_time,
+                        message.data,
+                        message.publish_time,
+                        message.sequence,
+                    )
+                    copied += 1
+        except (McapError, ValueError, EOFError, struct.error) as exc:
+            raise LogFormatError(
+                f"{source}: cannot copy its topics into --mcap-out ({exc}); a damaged file"
+                " cannot be copied, leave out --mcap-out-with-input"
+            ) from None
+    return copied
+
+
 def write_mcap(
-    est: Estimate, path: Path, start_ns: int = 0, rate_hz: float = DEFAULT_MCAP_RATE_HZ
+    est: Estimate,
+    path: Path,
+    start_ns: int = 0,
+    rate_hz: float = DEFAULT_MCAP_RATE_HZ,
+    copy_from: list[Path] = (),
 ) -> int:
     """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
-    every n-th sample for `rate_hz`; returns the number of samples written."""
+    every n-th sample for `rate_hz`; returns the number of samples written. `copy_from`:
+    MCAP files (the input's) whose topics are copied in first, beside /slipcli/*."""
     from mcap.writer import CompressionType, Writer
 
     rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
@@ -80,6 +143,7 @@ def write_mcap(
     with open(path, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile="", library="slipcli")
+        copy_topics(writer, list(copy_from))
         pose_schema = writer.register_schema(
             "foxglove.PoseInFrame", "jsonschema", json.dumps(POSE_SCHEMA).encode()
         )
