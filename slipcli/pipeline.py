@@ -20,6 +20,7 @@ from slipcli import __version__
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.run import Estimate, Method, estimate
+from slipcli.evaluation import tracks
 from slipcli.evaluation.health import check_health
 from slipcli.evaluation.metrics import (
     baseline_tracks,
@@ -31,6 +32,7 @@ from slipcli.evaluation.metrics import (
 from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_truth
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
+from slipcli.logs.mcap_files import mcap_sources
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report import export
 from slipcli.report.files import (
@@ -205,7 +207,7 @@ def run_estimate(
     out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
     inputs = [log_path] + ([Path(robot_path)] if robot_path is not None else [])
     _check_extras(out, [Path(p) for p in (mcap_out, tum_out) if p is not None], force, inputs)
-    sources = export.mcap_sources(log_path, mcap_with_input, mcap_out)
+    sources = mcap_sources(log_path, mcap_with_input, mcap_out)
     if tum_all is not None:
         extras = [Path(p) for p in (mcap_out, tum_out) if p is not None]
         export.check_tum_all(out, Path(tum_all), extras, force, inputs)
@@ -237,11 +239,11 @@ def run_estimate(
             "health": health.to_dict(),
             "rates": aligned.rates,
         }
-        along = export.along_tracks(est, aligned, baselines)
+        along = tracks.along_tracks(est, aligned, baselines)
         turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
         two_d = planar is not None or turning  # --tum-all writes 2-D poses
-        planar_files = export.planar_tum_tracks(est, aligned, robot) if two_d else None
-        report["tum"] = export.tum_block(est, along, planar_files)
+        planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
+        report["tum"] = tracks.tum_block(est, along, planar_files)
         report["robot_yaml"] = render_robot(robot)
         truth = truth_on_grid(est, aligned)
         progress("writing")

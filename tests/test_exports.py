@@ -12,8 +12,8 @@ from conftest import SAMPLE_LOGS, simulated
 from slipcli.errors import ConfigError, OutputError
 from slipcli.estimation.methods import Method
 from slipcli.estimation.run import Estimate
+from slipcli.evaluation.tracks import continuous
 from slipcli.pipeline import run_estimate
-from slipcli.report.export import continuous
 from slipcli.report.files import write_table
 
 

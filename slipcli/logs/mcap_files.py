@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from slipcli.errors import LogFormatError
+from slipcli.errors import ConfigError, LogFormatError
 
 MAX_METADATA_BYTES = 10_000_000
 
@@ -62,3 +62,17 @@ def mcap_files(path: Path) -> list[Path]:
             " `ros2 bag record -s mcap` or convert it"
         )
     return files
+
+
+def mcap_sources(log_path: Path, with_input: bool, mcap_out: str | Path | None) -> list[Path]:
+    """--mcap-out-with-input: the input's MCAP files to copy (none without the flag)."""
+    if not with_input:
+        return []
+    if mcap_out is None:
+        raise ConfigError("--mcap-out-with-input copies the input into --mcap-out FILE; give it")
+    if not ((log_path / "metadata.yaml").is_file() or log_path.name.lower().endswith(".mcap")):
+        raise ConfigError(
+            f"{log_path}: --mcap-out-with-input copies the topics of an MCAP file or ROS 2 bag;"
+            " this log is a table"
+        )
+    return mcap_files(log_path)

@@ -8,9 +8,10 @@ TUM (`--tum`, `--tum-all`): the files hold exactly what the report scores, so `e
 truth.tum NAME.tum` gives the report's position rmse. A run with a planar truth or with
 turns: 2-D poses (the `planar` block's tracks and frame), the along-path tracks in along/;
 otherwise the distance along the path on the x axis (the `position` block). B's estimate
-jumps at each VO reset (a correction, not motion); its TUM track is `continuous` (the
-pre-update pose at each reset, the correction taken in over the next interval), and
-report.json `tum` gives that track's rmse beside B's own.
+jumps at each VO reset (a correction, not motion); its TUM track is
+evaluation.tracks.continuous (the pre-update pose at each reset, the correction taken in
+over the next interval), and report.json `tum` gives that track's rmse beside B's own.
+The tracks themselves come from evaluation.tracks.
 """
 
 from __future__ import annotations
@@ -24,14 +25,9 @@ import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
-from slipcli.data import Aligned
-from slipcli.errors import ConfigError, LogFormatError, OutputError
-from slipcli.estimation.planar import vo_along_track
+from slipcli.errors import LogFormatError, OutputError
 from slipcli.estimation.run import Estimate
-from slipcli.evaluation.metrics import Scored, truth_on_grid
-from slipcli.evaluation.planar import planar_tracks, planar_truth
 from slipcli.report.files import check_target
-from slipcli.robot import Robot
 
 POSE_SCHEMA = {
     "title": "foxglove.PoseInFrame",
@@ -52,23 +48,6 @@ DEFAULT_MCAP_RATE_HZ = 50.0
 def _stride(est: Estimate, rate_hz: float) -> int:
     dt = float(est.time_s[1] - est.time_s[0]) if est.time_s.size > 1 else 1.0
     return max(1, int(round(1.0 / (rate_hz * dt))))
-
-
-def mcap_sources(log_path: Path, with_input: bool, mcap_out: str | Path | None) -> list[Path]:
-    """--mcap-out-with-input: the input's MCAP files to copy (none without the flag)."""
-    if not with_input:
-        return []
-    if mcap_out is None:
-        raise ConfigError("--mcap-out-with-input copies the input into --mcap-out FILE; give it")
-    from slipcli.logs import is_bag_dir
-    from slipcli.logs.mcap_files import mcap_files
-
-    if not (is_bag_dir(log_path) or log_path.name.lower().endswith(".mcap")):
-        raise ConfigError(
-            f"{log_path}: --mcap-out-with-input copies the topics of an MCAP file or ROS 2 bag;"
-            " this log is a table"
-        )
-    return mcap_files(log_path)
 
 
 def copy_topics(writer: Any, sources: list[Path]) -> int:
@@ -173,34 +152,6 @@ def write_mcap(
     return int(rows.size)
 
 
-def continuous(values: np.ndarray, time_s: np.ndarray, est: Estimate) -> np.ndarray:
-    """B's track without its jumps, causally: at each VO pose the track keeps the pre-update
-    pose and takes the correction (the step at the update sample less the step before it)
-    in linearly over the interval to the next pose (after the last: over one interval as
-    long as the one before it), so it reaches B's corrected track just before the next
-    reset. It uses no VO pose before its time (only when the next one comes), so it is never
-    better informed than B; the reset is a correction event, not motion. Other methods:
-    unchanged."""
-    if est.method.value != "B" or est.update_time_s.size == 0:
-        return values
-    index = np.searchsorted(time_s, est.update_time_s)
-    index = np.unique(index[(index >= 2) & (index > est.start_index) & (index < time_s.size)])
-    if index.size == 0:
-        return values
-    taken = values[index] - 2 * values[index - 1] + values[index - 2]  # post - extrapolated
-    ends = time_s[index[1:]]
-    last = ends[-1] - time_s[index[-2]] if index.size > 1 else time_s[-1] - time_s[index[0]]
-    ends = np.append(ends, time_s[index[-1]] + max(last, 1e-9))
-    seg = np.searchsorted(index, np.arange(time_s.size), side="right") - 1
-    inside = seg >= 0
-    s = seg[inside]
-    t0 = time_s[index[s]]
-    frac = np.clip((time_s[inside] - t0) / (ends[s] - t0), 0.0, 1.0)
-    out = values.astype(float, copy=True)
-    out[inside] -= taken[s] * (1.0 - frac)
-    return out
-
-
 def write_tum_track(
     path: Path, time_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, yaw_rad: np.ndarray,
     start_ns: int = 0,
@@ -228,59 +179,6 @@ def write_tum_track(
 Track = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # time_s, x_m, y_m, yaw_rad
 
 
-def along_tracks(est: Estimate, aligned: Aligned, baselines: list[Scored]) -> dict[str, Track]:
-    """Every track the report's `position` block scores, as distance along the path on the
-    x axis: estimate (`continuous`), wheel odometry, `baselines` (metrics.baseline_tracks),
-    the VO poses (along the path as the methods see them) and the truth."""
-    t = est.time_s
-    zeros = np.zeros(t.size)
-    tracks: dict[str, Track] = {
-        "estimate": (t, continuous(est.x_m, t, est), zeros, zeros),
-        "wheel_odometry": (t, est.x_wo_m, zeros, zeros),
-    }
-    for baseline in baselines:
-        tracks[baseline.name] = (t, baseline.x_m, zeros, zeros)
-    vo = aligned.vo
-    if vo is not None and vo.time_s.size:
-        if est.planar is None:
-            along = vo.along_track_m()
-        else:
-            along = vo_along_track(vo, t, est.x_wo_m, est.planar.yaw_rad)
-        tracks["vo"] = (vo.time_s, along, np.zeros(along.size), np.zeros(along.size))
-    truth = truth_on_grid(est, aligned)
-    if "x_m" in truth:
-        tracks["truth"] = (t, truth["x_m"], zeros, zeros)
-    return tracks
-
-
-def planar_tum_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> dict[str, Track]:
-    """The tracks the report's `planar` block scores, as 2-D poses in its frame: estimate
-    (`continuous`), wheel odometry, vo_reset; the VO poses; the planar truth (if any)."""
-    t = est.time_s
-    tracks: dict[str, Track] = {}
-    for tr in planar_tracks(est, aligned, robot):
-        x, y = tr.x_m, tr.y_m
-        if tr.name == "estimate":
-            x, y = continuous(x, t, est), continuous(y, t, est)
-        tracks[tr.name] = (t, x, y, tr.yaw_rad)
-    vo = aligned.vo
-    if vo is not None and vo.time_s.size:
-        tracks["vo"] = (vo.time_s, vo.x_m, vo.y_m, np.nan_to_num(vo.yaw_rad))
-    truth = planar_truth(est, aligned)
-    if truth is not None:
-        tracks["truth"] = (t, truth["x_m"], truth["y_m"], truth["yaw_rad"])
-    return tracks
-
-
-def tum_position_rmse(tracks: dict[str, Track], name: str = "estimate") -> float | None:
-    """The rmse of |p - p_truth| of one track (what `evo_ape tum truth.tum NAME.tum` gives)."""
-    if "truth" not in tracks or name not in tracks:
-        return None
-    _, x, y, _ = tracks[name]
-    _, tx, ty, _ = tracks["truth"]
-    return float(np.sqrt(np.mean((x - tx) ** 2 + (y - ty) ** 2)))
-
-
 def write_tum_all(
     folder: Path, planar: dict[str, Track] | None, along: dict[str, Track], start_ns: int = 0
 ) -> None:
@@ -306,32 +204,6 @@ def check_tum_all(
             raise OutputError(f"{folder}: --tum-all must not be or lie inside {other}")
         if other.resolve().is_relative_to(real):
             raise OutputError(f"{folder}: --tum-all must not hold the output {other}")
-
-
-CONTINUOUS_NOTE = (
-    "B's estimate without its jumps: the pre-update pose at each VO reset, the correction"
-    " taken in linearly until the next pose (causal; the reset is a correction, not motion)"
-)
-
-
-def tum_block(
-    est: Estimate,
-    along: dict[str, Track],
-    planar: dict[str, Track] | None,
-) -> dict[str, Any]:
-    """report.json `tum`: which track --tum / --tum-all hold for the estimate, in which space,
-    and that track's position rmse against truth (what evo_ape gives on the files)."""
-    jumps = est.method.value == "B" and est.update_time_s.size > 0
-    block: dict[str, Any] = {
-        "estimate_track": CONTINUOUS_NOTE if jumps else "the estimate as reported",
-        "tum_all_space": "planar pose (along-path tracks in along/)"
-        if planar is not None
-        else "distance along the path on the x axis",
-        "position_rmse_m": tum_position_rmse(along),
-    }
-    if planar is not None:
-        block["planar_position_rmse_m"] = tum_position_rmse(planar)
-    return block
 
 
 TRUTH_TOPIC = "/ground_truth/odom"
