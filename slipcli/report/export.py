@@ -1,21 +1,33 @@
-"""Results for other tools: an MCAP that opens in Foxglove beside the robot's own data, and a
-TUM trajectory (`t x y z qx qy qz qw`) for evo and other evaluation tools.
+"""Results for other tools: an MCAP that opens in Foxglove beside the robot's own data, and
+TUM trajectories (`t x y z qx qy qz qw`) for evo and other evaluation tools.
 
-Both exports write the planar pose (x, y, yaw about z; estimation.planar) in the frame
-`slipcli`: the VO poses' frame for VO-fused methods, else the start pose's. An estimate
-without a planar track is a distance on the x axis.
+The MCAP pose is the planar pose (x, y, yaw about z; estimation.planar) in the frame
+`slipcli`: the VO poses' frame for VO-fused methods, else the start pose's.
+
+TUM (`--tum`, `--tum-all`): the files hold exactly what the report scores, so `evo_ape tum
+truth.tum NAME.tum` gives the report's position rmse. A run with a planar truth or with
+turns: 2-D poses (the `planar` block's tracks and frame), the along-path tracks in along/;
+otherwise the distance along the path on the x axis (the `position` block). B's estimate
+jumps at each VO reset (a correction, not motion); its TUM track is
+evaluation.tracks.continuous (the pre-update pose at each reset, the correction taken in
+over the next interval), and report.json `tum` gives that track's rmse beside B's own.
+The tracks themselves come from evaluation.tracks.
 """
 
 from __future__ import annotations
 
 import json
+import struct
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
 
+from slipcli.errors import LogFormatError, OutputError
 from slipcli.estimation.run import Estimate
+from slipcli.report.files import check_target
 
 POSE_SCHEMA = {
     "title": "foxglove.PoseInFrame",
@@ -38,11 +50,56 @@ def _stride(est: Estimate, rate_hz: float) -> int:
     return max(1, int(round(1.0 / (rate_hz * dt))))
 
 
+def copy_topics(writer: Any, sources: list[Path]) -> int:
+    """Every message of the MCAP files `sources` (schemas, channels, times kept) into the
+    open `writer`; returns the number copied. A file mcap cannot read: LogFormatError."""
+    from mcap.exceptions import McapError
+    from mcap.reader import make_reader
+
+    copied = 0
+    for source in sources:
+        schemas: dict[int, int] = {}
+        channels: dict[int, int] = {}
+        try:
+            with open(source, "rb") as f:
+                for schema, channel, message in make_reader(f).iter_messages():
+                    if schema is not None and schema.id not in schemas:
+                        schemas[schema.id] = writer.register_schema(
+                            schema.name, schema.encoding, schema.data
+                        )
+                    if channel.id not in channels:
+                        channels[channel.id] = writer.register_channel(
+                            channel.topic,
+                            channel.message_encoding,
+                            schemas.get(channel.schema_id, 0),
+                            channel.metadata,
+                        )
+                    writer.add_message(
+                        channels[channel.id],
+                        message.log_time,
+                        message.data,
+                        message.publish_time,
+                        message.sequence,
+                    )
+                    copied += 1
+        except (McapError, ValueError, EOFError, struct.error) as exc:
+            raise LogFormatError(
+                f"{source}: cannot copy its topics into --mcap-out ({exc}); a damaged file"
+                " cannot be copied, leave out --mcap-out-with-input"
+            ) from None
+    return copied
+
+
 def write_mcap(
-    est: Estimate, path: Path, start_ns: int = 0, rate_hz: float = DEFAULT_MCAP_RATE_HZ
+    est: Estimate,
+    path: Path,
+    start_ns: int = 0,
+    rate_hz: float = DEFAULT_MCAP_RATE_HZ,
+    copy_from: list[Path] = (),
 ) -> int:
     """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
-    every n-th sample for `rate_hz`; returns the number of samples written."""
+    every n-th sample for `rate_hz`; returns the number of samples written. `copy_from`:
+    MCAP files (the input's) whose topics are copied in first, beside /slipcli/*."""
     from mcap.writer import CompressionType, Writer
 
     rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
@@ -65,6 +122,7 @@ def write_mcap(
     with open(path, "wb") as f:
         writer = Writer(f, compression=CompressionType.ZSTD)
         writer.start(profile="", library="slipcli")
+        copy_topics(writer, list(copy_from))
         pose_schema = writer.register_schema(
             "foxglove.PoseInFrame", "jsonschema", json.dumps(POSE_SCHEMA).encode()
         )
@@ -94,29 +152,58 @@ def write_mcap(
     return int(rows.size)
 
 
-def write_tum(est: Estimate, path: Path, start_ns: int = 0) -> None:
-    """Every sample as `t x y z qx qy qz qw` (space separated, no header): the planar pose
-    (x, y, yaw about z) when the estimate has one, else the distance on the x axis."""
-    n = est.time_s.size
-    zeros, ones = np.zeros(n), np.ones(n)
-    x, y, qz, qw = est.x_m, zeros, zeros, ones
-    if est.planar is not None:
-        half = 0.5 * est.planar.yaw_rad
-        x, y, qz, qw = est.planar.x_m, est.planar.y_m, np.sin(half), np.cos(half)
+def write_tum_track(
+    path: Path, time_s: np.ndarray, x_m: np.ndarray, y_m: np.ndarray, yaw_rad: np.ndarray,
+    start_ns: int = 0,
+) -> None:  # fmt: skip
+    """`t x y z qx qy qz qw` per sample (space separated, no header), yaw about z; `t` is
+    the log's own time (its first stamp plus `time_s`), rounded to 1 us, positions to 1 um."""
+    zeros = np.zeros(time_s.size)
+    half = 0.5 * yaw_rad
     table = pa.table(
         {
-            "t": np.round(est.time_s + start_ns * 1e-9, 6),
-            "x": np.round(x, 6),
-            "y": np.round(y, 6),
+            "t": np.round(time_s + start_ns * 1e-9, 6),
+            "x": np.round(x_m, 6) + 0.0,
+            "y": np.round(y_m, 6) + 0.0,
             "z": zeros,
             "qx": zeros,
             "qy": zeros,
-            "qz": np.round(qz, 9),
-            "qw": np.round(qw, 9),
+            "qz": np.round(np.sin(half), 9) + 0.0,
+            "qw": np.round(np.cos(half), 9),
         }
     )
     options = pacsv.WriteOptions(include_header=False, delimiter=" ", quoting_style="none")
     pacsv.write_csv(table, path, write_options=options)
+
+
+Track = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # time_s, x_m, y_m, yaw_rad
+
+
+def write_tum_all(
+    folder: Path, planar: dict[str, Track] | None, along: dict[str, Track], start_ns: int = 0
+) -> None:
+    """`--tum-all`: NAME.tum per track; the 2-D poses at the top with the along-path tracks
+    in along/ when `planar` is given, else the along-path tracks at the top."""
+    top = planar if planar is not None else along
+    for name, track in top.items():
+        write_tum_track(folder / f"{name}.tum", *track, start_ns)
+    if planar is not None:
+        (folder / "along").mkdir()
+        for name, track in along.items():
+            write_tum_track(folder / "along" / f"{name}.tum", *track, start_ns)
+
+
+def check_tum_all(
+    out: Path, folder: Path, extras: list[Path], force: bool, inputs: list[Path]
+) -> None:
+    """--tum-all's folder: refused as an output folder is, and apart from the other outputs."""
+    check_target(folder, force, inputs, folder=True)
+    real = folder.resolve()
+    for other in [out, *extras]:
+        if real == other.resolve() or real.is_relative_to(other.resolve()):
+            raise OutputError(f"{folder}: --tum-all must not be or lie inside {other}")
+        if other.resolve().is_relative_to(real):
+            raise OutputError(f"{folder}: --tum-all must not hold the output {other}")
 
 
 TRUTH_TOPIC = "/ground_truth/odom"
