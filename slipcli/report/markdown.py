@@ -104,6 +104,12 @@ def report_markdown(report: dict[str, Any]) -> str:
                 continue
             lines.append(f"| {side} | {fmt(stats['rmse_ratio'])} | {fmt(stats['max_ratio'])} |")
         lines.append("")
+    tum = report.get("tum")
+    if tum:  # what --tum / --tum-all hold, and how it scores
+        lines += ["## TUM export (--tum, --tum-all)", ""]
+        lines += [f"- estimate track: {tum.get('estimate_track', 'the estimate as reported')}"]
+        lines += [f"- space: {tum.get('tum_all_space', 'n/a')}"]
+        lines += [f"- its position rmse vs truth: {fmt(tum.get('position_rmse_m'))} m", ""]
     lines += health_lines(report) + rates_lines(report)
     if report.get("warnings"):
         lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
