@@ -454,6 +454,18 @@ def _batch_summary(result) -> str:
     help="linear: F_dr = a + b |V|.",
 )
 @click.option(
+    "--method",
+    type=click.Choice(["A", "B"]),
+    default="A",
+    show_default=True,
+    help="Estimator whose error is minimised (the one you will run).",
+)
+@click.option(
+    "--torque-scale",
+    is_flag=True,
+    help="Also fit a gain on the torque input (needs logs with acceleration and braking).",
+)
+@click.option(
     "--write",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
@@ -462,7 +474,9 @@ def _batch_summary(result) -> str:
 @out_option("FIRST_LOG.tune.slipcli/ (tune.json, tune.png)")
 @force_option
 @json_option("the result")
-def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json) -> None:
+def tune_fdr(
+    logs, robot_path, reference, model, method, torque_scale, write, out_dir, force, as_json
+) -> None:
     """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
 
     Several logs are fitted together (one terrain, one robot) and one by one.
@@ -476,6 +490,8 @@ def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json)
         robot_path,
         reference=reference,
         model=model,
+        method=method,
+        torque_scale=torque_scale,
         write=write,
         out_dir=out_dir,
         force=force,
@@ -484,12 +500,19 @@ def tune_fdr(logs, robot_path, reference, model, write, out_dir, force, as_json)
         click.echo(to_json(result.report), nl=False)
         return
     r = result.report
-    lines = [f"F_dr fit ({r['model']}) against {r['reference']}, {len(r['runs'])} run(s):"]
+    lines = [
+        f"F_dr fit ({r['model']}, Estimation {r['method']}) against {r['reference']},"
+        f" {len(r['runs'])} run(s): rmse {r['rmse_start_m']:.4g} -> {r['rmse_fit_m']:.4g} m"
+    ]
     for name, f in r["fit"].items():
         lines.append(
             f"  {name} = {f['value']:.4g}  (95 % {f['low_95']:.4g} .. {f['high_95']:.4g};"
             f" started from {r['initial'][name]:.4g})"
         )
+    for pair, c in r["correlation"].items():
+        lines.append(f"  correlation {pair}: {c:.3f}")
+    for note in r["warnings"]:
+        lines.append(f"  note: {note}")
     for run_ in r["runs"]:
         cross = run_["estimation_b_mean_fdr_n"]
         lines.append(

@@ -36,6 +36,7 @@ class Plant:
     mass_kg: float = 30.6
     driving_resistance_n: float = 16.0
     driving_resistance_speed_ns_per_m: float = 0.0
+    torque_scale: float = 1.0
 
     @property
     def r_over_g_m(self) -> float:
@@ -125,6 +126,11 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "driving_resistance_speed_ns_per_m": _Key(
                 "b in F_dr + b |V|, speed-dependent resistance (0: constant, as the paper) [N s/m]",
                 "nonneg",
+            ),
+            "torque_scale": _Key(
+                "gain on the logged torque, after any current -> torque conversion"
+                " (tune-fdr --torque-scale fits it) [-]",
+                "pos",
             ),
         },
     ),

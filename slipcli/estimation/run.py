@@ -93,6 +93,7 @@ def observe(
         (aligned.torque_l_nm, aligned.angle_l_rad),
         (aligned.torque_r_nm, aligned.angle_r_rad),
     )
+    wheels = tuple((torque * robot.plant.torque_scale, angle) for torque, angle in wheels)
     with ThreadPoolExecutor(max_workers=2) as pool:
         left, right = pool.map(lambda wheel: observer(*wheel, dt, tau, robot.plant), wheels)
     return left, right

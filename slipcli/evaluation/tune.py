@@ -1,16 +1,27 @@
-"""Fit the driving resistance: the F_dr (or a + b|V|) that minimises Estimation A's position
-error against a reference (truth, or VO poses), over one or several runs together.
+"""Fit the driving resistance F_dr (or a + b|V|), and optionally the torque gain, that
+minimise an estimator's position error against a reference (truth, or VO poses), over one
+or several runs together.
 
-Structure used: the observer does not depend on F_dr, so it runs once per log; x_hat is close
-to affine in F_dr (about -dF t^2 / 2M while moving), so two integrations give a closed-form
-least-squares first guess, and a short bounded refinement on the real estimator (stops and
-starts make it only nearly affine) finishes. The uncertainty comes from windows of the runs
-(up to 5 s, at least ten per run), each of which measures its own resistance.
+The error is not smooth in F_dr: with F_dr_hat above the cruise force the estimator parks,
+so it is a V with a plateau on its right, and nothing here assumes it affine. The search is
+global on the real estimator: for each value of the other parameters, F_dr is scanned over
+0 .. the largest drive force in the logs (above it nothing ever moves) and refined by Brent
+inside the best bracket of the scan (a profile); the other parameters are scanned the same
+way on that profile (torque scale on a log grid) and refined. The start point is always
+evaluated, and a fit worse than it is never returned.
+
+The 95 % intervals come from innovations, not from the position residuals themselves
+(those accumulate, so neighbours are not independent): the residual is cut into windows
+(up to 5 s, at least ten per run); the change of the mean velocity error from one window to
+the next is a local innovation (force error / M integrated over the two windows); its spread,
+carried through the linearised least-squares fit (a sandwich), gives the covariance of the
+fitted parameters, hence intervals and correlations.
 """
 
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
@@ -19,50 +30,140 @@ from scipy import optimize, stats
 
 from slipcli.data import Aligned
 from slipcli.errors import LogFormatError
-from slipcli.estimation.run import Method, build_problem
-from slipcli.estimation.sre import MotionProblem, integrate_fast
+from slipcli.estimation.run import Method, build_problem, estimate
+from slipcli.estimation.sre import integrate_fast
 from slipcli.robot import Robot
 
 Reference = Literal["truth", "vo"]
-Model = Literal["constant", "linear"]
 BLOCK_S = 5.0
 TRUTH_STRIDE = 10  # truth points used: every 10th sample (100 Hz at 1 kHz)
 MIN_SENSITIVITY_M_PER_N = 1e-3
+SCALE_RANGE = 10.0  # torque scale searched over start / 10 .. start * 10
+MAX_CORRELATION = 0.99  # |correlation| above this: the logs cannot tell the parameters apart
+FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surface is flat
+GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
+FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
+UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
+
+
+def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
+    """`robot` with the values of `params` (fdr_n, speed_coeff_ns_per_m, torque_scale)."""
+    plant = robot.plant
+    plant = dataclasses.replace(
+        plant,
+        driving_resistance_n=params.get(FDR, plant.driving_resistance_n),
+        driving_resistance_speed_ns_per_m=params.get(
+            SPEED, plant.driving_resistance_speed_ns_per_m
+        ),
+        torque_scale=params.get(SCALE, plant.torque_scale),
+    )
+    return dataclasses.replace(robot, plant=plant)
+
+
+class _Integrated:
+    """Estimations A and B: the observer runs once per torque scale (it does not depend on
+    F_dr), then only the compiled integrator per F_dr."""
+
+    def __init__(self, aligned: Aligned, robot: Robot, method: Method):
+        self.aligned, self.robot, self.method = aligned, robot, method
+        self.cache: dict[float, object] = {}
+        self.speed0 = robot.plant.driving_resistance_speed_ns_per_m
+
+    def problem(self, scale: float):
+        if scale not in self.cache:
+            if len(self.cache) >= 2:
+                self.cache.pop(next(iter(self.cache)))
+            robot = robot_with(self.robot, {SCALE: scale})
+            self.cache[scale] = build_problem(self.aligned, robot, self.method)
+        return self.cache[scale]
+
+    def __call__(self, params: dict[str, float]):
+        p = dataclasses.replace(
+            self.problem(params.get(SCALE, self.robot.plant.torque_scale)),
+            fdr0_n=params[FDR],
+            fdr_speed_ns_per_m=params.get(SPEED, self.speed0),
+        )
+        return integrate_fast(p)
+
+    def drive_force_n(self, scale: float) -> float:
+        """Largest sustained drive force at this scale (99.9th percentile of |sum F_x_hat|)."""
+        return float(np.percentile(np.abs(self.problem(scale).force_sum_n), 99.9))
+
+
+class _FullEstimate(_Integrated):
+    """Any method through `estimate()` (the whole chain per evaluation: slower)."""
+
+    def __call__(self, params: dict[str, float]):
+        return estimate(self.aligned, robot_with(self.robot, params), self.method)
+
+
+# The estimator the fit runs for each --method, and whether that method fuses VO (against
+# VO its residual is then the drift over each VO interval). A new method is one line here;
+# _FullEstimate works for any method `estimate()` knows.
+ESTIMATORS: dict[Method, tuple[type[_Integrated], bool]] = {
+    Method.A: (_Integrated, False),
+    Method.B: (_Integrated, True),
+}
 
 
 @dataclass(frozen=True)
 class RunProblem:
-    """One run, ready to be integrated for any F_dr: reference points and their blocks."""
+    """One run, ready to be estimated for any parameters: its reference points."""
 
     name: str
-    problem: MotionProblem
+    run: _Integrated
     index: np.ndarray  # samples at which the reference is compared
-    ref_x_m: np.ndarray
-    relative: bool  # VO: compare displacements from the first pose (VO's frame is its own)
-    block: np.ndarray  # window (of up to BLOCK_S) of each reference point, for the interval
-    time_s: np.ndarray
+    ref_x_m: np.ndarray  # reference positions at `ref_time_s`
+    ref_time_s: np.ndarray
+    kind: Literal["absolute", "relative", "drift"]  # truth; VO displacements; VO drift (fused)
 
-    def positions(self, params: np.ndarray) -> np.ndarray:
-        p = dataclasses.replace(
-            self.problem,
-            fdr0_n=float(params[0]),
-            fdr_speed_ns_per_m=float(params[1]) if params.size > 1 else 0.0,
-        )
-        return integrate_fast(p).x_m
+    @property
+    def time_s(self) -> np.ndarray:
+        """Times of the residual's points (drift: each VO pose after the first)."""
+        return self.ref_time_s[1:] if self.kind == "drift" else self.ref_time_s
 
-    def residual(self, params: np.ndarray) -> np.ndarray:
-        x = self.positions(params)[self.index]
-        if self.relative:
+    @property
+    def top_speed_mps(self) -> float:
+        speed = np.abs(np.diff(self.ref_x_m)) / np.maximum(np.diff(self.ref_time_s), 1e-9)
+        return float(np.percentile(speed, 99)) if speed.size else 0.0
+
+    def residual(self, params: dict[str, float], outcome=None) -> np.ndarray:
+        """Estimate minus reference at each point (drift: x_hat - x_VO before each update)."""
+        out = self.run(params) if outcome is None else outcome
+        if self.kind == "drift":
+            return np.asarray(out.update_dx_m, dtype=float)
+        x = out.x_m[self.index]
+        if self.kind == "relative":
             x = x - x[0]
         return x - self.ref_x_m
 
 
-def prepare(name: str, aligned: Aligned, robot: Robot, reference: Reference | None) -> RunProblem:
-    """Observer once, and the reference points (truth if present, else VO; or as asked)."""
-    truth = aligned.truth
+def prepare(
+    name: str,
+    aligned: Aligned,
+    robot: Robot,
+    reference: Reference | None,
+    method: Method | str = Method.A,
+) -> RunProblem:
+    """Observer once, and the reference points (truth if present, else VO; or as asked).
+
+    Against VO, a method that fuses VO (B) is judged by its drift over each VO interval, the
+    others by their displacement from the first pose (VO's frame is its own)."""
+    method = Method(method)
+    if method not in ESTIMATORS:
+        raise LogFormatError(f"{name}: tune-fdr cannot fit method {method.value} yet")
+    factory, fuses_vo = ESTIMATORS[method]
+    truth, vo = aligned.truth, aligned.vo
     if reference is None:
         reference = "truth" if truth is not None and truth.x_m is not None else "vo"
-    problem = build_problem(aligned, robot, Method.A)
+    if (reference == "vo" or fuses_vo) and (vo is None or vo.time_s.size < 3):
+        raise LogFormatError(
+            f"{name}: no reference to fit F_dr against: no truth columns and fewer than 3 VO poses"
+            if reference == "vo"
+            else f"{name}: method {method.value} needs at least 3 VO poses to be fitted"
+        )
+    run = factory(aligned, robot, method)
+    problem = run.problem(robot.plant.torque_scale)
     t = aligned.time_s
     k0 = problem.start_index
     if reference == "truth":
@@ -74,162 +175,355 @@ def prepare(name: str, aligned: Aligned, robot: Robot, reference: Reference | No
         ok = np.isfinite(truth.x_m)
         ref = np.interp(t[index], truth.time_s[ok], truth.x_m[ok])
         ref = ref - np.interp(t[k0], truth.time_s[ok], truth.x_m[ok]) + problem.x0_m
-        relative = False
+        times, kind = t[index], "absolute"
     else:
-        vo = aligned.vo
-        if vo is None or vo.time_s.size < 3:
-            raise LogFormatError(
-                f"{name}: no reference to fit F_dr against: no truth columns and fewer than 3 VO"
-                " poses"
-            )
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         index = np.clip(np.searchsorted(t, vo.time_s[keep]), 0, t.size - 1)
         ref = vo.along_track_m()[keep]
         ref = ref - ref[0]
-        relative = True
+        times, kind = vo.time_s[keep], "drift" if fuses_vo else "relative"
     distance = float(np.sum(np.abs(np.diff(ref)))) if ref.size > 1 else 0.0
     if distance < 0.05:
         raise LogFormatError(
             f"{name}: the robot never moved ({distance * 100:.1f} cm by the"
             f" {reference}): nothing to fit F_dr from"
         )
-    span = float(t[index[-1]] - t[index[0]])
-    block_s = max(1.0, min(BLOCK_S, span / 10))  # at least ~10 windows per run
-    block = np.floor((t[index] - t[index[0]]) / block_s).astype(int)
-    return RunProblem(name, problem, index, ref, relative, block, t[index])
+    if kind == "drift" and ref.size < 4:
+        raise LogFormatError(f"{name}: fewer than 4 VO poses in the estimated span")
+    return RunProblem(name, run, index, ref, times, kind)
 
 
 @dataclass(frozen=True)
 class Fit:
-    params: np.ndarray  # [F_dr] or [a, b]
+    names: tuple[str, ...]
+    params: np.ndarray
     low: np.ndarray  # 95 % interval
     high: np.ndarray
-    rmse_before_m: list[float]
+    correlation: np.ndarray
+    rmse_before_m: list[float]  # per run, at the start values
     rmse_after_m: list[float]
+    rmse_start_m: float  # all runs together (root of the fitted objective)
+    rmse_fit_m: float
     evaluations: int
+    warnings: tuple[str, ...]
 
 
-def _objective(runs: list[RunProblem], params: np.ndarray) -> float:
-    """Mean over runs of the mean squared position error (each run weighs the same)."""
-    return float(np.mean([np.mean(r.residual(params) ** 2) for r in runs]))
+class _Search:
+    """Cached objective, the F_dr profile, and the outer scans."""
+
+    def __init__(self, runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray):
+        self.runs, self.names, self.start = runs, names, start
+        self.seen: dict[tuple[float, ...], float] = {}
+        self.base_scale = runs[0].run.robot.plant.torque_scale
+
+    def params(self, p: np.ndarray) -> dict[str, float]:
+        return {n: float(v) for n, v in zip(self.names, p, strict=True)}
+
+    def objective(self, p: np.ndarray) -> float:
+        """Mean over runs of the mean squared error (each run weighs the same)."""
+        key = tuple(float(v) for v in p)
+        if key not in self.seen:
+            q = self.params(p)
+            self.seen[key] = float(np.mean([np.mean(r.residual(q) ** 2) for r in self.runs]))
+        return self.seen[key]
+
+    def scale_of(self, p: np.ndarray) -> float:
+        return float(p[self.names.index(SCALE)]) if SCALE in self.names else self.base_scale
+
+    def fdr_high(self, scale: float) -> float:
+        """Above the largest drive force in the logs the estimator never moves: a plateau."""
+        return max(max(r.run.drive_force_n(scale) for r in self.runs), 1e-3)
+
+    def profile(self, rest: np.ndarray) -> tuple[float, np.ndarray]:
+        """min over F_dr with the other parameters at `rest`: a scan over 0 .. the largest
+        drive force, then Brent inside the best scan point's bracket."""
+
+        def full(f: float) -> np.ndarray:
+            return np.concatenate([[f], rest])
+
+        grid = np.linspace(0.0, self.fdr_high(self.scale_of(full(0.0))), GRID_F)
+        values = [self.objective(full(f)) for f in grid]
+        i = int(np.argmin(values))
+        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, GRID_F - 1)]
+        res = optimize.minimize_scalar(
+            lambda f: self.objective(full(f)),
+            bounds=(lo, hi),
+            method="bounded",
+            options={"xatol": 1e-4 * max(1.0, grid[i])},
+        )
+        best = full(float(res.x)) if res.fun < values[i] else full(float(grid[i]))
+        return self.objective(best), best
+
+    def axis(self, name: str) -> tuple[np.ndarray, Callable[[float], float]]:
+        """Scan grid of an outer parameter in search coordinates, and the map back."""
+        i = self.names.index(name)
+        if name == SCALE:  # a gain: a log grid around the start
+            c, span = float(np.log(self.start[i])), float(np.log(SCALE_RANGE))
+            return np.linspace(c - span, c + span, GRID_SCALE), lambda u: float(np.exp(u))
+        # b of F_dr = a + b|V|: 0 .. what alone would balance the largest drive force at
+        # the top speed of the references.
+        top = max(max(r.top_speed_mps for r in self.runs), 0.05)
+        high = self.fdr_high(self.scale_of(self.start)) / top
+        return np.linspace(0.0, high, GRID_SPEED), lambda u: max(float(u), 0.0)
+
+    def run(self) -> np.ndarray:
+        """The global optimum: profile in F_dr, scanned and refined over the rest."""
+        outer = self.names[1:]
+        if not outer:
+            return self.profile(np.zeros(0))[1]
+        axes = [self.axis(n) for n in outer]
+
+        def decode(u: np.ndarray) -> np.ndarray:
+            return np.array([to(v) for v, (_, to) in zip(u, axes, strict=True)])
+
+        def prof(u: np.ndarray) -> float:
+            return self.profile(decode(u))[0]
+
+        mesh = np.meshgrid(*[a[0] for a in axes], indexing="ij")
+        cells = np.stack([m.ravel() for m in mesh], axis=1)
+        scores = [prof(c) for c in cells]
+        cell = cells[int(np.argmin(scores))]
+        step = np.array([a[0][1] - a[0][0] for a in axes])
+        if len(outer) == 1:
+            grid = axes[0][0]
+            res = optimize.minimize_scalar(
+                lambda u: prof(np.array([u])),
+                bounds=(max(grid[0], cell[0] - step[0]), min(grid[-1], cell[0] + step[0])),
+                method="bounded",
+                options={"xatol": 1e-4 * step[0]},
+            )
+            u = np.array([res.x])
+        else:
+            simplex = np.vstack([cell, cell + np.diag(step / 2)])
+            res = optimize.minimize(
+                prof,
+                cell,
+                method="Nelder-Mead",
+                options={"initial_simplex": simplex, "xatol": 1e-4, "maxfev": 80},
+            )
+            u = res.x
+        candidates = [self.profile(decode(u)), self.profile(decode(cell))]
+        return min(candidates, key=lambda c: c[0])[1]
 
 
-def _jacobian(runs: list[RunProblem], params: np.ndarray, steps: np.ndarray):
-    base = [r.residual(params) for r in runs]
+def _steps(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:
+    """Finite-difference steps: 2 % of each value (at least 0.05 N, 0.2 N s/m)."""
+    floor = {FDR: 0.05, SPEED: 0.2, SCALE: 1e-3}
+    return np.array([max(0.02 * abs(v), floor[n]) for n, v in zip(names, p, strict=True)])
+
+
+def _jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.ndarray:
+    """d residual / d parameter by central differences (one side at a zero bound)."""
     cols = []
-    for i, step in enumerate(steps):
-        shifted = params.copy()
-        shifted[i] += step
-        cols.append([(r.residual(shifted) - b) / step for r, b in zip(runs, base, strict=True)])
-    # per run: (points, parameters)
-    return base, [np.stack([c[k] for c in cols], axis=1) for k in range(len(runs))]
+    for i, h in enumerate(steps):
+        up, down = p.copy(), p.copy()
+        up[i] += h
+        down[i] = max(p[i] - h, 0.0)
+        r_up = run.residual(dict(zip(names, up, strict=True)))
+        r_down = run.residual(dict(zip(names, down, strict=True)))
+        cols.append((r_up - r_down) / (up[i] - down[i]))
+    return np.stack(cols, axis=1)
 
 
-def _weighted_normal(base, jac, weights) -> tuple[np.ndarray, np.ndarray]:
-    a = sum(w * (j.T @ j) / j.shape[0] for j, w in zip(jac, weights, strict=True))
-    g = sum(w * (j.T @ r) / j.shape[0] for j, r, w in zip(jac, base, weights, strict=True))
-    return a, g
+def _windows(run: RunProblem) -> np.ndarray:
+    """Boundaries (point indices) of windows of up to BLOCK_S, at least ~10 per run."""
+    t = run.time_s
+    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
+    block = max(1.0, min(BLOCK_S, span / 10))
+    edges = np.searchsorted(t, t[0] + block * np.arange(int(span / block) + 1))
+    return np.unique(np.append(edges, t.size - 1))
 
 
-def fit(runs: list[RunProblem], start: np.ndarray) -> Fit:
-    """Fit params (length 1: constant F_dr; 2: a + b|V|) to all runs together."""
+def _innovations(run: RunProblem, r: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, ...]:
+    """(d, D J): the innovations of one run's residual and of its Jacobian.
+
+    Positions accumulate: with e_u the mean velocity error over window u, the innovations are
+    d_0 = e_0, d_u = e_u - e_(u-1), local (the force error over two windows, over M). A drift
+    residual (a VO-fused method) is local already: one innovation per VO interval.
+    """
+    if run.kind == "drift":
+        return r, jac
+    t = run.time_s
+    b = _windows(run)
+    b = b[np.concatenate([[True], np.diff(t[b]) > 0])]
+    b0, b1 = b[:-1], b[1:]
+    both = np.column_stack([r, jac])
+    e = (both[b1] - both[b0]) / (t[b1] - t[b0])[:, None]
+    d = np.concatenate([e[:1], np.diff(e, axis=0)])
+    return d[:, 0], d[:, 1:]
+
+
+def _covariance(runs: list[RunProblem], names, p: np.ndarray):
+    """(covariance, its degrees of freedom, correlation, each run's Jacobian).
+
+    The innovations d of all runs are regressed on those of the Jacobian, d = D J beta + e:
+    beta is what the local force balance says is left to correct, and its OLS covariance
+    s^2 (D J^T D J)^-1 what the local noise allows. The position fit weighs the windows
+    differently (early errors last), so beta is not zero; the interval adds beta^2 to the
+    variance: it is at least as wide as the two estimates disagree.
+    """
+    q = dict(zip(names, p, strict=True))
+    steps = _steps(names, p)
+    jacs, ds, djs = [], [], []
+    for run in runs:
+        jac = _jacobian(run, names, p, steps)
+        d, dj = _innovations(run, run.residual(q), jac)
+        jacs.append(jac)
+        ds.append(d)
+        djs.append(dj)
+    d, dj = np.concatenate(ds), np.concatenate(djs)
+    m = p.size
+    dof = d.size - m
+    if dof < 1:
+        nan = np.full((m, m), np.nan)
+        return nan, 0, nan, jacs
+    beta, *_ = np.linalg.lstsq(dj, d, rcond=None)
+    s2 = float(np.sum((d - dj @ beta) ** 2)) / dof
+    try:
+        ols = s2 * np.linalg.inv(dj.T @ dj)
+    except np.linalg.LinAlgError:
+        inf = np.full((m, m), np.inf)
+        return inf, dof, np.ones((m, m)), jacs
+    sd = np.sqrt(np.diag(ols))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = ols / np.outer(sd, sd)
+    return ols + np.diag(beta**2), dof, corr, jacs
+
+
+def _label(name: str, value: float) -> str:
+    return f"{name} = {value:.4g}{(' ' + UNITS[name]) if UNITS[name] else ''}"
+
+
+def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fit:
+    """Fit `names` (fdr_n first; then speed_coeff_ns_per_m and/or torque_scale) to all
+    runs together, from `start` (the robot file's values)."""
     start = np.asarray(start, dtype=float)
-    steps = np.array([0.5, 5.0])[: start.size]
-    base, jac = _jacobian(runs, start, steps)
-    sens = np.sqrt(np.mean(np.concatenate([j[:, 0] for j in jac]) ** 2))
+    search = _Search(runs, names, start)
+    start_value = search.objective(start)
+    best = search.run()
+    notes: list[str] = []
+    if not search.objective(best) < start_value:
+        best = start
+        notes.append("no parameters with a lower error than the start: kept the start values")
+    p = search.params(best)
+    before = [float(np.sqrt(np.mean(r.residual(search.params(start)) ** 2))) for r in runs]
+    after = [float(np.sqrt(np.mean(r.residual(p) ** 2))) for r in runs]
+    cov, dof, corr, jacs = _covariance(runs, names, best)
+    evaluations = len(search.seen) + (2 * best.size + 1) * len(runs)
+    # rms position change per N of F_dr (VO-fused drifts are judged by flatness instead)
+    cols = [j[:, 0] for r, j in zip(runs, jacs, strict=True) if r.kind != "drift"]
+    sens = float(np.sqrt(np.mean(np.concatenate(cols) ** 2))) if cols else np.inf
     if sens < MIN_SENSITIVITY_M_PER_N:
         raise LogFormatError(
             f"too little motion to tell F_dr apart: 1 N changes the position by only"
             f" {sens * 1e3:.2f} mm (rms) in {', '.join(r.name for r in runs)}"
         )
-    weights = np.ones(len(runs))
-    a, g = _weighted_normal(base, jac, weights)
-    guess = np.maximum(start - np.linalg.solve(a, g), 0.0)
-    evaluations = 1 + start.size
-    if start.size == 1:
-        res = optimize.minimize_scalar(
-            lambda f: _objective(runs, np.array([f])),
-            bounds=(max(0.0, guess[0] - 1.0), guess[0] + 1.0),
-            method="bounded",
-            options={"xatol": 1e-3},
-        )
-        best = np.array([res.x])
-    else:
-        res = optimize.minimize(
-            lambda q: _objective(runs, q),
-            guess,
-            method="L-BFGS-B",
-            bounds=[(0.0, None), (0.0, None)],
-            options={"maxiter": 30},
-        )
-        best = res.x
-    evaluations += int(res.nfev)  # integrations of every run: Jacobian plus refinement
-    low, high = _window_interval(runs, best)
+    sd = np.sqrt(np.diag(cov))
+    if best.size > 1:
+        _check_separable(runs, names, corr)
+    half = stats.t.ppf(0.975, dof) * sd if dof >= 1 else np.full(best.size, np.nan)
+    notes += _bound_notes(search, best)
+    notes += _flat_notes(search, best)
     return Fit(
+        names=names,
         params=best,
-        low=low,
-        high=high,
-        rmse_before_m=[float(np.sqrt(np.mean(b**2))) for b in base],  # residuals at start
-        rmse_after_m=[float(np.sqrt(np.mean(r.residual(best) ** 2))) for r in runs],
+        low=best - half,
+        high=best + half,
+        correlation=corr,
+        rmse_before_m=before,
+        rmse_after_m=after,
+        rmse_start_m=float(np.sqrt(start_value)),
+        rmse_fit_m=float(np.sqrt(search.objective(best))),
         evaluations=evaluations,
+        warnings=tuple(notes),
     )
 
 
-def _window_interval(runs: list[RunProblem], best: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """95 % interval from nearly independent windows of the runs.
-
-    Position errors accumulate, so blocks of them are not independent; the change of the
-    velocity error over a window is: while moving, d(v_hat - v)/dt = (F_dr - F_dr_hat) / M.
-    Each window thus measures its own resistance, F_w = F_dr_hat + M dv_e / T_moving, and
-    the spread of the F_w (regressed on the window's mean |V| for the linear model) gives
-    the standard error of the fit.
-    """
-    rows, values = [], []
-    for r in runs:
-        result = integrate_fast(
-            dataclasses.replace(
-                r.problem,
-                fdr0_n=float(best[0]),
-                fdr_speed_ns_per_m=float(best[1]) if best.size > 1 else 0.0,
-            )
+def _check_separable(runs: list[RunProblem], names, corr: np.ndarray) -> None:
+    """Refuse a joint fit whose parameters the logs cannot tell apart."""
+    m = len(names)
+    worst, pair = 0.0, (0, 1)
+    for i in range(m):
+        for j in range(i + 1, m):
+            c = corr[i, j]
+            if not np.isfinite(c) or abs(c) > worst:
+                worst, pair = (1.0 if not np.isfinite(c) else abs(c)), (i, j)
+    if worst > MAX_CORRELATION:
+        a, b = names[pair[0]], names[pair[1]]
+        raise LogFormatError(
+            f"{', '.join(r.name for r in runs)}: cannot tell {a} from {b} apart (correlation"
+            f" {worst:.4f} > {MAX_CORRELATION}): the logs need acceleration and braking, not"
+            f" only constant speed; fit {a} alone, or add logs that change speed"
         )
-        t = r.time_s
-        if t.size < 4:
-            continue
-        v_err = np.gradient(r.residual(best), t)
-        moving = result.moving[r.index]
-        speed = np.abs(result.v_mps[r.index])
-        dt = np.diff(t, prepend=t[0])
-        for b in np.unique(r.block):
-            w = np.flatnonzero(r.block == b)
-            t_moving = float(np.sum(dt[w][moving[w]]))
-            if w.size < 2 or t_moving < 0.5:
-                continue
-            f_w = best[0] + r.problem.mass_kg * (v_err[w[-1]] - v_err[w[0]]) / t_moving
-            if best.size > 1:
-                f_w += best[1] * float(np.mean(speed[w][moving[w]]))
-            rows.append([1.0, float(np.mean(speed[w][moving[w]]))][: best.size])
-            values.append(f_w)
-    if len(values) <= best.size + 1:
-        nan = np.full(best.size, np.nan)
-        return nan, nan
-    x, y = np.array(rows), np.array(values)
-    coef, *_ = np.linalg.lstsq(x, y, rcond=None)
-    dof = y.size - best.size
-    sigma2 = float(np.sum((y - x @ coef) ** 2)) / dof
-    cov = sigma2 * np.linalg.inv(x.T @ x)
-    half = stats.t.ppf(0.975, dof) * np.sqrt(np.diag(cov))
-    return best - half, best + half
 
 
-def error_curve(
-    runs: list[RunProblem], params: np.ndarray, span_n: float = 2.0, points: int = 21
-) -> tuple[np.ndarray, np.ndarray]:
-    """RMSE (all runs) as F_dr (or a) varies around the optimum, for the plot."""
-    values = np.linspace(max(0.0, params[0] - span_n), params[0] + span_n, points)
-    rmse = []
-    for v in values:
-        q = params.copy()
-        q[0] = v
-        rmse.append(np.sqrt(_objective(runs, q)))
-    return values, np.array(rmse)
+def _bound_notes(search: _Search, best: np.ndarray) -> list[str]:
+    notes = []
+    names = search.names
+    high = search.fdr_high(search.scale_of(best))
+    if best[0] <= 1e-3 * high:
+        notes.append(f"{_label(FDR, best[0])} sits on its lower bound 0 N")
+    elif best[0] >= (1 - 1e-3) * high:
+        notes.append(
+            f"{_label(FDR, best[0])} sits on the largest drive force in the logs: the estimator"
+            " never moves there (a plateau of the error)"
+        )
+    for n in names[1:]:
+        grid, to = search.axis(n)
+        i = names.index(n)
+        lo, hi = to(grid[0]), to(grid[-1])
+        if best[i] <= lo * (1 + 1e-3) + 1e-9 or best[i] >= hi * (1 - 1e-3):
+            notes.append(
+                f"{_label(n, best[i])} sits on a bound of its search range {lo:.4g} .. {hi:.4g}"
+            )
+    return notes
+
+
+def _flat_notes(search: _Search, best: np.ndarray) -> list[str]:
+    """Say so when a 10 % change of a parameter changes the RMSE by less than 1 %."""
+    notes = []
+    floor = {FDR: 0.5, SPEED: 1.0, SCALE: 0.01}
+    rmse = np.sqrt(search.objective(best))
+    for i, n in enumerate(search.names):
+        h = max(0.1 * abs(best[i]), floor[n])
+        rises = []
+        for sign in (1, -1):
+            q = best.copy()
+            q[i] = max(q[i] + sign * h, 0.0)
+            rises.append(np.sqrt(search.objective(q)) - rmse)
+        if max(rises) < FLAT_CHANGE * max(rmse, 1e-9):
+            notes.append(
+                f"the error is flat in {n}: changing it by {h:.3g} changes the RMSE by less than"
+                f" {100 * FLAT_CHANGE:g} %; the logs do not determine it"
+            )
+    return notes
+
+
+def error_surface(runs: list[RunProblem], result: Fit, points: int = 11):
+    """RMSE (all runs) around the optimum, for the plot: over F_dr (a) alone, or over F_dr
+    and the second fitted parameter (torque_scale if fitted), the others at the fit.
+
+    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x]."""
+    search = _Search(runs, result.names, result.params)
+    p = result.params
+
+    def span(i: int) -> np.ndarray:
+        width = result.high[i] - result.low[i]
+        floor = {FDR: 0.3, SPEED: 1.0, SCALE: 0.02}[result.names[i]]
+        s = max(2 * width, floor, 0.05 * abs(p[i])) if np.isfinite(width) else 0.2 * abs(p[i])
+        s = max(s, floor)
+        return np.linspace(max(p[i] - s, 0.0), p[i] + s, points)
+
+    xs = span(0)
+    if p.size == 1:
+        curve = np.array([np.sqrt(search.objective(np.array([x]))) for x in xs])
+        return (FDR,), (xs,), curve
+    j = result.names.index(SCALE) if SCALE in result.names else 1
+    ys = span(j)
+    grid = np.empty((ys.size, xs.size))
+    for a, y in enumerate(ys):
+        for b, x in enumerate(xs):
+            q = p.copy()
+            q[0], q[j] = x, y
+            grid[a, b] = np.sqrt(search.objective(q))
+    return (FDR, result.names[j]), (xs, ys), grid

@@ -107,17 +107,41 @@ def overview_figure(
         plt.close(fig)
 
 
-def tune_figure(curve, fitted, errors, path: Path) -> None:
-    """Error vs F_dr around the optimum, and each run's position error with the fitted value."""
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 7))
+def tune_figure(surface, fitted, errors, path: Path) -> None:
+    """The error surface around the optimum (a curve over F_dr, or a map over F_dr and the
+    second fitted parameter), and each run's position error with the fitted values."""
+    names, axes, rmse = surface
+    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 8))
     try:
-        values, rmse = curve
-        top.plot(values, rmse, "b.-", lw=1)
-        top.axvline(fitted.params[0], color="k", lw=0.8)
-        top.axvspan(fitted.low[0], fitted.high[0], color="0.85", label="95 % interval")
-        top.set_xlabel("F_dr [N]" if fitted.params.size == 1 else "a of F_dr = a + b|V| [N]")
-        top.set_ylabel("position RMSE, all runs [m]")
-        top.legend(fontsize=7)
+        label = {
+            "fdr_n": "a of F_dr = a + b|V| [N]"
+            if "speed_coeff_ns_per_m" in fitted.names
+            else "F_dr [N]",
+            "speed_coeff_ns_per_m": "b of F_dr = a + b|V| [N s/m]",
+            "torque_scale": "torque_scale [-]",
+        }
+        if len(axes) == 1:
+            top.plot(axes[0], rmse, "b.-", lw=1)
+            top.axvline(fitted.params[0], color="k", lw=0.8)
+            top.axvspan(fitted.low[0], fitted.high[0], color="0.85", label="95 % interval")
+            top.set_ylabel("position RMSE, all runs [m]")
+            top.legend(fontsize=7)
+        else:
+            j = fitted.names.index(names[1])
+            levels = np.quantile(rmse, np.linspace(0, 1, 15))
+            mesh = top.contourf(axes[0], axes[1], rmse, levels=np.unique(levels), cmap="viridis")
+            fig.colorbar(mesh, ax=top, label="position RMSE, all runs [m]")
+            top.plot(fitted.params[0], fitted.params[j], "r+", ms=12, label="fit")
+            top.plot(
+                [fitted.low[0], fitted.high[0], fitted.high[0], fitted.low[0], fitted.low[0]],
+                [fitted.low[j], fitted.low[j], fitted.high[j], fitted.high[j], fitted.low[j]],
+                "r-",
+                lw=0.8,
+                label="95 % intervals",
+            )
+            top.set_ylabel(label[names[1]])
+            top.legend(fontsize=7)
+        top.set_xlabel(label["fdr_n"])
         for t, err, name in errors:
             bottom.plot(t, err, lw=0.8, label=Path(name).name)
         bottom.axhline(0.0, color="0.6", lw=0.5)
