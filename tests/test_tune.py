@@ -157,3 +157,165 @@ def test_write_keeps_comments_and_cli(three_runs, tmp_path):
         ],
     )
     assert again.exit_code == 2 and "already exists" in again.output
+
+
+# --- issue 13: a global fit that never makes things worse; torque gain; honest intervals ---
+
+
+def _tune_columns(cols, tmp_path, name, gain=1.0, drop_truth=False):
+    cols = dict(cols)
+    cols["torque_l"] = cols["torque_l"] * gain
+    cols["torque_r"] = cols["torque_r"] * gain
+    if drop_truth:
+        for key in ("gt_x", "gt_v", "gt_slip_l", "gt_slip_r", "gt_fdr"):
+            cols.pop(key)
+    write_table(cols, tmp_path / name)
+    return tmp_path / name
+
+
+@pytest.mark.parametrize(
+    ("fdr_n", "amplitude_n", "vo_rate_hz", "reference", "terrain"),
+    [
+        (14.0, 0.0, 1.0, "truth", "alumina"),  # the issue's runs A-D, unseen seeds
+        (12.0, 1.0, 1.0, "truth", "concrete"),
+        (14.0, 3.0, 1.0, "truth", "alumina"),
+        (15.0, 1.0, 0.2, "truth", "alumina"),
+        (13.0, 1.0, 0.2, "vo", "alumina"),
+        (12.0, 0.5, 1.0, "vo", "alumina"),
+        (8.0, 0.5, 1.0, "truth", "alumina"),  # the ends of the range
+        (24.0, 0.5, 0.5, "vo", "alumina"),
+    ],
+)
+def test_fit_from_built_in_start_within_3_percent_and_never_worse(
+    tmp_path, fdr_n, amplitude_n, vo_rate_hz, reference, terrain
+):
+    cols = simulated(
+        scenario="long",
+        seed=7,
+        duration_s=40.0,
+        fdr_n=fdr_n,
+        fdr_amplitude_n=amplitude_n,
+        vo_rate_hz=vo_rate_hz,
+        terrain=terrain,
+    )
+    truth = _moving_mean_fdr(cols)
+    path = _tune_columns(cols, tmp_path, "run.csv", drop_truth=reference == "vo")
+    report = run_tune([path], out_dir=tmp_path / "t", reference=reference).report
+    fit = report["fit"]["fdr_n"]
+    assert abs(fit["value"] - truth) < 0.03 * truth
+    assert fit["low_95"] <= truth <= fit["high_95"]
+    assert report["rmse_fit_m"] <= report["rmse_start_m"]
+    assert report["runs"][0]["rmse_after_m"] <= report["runs"][0]["rmse_before_m"]
+
+
+def test_interval_covers_the_truth_in_about_95_percent_of_runs():
+    """24 short runs, F_dr 8-24 N drifting +-0.5 N: coverage within the binomial band of
+    95 % (P(X <= 19 | n = 24, p = 0.95) = 3 %), and the intervals are not vacuous."""
+    from conftest import aligned_from
+
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    hits, widths = [], []
+    for seed in range(24):
+        fdr = float(np.random.default_rng(seed).uniform(8, 24))
+        cols = simulated(scenario="long", seed=100 + seed, duration_s=30.0, fdr_n=fdr)
+        truth = _moving_mean_fdr(cols)
+        run = tune.prepare("sim", aligned_from(cols), Robot(), "truth")
+        f = tune.fit([run], (tune.FDR,), np.array([16.0]))
+        hits.append(f.low[0] <= truth <= f.high[0])
+        widths.append(f.high[0] - f.low[0])
+    assert sum(hits) >= 20
+    assert np.median(widths) < 0.05 * 16.0  # under 0.8 N wide: an interval, not a shrug
+
+
+def test_torque_gain_is_calibrated_jointly_with_fdr(tmp_path):
+    """A torque column 1.25x the true torque: torque_scale 0.8 +- 3 %, F_dr within 3 %."""
+    cols = simulated(scenario="long", seed=1, duration_s=60.0, fdr_n=14.0)
+    truth = _moving_mean_fdr(cols)
+    path = _tune_columns(cols, tmp_path, "gain.csv", gain=1.25)
+    result = run_tune(
+        [path], out_dir=tmp_path / "t", torque_scale=True, write=tmp_path / "tuned.yaml"
+    )
+    fit = result.report["fit"]
+    assert abs(fit["torque_scale"]["value"] - 0.8) < 0.03 * 0.8
+    assert abs(fit["fdr_n"]["value"] - truth) < 0.03 * truth
+    assert abs(result.report["correlation"]["fdr_n/torque_scale"]) < 0.99
+    assert result.report["rmse_fit_m"] < 0.1 * result.report["rmse_start_m"]
+    from slipcli.robot import load_robot
+
+    tuned = load_robot(tmp_path / "tuned.yaml").plant
+    assert tuned.torque_scale == pytest.approx(fit["torque_scale"]["value"])
+    assert tuned.driving_resistance_n == pytest.approx(fit["fdr_n"]["value"])
+
+
+@pytest.mark.parametrize(("gain", "fdr_n"), [(0.6, 20.0), (1.5, 10.0)])
+def test_torque_gain_ends_of_the_range(tmp_path, gain, fdr_n):
+    cols = simulated(scenario="long", seed=1, duration_s=60.0, fdr_n=fdr_n)
+    truth = _moving_mean_fdr(cols)
+    path = _tune_columns(cols, tmp_path, "gain.csv", gain=gain)
+    fit = run_tune([path], out_dir=tmp_path / "t", torque_scale=True).report["fit"]
+    assert abs(fit["torque_scale"]["value"] * gain - 1.0) < 0.03
+    assert abs(fit["fdr_n"]["value"] - truth) < 0.03 * truth
+
+
+def test_refuses_torque_gain_from_constant_speed_only(tmp_path):
+    from slipcli.robot import Plant
+    from slipcli.sim.plant import TERRAINS, SimConfig, simulate
+
+    cols = simulate(
+        SimConfig(
+            plant=Plant(),
+            terrain=TERRAINS["alumina"],
+            speed_ref_mps=lambda t: np.full_like(t, 0.15),
+            duration_s=32.0,
+            fdr_mean_n=14.0,
+        )
+    )
+    cruise = {k: v[2000:] for k, v in cols.items()}  # after the start: constant speed only
+    cruise["t"] = cruise["t"] - cruise["t"][0]
+    write_table(cruise, tmp_path / "cruise.csv")
+    with pytest.raises(LogFormatError, match="cannot tell fdr_n from torque_scale apart"):
+        run_tune([tmp_path / "cruise.csv"], out_dir=tmp_path / "t", torque_scale=True)
+    assert not (tmp_path / "t").exists()
+
+
+def test_method_b_against_vo(tmp_path):
+    """--method B is fitted on B's own drift over each VO interval, not on A's positions."""
+    cols = simulated(scenario="long", seed=3, duration_s=40.0, fdr_n=14.0)
+    path = _tune_columns(cols, tmp_path, "b.csv", drop_truth=True)
+    b = run_tune([path], out_dir=tmp_path / "b", method="B").report
+    a = run_tune([path], out_dir=tmp_path / "a").report
+    assert b["method"] == "B" and b["reference"] == "vo"
+    assert b["rmse_fit_m"] <= b["rmse_start_m"]
+    assert b["rmse_fit_m"] < 0.05 < a["rmse_start_m"]  # B's drift per VO interval is small
+    assert b["fit"]["fdr_n"]["value"] != pytest.approx(a["fit"]["fdr_n"]["value"], abs=1e-6)
+
+
+def test_says_so_when_the_fit_sits_on_a_bound(tmp_path):
+    cols = simulated(scenario="long", seed=2, duration_s=30.0, fdr_n=0.0, fdr_amplitude_n=0.0)
+    path = _tune_columns(cols, tmp_path, "free.csv")
+    report = run_tune([path], out_dir=tmp_path / "t").report
+    assert report["fit"]["fdr_n"]["value"] < 0.3
+    assert any("lower bound 0 N" in w for w in report["warnings"])
+
+
+def test_start_at_the_optimum_is_kept(tmp_path, three_runs):
+    """From a robot file holding the best value, the fit cannot do worse."""
+    path = three_runs[0][0]
+    first = run_tune([path], out_dir=tmp_path / "a").report
+    robot = tmp_path / "best.yaml"
+    robot.write_text(f"robot:\n  driving_resistance_n: {first['fit']['fdr_n']['value']}\n")
+    again = run_tune([path], robot, out_dir=tmp_path / "b").report
+    assert again["rmse_fit_m"] <= again["rmse_start_m"]
+    assert again["fit"]["fdr_n"]["value"] == pytest.approx(first["fit"]["fdr_n"]["value"], 1e-3)
+
+
+def test_cli_torque_scale_prints_correlation(three_runs, tmp_path):
+    result = CliRunner().invoke(
+        cli,
+        ["tune-fdr", str(three_runs[0][0]), "--torque-scale", "--out", str(tmp_path / "t")],
+    )
+    assert result.exit_code == 0, result.output
+    assert "torque_scale =" in result.output and "correlation fdr_n/torque_scale" in result.output
+    assert (tmp_path / "t" / "tune.png").read_bytes()[:4] == b"\x89PNG"
