@@ -4,18 +4,12 @@ or several runs together.
 
 The error is not smooth in F_dr: with F_dr_hat above the cruise force the estimator parks,
 so it is a V with a plateau on its right, and nothing here assumes it affine. The search is
-global on the real estimator: for each value of the other parameters, F_dr is scanned over
-0 .. the largest drive force in the logs (above it nothing ever moves) and refined by Brent
-inside the best bracket of the scan (a profile); the other parameters are scanned the same
-way on that profile (torque scale on a log grid) and refined. The start point is always
-evaluated, and a fit worse than it is never returned.
-
-The 95 % intervals come from innovations, not from the position residuals themselves
-(those accumulate, so neighbours are not independent): the residual is cut into windows
-(up to 5 s, at least ten per run); the change of the mean velocity error from one window to
-the next is a local innovation (force error / M integrated over the two windows); its spread,
-carried through the linearised least-squares fit (a sandwich), gives the covariance of the
-fitted parameters, hence intervals and correlations.
+global on the real estimator: for given other parameters, F_dr is scanned over 0 .. the
+largest drive force in the logs (above it nothing moves) and refined by Brent inside the
+best scan point's bracket (a profile); the other parameters are scanned on that profile
+(torque scale on a log grid, start / 10 .. start * 10) and refined the same way (Brent, or
+Nelder-Mead for two). The start is always evaluated, and a fit worse than it is never
+returned. Intervals: tune_interval.py.
 """
 
 from __future__ import annotations
@@ -26,21 +20,28 @@ from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy import optimize, stats
+from scipy import optimize
+from scipy.special import stdtrit
 
 from slipcli.data import Aligned
 from slipcli.errors import LogFormatError
 from slipcli.estimation.run import Method, build_problem, estimate
 from slipcli.estimation.sre import integrate_fast
+from slipcli.evaluation.tune_interval import covariance
 from slipcli.robot import Robot
 
 Reference = Literal["truth", "vo"]
-BLOCK_S = 5.0
 TRUTH_STRIDE = 10  # truth points used: every 10th sample (100 Hz at 1 kHz)
 MIN_SENSITIVITY_M_PER_N = 1e-3
 SCALE_RANGE = 10.0  # torque scale searched over start / 10 .. start * 10
-MAX_CORRELATION = 0.99  # |correlation| above this: the logs cannot tell the parameters apart
+# |correlation| above this: the logs cannot tell the parameters apart (measured: constant
+# speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985)
+MAX_CORRELATION = 0.9995
 FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surface is flat
+# Joint fits: the best RMSE (F_dr refitted) rising < 10x for a 10 % change of the other
+# parameter leaves F_dr and it along a valley; on simulated 30 s runs such fits were off by
+# 2-15 % in torque_scale and 10-50 % in F_dr, while those rising more were within 1.3 % / 4 %.
+WEAK_RISE = 10.0
 GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
 UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
@@ -306,90 +307,6 @@ class _Search:
         return min(candidates, key=lambda c: c[0])[1]
 
 
-def _steps(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:
-    """Finite-difference steps: 2 % of each value (at least 0.05 N, 0.2 N s/m)."""
-    floor = {FDR: 0.05, SPEED: 0.2, SCALE: 1e-3}
-    return np.array([max(0.02 * abs(v), floor[n]) for n, v in zip(names, p, strict=True)])
-
-
-def _jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """d residual / d parameter by central differences (one side at a zero bound)."""
-    cols = []
-    for i, h in enumerate(steps):
-        up, down = p.copy(), p.copy()
-        up[i] += h
-        down[i] = max(p[i] - h, 0.0)
-        r_up = run.residual(dict(zip(names, up, strict=True)))
-        r_down = run.residual(dict(zip(names, down, strict=True)))
-        cols.append((r_up - r_down) / (up[i] - down[i]))
-    return np.stack(cols, axis=1)
-
-
-def _windows(run: RunProblem) -> np.ndarray:
-    """Boundaries (point indices) of windows of up to BLOCK_S, at least ~10 per run."""
-    t = run.time_s
-    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    block = max(1.0, min(BLOCK_S, span / 10))
-    edges = np.searchsorted(t, t[0] + block * np.arange(int(span / block) + 1))
-    return np.unique(np.append(edges, t.size - 1))
-
-
-def _innovations(run: RunProblem, r: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(d, D J): the innovations of one run's residual and of its Jacobian.
-
-    Positions accumulate: with e_u the mean velocity error over window u, the innovations are
-    d_0 = e_0, d_u = e_u - e_(u-1), local (the force error over two windows, over M). A drift
-    residual (a VO-fused method) is local already: one innovation per VO interval.
-    """
-    if run.kind == "drift":
-        return r, jac
-    t = run.time_s
-    b = _windows(run)
-    b = b[np.concatenate([[True], np.diff(t[b]) > 0])]
-    b0, b1 = b[:-1], b[1:]
-    both = np.column_stack([r, jac])
-    e = (both[b1] - both[b0]) / (t[b1] - t[b0])[:, None]
-    d = np.concatenate([e[:1], np.diff(e, axis=0)])
-    return d[:, 0], d[:, 1:]
-
-
-def _covariance(runs: list[RunProblem], names, p: np.ndarray):
-    """(covariance, its degrees of freedom, correlation, each run's Jacobian).
-
-    The innovations d of all runs are regressed on those of the Jacobian, d = D J beta + e:
-    beta is what the local force balance says is left to correct, and its OLS covariance
-    s^2 (D J^T D J)^-1 what the local noise allows. The position fit weighs the windows
-    differently (early errors last), so beta is not zero; the interval adds beta^2 to the
-    variance: it is at least as wide as the two estimates disagree.
-    """
-    q = dict(zip(names, p, strict=True))
-    steps = _steps(names, p)
-    jacs, ds, djs = [], [], []
-    for run in runs:
-        jac = _jacobian(run, names, p, steps)
-        d, dj = _innovations(run, run.residual(q), jac)
-        jacs.append(jac)
-        ds.append(d)
-        djs.append(dj)
-    d, dj = np.concatenate(ds), np.concatenate(djs)
-    m = p.size
-    dof = d.size - m
-    if dof < 1:
-        nan = np.full((m, m), np.nan)
-        return nan, 0, nan, jacs
-    beta, *_ = np.linalg.lstsq(dj, d, rcond=None)
-    s2 = float(np.sum((d - dj @ beta) ** 2)) / dof
-    try:
-        ols = s2 * np.linalg.inv(dj.T @ dj)
-    except np.linalg.LinAlgError:
-        inf = np.full((m, m), np.inf)
-        return inf, dof, np.ones((m, m)), jacs
-    sd = np.sqrt(np.diag(ols))
-    with np.errstate(invalid="ignore", divide="ignore"):
-        corr = ols / np.outer(sd, sd)
-    return ols + np.diag(beta**2), dof, corr, jacs
-
-
 def _label(name: str, value: float) -> str:
     return f"{name} = {value:.4g}{(' ' + UNITS[name]) if UNITS[name] else ''}"
 
@@ -408,7 +325,7 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
     p = search.params(best)
     before = [float(np.sqrt(np.mean(r.residual(search.params(start)) ** 2))) for r in runs]
     after = [float(np.sqrt(np.mean(r.residual(p) ** 2))) for r in runs]
-    cov, dof, corr, jacs = _covariance(runs, names, best)
+    cov, dof, corr, jacs = covariance(runs, names, best)
     evaluations = len(search.seen) + (2 * best.size + 1) * len(runs)
     # rms position change per N of F_dr (VO-fused drifts are judged by flatness instead)
     cols = [j[:, 0] for r, j in zip(runs, jacs, strict=True) if r.kind != "drift"]
@@ -421,9 +338,10 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
     sd = np.sqrt(np.diag(cov))
     if best.size > 1:
         _check_separable(runs, names, corr)
-    half = stats.t.ppf(0.975, dof) * sd if dof >= 1 else np.full(best.size, np.nan)
+    half = stdtrit(dof, 0.975) * sd if dof >= 1 else np.full(best.size, np.nan)
     notes += _bound_notes(search, best)
     notes += _flat_notes(search, best)
+    notes += _valley_notes(search, best)
     return Fit(
         names=names,
         params=best,
@@ -495,6 +413,27 @@ def _flat_notes(search: _Search, best: np.ndarray) -> list[str]:
             notes.append(
                 f"the error is flat in {n}: changing it by {h:.3g} changes the RMSE by less than"
                 f" {100 * FLAT_CHANGE:g} %; the logs do not determine it"
+            )
+    return notes
+
+
+def _valley_notes(search: _Search, best: np.ndarray) -> list[str]:
+    """Joint fits: how much the best RMSE (F_dr refitted) rises when the other parameter
+    moves by 10 %; say so when the valley along which they trade is nearly flat."""
+    notes = []
+    rmse = np.sqrt(search.objective(best))
+    for i, n in enumerate(search.names[1:], start=1):
+        h = 0.1 * best[i] if n == SCALE else max(0.1 * best[i], 1.0)
+        rises = []
+        for sign in (1, -1):
+            rest = best[1:].copy()
+            rest[i - 1] = max(best[i] + sign * h, 1e-9 if n == SCALE else 0.0)
+            rises.append(np.sqrt(search.profile(rest)[0]) / max(rmse, 1e-12) - 1.0)
+        if min(rises) < WEAK_RISE:
+            notes.append(
+                f"{n} is weakly determined: changing it by {h:.3g} (F_dr refitted) raises the"
+                f" RMSE only {100 * min(rises):.0f} %; expect errors of several % in {n} and"
+                " more in F_dr; use longer logs with more starts, stops and speed changes"
             )
     return notes
 
