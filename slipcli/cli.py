@@ -17,6 +17,7 @@ import click
 from slipcli import __version__
 from slipcli.batch import run_batch
 from slipcli.errors import SlipError
+from slipcli.estimation.run import Method
 from slipcli.logs.info import format_info, log_info
 from slipcli.pipeline import SimulateOptions, run_estimate, run_simulate, run_tune
 from slipcli.report.files import to_json
@@ -455,7 +456,7 @@ def _batch_summary(result) -> str:
 )
 @click.option(
     "--method",
-    type=click.Choice(["A", "B"]),
+    type=click.Choice([m.value for m in Method]),
     default="A",
     show_default=True,
     help="Estimator whose error is minimised (the one you will run).",

@@ -24,7 +24,7 @@ from scipy import optimize
 from scipy.special import stdtrit
 
 from slipcli.data import Aligned
-from slipcli.errors import LogFormatError
+from slipcli.errors import ConfigError, LogFormatError
 from slipcli.estimation.run import Method, build_problem, estimate
 from slipcli.estimation.sre import integrate_fast
 from slipcli.evaluation.tune_interval import covariance
@@ -152,7 +152,7 @@ def prepare(
     others by their displacement from the first pose (VO's frame is its own)."""
     method = Method(method)
     if method not in ESTIMATORS:
-        raise LogFormatError(f"{name}: tune-fdr cannot fit method {method.value} yet")
+        raise ConfigError(f"--method {method.value}: tune-fdr cannot fit this method yet")
     factory, fuses_vo = ESTIMATORS[method]
     truth, vo = aligned.truth, aligned.vo
     if reference is None:
