@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import resource
 import statistics
 import subprocess
 import sys
@@ -27,6 +28,11 @@ CASES = {
 }
 
 
+def _children_cpu_s() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=3)
@@ -40,19 +46,21 @@ def main() -> None:
         write_table(scaled, gained)
         for name, extra in CASES.items():
             log = gained if "--torque-scale" in extra else plain
-            walls = []
+            walls, cpus = [], []
             for r in range(args.repeat):
                 out = Path(tmp) / f"out_{len(extra)}_{r}"
                 command = [sys.executable, "-m", "slipcli", "tune-fdr", str(log), "--out"]
                 command += [str(out), "--json", *extra]
-                start = time.perf_counter()
+                start, used = time.perf_counter(), _children_cpu_s()
                 done = subprocess.run(command, check=True, capture_output=True, text=True)
                 walls.append(time.perf_counter() - start)
+                cpus.append(_children_cpu_s() - used)
             report = json.loads(done.stdout)
             fit = ", ".join(f"{k} {v['value']:.4g}" for k, v in report["fit"].items())
             print(
                 f"{name}: median {statistics.median(walls):.1f} s"
-                f" ({', '.join(f'{w:.1f}' for w in walls)}); {fit};"
+                f" ({', '.join(f'{w:.1f}' for w in walls)}), CPU median"
+                f" {statistics.median(cpus):.1f} s; {fit};"
                 f" {report['evaluations']} integrations;"
                 f" rmse {report['rmse_start_m']:.3g} -> {report['rmse_fit_m']:.3g} m"
             )
