@@ -40,6 +40,7 @@ class Plant:
     mass_kg: float = 30.6
     driving_resistance_n: float = 16.0
     driving_resistance_speed_ns_per_m: float = 0.0
+    torque_scale: float = 1.0
 
     @property
     def r_over_g_m(self) -> float:
@@ -176,6 +177,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "nonneg",
                 low=0.0,
                 high=1e5,
+            ),
+            "torque_scale": _Key(
+                "gain on the logged torque, after any current -> torque conversion"
+                " (tune-fdr --torque-scale fits it) [-]",
+                "pos",
+                low=1e-3,
+                high=1e3,
             ),
         },
     ),
