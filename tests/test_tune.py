@@ -242,11 +242,15 @@ def test_torque_gain_is_calibrated_jointly_with_fdr(tmp_path):
     assert abs(fit["fdr_n"]["value"] - truth) < 0.03 * truth
     assert abs(result.report["correlation"]["fdr_n/torque_scale"]) < 0.99
     assert result.report["rmse_fit_m"] < 0.1 * result.report["rmse_start_m"]
-    from slipcli.robot import load_robot
+    from slipcli.robot import SIGNIFICANT_DIGITS, load_robot
 
     tuned = load_robot(tmp_path / "tuned.yaml").plant
-    assert tuned.torque_scale == pytest.approx(fit["torque_scale"]["value"])
-    assert tuned.driving_resistance_n == pytest.approx(fit["fdr_n"]["value"])
+
+    def written(value: float) -> float:  # set_plant_values rounds to SIGNIFICANT_DIGITS
+        return float(f"{value:.{SIGNIFICANT_DIGITS}g}")
+
+    assert tuned.torque_scale == written(fit["torque_scale"]["value"])
+    assert tuned.driving_resistance_n == written(fit["fdr_n"]["value"])
 
 
 @pytest.mark.parametrize(("gain", "fdr_n"), [(0.6, 20.0), (1.5, 10.0)])
@@ -319,3 +323,57 @@ def test_cli_torque_scale_prints_correlation(three_runs, tmp_path):
     assert result.exit_code == 0, result.output
     assert "torque_scale =" in result.output and "correlation fdr_n/torque_scale" in result.output
     assert (tmp_path / "t" / "tune.png").read_bytes()[:4] == b"\x89PNG"
+
+
+# --- the traction bound off: the physical model tune-fdr fits ------------------------------
+
+# Largest fast-vs-reference gaps measured on paper.csv with F_dr_hat = 12 N (x m, v m/s,
+# F_dr after updates N), per (method, traction_bound); tolerances are 3x these.
+BOUND_GAP = {
+    ("A", True): (6.53e-6, 1.07e-4, 0.0),
+    ("A", False): (1.70e-5, 1.12e-5, 0.0),
+    ("B", True): (3.69e-6, 8.95e-5, 3.06e-5),
+    ("B", False): (2.19e-5, 1.29e-4, 2.62e-5),
+}
+
+
+@pytest.mark.parametrize("method", ["A", "B"])
+def test_traction_bound_off_fast_path_matches_reference(method):
+    """MotionProblem.traction_bound is honoured by both integrators, and they agree either
+    way: with the bound V_hat never passes the wheels on the side the force says; without
+    it (F_dr_hat 4 N low) V_hat overtakes them and A runs away by metres (eq. (2) alone)."""
+    import dataclasses
+
+    from conftest import SAMPLE_LOGS, robot_with_fdr
+
+    from slipcli.estimation.reference import integrate_reference
+    from slipcli.estimation.run import Method, build_problem, observe
+    from slipcli.estimation.sre import integrate_fast
+    from slipcli.logs import open_log
+    from slipcli.logs.align import align
+
+    robot = robot_with_fdr(12.0)
+    aligned = align(open_log(SAMPLE_LOGS / "paper.csv", robot), robot)
+    problem = build_problem(aligned, robot, Method(method), observe(aligned, robot, reference=True))
+    assert problem.traction_bound  # the estimate the user runs keeps the bound
+    wheel, force = problem.wheel_speed(), problem.force_sum_n
+    ends = {}
+    for bound in (True, False):
+        p = dataclasses.replace(problem, traction_bound=bound)
+        fast, ref = integrate_fast(p), integrate_reference(p)
+        gap_x, gap_v, gap_f = BOUND_GAP[(method, bound)]
+        assert np.max(np.abs(fast.x_m - ref.x_m)) <= 3 * gap_x
+        assert np.max(np.abs(fast.v_mps - ref.v_mps)) <= 3 * gap_v
+        np.testing.assert_array_equal(fast.moving, ref.moving)
+        np.testing.assert_array_equal(fast.update_full, ref.update_full)
+        np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, rtol=0, atol=3 * gap_f)
+        for out in (fast, ref):
+            where = out.moving & (np.abs(wheel) > 0.01)
+            beyond = where & (
+                ((force > 0) & (out.v_mps > wheel)) | ((force < 0) & (out.v_mps < wheel))
+            )
+            # measured without the bound: A 9567 samples past the wheels, B 1648
+            assert (np.count_nonzero(beyond) > 1000) == (not bound)
+        ends[bound] = fast.x_m[-1]
+    if method == "A":  # measured: 1.94 m with the bound, 9.54 m without (truth 1.69 m)
+        assert ends[False] - ends[True] > 5.0

@@ -19,9 +19,10 @@ Per wheel i it carries lambda_hat^i and its mode, as eq. (16) does:
   turns against the motion, or F_dr depends on speed (b != 0, not in the paper), lambda
   is singular or undefined: that wheel steps M dV/dt = sum F_x_hat - s F_dr by (16).
 
-V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)), x_hat follows
-eq. (17). The rest rules and the VO updates (eqs. 20-24, with the bounded F_dr gain and the
-update after rest) are those documented in sre.py and iso.py, written out again below.
+V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)) unless the
+problem's `traction_bound` is off, x_hat follows eq. (17). The rest rules and the VO
+updates (eqs. 20-24, with the bounded F_dr gain and the update after rest) are those
+documented in sre.py and iso.py, written out again below.
 """
 
 from __future__ import annotations
@@ -156,8 +157,10 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 v = (v_i[0] + v_i[1]) / 2
                 # eq. (5): F_x = mu(lambda) N, mu odd and increasing: sgn F_x = sgn(V_w - V)
                 pushing, braking = force[k] > 0.0, force[k] < 0.0
-                if abs(wheel[k]) > p.epsilon_mps and (
-                    (pushing and v > wheel[k]) or (braking and v < wheel[k])
+                if (
+                    p.traction_bound
+                    and abs(wheel[k]) > p.epsilon_mps
+                    and ((pushing and v > wheel[k]) or (braking and v < wheel[k]))
                 ):
                     v = float(wheel[k])
                     v_i, mode = [v, v], [UNSET, UNSET]

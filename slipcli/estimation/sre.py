@@ -34,6 +34,8 @@ estimator alone has no such bound; with F_dr_hat too low, V_hat then overtook th
 price: while the bound holds V_hat at V_w, dx no longer grows as dF T1^2 / (2M), so the
 observer's F_dr corrections are smaller than the paper's dead-beat ones (F_dr_hat converges
 over more updates, while the position is closer to the truth; see the README).
+`MotionProblem.traction_bound = False` drops the bound (the paper's unconstrained model):
+tune-fdr fits F_dr on that physical model, the estimate the user runs keeps the bound.
 
 VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pose resets
 x_hat (eq. 24); V_hat and F_dr_hat are corrected (iso.py) after an interval spent moving
@@ -83,6 +85,8 @@ class MotionProblem:
     fdr_speed_ns_per_m: float = 0.0  # b of F_dr = F_dr_hat + b |V| (0: the paper's constant)
     wheel_speed_mps: np.ndarray | None = None  # mean V_w of both wheels (None: zeros)
     still_mps: float = 0.0  # |V_w| at or below this: the wheels are not turning
+    # False: no traction sign bound, the paper's unconstrained eqs. (2), (16), (17) (tune-fdr)
+    traction_bound: bool = True
 
     @property
     def n(self) -> int:
@@ -161,6 +165,7 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
         MIN_UPDATE_STEPS,
         START_FORCE_SHARE,
         FDR_GAIN_INTERVAL_S,
+        bool(p.traction_bound),
         v_out,
         x_out,
         fdr_out,
@@ -204,6 +209,7 @@ def _integrate(
     min_steps,
     start_share,
     gain_interval,
+    bound,
     v_out,
     x_out,
     fdr_out,
@@ -241,8 +247,10 @@ def _integrate(
                     v = 0.0
             else:
                 v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
-                if abs(wheel[k]) > eps and (
-                    (force[k] > 0.0 and v > wheel[k]) or (force[k] < 0.0 and v < wheel[k])
+                if (
+                    bound
+                    and abs(wheel[k]) > eps
+                    and ((force[k] > 0.0 and v > wheel[k]) or (force[k] < 0.0 and v < wheel[k]))
                 ):
                     v = wheel[k]  # the traction sign, eq. (5)
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops

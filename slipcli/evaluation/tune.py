@@ -83,6 +83,7 @@ class _Integrated:
             self.problem(params.get(SCALE, self.robot.plant.torque_scale)),
             fdr0_n=params[FDR],
             fdr_speed_ns_per_m=params.get(SPEED, self.speed0),
+            traction_bound=False,  # calibration fits the physical model (module docstring)
         )
         return integrate_fast(p)
 
