@@ -296,6 +296,18 @@ def test_method_b_against_vo(tmp_path):
     assert b["fit"]["fdr_n"]["value"] != pytest.approx(a["fit"]["fdr_n"]["value"], abs=1e-6)
 
 
+@pytest.mark.parametrize("method", ["kalman", "smoothed"])
+def test_refuses_the_kalman_methods(tmp_path, method):
+    """kalman / smoothed estimate F_dr as a state: the robot file's value is only their
+    prior, so there is nothing to fit; refused before anything is written."""
+    from slipcli.errors import ConfigError
+
+    path, _ = _log(tmp_path, "k.csv", scenario="long", seed=3, duration_s=20.0)
+    with pytest.raises(ConfigError, match=f"--method {method}: tune-fdr fits A or B only"):
+        run_tune([path], out_dir=tmp_path / "t", reference="vo", method=method)
+    assert not (tmp_path / "t").exists()
+
+
 def test_says_so_when_the_fit_sits_on_a_bound(tmp_path):
     cols = simulated(scenario="long", seed=2, duration_s=30.0, fdr_n=0.0, fdr_amplitude_n=0.0)
     path = _tune_columns(cols, tmp_path, "free.csv")

@@ -10,6 +10,16 @@ best scan point's bracket (a profile); the other parameters are scanned on that 
 (torque scale on a log grid, start / 10 .. start * 10) and refined the same way (Brent, or
 Nelder-Mead for two). The start is always evaluated, and a fit worse than it is never
 returned. Intervals: tune_interval.py.
+
+Calibration fits the physical model: the estimator is evaluated with the traction bound off
+(`MotionProblem.traction_bound = False`: eq. (2) integrated by (16), (17), unconstrained by
+the wheel speed), while the estimate the user runs keeps it. With the bound, A with F_dr_hat
+below the truth just follows the wheels, so the error is flat or one-sided below the true
+F_dr and its minimum is not the mean (measured: 12 +- 1 N fitted 11.08 N, 14 +- 3 N 12.77 N,
+the 1.25x-torque joint fit a wrong basin); without it every issue-13 case is within 3 %.
+The rest rules stay (resistance opposes motion and never reverses it; a robot at rest
+leaves rest only when the wheels drive): they are part of that physical model, and with
+them every fit is within 3 % of the truth (tests/test_tune.py).
 """
 
 from __future__ import annotations
@@ -25,7 +35,7 @@ from scipy.special import stdtrit
 
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, LogFormatError
-from slipcli.estimation.run import Method, build_problem, estimate
+from slipcli.estimation.run import Method, build_problem
 from slipcli.estimation.sre import integrate_fast
 from slipcli.evaluation.tune_interval import covariance
 from slipcli.robot import Robot
@@ -92,16 +102,11 @@ class _Integrated:
         return float(np.percentile(np.abs(self.problem(scale).force_sum_n), 99.9))
 
 
-class _FullEstimate(_Integrated):
-    """Any method through `estimate()` (the whole chain per evaluation: slower)."""
-
-    def __call__(self, params: dict[str, float]):
-        return estimate(self.aligned, robot_with(self.robot, params), self.method)
-
-
 # The estimator the fit runs for each --method, and whether that method fuses VO (against
-# VO its residual is then the drift over each VO interval). A new method is one line here;
-# _FullEstimate works for any method `estimate()` knows.
+# VO its residual is then the drift over each VO interval). kalman / smoothed are not here:
+# they estimate F_dr as a state, the robot file's value is only its prior (and scales the
+# noise levels fitted per log), so their VO innovations are not a function of it with a
+# minimum at the truth (measured on a 60 s 14 N run: non-monotone, lowest at 24 N).
 ESTIMATORS: dict[Method, tuple[type[_Integrated], bool]] = {
     Method.A: (_Integrated, False),
     Method.B: (_Integrated, True),
@@ -153,7 +158,10 @@ def prepare(
     others by their displacement from the first pose (VO's frame is its own)."""
     method = Method(method)
     if method not in ESTIMATORS:
-        raise ConfigError(f"--method {method.value}: tune-fdr cannot fit this method yet")
+        raise ConfigError(
+            f"--method {method.value}: tune-fdr fits A or B only; {method.value} estimates F_dr"
+            " itself (the robot file's value is only its starting guess)"
+        )
     factory, fuses_vo = ESTIMATORS[method]
     truth, vo = aligned.truth, aligned.vo
     if reference is None:
