@@ -28,6 +28,7 @@ from slipcli.evaluation.metrics import (
     truth_on_grid,
     vo_interval_errors,
 )
+from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_truth
 from slipcli.logs import SUPPORTED, open_log
 from slipcli.logs.align import align
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
@@ -41,7 +42,7 @@ from slipcli.report.files import (
     write_table,
 )
 from slipcli.report.markdown import report_markdown
-from slipcli.report.plots import overview_figure
+from slipcli.report.plots import overview_figure, path_figure
 from slipcli.robot import (
     Plant,
     Robot,
@@ -50,8 +51,10 @@ from slipcli.robot import (
     set_plant_values,
     with_overrides,
 )
+from slipcli.sim.names import SCENARIOS
+from slipcli.sim.planar import PlanarScenario, simulate_planar
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
-from slipcli.sim.scenarios import SCENARIOS, scenario
+from slipcli.sim.scenarios import scenario
 
 Progress = Callable[[str], None]
 
@@ -119,6 +122,7 @@ class EstimateRun:
 
 
 TRAJECTORY_FORMATS = ("csv", "parquet")
+TURNING_RAD = 0.1  # a run whose heading spans more than this also gets path.png
 
 
 def trajectory_columns(
@@ -149,6 +153,10 @@ def trajectory_columns(
         )
     if "v_mps" in truth:
         cols.update(gt_v=truth["v_mps"], err_v=est.v_mps - truth["v_mps"])
+    if est.planar is not None:
+        # x, y, yaw: the planar pose (estimation.planar); s: the distance along the path that
+        # the longitudinal methods estimate (and err_x, gt_x score). Straight runs: x == s.
+        cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
     out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
     out["moving"] = est.moving.astype(np.int8)
     return _order(out)
@@ -207,6 +215,9 @@ def run_estimate(
             report["holdout"]["every"] = holdout_vo
             report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
         health = check_health(est, aligned, robot)
+        planar = planar_metrics(est, aligned, robot)
+        if planar is not None:
+            report["planar"] = planar
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,
@@ -230,6 +241,11 @@ def run_estimate(
         intervals = vo_interval_errors(est, aligned)
         note = None if health.ok else f"Health check failed: {health.summary()}"
         overview_figure(est, aligned, truth, intervals, tmp / "overview.png", note)
+        if est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD:
+            wheels = planar_tracks(est, aligned, robot)[1]
+            path_figure(
+                est, aligned, planar_truth(est, aligned), (wheels.x_m, wheels.y_m), tmp / "path.png"
+            )
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force, inputs) as part:
                 write_mcap(est, part, aligned.start_ns)
@@ -328,6 +344,8 @@ def simulate_columns(
         vo_dropout=opts.vo_dropout,
         seed=opts.seed,
     )
+    if isinstance(sc, PlanarScenario):
+        return simulate_planar(cfg, sc)
     return simulate(cfg, progress)
 
 

@@ -69,8 +69,8 @@ def test_estimate_json_and_method_a_with_fdr(paper_log, tmp_path):
     assert result.exit_code == 0, result.output
     report = json.loads(result.stdout)
     assert report["method"] == "A" and report["fdr"]["final_n"] == 14.0
-    # F_dr 2 N too low: A runs ahead (0.24 m since bfix's traction bound; Fig. 8 shows more)
-    assert report["position"]["tracks"]["estimate"]["final_error_m"] > 0.1
+    # Fig. 8: the error accumulates (2 m without the traction bound V_hat <= V_w, 0.24 m with)
+    assert report["position"]["tracks"]["estimate"]["final_error_m"] > 0.2
     # plausible (RMSE 0.14 m against wheel odometry's 0.16 m): no health finding
     assert report["health"]["ok"] and "Warning" not in result.stderr
 

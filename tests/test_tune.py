@@ -342,9 +342,9 @@ def test_cli_torque_scale_prints_correlation(three_runs, tmp_path):
 # Largest fast-vs-reference gaps measured on paper.csv with F_dr_hat = 12 N (x m, v m/s,
 # F_dr after updates N), per (method, traction_bound); tolerances are 3x these.
 BOUND_GAP = {
-    ("A", True): (6.53e-6, 1.07e-4, 0.0),
+    ("A", True): (2.16e-6, 1.04e-4, 0.0),
     ("A", False): (1.70e-5, 1.12e-5, 0.0),
-    ("B", True): (3.69e-6, 8.95e-5, 3.06e-5),
+    ("B", True): (2.19e-5, 1.29e-4, 3.07e-5),
     ("B", False): (2.19e-5, 1.29e-4, 2.62e-5),
 }
 
@@ -352,8 +352,9 @@ BOUND_GAP = {
 @pytest.mark.parametrize("method", ["A", "B"])
 def test_traction_bound_off_fast_path_matches_reference(method):
     """MotionProblem.traction_bound is honoured by both integrators, and they agree either
-    way: with the bound V_hat never passes the wheels on the side the force says; without
-    it (F_dr_hat 4 N low) V_hat overtakes them and A runs away by metres (eq. (2) alone)."""
+    way: with the bound V_hat never outruns pushing wheels (by more than their resolution);
+    without it (F_dr_hat 4 N low) V_hat overtakes them and A runs away by metres (eq. (2)
+    alone)."""
     import dataclasses
 
     from conftest import SAMPLE_LOGS, robot_with_fdr
@@ -369,6 +370,8 @@ def test_traction_bound_off_fast_path_matches_reference(method):
     problem = build_problem(aligned, robot, Method(method), observe(aligned, robot, reference=True))
     assert problem.traction_bound  # the estimate the user runs keeps the bound
     wheel, force = problem.wheel_speed(), problem.force_sum_n
+    # pushing forward on both ends of the step: the bound applies there
+    push = np.concatenate([[False], (force[1:] > 12.0) & (force[:-1] > 12.0)]) & (wheel > 0.01)
     ends = {}
     for bound in (True, False):
         p = dataclasses.replace(problem, traction_bound=bound)
@@ -380,12 +383,9 @@ def test_traction_bound_off_fast_path_matches_reference(method):
         np.testing.assert_array_equal(fast.update_full, ref.update_full)
         np.testing.assert_allclose(fast.update_fdr_n, ref.update_fdr_n, rtol=0, atol=3 * gap_f)
         for out in (fast, ref):
-            where = out.moving & (np.abs(wheel) > 0.01)
-            beyond = where & (
-                ((force > 0) & (out.v_mps > wheel)) | ((force < 0) & (out.v_mps < wheel))
-            )
-            # measured without the bound: A 9567 samples past the wheels, B 1648
-            assert (np.count_nonzero(beyond) > 1000) == (not bound)
+            beyond = out.moving & push & (out.v_mps > wheel + p.still_mps * (1 + 1e-9))
+            # measured without the bound: A 9564 samples past the wheels, B 1638
+            assert np.count_nonzero(beyond) == 0 if bound else np.count_nonzero(beyond) > 1000
         ends[bound] = fast.x_m[-1]
     if method == "A":  # measured: 1.94 m with the bound, 9.54 m without (truth 1.69 m)
         assert ends[False] - ends[True] > 5.0
