@@ -15,7 +15,7 @@ Calibration fits the physical model: the estimator is evaluated with the tractio
 (`MotionProblem.traction_bound = False`: eq. (2) integrated by (16), (17), unconstrained by
 the wheel speed), while the estimate the user runs keeps it. With the bound, A with F_dr_hat
 below the truth just follows the wheels, so the error is flat or one-sided below the true
-F_dr and its minimum is not the mean (measured: 12 +- 1 N fitted 11.08 N, 14 +- 3 N 12.77 N,
+F_dr and its minimum is not the mean (measured: 12 +- 1 N fitted 11.11 N, 14 +- 3 N 12.45 N,
 the 1.25x-torque joint fit a wrong basin); without it every issue-13 case is within 3 %.
 The rest rules stay (resistance opposes motion and never reverses it; a robot at rest
 leaves rest only when the wheels drive): they are part of that physical model, and with
