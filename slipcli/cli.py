@@ -103,7 +103,8 @@ skip_damaged_option = click.option(
     "--skip-damaged",
     "read_options",
     is_flag=True,
-    callback=lambda ctx, param, value: _read_options(value),
+    # not while completing a Tab: ReadOptions would import the readers (seconds)
+    callback=lambda ctx, param, value: None if ctx.resilient_parsing else _read_options(value),
     help="Read past damaged MCAP chunks (bad CRC, size or records) with a warning counting"
     " what was lost, instead of failing.",
 )
@@ -129,6 +130,29 @@ def out_option(default_help: str) -> Callable:
     )
 
 
+def version_line() -> str:
+    """slipcli's version and its main dependencies', from the installed package metadata
+    (nothing heavy is imported)."""
+    import platform
+    from importlib import metadata
+
+    def version(name: str) -> str:
+        try:
+            return metadata.version(name)
+        except metadata.PackageNotFoundError:
+            return "not installed"
+
+    deps = ", ".join(f"{name} {version(name)}" for name in ("numpy", "numba", "mcap"))
+    return f"slipcli {__version__} (Python {platform.python_version()}, {deps})"
+
+
+def _print_version(ctx: click.Context) -> None:
+    if ctx.resilient_parsing:  # tab completion
+        return
+    click.echo(version_line())
+    ctx.exit()
+
+
 robot_option = click.option(
     "--robot",
     "robot_path",
@@ -140,7 +164,14 @@ robot_option = click.option(
 
 @click.group(cls=SlipGroup, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--debug", is_flag=True, help="Show tracebacks instead of one-line errors.")
-@click.version_option(__version__, prog_name="slipcli")
+@click.option(
+    "--version",
+    is_flag=True,
+    expose_value=False,
+    is_eager=True,
+    callback=lambda ctx, _param, value: _print_version(ctx) if value else None,
+    help="Show slipcli's version and those of Python, numpy, numba and mcap, and exit.",
+)
 def cli(debug: bool) -> None:
     """Localize wheeled robots from motor torque and encoder logs by slip ratio estimation."""
 
@@ -226,11 +257,27 @@ def _summary(report: dict[str, Any], out_dir: Path) -> str:
     help="Also write the result as MCAP (Foxglove: pose and state time series).",
 )
 @click.option(
+    "--mcap-out-with-input",
+    "mcap_with_input",
+    is_flag=True,
+    help="--mcap-out also holds a copy of every topic of the input MCAP file or ROS 2 bag.",
+)
+@click.option(
     "--tum",
     "tum_out",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
-    help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo.",
+    help="Also write the trajectory in TUM format (t x y z qx qy qz qw), e.g. for evo"
+    " (B: its continuous track, report.json 'tum').",
+)
+@click.option(
+    "--tum-all",
+    "tum_all",
+    type=click.Path(file_okay=False, path_type=Path),
+    default=None,
+    metavar="DIR",
+    help="Also write a folder of TUM files: estimate, wheel_odometry, each VO baseline, vo and"
+    " truth (when the log has it), for e.g. 'evo_ape tum truth.tum estimate.tum'.",
 )
 @click.option(
     "--holdout-vo",
@@ -257,7 +304,9 @@ def estimate(
     out_dir,
     force,
     mcap_out,
+    mcap_with_input,
     tum_out,
+    tum_all,
     holdout_vo,
     trajectory_format,
     as_json,
@@ -284,7 +333,9 @@ def estimate(
             out_dir=out_dir,
             force=force,
             mcap_out=mcap_out,
+            mcap_with_input=mcap_with_input,
             tum_out=tum_out,
+            tum_all=tum_all,
             holdout_vo=holdout_vo,
             trajectory_format=trajectory_format,
             progress=progress,
