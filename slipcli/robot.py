@@ -45,6 +45,7 @@ class Plant:
     turning_resistance_ns_per_rad: float = 0.0
     # Below this motor speed Coulomb friction is not fully developed (Stribeck, creep).
     coulomb_creep_rad_s: float = 1.5
+    torque_scale: float = 1.0
 
     @property
     def r_over_g_m(self) -> float:
@@ -218,6 +219,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "nonneg",
                 low=0.0,
                 high=1e4,
+            ),
+            "torque_scale": _Key(
+                "gain on the logged torque, after any current -> torque conversion"
+                " (tune-fdr --torque-scale fits it) [-]",
+                "pos",
+                low=1e-3,
+                high=1e3,
             ),
         },
     ),

@@ -19,9 +19,10 @@ Per wheel i it carries lambda_hat^i and its mode, as eq. (16) does:
   turns against the motion, or F_dr depends on speed (b != 0, not in the paper), lambda
   is singular or undefined: that wheel steps M dV/dt = sum F_x_hat - s F_dr by (16).
 
-V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)), x_hat follows
-eq. (17). The rest rules and the VO updates (eqs. 20-24, with the bounded F_dr gain and the
-update after rest) are those documented in sre.py and iso.py, written out again below.
+V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)) unless the
+problem's `traction_bound` is off, x_hat follows eq. (17). The rest rules and the VO
+updates (eqs. 20-24, with the bounded F_dr gain and the update after rest) are those
+documented in sre.py and iso.py, written out again below.
 """
 
 from __future__ import annotations
@@ -157,7 +158,8 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 # eq. (5): while the wheels drive in s, V_hat may not outrun them (but by
                 # their resolution)
                 outruns = s * (v - wheel[k]) > p.still_mps
-                if pushes and d == s and abs(wheel[k]) > p.epsilon_mps and outruns:
+                bounded = p.traction_bound and pushes and d == s
+                if bounded and abs(wheel[k]) > p.epsilon_mps and outruns:
                     v = float(wheel[k] + s * p.still_mps)
                     v_i, mode = [v, v], [UNSET, UNSET]
                 if s * v <= 0.0:
