@@ -10,7 +10,8 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from slipcli.data import Aligned  # noqa: E402
+from slipcli.data import Aligned
+from slipcli.errors import printable  # noqa: E402
 from slipcli.estimation.run import Estimate  # noqa: E402
 
 MAX_POINTS = 20_000  # a long log is decimated for drawing only
@@ -275,8 +276,8 @@ def summary_figure(rows: list[dict], path: Path) -> None:
             if wo:
                 ax.plot(*zip(*wo, strict=True), "x", color="0.45", ms=5,
                         label="wheel odometry" if j == 0 else None)  # fmt: skip
-        labels = [run if any(r["run"] == run for r in scored) else f"{run} (not scored)"
-                  for run in runs]  # fmt: skip
+        labels = [printable(run) if any(r["run"] == run for r in scored)
+                  else f"{printable(run)} (not scored)" for run in runs]  # fmt: skip
         ax.set_yticks(range(len(runs)), labels, fontsize=8)
         ax.invert_yaxis()
         if scored:
