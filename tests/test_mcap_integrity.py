@@ -492,3 +492,31 @@ def test_info_with_a_damaged_summary_scans_the_file(tmp_path, cols):
     info = log_info(tmp_path / "bad_summary.mcap", Robot())
     assert info["note"].startswith("summary section damaged (CRC mismatch")
     assert info["topics"]["/joint_states"]["count"] == cols["t"].size  # counted by the scan
+
+
+def test_a_chunk_whose_opcode_was_damaged_is_not_skipped_silently(tmp_path, cols):
+    """Found by the fuzz: a chunk's opcode byte changed to 0x64 (not an MCAP record) made the
+    reader skip the whole chunk as an unknown record, and the gap (54 ms) was bridged."""
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols, chunk_size=16 * 1024)
+    data = bytearray(path.read_bytes())
+    at = len(MAGIC)
+    chunks = []
+    while True:  # the top-level records of the data section
+        op, length = data[at], int.from_bytes(data[at + 1 : at + 9], "little")
+        if op == 0x06:
+            chunks.append(at)
+        if op in (0x0F, 0x02):
+            break
+        at += 9 + length
+    assert len(chunks) >= 3
+    data[chunks[1]] = 0x64
+    bad = tmp_path / "bad_op.mcap"
+    bad.write_bytes(bytes(data))
+    with pytest.raises(
+        LogFormatError, match=rf"bad_op.mcap: record at byte {chunks[1]} .* has opcode 0x64"
+    ):
+        open_log(bad, Robot())
+    log = open_log(bad, Robot(), SKIP)
+    (warning,) = [w for w in log.warnings if "damaged" in w]
+    assert "plus what 1 unreadable record(s) held" in warning
+    assert log.time_s.size < cols["t"].size  # the hidden chunk's messages are missing

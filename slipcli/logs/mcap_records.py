@@ -34,6 +34,9 @@ CHANNEL_OP = 0x04
 MESSAGE_OP = 0x05
 CHUNK_OP = 0x06
 DATA_END_OP = 0x0F
+# Opcodes 0x01-0x0F are the spec's records, 0x80-0xFF private ones readers may skip; anything
+# else in the data section is a damaged opcode, which could hide a whole chunk.
+PRIVATE_OPS_FROM = 0x80
 # Message record: op u8, length u64, channel u16, sequence u32, log_time u64, publish_time u64,
 # then the payload.
 MESSAGE_HEADER = 1 + 8 + 2 + 4 + 8 + 8
@@ -311,7 +314,7 @@ def _scan_file(state: _State, file: Path, options: ReadOptions, warnings: list[s
             raise LogFormatError(f"{file}: not an MCAP file (no MCAP magic bytes at the start)")
         data = mmap.mmap(stream.fileno(), 0, access=mmap.ACCESS_READ)
     damaged: list[str] = []
-    lost_messages = 0
+    lost_messages = uncounted = 0
     try:
         for op, at, length in _top_records(data, size):
             try:
@@ -329,6 +332,12 @@ def _scan_file(state: _State, file: Path, options: ReadOptions, warnings: list[s
                     _message_record(state, data, at, length, file)
                 elif op == DATA_END_OP:
                     _check_data_crc(data, at, length, file)
+                elif op == 0 or DATA_END_OP < op < PRIVATE_OPS_FROM:
+                    uncounted += 1  # what it held cannot be told
+                    raise DamagedChunkError(
+                        f"{file}: record at byte {at - 9} ({length} bytes) has opcode 0x{op:02x},"
+                        " which MCAP does not define (a damaged opcode can hide a chunk)"
+                    )
             except DamagedChunkError as exc:
                 if not options.skip_damaged:
                     raise DamagedChunkError(
@@ -350,9 +359,10 @@ def _scan_file(state: _State, file: Path, options: ReadOptions, warnings: list[s
     finally:
         data.close()
     if damaged:
+        more = f" plus what {uncounted} unreadable record(s) held" if uncounted else ""
         warnings.append(
             f"{file}: {len(damaged)} damaged record(s) skipped (--skip-damaged), about"
-            f" {lost_messages} messages lost; first: {damaged[0].removeprefix(f'{file}: ')}"
+            f" {lost_messages} messages lost{more}; first: {damaged[0].removeprefix(f'{file}: ')}"
         )
 
 
