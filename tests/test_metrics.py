@@ -160,3 +160,17 @@ def test_batch_gates_on_health_findings_and_report_md_shows_them(tmp_path):
     assert "health_findings > 0" in rows["bad.csv"]["message"]
     md = (tmp_path / "o" / "bad" / "report.md").read_text()
     assert "## Health" in md and "**findings: " in md and "## Time base" in md
+
+
+def test_holdout_on_a_turning_run_agrees_with_truth(tmp_path):
+    """Withheld poses are scored along the path as the methods see VO: on a figure 8, the
+    first pose's direction (the old scoring) gave every track about 6 m of 'error'."""
+    log = tmp_path / "f8.csv"
+    assert CliRunner().invoke(cli, ["simulate", str(log), "--scenario", "figure8"]).exit_code == 0
+    result = _estimate(log, "--holdout-vo", "3", "--out", tmp_path / "o", "--json")
+    report = json.loads(result.output)
+    for name, stats in report["holdout"]["tracks"].items():
+        truth_rmse = report["position"]["tracks"][name]["rmse_m"]
+        if name != "wheel_odometry":
+            assert stats["rmse_m"] < 0.05
+        assert stats["rmse_m"] == pytest.approx(truth_rmse, rel=0.6, abs=0.01)

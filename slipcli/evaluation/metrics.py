@@ -176,19 +176,29 @@ def vo_interval_errors(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]
 
 
 def holdout_errors(
-    track_x_m: np.ndarray, time_s: np.ndarray, fused: VoTrack, withheld: VoTrack
+    track_x_m: np.ndarray,
+    time_s: np.ndarray,
+    fused: VoTrack,
+    withheld: VoTrack,
+    est: Estimate | None = None,
 ) -> np.ndarray:
-    """A track's position error at the withheld VO poses.
+    """A track's position error at the withheld VO poses (times after the first fused one).
 
     VO's frame is anchored to the track at the first fused pose (as B anchors it), so the
-    error is the track's displacement since then minus VO's, along the direction of travel
-    of that first pose.
+    error is the track's displacement since then minus VO's. VO's displacement is measured
+    along the path the way the longitudinal methods see VO (`_vo_along` of `est`: projected
+    on the first pose's direction for a straight log, along the estimated heading when the
+    estimate is planar); without `est`, on the first pose's direction.
     """
-    dx, dy = withheld.x_m - fused.x_m[0], withheld.y_m - fused.y_m[0]
-    yaw0 = fused.yaw_rad[0] if np.isfinite(fused.yaw_rad[0]) else 0.0
-    vo_moved = dx * np.cos(yaw0) + dy * np.sin(yaw0)
+    poses = VoTrack(
+        *(np.concatenate([a[:1], b]) for a, b in (
+            (fused.time_s, withheld.time_s), (fused.x_m, withheld.x_m),
+            (fused.y_m, withheld.y_m), (fused.yaw_rad, withheld.yaw_rad),
+        ))
+    )  # fmt: skip
+    along = poses.along_track_m() if est is None else _vo_along(est, poses)
     x_first = np.interp(fused.time_s[0], time_s, track_x_m)
-    return np.interp(withheld.time_s, time_s, track_x_m) - x_first - vo_moved
+    return np.interp(withheld.time_s, time_s, track_x_m) - x_first - (along[1:] - along[0])
 
 
 def _compare(
@@ -258,7 +268,7 @@ def compute_metrics(
         first = np.searchsorted(fused.time_s, t[est.start_index])  # B's anchor: first in span
         fused = VoTrack(*(a[first:] for a in (fused.time_s, fused.x_m, fused.y_m, fused.yaw_rad)))
         stats = {
-            tr.name: position_stats(holdout_errors(tr.x_m, t, fused, held), distance)
+            tr.name: position_stats(holdout_errors(tr.x_m, t, fused, held, est), distance)
             for tr in tracks
         }
         report["holdout"] = {
