@@ -66,6 +66,14 @@ class Estimate:
     noise: dict[str, float] = field(default_factory=dict)  # noise levels used (kalman)
     planar: Planar | None = None  # x, y, yaw (estimation.planar)
 
+    def vo_along_m(self, vo: VoTrack) -> np.ndarray:
+        """`vo` along the path as the longitudinal methods see it, 0 at its first pose: on
+        the estimated heading when the estimate is planar (estimation.planar.vo_along_track),
+        else projected on the first pose's direction."""
+        if self.planar is None:
+            return vo.along_track_m()
+        return vo_along_track(vo, self.time_s, self.x_wo_m, self.planar.yaw_rad)
+
 
 def default_method(aligned: Aligned) -> Method:
     """B when the log has VO poses, else A."""

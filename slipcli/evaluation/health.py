@@ -136,7 +136,7 @@ def check_health(estimate: Estimate, aligned: Aligned, robot: Robot) -> Health:
     fast = wheel_fast > max(0.25 * top_wheel, REST_MPS)
     if aligned.vo is not None and aligned.vo.time_s.size >= 2:
         vo_t = aligned.vo.time_s
-        vo_speed = np.abs(np.diff(aligned.vo.along_track_m())) / np.diff(vo_t)
+        vo_speed = np.abs(np.diff(estimate.vo_along_m(aligned.vo))) / np.diff(vo_t)
         at = np.clip(np.searchsorted(vo_t, aligned.time_s) - 1, 0, vo_speed.size - 1)
         fast &= vo_speed[at] > REST_MPS
     share_stuck = _share(v_abs < REST_MPS, fast)

@@ -22,7 +22,6 @@ import numpy as np
 
 from slipcli.data import Aligned, Truth, VoTrack
 from slipcli.estimation.baselines import vo_baselines
-from slipcli.estimation.planar import vo_along_track
 from slipcli.estimation.run import Estimate
 from slipcli.robot import Robot
 
@@ -57,17 +56,10 @@ def baseline_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[Score
         return []
     std = None if vo.std_m is None else vo.std_m[inside]
     tracks = vo_baselines(
-        t, est.v_wo_mps, est.x_wo_m, vo.time_s[inside], _vo_along(est, vo)[inside], std,
+        t, est.v_wo_mps, est.x_wo_m, vo.time_s[inside], est.vo_along_m(vo)[inside], std,
         robot.noise,
     )  # fmt: skip
     return [Scored(tr.name, tr.x_m, tr.v_mps) for tr in tracks if tr.name != "wheel_odometry"]
-
-
-def _vo_along(est: Estimate, vo: VoTrack) -> np.ndarray:
-    """VO along the path as the longitudinal methods see it (estimation.planar)."""
-    if est.planar is None:
-        return vo.along_track_m()
-    return vo_along_track(vo, est.time_s, est.x_wo_m, est.planar.yaw_rad)
 
 
 def error_stats(error: np.ndarray, unit: str = "m") -> dict[str, float]:
@@ -163,7 +155,7 @@ def vo_interval_errors(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]
         return {}
     t = est.time_s
     keep = (vo.time_s >= t[est.start_index]) & (vo.time_s <= t[-1])
-    times, along = vo.time_s[keep], _vo_along(est, vo)[keep]
+    times, along = vo.time_s[keep], est.vo_along_m(vo)[keep]
     if times.size < 2:
         return {}
     d_vo = np.diff(along)
@@ -186,7 +178,7 @@ def holdout_errors(
 
     VO's frame is anchored to the track at the first fused pose (as B anchors it), so the
     error is the track's displacement since then minus VO's. VO's displacement is measured
-    along the path the way the longitudinal methods see VO (`_vo_along` of `est`: projected
+    along the path the way the longitudinal methods see VO (`Estimate.vo_along_m`: projected
     on the first pose's direction for a straight log, along the estimated heading when the
     estimate is planar); without `est`, on the first pose's direction.
     """
@@ -196,7 +188,7 @@ def holdout_errors(
             (fused.y_m, withheld.y_m), (fused.yaw_rad, withheld.yaw_rad),
         ))
     )  # fmt: skip
-    along = poses.along_track_m() if est is None else _vo_along(est, poses)
+    along = poses.along_track_m() if est is None else est.vo_along_m(poses)
     x_first = np.interp(fused.time_s[0], time_s, track_x_m)
     return np.interp(withheld.time_s, time_s, track_x_m) - x_first - (along[1:] - along[0])
 

@@ -13,7 +13,6 @@ from typing import Any
 import numpy as np
 
 from slipcli.data import Aligned
-from slipcli.estimation.planar import vo_along_track
 from slipcli.estimation.run import Estimate
 from slipcli.evaluation.metrics import Scored, truth_on_grid
 from slipcli.evaluation.planar import planar_tracks, planar_truth
@@ -65,10 +64,7 @@ def along_tracks(est: Estimate, aligned: Aligned, baselines: list[Scored]) -> di
         tracks[baseline.name] = (t, baseline.x_m, zeros, zeros)
     vo = aligned.vo
     if vo is not None and vo.time_s.size:
-        if est.planar is None:
-            along = vo.along_track_m()
-        else:
-            along = vo_along_track(vo, t, est.x_wo_m, est.planar.yaw_rad)
+        along = est.vo_along_m(vo)
         tracks["vo"] = (vo.time_s, along, np.zeros(along.size), np.zeros(along.size))
     truth = truth_on_grid(est, aligned)
     if "x_m" in truth:

@@ -58,7 +58,7 @@ def plot_position(ax, est: Estimate, truth: dict[str, np.ndarray], aligned: Alig
         # small hollow markers under the lines, so VO does not hide the estimate
         ax.plot(
             vo.time_s,
-            vo.along_track_m() + anchor,
+            est.vo_along_m(vo) + anchor,
             "o",
             ms=3,
             mfc="none",
