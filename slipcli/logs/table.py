@@ -12,7 +12,6 @@ import zlib
 from pathlib import Path
 
 import numpy as np
-import pandas as pd
 import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
@@ -27,6 +26,10 @@ TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq")
 # GZIP_MIN_LIMIT_BYTES; beyond that it is refused, so a small file cannot take gigabytes.
 GZIP_MAX_RATIO = 64
 GZIP_MIN_LIMIT_BYTES = 64_000_000
+# The CSV parser allocates and frees about twice the file in blocks; pyarrow's default pool
+# (mimalloc) hands each block's pages back to the OS and faults them in again: 2-3 s of
+# kernel time on the one-hour 1 kHz log, against 0.7 s with the system allocator.
+CSV_POOL = pa.system_memory_pool()
 
 
 class _BoundedGzip(io.RawIOBase):
@@ -90,7 +93,8 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
         include = [c for c in wanted if c in names]
         options = pacsv.ConvertOptions(include_columns=include)
         with csv_source(path) as source:
-            return pacsv.read_csv(source, convert_options=options), names
+            table = pacsv.read_csv(source, convert_options=options, memory_pool=CSV_POOL)
+            return table, names
     except (pa.ArrowInvalid, pa.ArrowException, UnicodeDecodeError, EOFError, zlib.error) as exc:
         message = _first_line(exc)
         if "Empty CSV file" in message:
@@ -118,6 +122,8 @@ def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.nda
                 ) from None
         raise LogFormatError(f"{path}: column '{column}': not numbers")
     else:
+        import pandas as pd  # only for a text column (0.4 s to import): the error names the cell
+
         series = data.to_pandas()
         as_number = pd.to_numeric(series, errors="coerce")
         bad = as_number.isna() & series.notna() & (series.astype(str).str.strip() != "")
@@ -162,4 +168,5 @@ def read_table(path: str | Path, robot: Robot) -> Log:
     del table
     # The CSV parser's buffers are about twice the file; hand them back to the OS now.
     pa.default_memory_pool().release_unused()
+    CSV_POOL.release_unused()
     return log_from_columns(str(path), robot, cols)
