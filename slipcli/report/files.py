@@ -18,7 +18,6 @@ import signal
 import tempfile
 import threading
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -29,6 +28,7 @@ import pyarrow.parquet as pq
 
 from slipcli import __version__
 from slipcli.errors import OutputError, SlipError
+from slipcli.report.csv_text import write_csv_text
 from slipcli.report.ledger import COMPLETED, LEFT_BEHIND
 
 TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
@@ -42,34 +42,13 @@ def table_format(path: Path) -> str:
     raise OutputError(f"{path}: unknown table type; use one of {', '.join(TABLE_FORMATS)}")
 
 
-CSV_CHUNK_ROWS = 262_144
-
-
-def _csv_chunk(table: pa.Table, start: int, header: bool) -> pa.Buffer:
-    sink = pa.BufferOutputStream()
-    options = pacsv.WriteOptions(include_header=header)
-    pacsv.write_csv(table.slice(start, CSV_CHUNK_ROWS), sink, write_options=options)
-    return sink.getvalue()
-
-
-def _write_csv_parallel(table: pa.Table, path: Path) -> None:
-    """Format row chunks on all cores (pyarrow releases the GIL), write them in order.
-
-    Formatting floats is the cost of a big CSV; one thread does about 450 k rows/s of 13
-    columns here, so a one-hour 1 kHz trajectory would take 8 s single-threaded.
-    """
-    starts = range(0, max(table.num_rows, 1), CSV_CHUNK_ROWS)
-    with (
-        ThreadPoolExecutor(max_workers=os.cpu_count() or 1) as pool,
-        open(path, "wb") as out,
-    ):
-        for buffer in pool.map(lambda s: _csv_chunk(table, s, s == 0), starts):
-            out.write(buffer)
-
-
 def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     """Write named columns to `path` (type from its name); NaN becomes an empty CSV cell."""
     kind = table_format(path)
+    if kind == ".csv":
+        with open(path, "wb") as out:
+            if write_csv_text(columns, out):  # rounded tables (trajectory.csv): 3-4x faster
+                return
     table = pa.table({k: pa.array(v, from_pandas=True) for k, v in columns.items()})
     if kind == ".parquet":
         pq.write_table(table, path, compression="zstd")
@@ -77,7 +56,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
         with pa.CompressedOutputStream(str(path), "gzip") as stream:
             pacsv.write_csv(table, stream)
     else:
-        _write_csv_parallel(table, path)
+        pacsv.write_csv(table, str(path))
 
 
 def _clean(value: Any) -> Any:
