@@ -116,14 +116,14 @@ def test_info_skip_damaged_reads_the_summary_past_a_corrupt_first_chunk(tmp_path
 
 def test_a_bug_in_the_reader_is_not_a_damaged_chunk(tmp_path, cols, monkeypatch):
     """Only the named damage is skipped: an exception from slipcli's own code propagates."""
-    import slipcli.logs.mcap_records as records
+    import slipcli.logs.mcap_walk as walk  # imported where a chunk is walked (numba)
 
     path = write_ros2_mcap(tmp_path / "run.mcap", cols)
 
     def broken(buf):
         raise IndexError("a bug")
 
-    monkeypatch.setattr(records, "walk_records", broken)
+    monkeypatch.setattr(walk, "walk_records", broken)
     with pytest.raises(IndexError, match="a bug"):
         open_log(path, Robot(), SKIP)
 

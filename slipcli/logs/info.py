@@ -34,7 +34,7 @@ from slipcli.logs.mcap_records import (
     scan_chunk,
 )
 from slipcli.logs.mcap_types import Channel
-from slipcli.logs.table import csv_source
+from slipcli.logs.table import column_values, csv_source
 from slipcli.robot import Robot
 
 
@@ -249,9 +249,10 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
 
     m = robot.log
     if path.name.lower().endswith((".parquet", ".pq")):
-        columns = pq.read_metadata(path).schema.names
-        wanted = [c for c in required_columns(robot) if c in columns]
-        table = pq.read_table(path, columns=wanted)
+        with pq.ParquetFile(path) as file:  # not pq.read_table: that imports pandas
+            columns = file.metadata.schema.names
+            wanted = [c for c in required_columns(robot) if c in columns]
+            table = file.read(columns=wanted)
     else:
         with csv_source(path) as source, pacsv.open_csv(source) as reader:
             columns = reader.schema.names
@@ -266,7 +267,9 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
         kind = table.column(m.time).type
         if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
             raise LogFormatError(f"{path}: column '{m.time}': not numbers ({kind})")
-        raw = table.column(m.time).to_numpy(zero_copy_only=False)
+        column = table.column(m.time)
+        integer = pa.types.is_integer(kind) and column.null_count == 0
+        raw = column_values(column, np.int64 if integer else np.float64)
         time_s, start_ns = relative_time(raw, m.time_unit)
         if np.all(np.isfinite(time_s)):
             info.update(
@@ -300,7 +303,7 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
         for c in wanted[1:] if wanted[0] == m.time else wanted:
             data = table.column(c)
             if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
-                named[c] = data.to_numpy(zero_copy_only=False).astype(float)
+                named[c] = column_values(data)
         info["signals"] = signal_rates(time_s, named)
     info["units"] = (
         f"torque: {m.torque_input}, {m.torque_side} side; encoder: {m.encoder_input},"

@@ -25,7 +25,6 @@ import numpy as np
 from slipcli.errors import LogFormatError
 from slipcli.logs.mcap_files import mcap_files
 from slipcli.logs.mcap_types import Channel, Group, Messages, Scan
-from slipcli.logs.mcap_walk import walk_records
 
 MAGIC = b"\x89MCAP0\r\n"
 FOOTER_OP = 0x02
@@ -241,6 +240,8 @@ def _check_chunk_crc(buf: bytes, crc: int, where: str) -> None:
 def _scan_chunk(state: _State, buf: bytes, where: str, file: Path) -> None:
     """Index one chunk's records and keep the wanted channels' messages."""
     arr = np.frombuffer(buf, dtype=np.uint8)
+    from slipcli.logs.mcap_walk import walk_records  # numba: only once a chunk is walked
+
     starts, ops, lengths, end = walk_records(arr)
     if end != len(buf):
         raise DamagedChunkError(f"{where}: a record at byte {end} of its records runs past them")
@@ -303,6 +304,8 @@ def _message_record(state: _State, data: Any, at: int, length: int, file: Path) 
 
 def _count_messages(buf: bytes) -> int:
     """Message records in a damaged chunk's records, as far as they can be walked."""
+    from slipcli.logs.mcap_walk import walk_records
+
     _, ops, _, _ = walk_records(np.frombuffer(buf, dtype=np.uint8))
     return int((ops == MESSAGE_OP).sum())
 

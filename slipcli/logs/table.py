@@ -85,9 +85,10 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
     """The columns of `wanted` that the file has (all of its columns are listed on error)."""
     kind = "Parquet" if _is_parquet(path) else "CSV"
     try:
-        if _is_parquet(path):
-            names = pq.read_schema(path).names
-            return pq.read_table(path, columns=[c for c in wanted if c in names]), names
+        if _is_parquet(path):  # ParquetFile, not read_table: that imports pandas (0.4 s)
+            with pq.ParquetFile(path) as file:
+                names = file.schema_arrow.names
+                return file.read(columns=[c for c in wanted if c in names]), names
         with csv_source(path) as source, pacsv.open_csv(source) as reader:
             names = reader.schema.names
         include = [c for c in wanted if c in names]
@@ -104,11 +105,34 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
         raise LogFormatError(f"{path}: cannot read: {exc.strerror or exc}") from None
 
 
+def column_values(data: pa.ChunkedArray, dtype: type = np.float64) -> np.ndarray:
+    """A numeric (integer or floating) arrow column as a new numpy array of `dtype`, nulls
+    NaN. Read from the column's buffers: pyarrow's own to_numpy imports pandas (0.4 s, most
+    of `slipcli info`'s time); a copy, so the arrow buffers can be released."""
+    out = np.empty(len(data), dtype=dtype)
+    pos = 0
+    for chunk in data.chunks:
+        n = len(chunk)
+        kind = "f" if pa.types.is_floating(chunk.type) else "i"
+        if pa.types.is_unsigned_integer(chunk.type):
+            kind = "u"
+        source = np.dtype(f"{kind}{chunk.type.bit_width // 8}")
+        validity, values = chunk.buffers()[:2]
+        part = out[pos : pos + n]
+        if n:
+            part[:] = np.frombuffer(values, source, count=n, offset=chunk.offset * source.itemsize)
+        if chunk.null_count:
+            bits = np.frombuffer(validity, np.uint8)
+            valid = np.unpackbits(bits, count=chunk.offset + n, bitorder="little")[chunk.offset :]
+            part[valid == 0] = np.nan
+        pos += n
+    return out
+
+
 def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.ndarray:
     data = table.column(column)
     if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
-        # A copy, so the arrow buffers can be released (a zero-copy view would pin them).
-        values = data.to_numpy().astype(np.float64, copy=True)
+        values = column_values(data)
     elif pa.types.is_null(data.type):
         values = np.full(len(data), np.nan)
     elif pa.types.is_binary(data.type) or pa.types.is_large_binary(data.type):
@@ -161,7 +185,7 @@ def read_table(path: str | Path, robot: Robot) -> Log:
     time_data = table.column(robot.log.time)
     cols = {c: _numeric(table, c, path, required=True) for c in required}
     if pa.types.is_integer(time_data.type) and time_data.null_count == 0:
-        cols[robot.log.time] = time_data.to_numpy().astype(np.int64)  # exact, e.g. epoch ns
+        cols[robot.log.time] = column_values(time_data, np.int64)  # exact, e.g. epoch ns
     for c in optional:
         if c in table.column_names and c not in cols:
             cols[c] = _numeric(table, c, path, required=False)

@@ -28,7 +28,6 @@ import pyarrow.parquet as pq
 
 from slipcli import __version__
 from slipcli.errors import OutputError, SlipError
-from slipcli.report.csv_text import write_csv_text
 from slipcli.report.ledger import COMPLETED, LEFT_BEHIND
 
 TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
@@ -46,6 +45,8 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     """Write named columns to `path` (type from its name); NaN becomes an empty CSV cell."""
     kind = table_format(path)
     if kind == ".csv":
+        from slipcli.report.csv_text import write_csv_text  # numba: not for `info --json`
+
         with open(path, "wb") as out:
             if write_csv_text(columns, out):  # rounded tables (trajectory.csv): 3-4x faster
                 return
