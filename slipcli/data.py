@@ -80,6 +80,7 @@ class Log:
     imu: Imu | None = None
     # per input column: rows_hz, update_hz (held values: the real update rate), held
     signals: dict[str, dict[str, float | bool]] = field(default_factory=dict)
+    sha256: str | None = None  # of the file, where the reader took it while reading (CSV)
 
 
 @dataclass(frozen=True)

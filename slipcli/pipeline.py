@@ -86,12 +86,13 @@ def input_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
-    """What made a report: slipcli's version, when, from which input and robot file."""
+def provenance(log_path: Path, robot: Robot, sha256: str | None = None) -> dict[str, Any]:
+    """What made a report: slipcli's version, when, from which input (`sha256` if the
+    reader took it) and robot file."""
     return {
         "slipcli_version": __version__,
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "input_sha256": input_sha256(log_path),
+        "input_sha256": input_sha256(log_path) if sha256 is None else sha256,
         "robot_file": robot.source,
     }
 
@@ -213,7 +214,8 @@ def run_estimate(
         export.check_tum_all(out, Path(tum_all), extras, force, inputs)
     with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
-        aligned = align(open_log(log_path, robot, read_options), robot)
+        log = open_log(log_path, robot, read_options)
+        aligned = align(log, robot)
         if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
             raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
         fused, withheld = split_vo(aligned.vo, holdout_vo)
@@ -233,7 +235,7 @@ def run_estimate(
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,
-            **provenance(log_path, robot),
+            **provenance(log_path, robot, log.sha256),
             **report,
             "warnings": list(aligned.warnings) + list(health.warnings),
             "health": health.to_dict(),

@@ -86,3 +86,20 @@ def test_info_on_a_time_column_that_is_not_numbers(tmp_path):
     path.write_bytes(HEADER + b"0.0,0,0,0,0\n\xff\xfe,0,0,0,0\n0.002,0,0,0,0\n")
     with pytest.raises(LogFormatError, match=r"bytes.csv: column 't': not numbers \(binary\)"):
         log_info(path, Robot())
+
+
+@pytest.mark.parametrize("name", ["paper.csv", "stop_and_go.csv.gz"])
+def test_csv_is_hashed_while_read(name, tmp_path):
+    """The report's input checksum comes from the one read of the file, whole file included
+    (also bytes after the last row that the CSV parser never needs)."""
+    import hashlib
+    import shutil
+
+    path = tmp_path / name
+    shutil.copy(f"sample_logs/{name}", path)
+    if name.endswith(".gz"):
+        with open(path, "ab") as f:  # a trailing empty gzip member: still read to the end
+            f.write(gzip.compress(b""))
+    log = open_log(path, Robot())
+    assert log.sha256 == hashlib.sha256(path.read_bytes()).hexdigest()
+    assert open_log("sample_logs/long.parquet", Robot()).sha256 is None  # hashed apart

@@ -6,10 +6,13 @@ Read with pyarrow, only the columns slipcli uses (a one-hour 1 kHz CSV is ~450 M
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import gzip
+import hashlib
 import io
 import zlib
 from pathlib import Path
+from typing import BinaryIO
 
 import numpy as np
 import pyarrow as pa
@@ -32,11 +35,41 @@ GZIP_MIN_LIMIT_BYTES = 64_000_000
 CSV_POOL = pa.system_memory_pool()
 
 
+class _Hashing(io.RawIOBase):
+    """A file read through once, its SHA-256 taken on the way (the report's input checksum
+    without reading the log a second time)."""
+
+    def __init__(self, path: Path):
+        self._file = open(path, "rb")  # noqa: SIM115 (closed by close())
+        self._sha256 = hashlib.sha256()
+
+    def readable(self) -> bool:
+        return True
+
+    def readinto(self, buffer) -> int:
+        n = self._file.readinto(buffer)
+        self._sha256.update(memoryview(buffer)[:n])
+        return n
+
+    def hexdigest(self) -> str:
+        """The whole file's SHA-256, including what the reader left unread."""
+        while block := self._file.read(1 << 20):
+            self._sha256.update(block)
+        return self._sha256.hexdigest()
+
+    def close(self) -> None:
+        self._file.close()
+        super().close()
+
+
 class _BoundedGzip(io.RawIOBase):
     """A .csv.gz's text, refused (LogFormatError, through pyarrow) past `limit` bytes."""
 
-    def __init__(self, path: Path, limit: int):
-        self._file = gzip.open(path, "rb")  # noqa: SIM115 (closed by close())
+    def __init__(self, path: Path, limit: int, raw: BinaryIO | None = None):
+        # `raw`: the compressed file, opened (and closed) by the caller; else opened here
+        self._own = raw is None
+        self._raw = open(path, "rb") if raw is None else raw  # noqa: SIM115 (closed by close())
+        self._file = gzip.GzipFile(fileobj=self._raw, mode="rb")
         self.path = path
         self.limit = limit
         self._total = 0
@@ -60,16 +93,21 @@ class _BoundedGzip(io.RawIOBase):
 
     def close(self) -> None:
         self._file.close()
+        if self._own:
+            self._raw.close()
         super().close()
 
 
-def csv_source(path: Path) -> contextlib.AbstractContextManager[Path | _BoundedGzip]:
-    """What pyarrow should read: the path, or for .csv.gz its text with the expansion bound
-    (reading past it raises a LogFormatError saying so)."""
+def csv_source(
+    path: Path, raw: BinaryIO | None = None
+) -> contextlib.AbstractContextManager[Path | BinaryIO]:
+    """What pyarrow should read: the path (or `raw`, the file opened elsewhere), or for
+    .csv.gz its text with the expansion bound (reading past it raises a LogFormatError
+    saying so)."""
     if not path.name.lower().endswith(".gz"):
-        return contextlib.nullcontext(path)
+        return contextlib.nullcontext(path if raw is None else raw)
     limit = max(GZIP_MAX_RATIO * path.stat().st_size, GZIP_MIN_LIMIT_BYTES)
-    return _BoundedGzip(path, limit)
+    return _BoundedGzip(path, limit, raw)
 
 
 def _is_parquet(path: Path) -> bool:
@@ -81,21 +119,22 @@ def _first_line(exc: Exception) -> str:
     return text.splitlines()[0] if text else type(exc).__name__
 
 
-def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
-    """The columns of `wanted` that the file has (all of its columns are listed on error)."""
+def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str], str | None]:
+    """The columns of `wanted` that the file has (all of its columns are listed on error),
+    and for CSV the file's SHA-256, taken while reading it."""
     kind = "Parquet" if _is_parquet(path) else "CSV"
     try:
         if _is_parquet(path):  # ParquetFile, not read_table: that imports pandas (0.4 s)
             with pq.ParquetFile(path) as file:
                 names = file.schema_arrow.names
-                return file.read(columns=[c for c in wanted if c in names]), names
+                return file.read(columns=[c for c in wanted if c in names]), names, None
         with csv_source(path) as source, pacsv.open_csv(source) as reader:
             names = reader.schema.names
         include = [c for c in wanted if c in names]
         options = pacsv.ConvertOptions(include_columns=include)
-        with csv_source(path) as source:
+        with _Hashing(path) as raw, csv_source(path, raw) as source:
             table = pacsv.read_csv(source, convert_options=options, memory_pool=CSV_POOL)
-            return table, names
+            return table, names, raw.hexdigest()
     except (pa.ArrowInvalid, pa.ArrowException, UnicodeDecodeError, EOFError, zlib.error) as exc:
         message = _first_line(exc)
         if "Empty CSV file" in message:
@@ -173,7 +212,7 @@ def read_table(path: str | Path, robot: Robot) -> Log:
     path = Path(path)
     required = required_columns(robot)
     optional = optional_columns(robot)
-    table, names = _read_arrow(path, required + [c for c in optional if c not in required])
+    table, names, digest = _read_arrow(path, required + [c for c in optional if c not in required])
     missing = [c for c in required if c not in names]
     if missing:
         raise LogFormatError(
@@ -193,4 +232,4 @@ def read_table(path: str | Path, robot: Robot) -> Log:
     # The CSV parser's buffers are about twice the file; hand them back to the OS now.
     pa.default_memory_pool().release_unused()
     CSV_POOL.release_unused()
-    return log_from_columns(str(path), robot, cols)
+    return dataclasses.replace(log_from_columns(str(path), robot, cols), sha256=digest)
