@@ -7,14 +7,13 @@ with wheel speed, zero-velocity and VO updates (kalman.py); smoothed: its RTS sm
 Wheel odometry (x_wo = (r/G) mean angle) is computed alongside as the baseline.
 
 The observer, the integrator and the slip ratios are compiled loops (numba, cached on disk
-after the first run). They release the GIL, so the two wheels' observers (and slip ratios)
-run on two threads at once, and wheel odometry is computed while the integrator runs.
+after the first run), run one after the other: running the two wheels (and wheel odometry)
+on threads saved under 1 % of an end-to-end run (README "Speed"), so they do not.
 """
 
 from __future__ import annotations
 
 import dataclasses
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -103,7 +102,7 @@ def _start(v_wo0: float, v_wo: np.ndarray, robot: Robot, source: str) -> tuple[i
 def observe(
     aligned: Aligned, robot: Robot, *, reference: bool = False
 ) -> tuple[WheelSignals, WheelSignals]:
-    """The driving force observer (Fig. 4) on both wheels, on two threads.
+    """The driving force observer (Fig. 4) on both wheels.
 
     The still threshold comes from the encoder's resolution (dfo.still_speed_mps), the
     creep band from the robot file's plant.coulomb_creep_rad_s.
@@ -122,11 +121,10 @@ def observe(
         (aligned.torque_l_nm, aligned.angle_l_rad),
         (aligned.torque_r_nm, aligned.angle_r_rad),
     )
-    wheels = tuple((torque * robot.plant.torque_scale, angle) for torque, angle in wheels)
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        left, right = pool.map(
-            lambda wheel: observer(*wheel, dt, tau, robot.plant, still, creep), wheels
-        )
+    left, right = (
+        observer(torque * robot.plant.torque_scale, angle, dt, tau, robot.plant, still, creep)
+        for torque, angle in wheels
+    )
     return left, right
 
 
@@ -251,17 +249,13 @@ def estimate(
     problem = build_problem(aligned, robot, method, (left, right), heading)
     integrate = integrate_reference if reference else integrate_fast
     eps = robot.estimator.epsilon_mps
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        odometry = pool.submit(wheel_odometry, aligned, left, right)
-        result: MotionResult = integrate(problem)
-        v_wo, x_wo = odometry.result()
-        k0 = problem.start_index
-        v, x, fdr = result.v_mps, result.x_m, result.fdr_n  # fresh arrays: filled in place
-        # Before the estimator starts (start = wheel_speed), report wheel odometry.
-        v[:k0], x[:k0], fdr[:k0] = v_wo[:k0], x_wo[:k0], problem.fdr0_n
-        slip_l, slip_r = pool.map(
-            lambda wheel: slip_ratio(wheel.wheel_speed_mps, v, eps), (left, right)
-        )
+    result: MotionResult = integrate(problem)
+    v_wo, x_wo = wheel_odometry(aligned, left, right)
+    k0 = problem.start_index
+    v, x, fdr = result.v_mps, result.x_m, result.fdr_n  # fresh arrays: filled in place
+    # Before the estimator starts (start = wheel_speed), report wheel odometry.
+    v[:k0], x[:k0], fdr[:k0] = v_wo[:k0], x_wo[:k0], problem.fdr0_n
+    slip_l, slip_r = (slip_ratio(wheel.wheel_speed_mps, v, eps) for wheel in (left, right))
     planar = planar_layer(aligned, robot, heading, x, k0, fused_vo=fused, smooth=smooth)
     return Estimate(
         method=method,
@@ -323,8 +317,7 @@ def _fused_estimate(
     x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
     x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
     eps = est.epsilon_mps
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        slip_l, slip_r = pool.map(lambda w: slip_ratio(w.wheel_speed_mps, v, eps), (left, right))
+    slip_l, slip_r = (slip_ratio(w.wheel_speed_mps, v, eps) for w in (left, right))
     return Estimate(
         method=method,
         time_s=aligned.time_s,
