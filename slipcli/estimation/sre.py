@@ -47,6 +47,7 @@ otherwise only x.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -132,6 +133,48 @@ def _slip_ratio(v_w, v, epsilon, out):
         out[k] = direction * (wheel - body) / max(abs(wheel), abs(body), epsilon)
 
 
+class KernelParams(NamedTuple):
+    """The integrator kernel's scalars, by name (a numba-typed record)."""
+
+    dt_s: float  # T_2
+    mass_kg: float  # M
+    epsilon_mps: float  # eq. (4)'s epsilon: |V_w| above it, the traction bound applies
+    still_mps: float  # |V_w| at or below it: the wheels do not turn
+    fdr_speed_ns_per_m: float  # b of F_dr_hat + b |V|
+    start_index: int  # k0
+    v0_mps: float  # V_hat at k0
+    x0_m: float  # x_hat at k0
+    fdr0_n: float  # F_dr_hat before the first update
+    gamma_1: float  # eq. (20)
+    gamma_2: float  # eq. (21)
+    min_update_steps: int  # MIN_UPDATE_STEPS
+    start_force_share: float  # START_FORCE_SHARE
+    fdr_gain_interval_s: float  # iso.FDR_GAIN_INTERVAL_S
+    traction_bound: bool  # MotionProblem.traction_bound
+
+
+class KernelVo(NamedTuple):
+    """VO poses as the kernel applies them (MotionProblem's vo_* arrays)."""
+
+    index: np.ndarray  # int64: sample at which each pose is applied
+    weight: np.ndarray  # (t_vo - t[k-1]) / T_2
+    time_s: np.ndarray
+    x_m: np.ndarray
+
+
+class KernelOut(NamedTuple):
+    """Arrays the kernel fills: per sample, then per VO update."""
+
+    v_mps: np.ndarray
+    x_m: np.ndarray
+    fdr_n: np.ndarray
+    moving: np.ndarray
+    update_time_s: np.ndarray
+    update_dx_m: np.ndarray
+    update_fdr_n: np.ndarray
+    update_full: np.ndarray
+
+
 def integrate_fast(p: MotionProblem) -> MotionResult:
     """Production path: M dV/dt = force_sum - s (F_dr_hat + b |V|), compiled (numba).
 
@@ -140,95 +183,54 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     the rest rules and VO updates of the module docstring.
     """
     n, n_vo = p.n, p.vo_index.size
-    v_out, x_out, fdr_out = np.empty(n), np.empty(n), np.empty(n)
-    moving = np.empty(n, dtype=bool)
-    up_time, up_dx, up_fdr = np.empty(n_vo), np.empty(n_vo), np.empty(n_vo)
-    up_full = np.empty(n_vo, dtype=bool)
-    count = _integrate(
-        np.ascontiguousarray(p.force_sum_n, dtype=float),
-        p.wheel_speed(),
-        float(p.still_mps),
-        float(p.epsilon_mps),
-        float(p.dt_s),
-        float(p.mass_kg),
-        float(p.fdr_speed_ns_per_m),
-        int(p.start_index),
-        float(p.v0_mps),
-        float(p.x0_m),
-        float(p.fdr0_n),
+    per_sample, per_update = (np.empty(n) for _ in range(3)), (np.empty(n_vo) for _ in range(3))
+    out = KernelOut(*per_sample, np.empty(n, dtype=bool), *per_update, np.empty(n_vo, dtype=bool))
+    params = KernelParams(
+        dt_s=float(p.dt_s),
+        mass_kg=float(p.mass_kg),
+        epsilon_mps=float(p.epsilon_mps),
+        still_mps=float(p.still_mps),
+        fdr_speed_ns_per_m=float(p.fdr_speed_ns_per_m),
+        start_index=int(p.start_index),
+        v0_mps=float(p.v0_mps),
+        x0_m=float(p.x0_m),
+        fdr0_n=float(p.fdr0_n),
+        gamma_1=float(p.gamma_1),
+        gamma_2=float(p.gamma_2),
+        min_update_steps=MIN_UPDATE_STEPS,
+        start_force_share=float(START_FORCE_SHARE),
+        fdr_gain_interval_s=float(FDR_GAIN_INTERVAL_S),
+        traction_bound=bool(p.traction_bound),
+    )
+    vo = KernelVo(
         np.ascontiguousarray(p.vo_index, dtype=np.int64),
         np.ascontiguousarray(p.vo_weight, dtype=float),
         np.ascontiguousarray(p.vo_time_s, dtype=float),
         np.ascontiguousarray(p.vo_x_m, dtype=float),
-        float(p.gamma_1),
-        float(p.gamma_2),
-        MIN_UPDATE_STEPS,
-        START_FORCE_SHARE,
-        FDR_GAIN_INTERVAL_S,
-        bool(p.traction_bound),
-        v_out,
-        x_out,
-        fdr_out,
-        moving,
-        up_time,
-        up_dx,
-        up_fdr,
-        up_full,
     )
-    return MotionResult(
-        v_out,
-        x_out,
-        fdr_out,
-        moving,
-        up_time[:count],
-        up_dx[:count],
-        up_fdr[:count],
-        up_full[:count],
-    )
+    force = np.ascontiguousarray(p.force_sum_n, dtype=float)
+    count = _integrate(force, p.wheel_speed(), params, vo, out)
+    return MotionResult(out.v_mps, out.x_m, out.fdr_n, out.moving, out.update_time_s[:count],
+                        out.update_dx_m[:count], out.update_fdr_n[:count],
+                        out.update_full[:count])  # fmt: skip
 
 
 @compiled
-def _integrate(
-    force,
-    wheel,
-    still,
-    eps,
-    dt,
-    mass,
-    b_v,
-    k0,
-    v,
-    x,
-    fdr,
-    vo_index,
-    vo_weight,
-    vo_time,
-    vo_x,
-    gamma_1,
-    gamma_2,
-    min_steps,
-    start_share,
-    gain_interval,
-    bound,
-    v_out,
-    x_out,
-    fdr_out,
-    moving,
-    up_time,
-    up_dx,
-    up_fdr,
-    up_full,
-):
-    """The loop of `integrate_fast`; returns the number of VO updates recorded (after the
-    anchoring first pose). Samples before k0 are zero, as in the reference."""
-    n, n_vo, h = force.size, vo_index.size, dt / 2
-    hb_m = h * b_v / mass
-    keep, gain = 1.0 - hb_m, 1.0 / (1.0 + hb_m)
+def _integrate(force, wheel, p, vo, out):
+    """The loop of `integrate_fast` over sum F_x_hat (`force`) and V_w (`wheel`), with the
+    scalars `p` (KernelParams) and poses `vo` (KernelVo), filling `out` (KernelOut); returns
+    the number of VO updates recorded (after the anchoring first pose). Samples before k0
+    are zero, as in the reference."""
+    n, n_vo, dt, mass, still = force.size, vo.index.size, p.dt_s, p.mass_kg, p.still_mps
+    h = dt / 2  # the trapezoid's half step
+    hb_m = h * p.fdr_speed_ns_per_m / mass
+    keep, gain = 1.0 - hb_m, 1.0 / (1.0 + hb_m)  # (16) with b |V| taken implicitly
+    k0, v, x, fdr = p.start_index, p.v0_mps, p.x0_m, p.fdr0_n
     for k in range(k0):
-        v_out[k], x_out[k], fdr_out[k], moving[k] = 0.0, 0.0, 0.0, False
-    s = 1 if v > 0 else (-1 if v < 0 else 0)
+        out.v_mps[k], out.x_m[k], out.fdr_n[k], out.moving[k] = 0.0, 0.0, 0.0, False
+    s = 1 if v > 0 else (-1 if v < 0 else 0)  # direction of motion, 0 at rest
     j = 0
-    while j < n_vo and vo_index[j] < k0:
+    while j < n_vo and vo.index[j] < k0:
         j += 1
     anchored, offset, last_time, count = False, 0.0, 0.0, 0
     # the interval since the last pose: at rest at that pose, stopped since, left rest at
@@ -236,53 +238,58 @@ def _integrate(
     for k in range(k0, n):
         v_prev, x_prev = v, x
         if k > k0:
-            drive = h * (force[k] + force[k - 1])  # integral of force_sum over the step
-            d = 1 if wheel[k] > still else (-1 if wheel[k] < -still else 0)
-            pushes = d != 0 and d * drive >= start_share * fdr * dt
+            drive = h * (force[k] + force[k - 1])  # integral of sum F_x_hat over the step
+            d = 1 if wheel[k] > still else (-1 if wheel[k] < -still else 0)  # wheels drive in d
+            pushes = d != 0 and d * drive >= p.start_force_share * fdr * dt
             if s == 0:  # at rest: leave only in the direction the wheels drive
                 if pushes:
                     s = d
+                    # (16) from V = 0: M V+ = d max(d drive - F_dr_hat T_2, 0)
                     v = d * max(d * drive - fdr * dt, 0.0) / mass * gain
                 else:
                     v = 0.0
             else:
+                # (16): M (V+ - V) = drive - s T_2 (F_dr_hat + b (|V+| + |V|) / 2)
                 v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
-                drives = bound and pushes and d == s
-                if drives and abs(wheel[k]) > eps and s * (v - wheel[k]) > still:
+                drives = p.traction_bound and pushes and d == s
+                if drives and abs(wheel[k]) > p.epsilon_mps and s * (v - wheel[k]) > still:
                     v = wheel[k] + s * still  # the traction sign, eq. (5), to V_w's resolution
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
                     v = 0.0
                     if not (pushes and d == s):
                         s, stopped = 0, True
-            x = x_prev + h * (v + v_prev)  # eq. (17)
+            x = x_prev + h * (v + v_prev)  # eq. (17): x+ = x + T_2 (V+ + V) / 2
             if v == 0.0:
                 k_zero = k
-        while j < n_vo and vo_index[j] == k:  # VO poses (Sec. IV)
-            w = vo_weight[j]
-            x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)
+        while j < n_vo and vo.index[j] == k:  # VO poses (Sec. IV)
+            w = vo.weight[j]
+            x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)  # x_hat at t_vo
             if not anchored:
-                offset, anchored = x_at - vo_x[j], True
+                offset, anchored = x_at - vo.x_m[j], True  # the first pose anchors VO's frame
             else:
-                dx = x_at - (vo_x[j] + offset)
-                interval = vo_time[j] - last_time
+                dx = x_at - (vo.x_m[j] + offset)  # dx = x_hat[m,K] - x_VO[m+1], Sec. IV
+                interval = vo.time_s[j] - last_time  # T1
                 moved_s = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped:
-                    if not rest_at_pose and interval >= min_steps * dt:
-                        v, fdr = iso_update(
-                            dx, v, fdr, interval, mass, gamma_1, gamma_2, s, gain_interval
-                        )
+                    if not rest_at_pose and interval >= p.min_update_steps * dt:
+                        v, fdr = iso_update(  # eqs. (20)-(23)
+                            dx, v, fdr, interval, mass, p.gamma_1, p.gamma_2, s,
+                            p.fdr_gain_interval_s,
+                        )  # fmt: skip
                         full = True
-                    elif rest_at_pose and moved_s >= min_steps * dt:
-                        v, fdr = iso_update_from_rest(dx, v, fdr, moved_s, mass, s, gain_interval)
+                    elif rest_at_pose and moved_s >= p.min_update_steps * dt:
+                        v, fdr = iso_update_from_rest(  # (19), (21)-(23) with dV = 0
+                            dx, v, fdr, moved_s, mass, s, p.fdr_gain_interval_s
+                        )
                         full = True
                     if full and s * v <= 0.0:
                         v, s = 0.0, 0
-                up_time[count], up_dx[count], up_fdr[count] = vo_time[j], dx, fdr
-                up_full[count] = full
+                out.update_time_s[count], out.update_dx_m[count] = vo.time_s[j], dx
+                out.update_fdr_n[count], out.update_full[count] = fdr, full
                 count += 1
-                x -= dx  # eq. (24)
-            last_time, rest_at_pose, stopped = vo_time[j], s == 0, False
+                x -= dx  # eq. (24): x_hat[m+1,0] = x_hat[m,K] - dx
+            last_time, rest_at_pose, stopped = vo.time_s[j], s == 0, False
             j += 1
-        v_out[k], x_out[k], fdr_out[k], moving[k] = v, x, fdr, s != 0
+        out.v_mps[k], out.x_m[k], out.fdr_n[k], out.moving[k] = v, x, fdr, s != 0
     return count
