@@ -42,6 +42,7 @@ is the literal per-sample loop in Python, for tests and `estimate(..., reference
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -95,69 +96,68 @@ def driving_force(
     still_mps: float,
     creep_mps: float = 0.0,
 ) -> WheelSignals:
-    """Estimate one wheel's driving force F_x from its motor torque and encoder angle.
-
-    The residual torque LPF[T] - J omega_dot - B omega is computed as
-    LPF[T] + (J/tau - B) omega - (J/tau) omega_raw (the Tustin identity above).
-    """
+    """Estimate one wheel's driving force F_x from its motor torque and encoder angle."""
     n = angle_rad.size
     speed_out, force_out = np.empty(n), np.empty(n)
     alpha, beta = tustin_lowpass(dt_s, tau_s)
-    _observe(
-        np.ascontiguousarray(torque_nm, dtype=float),
-        np.ascontiguousarray(angle_rad, dtype=float),
-        float(dt_s),  # floats, not ints from a robot file: one compiled signature
-        float(alpha),
-        float(beta),
-        float(plant.inertia_kgm2 / tau_s - plant.viscous_nms_per_rad),
-        float(plant.inertia_kgm2 / tau_s),
-        float(plant.coulomb_nm),
-        float(still_mps / plant.r_over_g_m),
-        float(max(still_mps, creep_mps) / plant.r_over_g_m),
-        float(plant.r_over_g_m),
-        speed_out,
-        force_out,
+    params = ObserverParams(  # floats, not ints from a robot file: one compiled signature
+        dt_s=float(dt_s),
+        tau_s=float(tau_s),
+        alpha=float(alpha),
+        beta=float(beta),
+        inertia_kgm2=float(plant.inertia_kgm2),
+        viscous_nms_per_rad=float(plant.viscous_nms_per_rad),
+        coulomb_nm=float(plant.coulomb_nm),
+        still_rad_s=float(still_mps / plant.r_over_g_m),
+        creep_rad_s=float(max(still_mps, creep_mps) / plant.r_over_g_m),
+        r_over_g_m=float(plant.r_over_g_m),
     )
+    torque = np.ascontiguousarray(torque_nm, dtype=float)
+    _observe(torque, np.ascontiguousarray(angle_rad, dtype=float), params, speed_out, force_out)
     return WheelSignals(
         speed_out, force_out, plant.r_over_g_m, still_mps=still_mps, creep_mps=creep_mps
     )
 
 
+class ObserverParams(NamedTuple):
+    """The observer kernel's scalars, by name (a numba-typed record)."""
+
+    dt_s: float  # T_2
+    tau_s: float  # the low-pass time constant
+    alpha: float  # Tustin low-pass: y[k] = alpha y[k-1] + beta (u[k] + u[k-1])
+    beta: float
+    inertia_kgm2: float  # J (motor side)
+    viscous_nms_per_rad: float  # B
+    coulomb_nm: float  # T_fr
+    still_rad_s: float  # |LPF[omega]| at or below it: the wheel is still
+    creep_rad_s: float  # ... at or below it: in the creep band (partial friction)
+    r_over_g_m: float  # r / G
+
+
 @compiled
-def _observe(
-    torque,
-    angle,
-    dt,
-    alpha,
-    beta,
-    k_omega,
-    k_raw,
-    coulomb,
-    still,
-    creep,
-    r_over_g,
-    speed_out,
-    force_out,
-):
-    """The loop of `driving_force`: both filters, the residual and the friction per sample."""
-    n = angle.size
+def _observe(torque, angle, p, speed_out, force_out):
+    """The loop of `driving_force` (ObserverParams `p`): both filters, eq. (1)'s residual
+    and the friction per sample."""
+    n, dt, rate, coulomb = angle.size, p.dt_s, 1.0 / p.tau_s, p.coulomb_nm
     raw_prev = (angle[1] - angle[0]) / dt if n > 1 else 0.0  # omega_raw[0] repeats [1]
     omega, torque_f, torque_prev = raw_prev, torque[0], torque[0]
     for k in range(n):
-        raw = (angle[k] - angle[k - 1]) / dt if k else raw_prev
-        omega = alpha * omega + beta * (raw + raw_prev)
-        torque_f = alpha * torque_f + beta * (torque[k] + torque_prev)
-        residual = torque_f + k_omega * omega - k_raw * raw
-        if abs(omega) <= still:
+        raw = (angle[k] - angle[k - 1]) / dt if k else raw_prev  # omega_raw, backward difference
+        omega = p.alpha * omega + p.beta * (raw + raw_prev)  # LPF[omega_raw]
+        torque_f = p.alpha * torque_f + p.beta * (torque[k] + torque_prev)  # LPF[T]
+        omega_dot = (raw - omega) * rate  # d/dt LPF[omega] = (omega_raw - LPF[omega]) / tau
+        # eq. (1): LPF[T] - J d/dt LPF[omega] - B LPF[omega], before the Coulomb term
+        residual = torque_f - p.inertia_kgm2 * omega_dot - p.viscous_nms_per_rad * omega
+        if abs(omega) <= p.still_rad_s:  # still: static friction up to T_fr absorbs torque
             friction = min(max(residual, -coulomb), coulomb)
-        elif abs(omega) <= creep:  # partial friction, against the turning
+        elif abs(omega) <= p.creep_rad_s:  # creep band: partial friction, against the turning
             friction = (
                 min(max(residual, 0.0), coulomb) if omega > 0 else max(min(residual, 0.0), -coulomb)
             )
         else:
-            friction = coulomb if omega > 0 else -coulomb
-        speed_out[k] = r_over_g * omega
-        force_out[k] = (residual - friction) / r_over_g
+            friction = coulomb if omega > 0 else -coulomb  # T_fr sgn(LPF[omega])
+        speed_out[k] = p.r_over_g_m * omega  # V_w, eq. (3)
+        force_out[k] = (residual - friction) / p.r_over_g_m  # F_x_hat = (G/r)(... - T_fr sgn)
         raw_prev, torque_prev = raw, torque[k]
 
 
