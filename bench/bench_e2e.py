@@ -1,0 +1,97 @@
+"""Benchmark of issue 17's speed targets, as same-run ratios (the machine is shared):
+
+- `slipcli estimate` on the one-hour 1 kHz CSV end to end, against a fresh
+  `python -c "import pandas; pandas.read_csv(FILE)"` on the same file, run alternately;
+- `slipcli estimate sample_logs/paper.csv` (numba's cache warm), `slipcli --help`,
+  `slipcli info` on the sample logs.
+
+Every command runs in a fresh process; wall time and the children's CPU time (user + system)
+are printed as medians. Run: python bench/bench_e2e.py [--repeat 3] [--csv PATH]
+(--csv keeps the 449 MB log between runs; it is written there once).
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import statistics
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+from hour_log import hour_csv  # noqa: E402
+
+ROOT = Path(__file__).resolve().parents[1]
+SLIPCLI = [sys.executable, "-m", "slipcli"]
+
+
+def _cpu() -> float:
+    usage = resource.getrusage(resource.RUSAGE_CHILDREN)
+    return usage.ru_utime + usage.ru_stime
+
+
+def run(command: list[str]) -> tuple[float, float]:
+    """(wall s, CPU s) of one fresh process."""
+    cpu, start = _cpu(), time.perf_counter()
+    subprocess.run(command, check=True, stdout=subprocess.DEVNULL, cwd=ROOT)
+    return time.perf_counter() - start, _cpu() - cpu
+
+
+def _line(name: str, runs: list[tuple[float, float]]) -> str:
+    wall = statistics.median(r[0] for r in runs)
+    cpu = statistics.median(r[1] for r in runs)
+    return f"{name}: median {wall:.2f} s wall, {cpu:.2f} s CPU ({len(runs)} runs)"
+
+
+def short_commands(repeat: int, out: Path) -> None:
+    run([*SLIPCLI, "estimate", "sample_logs/paper.csv", "--out", str(out / "warm")])  # cache
+    runs = [
+        run([*SLIPCLI, "estimate", "sample_logs/paper.csv", "--out", str(out / f"p{i}")])
+        for i in range(repeat)
+    ]
+    print(_line("slipcli estimate sample_logs/paper.csv", runs))
+    print(_line("slipcli --help", [run([*SLIPCLI, "--help"]) for _ in range(repeat)]))
+    for log in ("paper.csv", "long.parquet", "stop_and_go.csv.gz"):
+        runs = [run([*SLIPCLI, "info", f"sample_logs/{log}"]) for _ in range(repeat)]
+        print(_line(f"slipcli info sample_logs/{log}", runs))
+
+
+def hour_ratio(csv: Path, repeat: int, out: Path) -> None:
+    pandas = [sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"]
+    reads, ends = [], []
+    for i in range(repeat):  # alternately, so both see the same load
+        reads.append(run(pandas))
+        ends.append(run([*SLIPCLI, "estimate", str(csv), "--out", str(out / f"h{i}")]))
+    print(_line("pandas.read_csv of the one-hour CSV (fresh process)", reads))
+    print(_line("slipcli estimate on the same CSV, end to end", ends))
+    ratio = statistics.median(e[0] for e in ends) / statistics.median(r[0] for r in reads)
+    per_round = statistics.median(e[0] / r[0] for e, r in zip(ends, reads, strict=True))
+    cpu = statistics.median(e[1] for e in ends) / statistics.median(r[1] for r in reads)
+    print(
+        f"ratio end to end / pandas.read_csv: {ratio:.2f}x wall (median of per-round ratios"
+        f" {per_round:.2f}x), {cpu:.2f}x CPU; target < 3x"
+    )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser()
+    parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--csv", type=Path, default=None)
+    parser.add_argument("--skip-hour", action="store_true")
+    args = parser.parse_args()
+    with tempfile.TemporaryDirectory() as tmp:
+        out = Path(tmp)
+        short_commands(max(args.repeat, 3), out)
+        if args.skip_hour:
+            return
+        csv = hour_csv(args.csv or out / "hour.csv")
+        print(f"one-hour CSV: {csv.stat().st_size / 1e6:.0f} MB")
+        hour_ratio(csv, args.repeat, out)
+
+
+if __name__ == "__main__":
+    main()
