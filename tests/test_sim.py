@@ -181,7 +181,7 @@ def test_progress_reports_every_few_thousand_samples_and_the_end():
 
 
 def test_cli_shows_a_bar_only_on_a_terminal_for_long_runs(monkeypatch):
-    from slipcli import cli as cli_module
+    from slipcli.cli import main_simulate as cli_module
 
     shown = []
 
