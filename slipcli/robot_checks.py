@@ -1,0 +1,125 @@
+"""Checks of robot-file values: one key against its schema entry (`_coerce`), and the keys
+against each other (`_check_consistency`, e.g. gamma_1 + gamma_2 = 1, no column mapped twice).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from typing import TYPE_CHECKING, Any
+
+from slipcli.errors import ConfigError
+from slipcli.robot_schema import _Key
+
+if TYPE_CHECKING:  # robot.py imports this module; the types only annotate
+    from slipcli.robot import LogMapping, Robot
+
+_ANY_NUMBER = 1e12  # a number key without its own range: beyond this it is not physics
+# log keys naming a column: two of them naming the same column is a mistake.
+_COLUMN_KEYS = (
+    *("time", "torque_left", "torque_right", "encoder_left", "encoder_right"),
+    *("vo_x", "vo_y", "vo_yaw", "truth_x", "truth_v"),
+)
+_REQUIRED_COLUMN_KEYS = _COLUMN_KEYS[:5]
+
+
+def _column_keys(log: LogMapping) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """(required, optional) log keys naming columns, for the drive layout and torque input."""
+    required: tuple[str, ...] = _REQUIRED_COLUMN_KEYS
+    if log.drive == "single":
+        required = ("time", "motor_torque", "motor_encoder")
+    if log.torque_input == "power":
+        required += ("voltage",)
+    return required, (*_COLUMN_KEYS[5:], "imu_accel_x", "imu_gyro_z")
+
+
+def _column_names(value: str | tuple[str, ...]) -> tuple[str, ...]:
+    return (value,) if isinstance(value, str) else tuple(value)
+
+
+def _coerce(value: Any, default: Any, key: _Key, where: str) -> Any:
+    if key.check.startswith("auto_"):
+        if value == "auto":
+            return value
+        if isinstance(value, str):
+            raise ConfigError(f"{where}: expected a number or 'auto', got {value!r}")
+        key, default = dataclasses.replace(key, check=key.check[5:]), 0.0
+    if key.check == "columns":
+        names = [value] if isinstance(value, str) else value
+        if not isinstance(names, list) or not names or not all(isinstance(c, str) for c in names):
+            raise ConfigError(f"{where}: expected a column name or a list of them, got {value!r}")
+        return value if isinstance(value, str) else tuple(names)
+    if isinstance(default, str):
+        if not isinstance(value, str):
+            raise ConfigError(f"{where}: expected text, got {type(value).__name__} {value!r}")
+        if key.choices and value not in key.choices:
+            raise ConfigError(f"{where}: '{value}' is not one of: {', '.join(key.choices)}")
+        return value
+    if isinstance(value, bool) or not isinstance(value, (int, float)):
+        raise ConfigError(f"{where}: expected a number, got {type(value).__name__} {value!r}")
+    value = float(value)
+    if value != value or value in (float("inf"), float("-inf")):
+        raise ConfigError(f"{where}: expected a finite number, got {value}")
+    if key.check == "pos" and value <= 0:
+        raise ConfigError(f"{where}: must be > 0, got {value:g}")
+    if key.check == "nonneg" and value < 0:
+        raise ConfigError(f"{where}: must be >= 0, got {value:g}")
+    if key.check == "unit" and not 0 < value < 1:
+        raise ConfigError(f"{where}: must be between 0 and 1 (exclusive), got {value:g}")
+    low = key.low if key.low is not None else (None if key.high is not None else -_ANY_NUMBER)
+    high = key.high if key.high is not None else (None if key.low is not None else _ANY_NUMBER)
+    if (low is not None and value < low) or (high is not None and value > high):
+        span = key.range_text() or f"-{_ANY_NUMBER:g} .. {_ANY_NUMBER:g}"
+        raise ConfigError(f"{where}: {value:g} is outside the physical range {span}")
+    return value
+
+
+def _check_consistency(robot: Robot, where: Any) -> list[str]:
+    """Problems between keys (each key alone is already in range)."""
+    out = []
+    est, log, mcap = robot.estimator, robot.log, robot.mcap
+    if abs(est.gamma_1 + est.gamma_2 - 1.0) > 1e-9:
+        out.append(
+            f"{where('estimator', 'gamma_2')}: gamma_1 + gamma_2 must be 1 (eq. (18), (19)),"
+            f" got {est.gamma_1:g} + {est.gamma_2:g} = {est.gamma_1 + est.gamma_2:g}"
+        )
+    numbers = all(isinstance(v, float) for v in (est.sample_time_s, est.filter_tau_s))
+    if numbers and est.sample_time_s > est.filter_tau_s / 2:
+        out.append(
+            f"{where('estimator', 'sample_time_s')}: {est.sample_time_s:g} s is too coarse for"
+            f" filter_tau_s = {est.filter_tau_s:g} s (need sample_time_s <= tau/2)"
+        )
+    current = log.torque_input in ("current", "current_unsigned")
+    if current and log.torque_constant_nm_per_a <= 0:
+        out.append(
+            f"{where('log', 'torque_constant_nm_per_a')}: must be > 0 when torque_input is"
+            f" {log.torque_input}"
+        )
+    if log.torque_input == "power" and not log.voltage:
+        out.append(f"{where('log', 'voltage')}: name the voltage column for torque_input: power")
+    if log.encoder_input == "counts" and log.counts_per_rev <= 0:
+        out.append(f"{where('log', 'counts_per_rev')}: must be > 0 when encoder_input is counts")
+    required, optional = _column_keys(log)
+    for key in required:
+        names = _column_names(getattr(log, key))
+        if not names or not all(c.strip() for c in names):
+            out.append(f"{where('log', key)}: must name a column (it is required)")
+    seen: dict[str, str] = {}
+    for key in required + optional:
+        for column in _column_names(getattr(log, key)):
+            if column and column in seen:
+                out.append(
+                    f"{where('log', key)}: column '{column}' is already mapped to"
+                    f" log.{seen[column]}; each input needs its own column"
+                )
+            seen.setdefault(column, key)
+    if mcap.left_joint == mcap.right_joint:
+        out.append(
+            f"{where('mcap', 'right_joint')}: '{mcap.right_joint}' is also mcap.left_joint;"
+            f" the two driven wheels need their own joints"
+        )
+    if mcap.truth_joint and mcap.truth_joint in (mcap.left_joint, mcap.right_joint):
+        out.append(
+            f"{where('mcap', 'truth_joint')}: '{mcap.truth_joint}' is a driven wheel;"
+            f" truth needs an undriven wheel"
+        )
+    return out
