@@ -100,7 +100,7 @@ def test_unwritable_output_location(paper_log, tmp_path):
 
 
 def test_failure_mid_way_leaves_nothing(paper_log, monkeypatch):
-    import slipcli.pipeline as pipeline
+    import slipcli.pipeline.estimate as pipeline
 
     def boom(*args, **kwargs):
         raise KeyboardInterrupt
@@ -113,7 +113,7 @@ def test_failure_mid_way_leaves_nothing(paper_log, monkeypatch):
 
 
 def test_internal_error_is_one_line_unless_debug(paper_log, monkeypatch):
-    import slipcli.pipeline as pipeline
+    import slipcli.pipeline.estimate as pipeline
 
     monkeypatch.setattr(pipeline, "compute_metrics", lambda *a: 1 / 0)
     _one_line_error(run("estimate", paper_log), 1, r"internal error: ZeroDivisionError")

@@ -16,7 +16,7 @@ import pytest
 from click.testing import CliRunner
 from conftest import ROOT, SAMPLE_LOGS
 
-import slipcli.pipeline as pipeline
+import slipcli.pipeline.estimate as pipeline
 from slipcli.cli import cli
 from slipcli.errors import OutputError
 from slipcli.report.files import MARKER, atomic_dir, atomic_file
@@ -231,14 +231,14 @@ def test_atomic_dir_and_file_race(tmp_path):
 
 # Signals: a subprocess whose slow step is replaced by a sleep that first says "ready".
 _PRELUDE = """
-import os, sys, time
-import slipcli.pipeline as p
+import importlib, os, sys, time
 
 def slow(*args, **kwargs):
     open(os.path.join(os.environ["SLIPCLI_TEST_READY"], str(os.getpid())), "w").close()
     time.sleep(60)
 
-p.{name} = slow
+module, name = "{name}".rsplit(".", 1)
+setattr(importlib.import_module(f"slipcli.{{module}}"), name, slow)
 from slipcli.cli import main
 sys.argv = ["slipcli", *sys.argv[1:]]
 main()
@@ -246,7 +246,8 @@ main()
 
 
 def _interrupt(tmp_path: Path, name: str, args: list, signum: int, ready_count: int = 1):
-    """Run slipcli with `pipeline.<name>` hanging, signal it once ready; (rc, stderr, s, pids)."""
+    """Run slipcli with `slipcli.<name>` (module.function) hanging, signal it once ready;
+    (rc, stderr, s, pids)."""
     ready = tmp_path / "ready"
     ready.mkdir()
     env = {
@@ -290,10 +291,16 @@ def _alive(pid: int) -> bool:
 @pytest.mark.parametrize(
     ("command", "hang", "signum", "code", "word"),
     [
-        ("estimate", "open_log", signal.SIGTERM, 143, "terminated (SIGTERM)"),
-        ("estimate", "open_log", signal.SIGINT, 130, "interrupted (SIGINT)"),
-        ("tune-fdr", "open_log", signal.SIGTERM, 143, "terminated (SIGTERM)"),
-        ("simulate", "simulate_columns", signal.SIGINT, 130, "interrupted (SIGINT)"),
+        ("estimate", "pipeline.estimate.open_log", signal.SIGTERM, 143, "terminated (SIGTERM)"),
+        ("estimate", "pipeline.estimate.open_log", signal.SIGINT, 130, "interrupted (SIGINT)"),
+        ("tune-fdr", "pipeline.tune.open_log", signal.SIGTERM, 143, "terminated (SIGTERM)"),
+        (
+            "simulate",
+            "pipeline.simulate.simulate_columns",
+            signal.SIGINT,
+            130,
+            "interrupted (SIGINT)",
+        ),
     ],
 )
 def test_signal_ends_a_command_and_keeps_earlier_outputs(
@@ -327,7 +334,7 @@ def test_signal_ends_a_batch_and_its_workers(data, tmp_path, signum, code):
         shutil.copy(data / "run.csv", data / f"run{i}.csv")
     out = tmp_path / "results"
     rc, err, took, pids = _interrupt(
-        tmp_path, "run_estimate", ["batch", data, "--out", out, "--jobs", "2"], signum, 2
+        tmp_path, "batch.run.run_estimate", ["batch", data, "--out", out, "--jobs", "2"], signum, 2
     )
     assert rc == code, err
     assert took < 1.0  # measured 0.05-0.12 s on a busy machine

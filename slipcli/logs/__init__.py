@@ -21,6 +21,15 @@ def is_bag_dir(path: Path) -> bool:
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
+def log_stem(path: Path) -> str:
+    """A log's name without its log suffix: `run.csv.gz` -> `run` (outputs are named after it)."""
+    name = path.name
+    for suffix in sorted(SUPPORTED, key=len, reverse=True):
+        if name.lower().endswith(suffix):
+            return name[: -len(suffix)]
+    return path.stem
+
+
 def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> Log:
     """Read any supported log; every failure is a LogFormatError naming the file.
 

@@ -1,0 +1,194 @@
+"""`slipcli estimate`: read -> align -> estimate -> metrics -> report files."""
+
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from slipcli.data import Aligned
+from slipcli.errors import ConfigError
+from slipcli.estimation.run import Estimate, Method, estimate
+from slipcli.evaluation import tracks
+from slipcli.evaluation.health import check_health
+from slipcli.evaluation.metrics import (
+    baseline_tracks,
+    compute_metrics,
+    split_vo,
+    truth_on_grid,
+    vo_interval_errors,
+)
+from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_truth
+from slipcli.logs import open_log
+from slipcli.logs.align import align
+from slipcli.logs.mcap_files import mcap_sources
+from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.pipeline.common import Progress, _check_extras, _quiet, default_out_dir, provenance
+from slipcli.report import export
+from slipcli.report.files import atomic_dir, atomic_file, to_json, write_table
+from slipcli.report.markdown import report_markdown
+from slipcli.report.plots import overview_figure, path_figure
+from slipcli.robot import load_robot, render_robot, with_overrides
+
+
+@dataclass(frozen=True)
+class EstimateRun:
+    report: dict[str, Any]
+    estimate: Estimate
+    aligned: Aligned
+    out_dir: Path
+
+
+TRAJECTORY_FORMATS = ("csv", "parquet")
+TURNING_RAD = 0.1  # a run whose heading spans more than this also gets path.png
+
+
+def trajectory_columns(
+    est: Estimate, truth: dict[str, np.ndarray], start_ns: int = 0
+) -> dict[str, np.ndarray]:
+    """trajectory.csv: estimate, wheel odometry, truth and errors; rounded to 1 us, 1 um, 1e-6.
+
+    `t` is the log's own time (its first stamp plus the estimator's time). Rounding happens
+    here, once, so CSV and Parquet hold the same numbers.
+    """
+    cols = {
+        "t": est.time_s + start_ns * 1e-9,
+        "x": est.x_m,
+        "v": est.v_mps,
+        "slip_l": est.slip_l,
+        "slip_r": est.slip_r,
+        "fdr": est.fdr_n,
+        "x_wo": est.x_wo_m,
+        "v_wo": est.v_wo_mps,
+    }
+    for name in ("x_std_m", "v_std_mps"):  # the Kalman methods' 1-sigma
+        values = getattr(est, name, None)
+        if values is not None:
+            cols[name.rsplit("_", 1)[0]] = values
+    if "x_m" in truth:
+        cols.update(
+            gt_x=truth["x_m"], err_x=est.x_m - truth["x_m"], err_x_wo=est.x_wo_m - truth["x_m"]
+        )
+    if "v_mps" in truth:
+        cols.update(gt_v=truth["v_mps"], err_v=est.v_mps - truth["v_mps"])
+    if est.planar is not None:
+        # x, y, yaw: the planar pose (estimation.planar); s: the distance along the path that
+        # the longitudinal methods estimate (and err_x, gt_x score). Straight runs: x == s.
+        cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
+    out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
+    out["moving"] = est.moving.astype(np.int8)
+    return _order(out)
+
+
+def _order(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
+    """The README's column order: t, x, v, slip_l, slip_r, fdr, x_wo, v_wo, moving, the rest."""
+    head = ("t", "x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo", "moving")
+    return {**{k: cols[k] for k in head}, **{k: v for k, v in cols.items() if k not in head}}
+
+
+def run_estimate(
+    log_path: str | Path,
+    robot_path: str | Path | None = None,
+    *,
+    method: Method | str | None = None,
+    fdr_n: float | None = None,
+    out_dir: str | Path | None = None,
+    force: bool = False,
+    mcap_out: str | Path | None = None,
+    mcap_with_input: bool = False,
+    tum_out: str | Path | None = None,
+    tum_all: str | Path | None = None,
+    holdout_vo: int | None = None,
+    trajectory_format: str = "csv",
+    progress: Progress = _quiet,
+    read_options: ReadOptions = DEFAULT_OPTIONS,
+) -> EstimateRun:
+    """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
+
+    `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove; `mcap_with_input`:
+    beside a copy of the input MCAP's or bag's topics) and TUM (for evo);
+    `tum_all` a folder of TUM files, one per track the report scores; --tum is its
+    estimate.tum (`tum_block` says which track and space that is).
+    `holdout_vo` K withholds every K-th VO pose from fusion and scores every track on them.
+    `trajectory_format` csv or parquet (20x faster to write, 5x smaller).
+    """
+    if trajectory_format not in TRAJECTORY_FORMATS:
+        raise ConfigError(
+            f"--format must be one of {', '.join(TRAJECTORY_FORMATS)}, got '{trajectory_format}'"
+        )
+    if holdout_vo is not None and holdout_vo < 2:
+        raise ConfigError(f"--holdout-vo must be an integer >= 2, got {holdout_vo}")
+    log_path = Path(log_path)
+    robot = with_overrides(load_robot(robot_path), driving_resistance_n=fdr_n)
+    out = Path(out_dir) if out_dir is not None else default_out_dir(log_path)
+    inputs = [log_path] + ([Path(robot_path)] if robot_path is not None else [])
+    _check_extras(out, [Path(p) for p in (mcap_out, tum_out) if p is not None], force, inputs)
+    sources = mcap_sources(log_path, mcap_with_input, mcap_out)
+    if tum_all is not None:
+        extras = [Path(p) for p in (mcap_out, tum_out) if p is not None]
+        export.check_tum_all(out, Path(tum_all), extras, force, inputs)
+    with atomic_dir(out, force, inputs) as tmp:
+        progress("reading")
+        aligned = align(open_log(log_path, robot, read_options), robot)
+        if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
+            raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
+        fused, withheld = split_vo(aligned.vo, holdout_vo)
+        aligned = dataclasses.replace(aligned, vo=fused)
+        progress("estimating")
+        est = estimate(aligned, robot, None if method is None else Method(method))
+        progress("evaluating")
+        baselines = baseline_tracks(est, aligned, robot)
+        report = compute_metrics(est, aligned, baselines, withheld)
+        if "holdout" in report:
+            report["holdout"]["every"] = holdout_vo
+            report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
+        health = check_health(est, aligned, robot)
+        planar = planar_metrics(est, aligned, robot)
+        if planar is not None:
+            report["planar"] = planar
+        report = {
+            "log": str(log_path),
+            "start_time_s": aligned.start_ns * 1e-9,
+            **provenance(log_path, robot),
+            **report,
+            "warnings": list(aligned.warnings) + list(health.warnings),
+            "health": health.to_dict(),
+            "rates": aligned.rates,
+        }
+        along = tracks.along_tracks(est, aligned, baselines)
+        turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
+        two_d = planar is not None or turning  # --tum-all writes 2-D poses
+        planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
+        report["tum"] = tracks.tum_block(est, along, planar_files)
+        report["robot_yaml"] = render_robot(robot)
+        truth = truth_on_grid(est, aligned)
+        progress("writing")
+        write_table(
+            trajectory_columns(est, truth, aligned.start_ns),
+            tmp / f"trajectory.{trajectory_format}",
+        )
+        (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
+        markdown = report_markdown(report)  # a log name that is not UTF-8: backslash escapes
+        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
+        progress("plotting")
+        intervals = vo_interval_errors(est, aligned)
+        note = None if health.ok else f"Health check failed: {health.summary()}"
+        overview_figure(est, aligned, truth, intervals, tmp / "overview.png", note)
+        if est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD:
+            wheels = planar_tracks(est, aligned, robot)[1]
+            path_figure(
+                est, aligned, planar_truth(est, aligned), (wheels.x_m, wheels.y_m), tmp / "path.png"
+            )
+        if mcap_out is not None:
+            with atomic_file(Path(mcap_out), force, inputs) as part:
+                export.write_mcap(est, part, aligned.start_ns, copy_from=sources)
+        if tum_out is not None:
+            with atomic_file(Path(tum_out), force, inputs) as part:
+                export.write_tum_track(part, *(planar_files or along)["estimate"], aligned.start_ns)
+        if tum_all is not None:
+            with atomic_dir(Path(tum_all), force, inputs) as folder:
+                export.write_tum_all(folder, planar_files, along, aligned.start_ns)
+    return EstimateRun(report, est, aligned, out)
