@@ -181,7 +181,7 @@ def test_dask_local_cluster(runs, tmp_path):
 def quick_plots(monkeypatch):
     """The overview plot is the slowest part of a run and irrelevant here (forked workers
     inherit the patch)."""
-    import slipcli.pipeline as pipeline
+    import slipcli.pipeline.estimate as pipeline
 
     monkeypatch.setattr(pipeline, "overview_figure", lambda *a, **k: Path(a[4]).write_bytes(b"png"))
 
@@ -201,7 +201,7 @@ def test_batch_of_20_with_a_hang_a_killed_worker_and_a_corrupt_file(
     tmp_path, monkeypatch, quick_plots
 ):
     """The issue's done check: 17 ok rows, 3 error rows, a summary and exit 1."""
-    import slipcli.pipeline as pipeline
+    import slipcli.batch.run as batch_run
 
     root = tmp_path / "runs"
     root.mkdir()
@@ -210,7 +210,7 @@ def test_batch_of_20_with_a_hang_a_killed_worker_and_a_corrupt_file(
     _small_log(root / "hang.csv")
     _small_log(root / "kill.csv")
     (root / "corrupt.csv").write_bytes(b"t,torque_l\n\x00\xff\x17garbage\n")
-    real = pipeline.run_estimate
+    real = batch_run.run_estimate
 
     def faulty(log, *args, **kwargs):
         if Path(log).name == "hang.csv":
@@ -219,7 +219,7 @@ def test_batch_of_20_with_a_hang_a_killed_worker_and_a_corrupt_file(
             os.kill(os.getpid(), signal.SIGKILL)
         return real(log, *args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "run_estimate", faulty)
+    monkeypatch.setattr(batch_run, "run_estimate", faulty)
     out = tmp_path / "out"
     started = time.monotonic()
     result = run(root, "--out", out, "--jobs", "2", "--timeout", "3")
@@ -237,16 +237,16 @@ def test_batch_of_20_with_a_hang_a_killed_worker_and_a_corrupt_file(
 
 
 def test_killed_worker_with_jobs_1(runs, tmp_path, monkeypatch, quick_plots):
-    import slipcli.pipeline as pipeline
+    import slipcli.batch.run as batch_run
 
-    real = pipeline.run_estimate
+    real = batch_run.run_estimate
 
     def faulty(log, *args, **kwargs):
         if Path(log).name == "paper.csv":
             os.kill(os.getpid(), signal.SIGKILL)
         return real(log, *args, **kwargs)
 
-    monkeypatch.setattr(pipeline, "run_estimate", faulty)
+    monkeypatch.setattr(batch_run, "run_estimate", faulty)
     result = run(runs, "--out", tmp_path / "o", "--jobs", "1")
     assert result.exit_code == 1
     rows = {r["run"]: r for r in json.loads((tmp_path / "o" / "summary.json").read_text())["runs"]}
@@ -257,7 +257,7 @@ def test_killed_worker_with_jobs_1(runs, tmp_path, monkeypatch, quick_plots):
 def test_force_keeps_earlier_results_until_the_new_summary_is_written(
     runs, tmp_path, monkeypatch, quick_plots
 ):
-    import slipcli.batch as batch
+    import slipcli.batch.run as batch
 
     out = tmp_path / "o"
     assert run(runs, "--out", out).exit_code == 1  # broken.csv errors
