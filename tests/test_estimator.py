@@ -5,10 +5,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from conftest import SAMPLE_LOGS, aligned_from, robot_with_fdr, simulated
+from iso_map import error_map
 
 from slipcli.estimation import reference, sre
 from slipcli.estimation.dfo import driving_force, driving_force_reference
-from slipcli.estimation.iso import error_map
 from slipcli.estimation.run import Method, estimate
 from slipcli.evaluation.metrics import truth_on_grid
 from slipcli.logs import open_log
