@@ -4,17 +4,25 @@ from __future__ import annotations
 
 from pathlib import Path
 
-import matplotlib
-
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
+import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
+from matplotlib.figure import Figure
 
 from slipcli.data import Aligned
-from slipcli.errors import printable  # noqa: E402
-from slipcli.estimation.run import Estimate  # noqa: E402
+from slipcli.errors import printable
+from slipcli.estimation.run import Estimate
 
 MAX_POINTS = 20_000  # a long log is decimated for drawing only
+
+
+def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
+    """A figure drawn by Agg (the PNG files) and its axes, like `pyplot.subplots`.
+
+    No pyplot: importing slipcli selects no backend and registers no figure, so a user's own
+    matplotlib session is untouched and a machine without a display needs no setting."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*grid, **kwargs)
 
 
 def _stride(n: int) -> int:
@@ -128,7 +136,7 @@ def overview_figure(
     """Five stacked panels (velocity, slip, position, error, F_dr), saved as PNG.
 
     `health_note` (a failed health check) is printed in red over the figure."""
-    fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
+    fig, axes = _subplots(5, 1, figsize=(9, 12), sharex=True)
     try:
         plot_velocity(axes[0], est, truth)
         plot_slip(axes[1], est, truth)
@@ -146,14 +154,14 @@ def overview_figure(
             fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
         fig.savefig(path, dpi=90)
     finally:
-        plt.close(fig)
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
 
 def tune_figure(surface, fitted, errors, path: Path) -> None:
     """The error surface around the optimum (a curve over F_dr, or a map over F_dr and the
     second fitted parameter), and each run's position error with the fitted values."""
     names, axes, rmse = surface
-    fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 8))
+    fig, (top, bottom) = _subplots(2, 1, figsize=(9, 8))
     try:
         label = {
             "fdr_n": "a of F_dr = a + b|V| [N]"
@@ -195,7 +203,7 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
         fig.tight_layout()
         fig.savefig(path, dpi=90)
     finally:
-        plt.close(fig)
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
 
 def plot_path(
@@ -230,7 +238,7 @@ def path_figure(
     path: Path,
 ) -> None:
     """The top-down path alone, saved as PNG (path.png)."""
-    fig, ax = plt.subplots(figsize=(7, 7))
+    fig, ax = _subplots(figsize=(7, 7))
     try:
         plot_path(ax, est, aligned, truth, wheels)
         ax.grid(True, lw=0.3)
@@ -239,7 +247,7 @@ def path_figure(
         fig.tight_layout()
         fig.savefig(path, dpi=90)
     finally:
-        plt.close(fig)
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
 
 METHOD_COLORS = {"A": "tab:orange", "B": "tab:blue", "kalman": "tab:purple", "smoothed": "tab:cyan"}
@@ -254,7 +262,7 @@ def summary_figure(rows: list[dict], path: Path) -> None:
     runs = list(dict.fromkeys(r["run"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in scored)) or ["-"]
     height = 0.8 / len(methods)  # one bar per method, the group 0.8 of a run's row
-    fig, ax = plt.subplots(figsize=(9, 1.8 + max(1, len(runs)) * (0.3 + 0.25 * len(methods))))
+    fig, ax = _subplots(figsize=(9, 1.8 + max(1, len(runs)) * (0.3 + 0.25 * len(methods))))
     try:
         for j, method in enumerate(methods):
             mine = {r["run"]: r for r in scored if r["method"] == method}
@@ -295,4 +303,4 @@ def summary_figure(rows: list[dict], path: Path) -> None:
         fig.tight_layout()
         fig.savefig(path, dpi=90)
     finally:
-        plt.close(fig)
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
