@@ -43,6 +43,32 @@ def test_time_in_another_unit_suggests_time_unit(scale, declared, suggested, ste
         align(_paper_in(scale, robot), robot)
 
 
+def test_time_unit_hint_with_auto_and_fixed_filter_tau():
+    """auto tau (the default) would follow a ms log read as s to 1 Hz: refused with the hint;
+    a fixed tau refuses it as too slow for that tau, with the hint too."""
+    auto = Robot()
+    assert auto.estimator.filter_tau_s == "auto"
+    with pytest.raises(
+        LogFormatError,
+        match=r"^run.csv: sample rate 1 Hz is too low for the observer \(below 2 Hz no"
+        r" filter_tau_s is picked automatically: .*\); the time column looks like ms \(median"
+        r" step 1 ms\): set log.time_unit: ms in the robot file \(now s\)$",
+    ):
+        align(_paper_in(1e3, auto), auto)
+    fixed = dataclasses.replace(
+        auto, estimator=dataclasses.replace(auto.estimator, filter_tau_s=0.01)
+    )
+    with pytest.raises(
+        LogFormatError,
+        match=r"too low for the observer filter tau = 10 ms .*; the time column looks like ms",
+    ):
+        align(_paper_in(1e3, fixed), fixed)
+    really_slow = dataclasses.replace(
+        auto, estimator=dataclasses.replace(auto.estimator, filter_tau_s=3.0)
+    )
+    assert align(_paper_in(1e3, really_slow), really_slow).dt_s == pytest.approx(0.3)
+
+
 def test_a_bag_gets_no_time_unit_hint():
     cols = simulated(scenario="paper")
     cols["t"] = cols["t"] * 1e3
