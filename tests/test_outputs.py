@@ -158,7 +158,10 @@ def test_full_disk_is_a_named_error_and_leaves_nothing(data, monkeypatch):
     def full(*args):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
+    import slipcli.pipeline.simulate as simulate_runner
+
     monkeypatch.setattr(pipeline, "write_table", full)
+    monkeypatch.setattr(simulate_runner, "write_table", full)
     before = sorted(p.name for p in data.iterdir())
     _one_line_error(
         run("estimate", data / "run.csv"),
