@@ -1,8 +1,5 @@
 """Plots like the paper's Figs. 7-9: one function per panel, each drawing on a given `ax`.
 
-Figures are matplotlib `Figure`s saved straight to PNG (Agg), not pyplot's: no backend is
-chosen at import and no global figure list is kept.
-
 A long log is drawn as its min/max envelope (`_envelope`): per bucket of samples, the
 smallest and the largest value, in time order. With ENVELOPE_BUCKETS buckets (more than
 the panels' width in pixels) the drawn line covers the same pixels as all samples would,
@@ -14,6 +11,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from slipcli.data import Aligned
@@ -39,13 +37,23 @@ def _envelope(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     return t[index], y[index]
 
 
+def _line(ax, t: np.ndarray, y: np.ndarray, *args, **kwargs) -> None:
+    ax.plot(*_envelope(t, y), *args, **kwargs)
+
+
+def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
+    """A figure drawn by Agg (the PNG files) and its axes, like `pyplot.subplots`.
+
+    No pyplot: importing slipcli selects no backend and registers no figure, so a user's own
+    matplotlib session is untouched and a machine without a display needs no setting."""
+    fig = Figure(figsize=figsize)
+    FigureCanvasAgg(fig)
+    return fig, fig.subplots(*grid, **kwargs)
+
+
 def _stride(n: int) -> int:
     """Every k-th point of a top-down path (2-D: no envelope), at most MAX_PATH_POINTS."""
     return max(1, n // MAX_PATH_POINTS)
-
-
-def _line(ax, t: np.ndarray, y: np.ndarray, *args, **kwargs) -> None:
-    ax.plot(*_envelope(t, y), *args, **kwargs)
 
 
 def plot_velocity(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
@@ -150,70 +158,74 @@ def overview_figure(
     """Five stacked panels (velocity, slip, position, error, F_dr), saved as PNG.
 
     `health_note` (a failed health check) is printed in red over the figure."""
-    fig = Figure(figsize=(9, 12))
-    axes = fig.subplots(5, 1, sharex=True)
-    plot_velocity(axes[0], est, truth)
-    plot_slip(axes[1], est, truth)
-    plot_position(axes[2], est, truth, aligned)
-    plot_error(axes[3], est, truth, intervals)
-    plot_fdr(axes[4], est, truth)
-    for ax in axes:
-        ax.grid(True, lw=0.3)
-        if ax.get_legend_handles_labels()[0]:
-            ax.legend(loc="best", fontsize=7)
-    axes[0].set_title(f"{Path(aligned.source).name}: Estimation {est.method.value}")
-    fig.tight_layout()
-    if health_note:
-        fig.subplots_adjust(top=0.94)
-        fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
-    fig.savefig(path, dpi=90)
+    fig, axes = _subplots(5, 1, figsize=(9, 12), sharex=True)
+    try:
+        plot_velocity(axes[0], est, truth)
+        plot_slip(axes[1], est, truth)
+        plot_position(axes[2], est, truth, aligned)
+        plot_error(axes[3], est, truth, intervals)
+        plot_fdr(axes[4], est, truth)
+        for ax in axes:
+            ax.grid(True, lw=0.3)
+            if ax.get_legend_handles_labels()[0]:
+                ax.legend(loc="best", fontsize=7)
+        axes[0].set_title(f"{Path(aligned.source).name}: Estimation {est.method.value}")
+        fig.tight_layout()
+        if health_note:
+            fig.subplots_adjust(top=0.94)
+            fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
+        fig.savefig(path, dpi=90)
+    finally:
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
 
 def tune_figure(surface, fitted, errors, path: Path) -> None:
     """The error surface around the optimum (a curve over F_dr, or a map over F_dr and the
     second fitted parameter), and each run's position error with the fitted values."""
     names, axes, rmse = surface
-    fig = Figure(figsize=(9, 8))
-    top, bottom = fig.subplots(2, 1)
-    label = {
-        "fdr_n": "a of F_dr = a + b|V| [N]"
-        if "speed_coeff_ns_per_m" in fitted.names
-        else "F_dr [N]",
-        "speed_coeff_ns_per_m": "b of F_dr = a + b|V| [N s/m]",
-        "torque_scale": "torque_scale [-]",
-    }
-    if len(axes) == 1:
-        top.plot(axes[0], rmse, "b.-", lw=1)
-        top.axvline(fitted.params[0], color="k", lw=0.8)
-        top.axvspan(fitted.low[0], fitted.high[0], color="0.85", label="95 % interval")
-        top.set_ylabel("position RMSE, all runs [m]")
-        top.legend(fontsize=7)
-    else:
-        j = fitted.names.index(names[1])
-        levels = np.quantile(rmse, np.linspace(0, 1, 15))
-        mesh = top.contourf(axes[0], axes[1], rmse, levels=np.unique(levels), cmap="viridis")
-        fig.colorbar(mesh, ax=top, label="position RMSE, all runs [m]")
-        top.plot(fitted.params[0], fitted.params[j], "r+", ms=12, label="fit")
-        top.plot(
-            [fitted.low[0], fitted.high[0], fitted.high[0], fitted.low[0], fitted.low[0]],
-            [fitted.low[j], fitted.low[j], fitted.high[j], fitted.high[j], fitted.low[j]],
-            "r-",
-            lw=0.8,
-            label="95 % intervals",
-        )
-        top.set_ylabel(label[names[1]])
-        top.legend(fontsize=7)
-    top.set_xlabel(label["fdr_n"])
-    for t, err, name in errors:
-        bottom.plot(t, err, lw=0.8, label=Path(name).name)
-    bottom.axhline(0.0, color="0.6", lw=0.5)
-    bottom.set_xlabel("time [s]")
-    bottom.set_ylabel("position error with fit [m]")
-    bottom.legend(fontsize=7)
-    for ax in (top, bottom):
-        ax.grid(True, lw=0.3)
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig, (top, bottom) = _subplots(2, 1, figsize=(9, 8))
+    try:
+        label = {
+            "fdr_n": "a of F_dr = a + b|V| [N]"
+            if "speed_coeff_ns_per_m" in fitted.names
+            else "F_dr [N]",
+            "speed_coeff_ns_per_m": "b of F_dr = a + b|V| [N s/m]",
+            "torque_scale": "torque_scale [-]",
+        }
+        if len(axes) == 1:
+            top.plot(axes[0], rmse, "b.-", lw=1)
+            top.axvline(fitted.params[0], color="k", lw=0.8)
+            top.axvspan(fitted.low[0], fitted.high[0], color="0.85", label="95 % interval")
+            top.set_ylabel("position RMSE, all runs [m]")
+            top.legend(fontsize=7)
+        else:
+            j = fitted.names.index(names[1])
+            levels = np.quantile(rmse, np.linspace(0, 1, 15))
+            mesh = top.contourf(axes[0], axes[1], rmse, levels=np.unique(levels), cmap="viridis")
+            fig.colorbar(mesh, ax=top, label="position RMSE, all runs [m]")
+            top.plot(fitted.params[0], fitted.params[j], "r+", ms=12, label="fit")
+            top.plot(
+                [fitted.low[0], fitted.high[0], fitted.high[0], fitted.low[0], fitted.low[0]],
+                [fitted.low[j], fitted.low[j], fitted.high[j], fitted.high[j], fitted.low[j]],
+                "r-",
+                lw=0.8,
+                label="95 % intervals",
+            )
+            top.set_ylabel(label[names[1]])
+            top.legend(fontsize=7)
+        top.set_xlabel(label["fdr_n"])
+        for t, err, name in errors:
+            bottom.plot(t, err, lw=0.8, label=Path(name).name)
+        bottom.axhline(0.0, color="0.6", lw=0.5)
+        bottom.set_xlabel("time [s]")
+        bottom.set_ylabel("position error with fit [m]")
+        bottom.legend(fontsize=7)
+        for ax in (top, bottom):
+            ax.grid(True, lw=0.3)
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
 
 def plot_path(
@@ -248,14 +260,16 @@ def path_figure(
     path: Path,
 ) -> None:
     """The top-down path alone, saved as PNG (path.png)."""
-    fig = Figure(figsize=(7, 7))
-    ax = fig.subplots()
-    plot_path(ax, est, aligned, truth, wheels)
-    ax.grid(True, lw=0.3)
-    ax.legend(loc="best", fontsize=7)
-    ax.set_title(f"{Path(aligned.source).name}: path, Estimation {est.method.value}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig, ax = _subplots(figsize=(7, 7))
+    try:
+        plot_path(ax, est, aligned, truth, wheels)
+        ax.grid(True, lw=0.3)
+        ax.legend(loc="best", fontsize=7)
+        ax.set_title(f"{Path(aligned.source).name}: path, Estimation {est.method.value}")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
 
 METHOD_COLORS = {"A": "tab:orange", "B": "tab:blue", "kalman": "tab:purple", "smoothed": "tab:cyan"}
@@ -270,43 +284,45 @@ def summary_figure(rows: list[dict], path: Path) -> None:
     runs = list(dict.fromkeys(r["run"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in scored)) or ["-"]
     height = 0.8 / len(methods)  # one bar per method, the group 0.8 of a run's row
-    fig = Figure(figsize=(9, 1.8 + max(1, len(runs)) * (0.3 + 0.25 * len(methods))))
-    ax = fig.subplots()
-    for j, method in enumerate(methods):
-        mine = {r["run"]: r for r in scored if r["method"] == method}
-        y = np.array([i for i, run in enumerate(runs) if run in mine], dtype=float)
-        y += (j - (len(methods) - 1) / 2) * height
-        picked = [mine[run] for run in runs if run in mine]
-        if not picked:
-            continue
-        color = METHOD_COLORS.get(method, "tab:gray")
-        ax.barh(y, [r["rmse_m"] for r in picked], height=height * 0.9, color=color,
-                label=f"{method}")  # fmt: skip
-        base = [(yy, r["baseline_rmse_m"]) for yy, r in zip(y, picked, strict=True)
-                if r.get("baseline_rmse_m") is not None]  # fmt: skip
-        if base:
-            ax.plot(*zip(*[(b, yy) for yy, b in base], strict=True), "D", color="k", ms=4,
-                    label="best fair baseline" if j == 0 else None)  # fmt: skip
-        wo = [(r["wo_rmse_m"], yy) for yy, r in zip(y, picked, strict=True)
-              if r.get("wo_rmse_m") is not None]  # fmt: skip
-        if wo:
-            ax.plot(*zip(*wo, strict=True), "x", color="0.45", ms=5,
-                    label="wheel odometry" if j == 0 else None)  # fmt: skip
-    labels = [printable(run) if any(r["run"] == run for r in scored)
-              else f"{printable(run)} (not scored)" for run in runs]  # fmt: skip
-    ax.set_yticks(range(len(runs)), labels, fontsize=8)
-    ax.invert_yaxis()
-    if scored:
-        ax.set_xscale("log")
-        keys = ("rmse_m", "baseline_rmse_m", "wo_rmse_m")
-        values = [r[k] for r in scored for k in keys if r.get(k) is not None and r[k] > 0]
-        ax.set_xlim(min(values) / 2, max(values) * 1.5)  # bars from 0 start at the edge
-        ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
-    else:
-        ax.text(0.5, 0.5, "no run has truth or withheld VO poses", ha="center",
-                transform=ax.transAxes)  # fmt: skip
-    ax.set_xlabel("position rmse [m] (log scale): vs truth, else at withheld VO poses")
-    ax.grid(True, axis="x", which="both", lw=0.3)
-    ax.set_title("slipcli batch: position rmse per run, by method")
-    fig.tight_layout()
-    fig.savefig(path, dpi=90)
+    fig, ax = _subplots(figsize=(9, 1.8 + max(1, len(runs)) * (0.3 + 0.25 * len(methods))))
+    try:
+        for j, method in enumerate(methods):
+            mine = {r["run"]: r for r in scored if r["method"] == method}
+            y = np.array([i for i, run in enumerate(runs) if run in mine], dtype=float)
+            y += (j - (len(methods) - 1) / 2) * height
+            picked = [mine[run] for run in runs if run in mine]
+            if not picked:
+                continue
+            color = METHOD_COLORS.get(method, "tab:gray")
+            ax.barh(y, [r["rmse_m"] for r in picked], height=height * 0.9, color=color,
+                    label=f"{method}")  # fmt: skip
+            base = [(yy, r["baseline_rmse_m"]) for yy, r in zip(y, picked, strict=True)
+                    if r.get("baseline_rmse_m") is not None]  # fmt: skip
+            if base:
+                ax.plot(*zip(*[(b, yy) for yy, b in base], strict=True), "D", color="k", ms=4,
+                        label="best fair baseline" if j == 0 else None)  # fmt: skip
+            wo = [(r["wo_rmse_m"], yy) for yy, r in zip(y, picked, strict=True)
+                  if r.get("wo_rmse_m") is not None]  # fmt: skip
+            if wo:
+                ax.plot(*zip(*wo, strict=True), "x", color="0.45", ms=5,
+                        label="wheel odometry" if j == 0 else None)  # fmt: skip
+        labels = [printable(run) if any(r["run"] == run for r in scored)
+                  else f"{printable(run)} (not scored)" for run in runs]  # fmt: skip
+        ax.set_yticks(range(len(runs)), labels, fontsize=8)
+        ax.invert_yaxis()
+        if scored:
+            ax.set_xscale("log")
+            keys = ("rmse_m", "baseline_rmse_m", "wo_rmse_m")
+            values = [r[k] for r in scored for k in keys if r.get(k) is not None and r[k] > 0]
+            ax.set_xlim(min(values) / 2, max(values) * 1.5)  # bars from 0 start at the edge
+            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+        else:
+            ax.text(0.5, 0.5, "no run has truth or withheld VO poses", ha="center",
+                    transform=ax.transAxes)  # fmt: skip
+        ax.set_xlabel("position rmse [m] (log scale): vs truth, else at withheld VO poses")
+        ax.grid(True, axis="x", which="both", lw=0.3)
+        ax.set_title("slipcli batch: position rmse per run, by method")
+        fig.tight_layout()
+        fig.savefig(path, dpi=90)
+    finally:
+        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
