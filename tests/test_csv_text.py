@@ -12,7 +12,7 @@ import pytest
 from slipcli.evaluation.metrics import truth_on_grid
 from slipcli.pipeline import run_estimate, trajectory_columns
 from slipcli.report import csv_text
-from slipcli.report.csv_text import LIMIT, write_csv_text
+from slipcli.report.csv_text import LIMIT, round_micro, write_csv_text
 from slipcli.report.files import write_table
 
 
@@ -79,3 +79,16 @@ def test_trajectory_of_a_sample_log_is_what_pyarrow_writes(tmp_path):
     truth = truth_on_grid(run.estimate, run.aligned)
     columns = trajectory_columns(run.estimate, truth, run.aligned.start_ns)
     assert text == _arrow_text(columns)
+
+
+def test_round_micro_is_numpys_round_bit_for_bit():
+    rng = np.random.default_rng(3)
+    values = np.concatenate([
+        rng.normal(size=50_000) * 10.0 ** rng.integers(-9, 12, 50_000),
+        (np.arange(-2000, 2000) + 0.5) * 1e-6,  # halves: rint rounds them to even
+        [0.0, -0.0, -4e-7, np.nan, np.inf, -np.inf, 1.7e9 + 0.1234565, 2.0**60],
+    ])  # fmt: skip
+    expected = np.round(values, 6) + 0.0
+    got = round_micro(values)
+    assert got.tobytes() == expected.tobytes()  # also the NaN and the sign of zero
+    assert not np.signbit(round_micro(np.array([-4e-7, -0.0]))).any()

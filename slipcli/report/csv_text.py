@@ -27,6 +27,20 @@ CHUNK_ROWS = 65_536
 CELL_BYTES = 20  # sign, 10 integer digits, point, 6 fraction digits, comma (and room)
 
 
+def round_micro(values: np.ndarray) -> np.ndarray:
+    """`np.round(values, 6) + 0.0` (no -0.0) in one compiled pass, bit for bit: numpy rounds
+    to decimals as rint(v * 10**6) / 10**6, and so does this (tests compare them)."""
+    out = np.empty(np.shape(values))
+    _round_micro(np.ascontiguousarray(values, dtype=float).ravel(), out.reshape(-1))
+    return out
+
+
+@compiled
+def _round_micro(values, out):
+    for k in range(values.size):
+        out[k] = np.rint(values[k] * 1e6) / 1e6 + 0.0
+
+
 def _header(names: list[str]) -> bytes:
     """pyarrow's header line: every name quoted, quotes inside doubled."""
     return (",".join('"' + name.replace('"', '""') + '"' for name in names) + "\n").encode()
