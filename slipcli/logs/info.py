@@ -17,6 +17,7 @@ import pyarrow as pa
 
 from slipcli.errors import LogFormatError
 from slipcli.logs.convert import (
+    _TIME_SCALE,
     optional_columns,
     relative_time,
     required_columns,
@@ -275,6 +276,8 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
                 duration_s=float(time_s[-1]),
                 rate_hz=float(1 / np.median(np.diff(time_s))) if time_s[-1] > 0 else 0.0,
             )
+            if time_s[-1] > 0:
+                info["note"] = time_unit_note(float(np.median(np.diff(time_s))), m.time_unit)
         else:
             time_s = None
     inputs: dict[str, dict[str, Any]] = {
@@ -320,7 +323,7 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
     from slipcli.logs.rosbags_reader import is_rosbags_input
 
     if (path.is_file() or is_bag_dir(path)) and is_rosbags_input(path):
-        return rosbag_info(path, robot)
+        return with_dates(rosbag_info(path, robot))
     if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
         return with_dates(bag_info(path, robot, options))
     if path.is_dir() or not path.name.lower().endswith(SUPPORTED):
@@ -333,6 +336,27 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
         raise LogFormatError(f"{path}: cannot read: {str(exc).splitlines()[0]}") from None
 
 
+# A wheel logger's median step lies within these (10 kHz .. 2 Hz); outside, the time column
+# is likely in another unit than log.time_unit says.
+_PLAUSIBLE_STEP_S = (1e-4, 0.5)
+
+
+def time_unit_note(median_step_s: float, declared: str) -> str | None:
+    """A hint to set log.time_unit when the median step is implausible in the declared unit
+    and plausible in another (the hint `estimate` gives when it refuses such a log)."""
+    low, high = _PLAUSIBLE_STEP_S
+    if low <= median_step_s <= high:
+        return None
+    for unit, scale in _TIME_SCALE.items():
+        step_s = median_step_s * scale / _TIME_SCALE[declared]
+        if unit != declared and low <= step_s <= high:
+            return (
+                f"the time column looks like {unit} (median step {step_s * 1e3:.3g} ms):"
+                f" set log.time_unit: {unit} in the robot file (now {declared})"
+            )
+    return None
+
+
 EPOCH_FROM_S = 1e8  # stamps from 1973 on are dates (epoch seconds); smaller: time since start
 
 
@@ -342,7 +366,10 @@ def iso_utc(seconds: float) -> str | None:
 
     if not np.isfinite(seconds) or seconds < EPOCH_FROM_S:
         return None
-    stamp = datetime.datetime.fromtimestamp(round(seconds, 6), datetime.timezone.utc)
+    try:
+        stamp = datetime.datetime.fromtimestamp(round(seconds, 6), datetime.timezone.utc)
+    except (OverflowError, OSError, ValueError):  # past year 9999: not a date in seconds
+        return None
     return stamp.isoformat(timespec="microseconds").replace("+00:00", "Z")
 
 

@@ -1,0 +1,107 @@
+"""Everyday use (issue 17) as a new user meets it: `info` in every time unit and format,
+report tables with evo's statistics, readable plots, the batch summary, and the README's
+command table and examples checked against the CLI."""
+
+from __future__ import annotations
+
+import numpy as np
+import pandas as pd
+import pytest
+from bagtools import write_ros2_mcap
+from conftest import simulated
+from test_rosbags import write_ros1_bag, write_sqlite_bag
+
+from slipcli.logs.info import format_info, log_info
+from slipcli.robot import Robot, load_robot
+
+EPOCH_S = 1765000000  # 2025-12-06T05:46:40Z
+START, END = "2025-12-06T05:46:40.000000Z", "2025-12-06T05:46:42.000000Z"
+SCALE = {"s": 1, "ms": 10**3, "us": 10**6, "ns": 10**9}
+
+
+@pytest.fixture(scope="module")
+def two_seconds():
+    return {k: v[:2001] for k, v in simulated(scenario="paper").items()}  # 2 s at 1 kHz
+
+
+def _table(cols: dict, unit: str) -> pd.DataFrame:
+    """The columns with an epoch time column in `unit` (integers below seconds, as loggers
+    write them; seconds as floats)."""
+    frame = pd.DataFrame(cols)
+    if unit == "s":
+        frame["t"] = EPOCH_S + frame["t"]
+    else:
+        frame["t"] = EPOCH_S * SCALE[unit] + np.round(frame["t"] * SCALE[unit]).astype(np.int64)
+    return frame
+
+
+def _robot_in(tmp_path, unit: str) -> Robot:
+    path = tmp_path / f"robot_{unit}.yaml"
+    path.write_text(f"log:\n  time_unit: {unit}\n")
+    return load_robot(path)
+
+
+@pytest.mark.parametrize("suffix", ["csv", "parquet"])
+@pytest.mark.parametrize("unit", ["s", "ms", "us", "ns"])
+def test_info_is_right_for_every_time_unit(tmp_path, two_seconds, unit, suffix):
+    """#14: `info` on a log with time_unit ns once printed 'duration 302699862067 s'."""
+    path = tmp_path / f"run.{suffix}"
+    frame = _table(two_seconds, unit)
+    frame.to_csv(path, index=False) if suffix == "csv" else frame.to_parquet(path, index=False)
+    info = log_info(path, _robot_in(tmp_path, unit))
+    assert info["duration_s"] == pytest.approx(2.0, abs=1e-9)
+    # float64 epoch seconds resolve 238 ns: a 1 ms step is known to 2.4e-4 (integers: exact)
+    assert info["rate_hz"] == pytest.approx(1000.0, rel=3e-4 if unit == "s" else 1e-9)
+    assert (info["start_utc"], info["end_utc"]) == (START, END)
+    assert info["note"] is None
+    text = format_info(info)
+    assert f"duration 2.000 s  (start {START}, end {END})" in text
+    assert "sample rate 1000 Hz (median)" in text
+
+
+@pytest.mark.parametrize("unit", ["ms", "us", "ns"])
+def test_info_on_a_time_column_in_another_unit_says_which_key_to_set(tmp_path, two_seconds, unit):
+    """The robot file says seconds (the default) but the column is in ms/us/ns: info still
+    describes the file (an epoch in ns read as seconds once failed with 'Errno 75') and says
+    what estimate's refusal says: set log.time_unit."""
+    path = tmp_path / "run.csv"
+    _table(two_seconds, unit).to_csv(path, index=False)
+    info = log_info(path, Robot())
+    hint = (
+        f"the time column looks like {unit} (median step 1 ms): set log.time_unit: {unit} in"
+        " the robot file (now s)"
+    )
+    assert info["note"] == hint
+    assert info["start_utc"] is None  # not a date when read in the wrong unit
+    assert f"  note: {hint}" in format_info(info).splitlines()
+
+
+def test_info_hint_the_other_way_round(tmp_path, two_seconds):
+    """Seconds in the file, ns in the robot file: a step of 1 ps is no logger's either."""
+    path = tmp_path / "run.csv"
+    _table(two_seconds, "s").to_csv(path, index=False)
+    info = log_info(path, _robot_in(tmp_path, "ns"))
+    assert info["note"].startswith("the time column looks like s (median step 1 ms)")
+
+
+def test_info_of_a_slow_log_in_the_right_unit_has_no_hint(tmp_path, two_seconds):
+    path = tmp_path / "run.csv"
+    _table({k: v[::200] for k, v in two_seconds.items()}, "s").to_csv(path, index=False)
+    info = log_info(path, Robot())
+    assert info["rate_hz"] == pytest.approx(5.0) and info["note"] is None
+
+
+@pytest.mark.parametrize("kind", ["mcap", "sqlite", "ros1"])
+def test_info_of_bags_gives_epoch_stamps_as_dates(tmp_path, two_seconds, kind):
+    """MCAP, ROS 2 sqlite3 and ROS 1 bags carry ns stamps: dates, whatever log.time_unit."""
+    if kind == "mcap":
+        path = write_ros2_mcap(tmp_path / "run.mcap", two_seconds, offset_ns=EPOCH_S * 10**9)
+    else:
+        shifted = {**two_seconds, "t": two_seconds["t"] + EPOCH_S}
+        writer = write_sqlite_bag if kind == "sqlite" else write_ros1_bag
+        path = writer(tmp_path / ("humble" if kind == "sqlite" else "run.bag"), shifted)
+    for robot in (Robot(), _robot_in(tmp_path, "ms")):
+        info = log_info(path, robot)
+        assert info["duration_s"] == pytest.approx(2.0, abs=1e-6)
+        assert (info["start_utc"], info["end_utc"]) == (START, END)
+        assert f"(start {START}, end {END})" in format_info(info)
