@@ -105,3 +105,77 @@ def test_info_of_bags_gives_epoch_stamps_as_dates(tmp_path, two_seconds, kind):
         assert info["duration_s"] == pytest.approx(2.0, abs=1e-6)
         assert (info["start_utc"], info["end_utc"]) == (START, END)
         assert f"(start {START}, end {END})" in format_info(info)
+
+
+# ---- report.md: evo's six statistics for every error, and where the numbers came from --
+
+
+@pytest.fixture(scope="module")
+def paper_run(tmp_path_factory):
+    """Estimation B on paper.csv with truth and every 3rd VO pose withheld: every block."""
+    import shutil
+
+    from conftest import SAMPLE_LOGS
+
+    from slipcli.pipeline import run_estimate
+
+    root = tmp_path_factory.mktemp("paper")
+    shutil.copy(SAMPLE_LOGS / "paper.csv", root / "paper.csv")
+    result = run_estimate(root / "paper.csv", out_dir=root / "out", holdout_vo=3)
+    return root, result
+
+
+def _md_table(md: str, heading: str) -> tuple[list[str], dict[str, list[str]]]:
+    """The header and rows (by first cell) of the first table after `## heading`."""
+    lines = md[md.index(f"## {heading}") :].splitlines()
+    cut = next(i for i, line in enumerate(lines[1:]) if line.startswith("|"))
+    rows = []
+    for line in lines[1 + cut :]:
+        if not line.startswith("|"):
+            break
+        rows.append([c.strip() for c in line.strip("|").split("|")])
+    return rows[0], {r[0]: r[1:] for r in rows[2:]}
+
+
+BLOCK_TITLES = {
+    "position": ("Position error vs truth", "m"),
+    "holdout": ("Position error at withheld VO poses", "m"),
+    "velocity": ("Velocity error vs truth", "mps"),
+    "vo_intervals": ("Drift between consecutive VO poses", "m"),
+}
+
+
+def test_report_md_shows_evos_six_statistics_for_every_error(paper_run):
+    import json
+
+    from slipcli.report.markdown import fmt
+
+    root, _ = paper_run
+    report = json.loads((root / "out" / "report.json").read_text())
+    md = (root / "out" / "report.md").read_text()
+    stats = ["rmse", "mean", "median", "std", "min", "max"]
+    for key, (title, unit) in BLOCK_TITLES.items():
+        head, rows = _md_table(md, title)
+        assert head[1:7] == stats, (key, head)
+        assert len(rows) == len(report[key]["tracks"])
+        for name, values in report[key]["tracks"].items():
+            label = "estimate (B)" if name == "estimate" else name
+            assert rows[label][:6] == [fmt(values[f"{s}_{unit}"]) for s in stats], (key, name)
+    head, rows = _md_table(md, "Slip ratio error vs truth")
+    assert head == ["wheel", *stats]
+    for side in ("left", "right"):
+        assert rows[side] == [fmt(report["slip"][side][f"{s}_ratio"]) for s in stats]
+
+
+def test_report_md_names_version_date_input_checksum_and_robot_file(paper_run):
+    import hashlib
+    import json
+
+    root, _ = paper_run
+    report = json.loads((root / "out" / "report.json").read_text())
+    digest = hashlib.sha256((root / "paper.csv").read_bytes()).hexdigest()
+    assert report["input_sha256"] == digest
+    head = (root / "out" / "report.md").read_text().split("\n## ")[0].splitlines()
+    assert f"- slipcli {report['slipcli_version']}, {report['created_utc']}" in head
+    assert f"- input SHA-256: {digest}" in head
+    assert "- robot file: <built-in>" in head

@@ -22,12 +22,14 @@ METHOD_INFO = {
     "kalman": "Kalman filter of the force model with wheel speed and VO (causal)",
     "smoothed": "RTS smoother of the kalman filter (offline: uses the future)",
 }
+# evo's statistics of |error|, shown for every error in report.md (report.json holds them too)
+EVO_STATS = ("rmse", "mean", "median", "std", "min", "max")
 # (report key, title, unit, statistics shown)
 BLOCKS = (
-    ("position", "Position error vs truth", "m", ("rmse", "mean", "median", "std", "max")),
-    ("holdout", "Position error at withheld VO poses", "m", ("rmse", "mean", "median", "max")),
-    ("velocity", "Velocity error vs truth", "mps", ("rmse", "mean", "max")),
-    ("vo_intervals", "Drift between consecutive VO poses", "m", ("rmse", "mean", "max")),
+    ("position", "Position error vs truth", "m", EVO_STATS),
+    ("holdout", "Position error at withheld VO poses", "m", EVO_STATS),
+    ("velocity", "Velocity error vs truth", "mps", EVO_STATS),
+    ("vo_intervals", "Drift between consecutive VO poses", "m", EVO_STATS),
 )
 
 
@@ -66,6 +68,7 @@ def report_markdown(report: dict[str, Any]) -> str:
         f"- distance travelled: {fmt(report['distance_m'])} m",
         f"- reference: {report['reference'] or 'none (use --holdout-vo K to score VO methods)'}",
         f"- F_dr_hat: {fdr_line(report['fdr'])}",
+        *provenance_lines(report),
         "",
     ]
     for key, title, unit, stats in BLOCKS:
@@ -97,12 +100,13 @@ def report_markdown(report: dict[str, Any]) -> str:
         if "best_baseline" in block:
             lines += [comparison_line(block, method) + ".", ""]
     if report.get("slip"):
-        lines += ["## Slip ratio error vs truth (while moving)", "", "| wheel | rmse | max |"]
-        lines.append("|---|---|---|")
+        lines += ["## Slip ratio error vs truth (while moving) [-]", ""]
+        lines += [f"Reference: {report['slip'].get('reference', 'truth')}.", ""]
+        lines += ["| wheel | " + " | ".join(EVO_STATS) + " |", "|---" * (len(EVO_STATS) + 1) + "|"]
         for side, stats in report["slip"].items():
-            if side == "reference":
-                continue
-            lines.append(f"| {side} | {fmt(stats['rmse_ratio'])} | {fmt(stats['max_ratio'])} |")
+            if side != "reference":
+                cells = [fmt(stats.get(f"{k}_ratio")) for k in EVO_STATS]
+                lines.append(f"| {side} | " + " | ".join(cells) + " |")
         lines.append("")
     tum = report.get("tum")
     if tum:  # what --tum / --tum-all hold, and how it scores
@@ -115,6 +119,18 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
     lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
     return "\n".join(lines)
+
+
+def provenance_lines(report: dict[str, Any]) -> list[str]:
+    """Which slipcli, when, on which input (SHA-256) and with which robot file."""
+    lines = []
+    if report.get("slipcli_version"):
+        lines.append(f"- slipcli {report['slipcli_version']}, {report.get('created_utc', '')}")
+    if report.get("input_sha256"):
+        lines.append(f"- input SHA-256: {report['input_sha256']}")
+    if report.get("robot_file"):
+        lines.append(f"- robot file: {report['robot_file']}")
+    return lines
 
 
 def health_lines(report: dict[str, Any]) -> list[str]:
