@@ -4,6 +4,8 @@ command table and examples checked against the CLI."""
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pandas as pd
 import pytest
@@ -121,8 +123,29 @@ def paper_run(tmp_path_factory):
 
     root = tmp_path_factory.mktemp("paper")
     shutil.copy(SAMPLE_LOGS / "paper.csv", root / "paper.csv")
-    result = run_estimate(root / "paper.csv", out_dir=root / "out", holdout_vo=3)
+    with pytest.MonkeyPatch.context() as mp:
+        _record_figures(mp)
+        result = run_estimate(root / "paper.csv", out_dir=root / "out", holdout_vo=3)
     return root, result
+
+
+SAVED: dict[str, list[tuple[str, float]]] = {}  # PNG name -> (text, size in px) as written
+
+
+def _record_figures(mp) -> None:
+    """Wrap Figure.savefig to note every visible text's size in pixels at the written dpi."""
+    from matplotlib.figure import Figure
+    from matplotlib.text import Text
+
+    original = Figure.savefig
+
+    def savefig(fig, path, *args, dpi=None, **kwargs):
+        fig.canvas.draw()  # legends and ticks exist once drawn
+        texts = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
+        SAVED[Path(path).name] = [(t.get_text(), t.get_fontsize() * dpi / 72) for t in texts]
+        return original(fig, path, *args, dpi=dpi, **kwargs)
+
+    mp.setattr(Figure, "savefig", savefig)
 
 
 def _md_table(md: str, heading: str) -> tuple[list[str], dict[str, list[str]]]:
@@ -179,3 +202,50 @@ def test_report_md_names_version_date_input_checksum_and_robot_file(paper_run):
     assert f"- slipcli {report['slipcli_version']}, {report['created_utc']}" in head
     assert f"- input SHA-256: {digest}" in head
     assert "- robot file: <built-in>" in head
+
+
+# ---- plots: readable at the size they are written -----------------------------------------
+
+MIN_TEXT_PX = 10  # 8 pt at the 90 dpi the PNGs are written at; legends were 7 pt (8.75 px)
+
+
+def _assert_readable(name: str) -> None:
+    small = [(text, round(px, 2)) for text, px in SAVED[name] if px < MIN_TEXT_PX]
+    assert SAVED[name] and not small, (name, small)
+
+
+def test_overview_text_is_readable_and_the_off_scale_note_sits_over_the_line(paper_run):
+    from PIL import Image
+
+    root, _ = paper_run
+    _assert_readable("overview.png")
+    texts = [text for text, _ in SAVED["overview.png"]]
+    assert any(t.startswith("wheel odometry off scale (max |error| ") for t in texts)
+    assert Image.open(root / "out" / "overview.png").size == (810, 1080)
+
+
+def test_path_tune_and_summary_figures_are_readable(paper_run, tmp_path, monkeypatch):
+    from types import SimpleNamespace
+
+    from slipcli.report.plots import path_figure, summary_figure, tune_figure
+
+    _record_figures(monkeypatch)
+    _, result = paper_run
+    est = result.estimate
+    path_figure(est, result.aligned, None, (est.x_wo_m, 0 * est.x_wo_m), tmp_path / "path.png")
+    _assert_readable("path.png")
+    fit = SimpleNamespace(
+        names=("fdr_n", "speed_coeff_ns_per_m"),
+        params=np.array([16.0, 10.0]),
+        low=np.array([15.9, 9.6]),
+        high=np.array([16.1, 10.4]),
+    )
+    grid = (np.linspace(15, 17, 9), np.linspace(8, 12, 7))
+    surface = (fit.names, grid, np.add.outer(grid[1] - 10, grid[0] - 16) ** 2 + 0.01)
+    errors = [(est.time_s, est.x_m - est.x_wo_m, "run.csv")]
+    tune_figure(surface, fit, errors, tmp_path / "tune.png")
+    _assert_readable("tune.png")
+    row = {"run": "run.csv", "method": "B", "rmse_m": 0.007, "baseline_rmse_m": 0.017}
+    rows = [row, {**row, "method": "A", "rmse_m": 0.02, "wo_rmse_m": 0.16}]
+    summary_figure(rows, tmp_path / "summary.png")
+    _assert_readable("summary.png")

@@ -13,6 +13,8 @@ from slipcli.errors import printable
 from slipcli.estimation.run import Estimate
 
 MAX_POINTS = 20_000  # a long log is decimated for drawing only
+DPI = 90  # every PNG is written at this resolution
+SMALL_PT = 8  # the smallest text (legends, notes): 10 px at DPI, readable at the written size
 
 
 def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
@@ -90,8 +92,10 @@ def _scale_to(ax, main: np.ndarray, other: np.ndarray, other_name: str, unit: st
             f"{other_name} off scale (max |error| {rest:.3g} {unit})",
             transform=ax.transAxes,
             va="top",
-            fontsize=7,
+            fontsize=SMALL_PT,
             color="tab:red",
+            bbox={"facecolor": "white", "edgecolor": "none", "alpha": 0.8, "pad": 1.5},
+            zorder=5,  # over the clipped line it describes
         )
 
 
@@ -146,13 +150,13 @@ def overview_figure(
         for ax in axes:
             ax.grid(True, lw=0.3)
             if ax.get_legend_handles_labels()[0]:
-                ax.legend(loc="best", fontsize=7)
+                ax.legend(loc="best", fontsize=SMALL_PT)
         axes[0].set_title(f"{Path(aligned.source).name}: Estimation {est.method.value}")
         fig.tight_layout()
         if health_note:
             fig.subplots_adjust(top=0.94)
             fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
-        fig.savefig(path, dpi=90)
+        fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
@@ -175,7 +179,7 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
             top.axvline(fitted.params[0], color="k", lw=0.8)
             top.axvspan(fitted.low[0], fitted.high[0], color="0.85", label="95 % interval")
             top.set_ylabel("position RMSE, all runs [m]")
-            top.legend(fontsize=7)
+            top.legend(fontsize=SMALL_PT)
         else:
             j = fitted.names.index(names[1])
             levels = np.quantile(rmse, np.linspace(0, 1, 15))
@@ -190,18 +194,18 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
                 label="95 % intervals",
             )
             top.set_ylabel(label[names[1]])
-            top.legend(fontsize=7)
+            top.legend(fontsize=SMALL_PT)
         top.set_xlabel(label["fdr_n"])
         for t, err, name in errors:
             bottom.plot(t, err, lw=0.8, label=Path(name).name)
         bottom.axhline(0.0, color="0.6", lw=0.5)
         bottom.set_xlabel("time [s]")
         bottom.set_ylabel("position error with fit [m]")
-        bottom.legend(fontsize=7)
+        bottom.legend(fontsize=SMALL_PT)
         for ax in (top, bottom):
             ax.grid(True, lw=0.3)
         fig.tight_layout()
-        fig.savefig(path, dpi=90)
+        fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
@@ -242,10 +246,10 @@ def path_figure(
     try:
         plot_path(ax, est, aligned, truth, wheels)
         ax.grid(True, lw=0.3)
-        ax.legend(loc="best", fontsize=7)
+        ax.legend(loc="best", fontsize=SMALL_PT)
         ax.set_title(f"{Path(aligned.source).name}: path, Estimation {est.method.value}")
         fig.tight_layout()
-        fig.savefig(path, dpi=90)
+        fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
 
@@ -293,7 +297,7 @@ def summary_figure(rows: list[dict], path: Path) -> None:
             keys = ("rmse_m", "baseline_rmse_m", "wo_rmse_m")
             values = [r[k] for r in scored for k in keys if r.get(k) is not None and r[k] > 0]
             ax.set_xlim(min(values) / 2, max(values) * 1.5)  # bars from 0 start at the edge
-            ax.legend(fontsize=7, loc="upper left", bbox_to_anchor=(1.01, 1.0))
+            ax.legend(fontsize=SMALL_PT, loc="upper left", bbox_to_anchor=(1.01, 1.0))
         else:
             ax.text(0.5, 0.5, "no run has truth or withheld VO poses", ha="center",
                     transform=ax.transAxes)  # fmt: skip
@@ -301,6 +305,6 @@ def summary_figure(rows: list[dict], path: Path) -> None:
         ax.grid(True, axis="x", which="both", lw=0.3)
         ax.set_title("slipcli batch: position rmse per run, by method")
         fig.tight_layout()
-        fig.savefig(path, dpi=90)
+        fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
