@@ -249,3 +249,43 @@ def test_path_tune_and_summary_figures_are_readable(paper_run, tmp_path, monkeyp
     rows = [row, {**row, "method": "A", "rmse_m": 0.02, "wo_rmse_m": 0.16}]
     summary_figure(rows, tmp_path / "summary.png")
     _assert_readable("summary.png")
+
+
+# ---- batch: which robot file each run used, in every rendering ---------------------------
+
+
+def test_batch_shows_each_runs_robot_file_on_screen_and_in_summary_md(tmp_path):
+    import shutil
+
+    from click.testing import CliRunner
+    from conftest import SAMPLE_LOGS
+
+    from slipcli.cli import cli
+
+    root = tmp_path / "runs"
+    (root / "sub").mkdir(parents=True)
+    shutil.copy(SAMPLE_LOGS / "paper.csv", root / "a.csv")
+    shutil.copy(SAMPLE_LOGS / "paper.csv", root / "sub" / "b.csv")
+    (root / "sub" / "robot.yaml").write_text("robot:\n  driving_resistance_n: 15\n")
+    given = tmp_path / "given.yaml"
+    given.write_text("robot:\n  driving_resistance_n: 16\n")
+    out = tmp_path / "out"
+    args = ["batch", str(root), "--robot", str(given), "--out", str(out), "--method", "A"]
+    result = CliRunner().invoke(cli, [*args, "--jobs", "1"])
+    assert result.exit_code == 0, result.output
+    lines = result.output.splitlines()
+    i = lines.index("robot files:")
+    assert lines[i + 1 : i + 3] == [
+        f"  {given}: a.csv",
+        f"  {root / 'sub' / 'robot.yaml'}: sub/b.csv",
+    ]
+    assert "summary.png" in lines[-1]
+    md = (out / "summary.md").read_text().splitlines()
+    head = [c.strip() for c in md[2].strip("|").split("|")]
+    assert head[-3:] == ["health_findings", "health", "robot_file"]
+    rows = {line.split("|")[1].strip(): line.split("|")[-2].strip() for line in md[4:8]}
+    assert rows["a.csv"] == str(given)
+    assert rows["sub/b.csv"] == str(root / "sub" / "robot.yaml")
+    (root / "sub" / "robot.yaml").unlink()
+    bare = CliRunner().invoke(cli, ["batch", str(root / "sub"), "--out", str(tmp_path / "o2")])
+    assert "robot file: <built-in> (every run)" in bare.output.splitlines()

@@ -172,6 +172,9 @@ def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
         "wo_drift_pct",
         "fdr_final_n",
         "vo_drift_rmse_m",
+        "health_findings",
+        "health",
+        "robot_file",  # which file each run used: a folder's robot.yaml overrides --robot
     )
     lines = [
         "# slipcli batch summary",
@@ -180,9 +183,9 @@ def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
         "|" + "---|" * len(cols),
     ]
     for row in [*rows, *aggs]:
-        cells = [row[c] if isinstance(row[c], str) else _num(row[c]) for c in cols]
+        cells = [row.get(c) if isinstance(row.get(c), str) else _num(row.get(c)) for c in cols]
         cells = [
-            c if c != "n/a" or row[col] is not None else ""
+            c if c != "n/a" or row.get(col) is not None else ""
             for c, col in zip(cells, cols, strict=True)
         ]
         lines.append("| " + " | ".join(cells) + " |")

@@ -162,7 +162,21 @@ def _batch_summary(result) -> str:
         )
         if r.get("message"):
             lines.append(f"    {r['message']}")
+    lines += _robot_files(result.rows)
     lines.append(
-        f"wrote {result.out_dir}/ (summary.csv, summary.json, summary.md, one folder per run)"
+        f"wrote {result.out_dir}/ (summary.csv, summary.json, summary.md, summary.png, one"
+        " folder per run)"
     )
     return "\n".join(lines)
+
+
+def _robot_files(rows: list[dict]) -> list[str]:
+    """Which robot file each run used (a folder's robot.yaml overrides --robot)."""
+    used: dict[str, list[str]] = {}
+    for r in rows:
+        runs = used.setdefault(r.get("robot_file") or "<built-in>", [])
+        if r["run"] not in runs:
+            runs.append(r["run"])
+    if len(used) == 1:
+        return [f"robot file: {next(iter(used))} (every run)"]
+    return ["robot files:"] + [f"  {file}: {', '.join(runs)}" for file, runs in used.items()]
