@@ -18,7 +18,7 @@ from slipcli.cli.common import (
 from slipcli.estimation.methods import BATCH_METHODS
 
 
-@click.command()
+@click.command(short_help="Estimate every log under FOLDER and gate the results (CI).")
 @click.argument("folder", type=click.Path(path_type=Path))
 @robot_option
 @click.option(

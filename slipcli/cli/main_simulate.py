@@ -34,14 +34,16 @@ def _sim_progress():
             bar.__exit__(None, None, None)
 
 
-@click.command()
+@click.command(short_help="Simulate a log with known truth (eqs. (1)-(5) of the paper).")
 @click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
     "--scenario",
     type=click.Choice(SCENARIOS),
     default="paper",
     show_default=True,
-    help="paper: Sec. V run; stop_and_go: five drive-stop cycles; long: random drive.",
+    help="Straight: paper (Sec. V run), stop_and_go (five drive-stop cycles), long (random"
+    " drive). With turns (planar truth gt_y, gt_yaw): figure8 (two circles), square (four"
+    " sides, turns in place), skid_turns (skid-steer arcs and turns).",
 )
 @click.option(
     "--seed",
