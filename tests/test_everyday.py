@@ -131,6 +131,7 @@ def paper_run(tmp_path_factory):
 
 
 SAVED: dict[str, list[tuple[str, float]]] = {}  # PNG name -> (text, size in px) as written
+AXES: dict[str, dict] = {}  # PNG name -> y label -> (y limits, line label -> marker, face, z)
 
 
 def _record_figures(mp) -> None:
@@ -144,6 +145,16 @@ def _record_figures(mp) -> None:
         fig.canvas.draw()  # legends and ticks exist once drawn
         texts = [t for t in fig.findobj(Text) if t.get_visible() and t.get_text().strip()]
         SAVED[Path(path).name] = [(t.get_text(), t.get_fontsize() * dpi / 72) for t in texts]
+        AXES[Path(path).name] = {
+            ax.get_ylabel(): (
+                ax.get_ylim(),
+                {
+                    ln.get_label(): (ln.get_marker(), ln.get_markerfacecolor(), ln.get_zorder())
+                    for ln in ax.lines
+                },  # fmt: skip
+            )
+            for ax in fig.axes
+        }
         return original(fig, path, *args, dpi=dpi, **kwargs)
 
     mp.setattr(Figure, "savefig", savefig)
@@ -223,6 +234,20 @@ def test_overview_text_is_readable_and_the_off_scale_note_sits_over_the_line(pap
     texts = [text for text, _ in SAVED["overview.png"]]
     assert any(t.startswith("wheel odometry off scale (max |error| ") for t in texts)
     assert Image.open(root / "out" / "overview.png").size == (810, 1080)
+
+
+def test_overview_error_panel_is_scaled_to_the_estimate_and_vo_markers_sit_under_it(paper_run):
+    """#17 item 6: wheel odometry's error flattened the estimate's to a line; VO dots hid it."""
+    import json
+
+    root, _ = paper_run
+    tracks = json.loads((root / "out" / "report.json").read_text())["position"]["tracks"]
+    ylim, _ = AXES["overview.png"]["position error [m]"]
+    assert ylim[1] == pytest.approx(1.3 * tracks["estimate"]["max_m"], rel=1e-6)
+    assert tracks["wheel_odometry"]["max_m"] > 3 * tracks["estimate"]["max_m"]  # off the panel
+    _, lines = AXES["overview.png"]["position [m]"]
+    marker, face, z = lines["VO"]
+    assert (marker, face) == ("o", "none") and z < lines["estimate"][2]
 
 
 def test_path_tune_and_summary_figures_are_readable(paper_run, tmp_path, monkeypatch):
@@ -383,3 +408,38 @@ def test_readme_examples_run_as_written(tmp_path, monkeypatch):
                  "batch/summary.png", "my_robot.yaml"):  # fmt: skip
         assert (results / name).exists(), name
     assert json.loads((results / "long.json").read_text())["method"] == "kalman"
+
+
+# ---- batch aggregates: per method, signed errors by magnitude ----------------------------
+
+
+def test_batch_aggregates_keep_methods_apart_and_signs_from_cancelling():
+    from slipcli.batch.summary import METRICS, aggregates
+
+    def row(run, method, rmse, final, improvement):
+        base = {m: None for m in METRICS}
+        return {**base, "run": run, "method": method, "status": "ok", "rmse_m": rmse,
+                "final_error_m": final, "improvement": improvement}  # fmt: skip
+
+    rows = [row("a", "A", 0.2, -0.3, 2.0), row("b", "A", 0.4, 0.1, 4.0),
+            row("a", "B", 0.01, 0.02, 1.5), row("b", "B", 0.03, -0.02, 1.1)]  # fmt: skip
+    aggs = {(a["run"], a["method"]): a for a in aggregates(rows)}
+    assert aggs["mean", "A"]["rmse_m"] == pytest.approx(0.3)  # A rows with A rows only
+    assert aggs["mean", "B"]["rmse_m"] == pytest.approx(0.02)
+    assert aggs["mean", "A"]["final_error_m"] == pytest.approx(0.2)  # |-0.3|, |0.1|: not -0.1
+    assert aggs["mean", "B"]["final_error_m"] == pytest.approx(0.02)  # not 0
+    assert aggs["worst", "A"]["final_error_m"] == pytest.approx(0.3)
+    assert aggs["worst", "B"]["improvement"] == pytest.approx(1.1)  # worst is the smallest
+    assert aggs["median", "A"]["improvement"] == pytest.approx(3.0)
+
+
+def test_top_level_help_lines_are_not_cut_at_an_abbreviation():
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    for group in ([], ["robot"]):
+        out = CliRunner().invoke(cli, [*group, "--help"]).output
+        commands = out.split("Commands:\n", 1)[1].splitlines()
+        for line in commands:
+            assert not line.rstrip().endswith(("e.g.", "eqs.", "i.e.", "vs.")), line
