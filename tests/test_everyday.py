@@ -443,3 +443,18 @@ def test_top_level_help_lines_are_not_cut_at_an_abbreviation():
         commands = out.split("Commands:\n", 1)[1].splitlines()
         for line in commands:
             assert not line.rstrip().endswith(("e.g.", "eqs.", "i.e.", "vs.")), line
+
+
+@pytest.mark.parametrize(
+    "command", [["estimate"], ["info"], ["tune-fdr"], ["estimate", "--method", "A"]]
+)
+def test_a_missing_log_is_a_usage_error_for_every_command(tmp_path, command):
+    """#17 item 7: a missing log exited 1; `info` still did after estimate was fixed."""
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    missing = tmp_path / "missing.csv"
+    result = CliRunner().invoke(cli, [*command, str(missing)])
+    assert result.exit_code == 2
+    assert result.output == f"Error: {missing}: no such file\n"

@@ -15,7 +15,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import pyarrow as pa
 
-from slipcli.errors import LogFormatError
+from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.convert import (
     _TIME_SCALE,
     optional_columns,
@@ -319,7 +319,7 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
 
     path = Path(path)
     if not path.exists():
-        raise LogFormatError(f"{path}: no such file")
+        raise MissingInputError(f"{path}: no such file")  # exit 2, as estimate's
     from slipcli.logs.rosbags_reader import is_rosbags_input
 
     if (path.is_file() or is_bag_dir(path)) and is_rosbags_input(path):
