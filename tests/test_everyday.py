@@ -458,3 +458,15 @@ def test_a_missing_log_is_a_usage_error_for_every_command(tmp_path, command):
     result = CliRunner().invoke(cli, [*command, str(missing)])
     assert result.exit_code == 2
     assert result.output == f"Error: {missing}: no such file\n"
+
+
+def test_summary_without_truth_says_position_is_not_scored_and_how_to_score_it():
+    from slipcli.report.markdown import summary_text
+
+    report = {"method": "B", "log": "run.csv", "duration_s": 14.0, "samples": 14001,
+              "distance_m": 1.69, "fdr": {"initial_n": 16.0, "final_n": 16.0}}  # fmt: skip
+    text = summary_text(report).splitlines()
+    assert "  position not scored: no truth in the log (--holdout-vo K scores every track at" \
+        " withheld VO poses)" in text  # fmt: skip
+    scored = summary_text({**report, "position": {"reference": "truth", "tracks": {}}})
+    assert "position not scored" not in scored

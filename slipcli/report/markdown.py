@@ -199,6 +199,11 @@ def summary_text(report: dict[str, Any]) -> str:
             )
         if "best_baseline" in block:
             lines.append(f"    {comparison_line(block, method)}")
+    if not report.get("position") and not report.get("holdout"):
+        lines.append(
+            "  position not scored: no truth in the log (--holdout-vo K scores every track at"
+            " withheld VO poses)"
+        )
     lines.append(f"  F_dr_hat: {fdr_line(report['fdr'])}")
     health = report.get("health")
     if health:

@@ -111,8 +111,8 @@ def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict)
         ax.set_ylabel("position error [m]")
     elif intervals:
         wo, mine = intervals["wheel_odometry"], intervals["estimate"]
-        ax.plot(intervals["time_s"], wo, "r.", ms=3, label="wheel odometry")
-        ax.plot(intervals["time_s"], mine, "b.", ms=3, label="estimate")
+        ax.plot(intervals["time_s"], wo, "o", ms=4, color="tab:red", label="wheel odometry")
+        ax.plot(intervals["time_s"], mine, "o", ms=4, color="tab:blue", label="estimate")
         _scale_to(ax, mine, wo, "wheel odometry", "m")
         ax.set_ylabel("drift per VO interval [m]")
     else:
