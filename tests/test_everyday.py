@@ -470,3 +470,13 @@ def test_summary_without_truth_says_position_is_not_scored_and_how_to_score_it()
         " withheld VO poses)" in text  # fmt: skip
     scored = summary_text({**report, "position": {"reference": "truth", "tracks": {}}})
     assert "position not scored" not in scored
+
+
+@pytest.mark.parametrize("args", [["--help"], ["estimate", "--help"], ["batch", "--help"]])
+def test_help_loads_no_heavy_module(args):
+    """#17 item 3: `--help` took 1.3 s and 208 MB importing numba, matplotlib and pandas."""
+    from test_exports import HEAVY, _imported
+
+    out, modules = _imported({}, *args)
+    assert "Usage: " in out
+    assert not modules & HEAVY, modules & HEAVY
