@@ -480,3 +480,52 @@ def test_help_loads_no_heavy_module(args):
     out, modules = _imported({}, *args)
     assert "Usage: " in out
     assert not modules & HEAVY, modules & HEAVY
+
+
+# ---- --mcap-out-with-input on a bag it cannot copy; what estimate says it wrote ----------
+
+
+@pytest.mark.parametrize("kind", ["sqlite", "ros1"])
+def test_mcap_out_with_input_of_a_rosbag_names_the_command_that_converts_it(
+    tmp_path, two_seconds, kind
+):
+    """It said 'ROS 2 bag without .mcap files ...; record with -s mcap or convert it' for a
+    sqlite3 bag (the issue's complaint: 'convert it', with no command), after estimating."""
+    from slipcli.errors import ConfigError
+    from slipcli.pipeline import run_estimate
+
+    if kind == "sqlite":
+        bag = write_sqlite_bag(tmp_path / "humble", two_seconds)
+        what = "this ROS 2 bag is stored in sqlite3"
+        dst = "humble_mcap"
+    else:
+        bag = write_ros1_bag(tmp_path / "run.bag", two_seconds)
+        what = "this log is a ROS bag"
+        dst = "run_mcap"
+    with pytest.raises(ConfigError, match=what) as info:
+        run_estimate(
+            bag, out_dir=tmp_path / "o", mcap_out=tmp_path / "r.mcap", mcap_with_input=True
+        )
+    assert str(info.value).endswith(
+        f"(copy it to MCAP first: rosbags-convert --src {bag} --dst {dst} --dst-storage mcap)"
+    )
+    assert not (tmp_path / "o").exists() and not (tmp_path / "r.mcap").exists()
+
+
+def test_estimate_says_where_every_output_went(tmp_path):
+    import shutil
+
+    from click.testing import CliRunner
+    from conftest import SAMPLE_LOGS
+
+    from slipcli.cli import cli
+
+    shutil.copy(SAMPLE_LOGS / "paper.csv", tmp_path / "paper.csv")
+    args = ["estimate", str(tmp_path / "paper.csv"), "--out", str(tmp_path / "o")]
+    extra = ["--mcap-out", str(tmp_path / "r.mcap"), "--tum", str(tmp_path / "e.tum")]
+    result = CliRunner().invoke(cli, [*args, *extra, "--tum-all", str(tmp_path / "tum")])
+    assert result.exit_code == 0, result.output
+    assert result.output.splitlines()[-1] == (
+        f"  wrote {tmp_path / 'o'}/ (overview.png, report.json, report.md, trajectory.csv)"
+        f" and {tmp_path / 'r.mcap'}, {tmp_path / 'e.tum'}, {tmp_path / 'tum'}/"
+    )

@@ -41,11 +41,15 @@ def _progress(log_path: Path):
         yield stage_started
 
 
-def _summary(report: dict[str, Any], out_dir: Path) -> str:
+def _summary(report: dict[str, Any], out_dir: Path, *also: Path | None) -> str:
+    """The screen summary, what was written into `out_dir`, and `also` (the --mcap-out,
+    --tum and --tum-all outputs given)."""
     from slipcli.report.markdown import summary_text
 
     written = ", ".join(sorted(p.name for p in out_dir.iterdir() if not p.name.startswith(".")))
-    return summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
+    text = summary_text(report) + f"\n  wrote {out_dir}/ ({written})"
+    extra = [f"{p}/" if Path(p).is_dir() else str(p) for p in also if p is not None]
+    return text + (f" and {', '.join(extra)}" if extra else "")
 
 
 @click.command()
@@ -161,5 +165,8 @@ def estimate(
         )
     _warn(run.report["warnings"])
     click.echo(
-        to_json(run.report) if as_json else _summary(run.report, run.out_dir), nl=not as_json
+        to_json(run.report)
+        if as_json
+        else _summary(run.report, run.out_dir, mcap_out, tum_out, tum_all),
+        nl=not as_json,
     )

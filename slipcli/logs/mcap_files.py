@@ -71,8 +71,32 @@ def mcap_sources(log_path: Path, with_input: bool, mcap_out: str | Path | None) 
     if mcap_out is None:
         raise ConfigError("--mcap-out-with-input copies the input into --mcap-out FILE; give it")
     if not ((log_path / "metadata.yaml").is_file() or log_path.name.lower().endswith(".mcap")):
+        kind = "a ROS bag" if log_path.name.lower().endswith((".bag", ".db3")) else "a table"
         raise ConfigError(
             f"{log_path}: --mcap-out-with-input copies the topics of an MCAP file or ROS 2 bag;"
-            " this log is a table"
+            f" this log is {kind}{_convert_hint(log_path) if kind != 'a table' else ''}"
+        )
+    if not mcap_files_listed(log_path):
+        raise ConfigError(
+            f"{log_path}: --mcap-out-with-input copies MCAP files, and this ROS 2 bag is"
+            f" stored in sqlite3{_convert_hint(log_path)}"
         )
     return mcap_files(log_path)
+
+
+def _convert_hint(log_path: Path) -> str:
+    name = log_path.name.removesuffix("/").rsplit(".", 1)[0] or "bag"
+    return (
+        f" (copy it to MCAP first: rosbags-convert --src {log_path} --dst {name}_mcap"
+        " --dst-storage mcap)"
+    )
+
+
+def mcap_files_listed(path: Path) -> bool:
+    """Whether a bag folder or file holds MCAP data (a sqlite3 bag does not)."""
+    if path.name.lower().endswith(".mcap"):
+        return True
+    try:
+        return bool(mcap_files(path))
+    except LogFormatError:
+        return False
