@@ -113,13 +113,14 @@ class McapMapping:
 
 @dataclass(frozen=True)
 class HeadingSettings:
-    """Noise of the planar layer's heading filter and 2-D VO correction (estimation.heading)."""
+    """Noise of the planar layer's heading filter and 2-D VO correction (estimation.heading):
+    a number, or "auto" (fitted per log to the VO yaw innovations)."""
 
-    wheel_yaw_rate_noise_rad_per_sqrt_s: float = 2.0e-3
-    wheel_yaw_rate_error_ratio: float = 0.05
-    gyro_noise_rad_per_sqrt_s: float = 1.0e-3
+    wheel_yaw_rate_noise_rad_per_sqrt_s: float | str = "auto"
+    wheel_yaw_rate_error_ratio: float | str = "auto"
+    gyro_noise_rad_per_sqrt_s: float | str = "auto"
     gyro_bias_walk_rad_s_per_sqrt_s: float = 1.0e-4
-    vo_yaw_noise_rad: float = 5.0e-3
+    vo_yaw_noise_rad: float | str = "auto"
     vo_position_noise_m: float = 5.0e-3
     drift_ratio: float = 0.02
 
@@ -433,22 +434,31 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         "heading",
         {
             "wheel_yaw_rate_noise_rad_per_sqrt_s": _Key(
-                "wheel yaw rate noise density, floor [rad/sqrt(s)]", "pos", low=1e-06, high=10.0
+                "wheel yaw rate noise density, floor [rad/sqrt(s)]; auto: fitted per log",
+                "auto_pos",
+                low=1e-06,
+                high=10.0,
             ),
             "wheel_yaw_rate_error_ratio": _Key(
-                "wheel yaw rate error per unit of yaw rate (slip, ICR) [-]",
-                "nonneg",
+                "wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; auto: fitted per log",
+                "auto_nonneg",
                 low=0.0,
                 high=10.0,
             ),
             "gyro_noise_rad_per_sqrt_s": _Key(
-                "gyro angle random walk [rad/sqrt(s)]", "pos", low=1e-07, high=10.0
+                "gyro angle random walk [rad/sqrt(s)]; auto: fitted per log",
+                "auto_pos",
+                low=1e-07,
+                high=10.0,
             ),
             "gyro_bias_walk_rad_s_per_sqrt_s": _Key(
                 "gyro bias random walk [rad/s/sqrt(s)]", "pos", low=1e-08, high=10.0
             ),
             "vo_yaw_noise_rad": _Key(
-                "1-sigma noise of a VO pose's yaw [rad]", "pos", low=1e-06, high=3.2
+                "1-sigma noise of a VO pose's yaw [rad]; auto: fitted per log",
+                "auto_pos",
+                low=1e-06,
+                high=3.2,
             ),
             "vo_position_noise_m": _Key(
                 "1-sigma noise of a VO pose's x and y [m]", "pos", low=1e-06, high=100.0

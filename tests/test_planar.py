@@ -92,31 +92,40 @@ def test_gyro_reads_yaw_rate_plus_bias_and_vo_has_planar_noise():
 
 
 def _textbook(dt, rate, gyro, s_wheel, index, vo_yaw, h: HeadingSettings, p0_yaw, smooth):
-    """Plain matrix Kalman filter and RTS smoother on [yaw, bias] (numpy, per sample)."""
+    """Plain matrix Kalman filter and RTS smoother on [yaw, bias] (numpy, per sample): with a
+    gyro, the inverse-variance mean of gyro and wheels drives the yaw, their difference
+    measures the bias; the first VO pose sets the yaw exactly."""
     n = rate.size
     has_gyro = gyro is not None
-    f = np.array([[1.0, -dt], [0.0, 1.0]]) if has_gyro else np.eye(2)
-    q = np.diag([h.gyro_noise_rad_per_sqrt_s**2 * dt, h.gyro_bias_walk_rad_s_per_sqrt_s**2 * dt])
+    s_g = h.gyro_noise_rad_per_sqrt_s**2
     x = np.zeros(2)
     p = np.diag([p0_yaw, 0.02**2 if has_gyro else 0.0])
-    xs, ps, xp, pp = [], [], [], []
+    xs, ps, xp, pp, fs = [], [], [], [], []
     for k in range(n):
+        wg = s_wheel[k] / (s_g + s_wheel[k]) if has_gyro else 0.0
+        fs.append(np.array([[1.0, -wg * dt], [0.0, 1.0]]))
         if k > 0:
-            u = np.array([gyro[k - 1] * dt, 0.0]) if has_gyro else np.array([rate[k - 1] * dt, 0])
+            f = fs[k - 1]
+            if has_gyro:
+                w = s_wheel[k - 1] / (s_g + s_wheel[k - 1])
+                u = np.array([(w * gyro[k - 1] + (1 - w) * rate[k - 1]) * dt, 0.0])
+                qk = np.diag([w * s_g * dt, h.gyro_bias_walk_rad_s_per_sqrt_s**2 * dt])
+            else:
+                u = np.array([rate[k - 1] * dt, 0.0])
+                qk = np.diag([s_wheel[k - 1] * dt, 0.0])
             x = f @ x + u
-            qk = q if has_gyro else np.diag([s_wheel[k - 1] * dt, 0.0])
             p = f @ p @ f.T + qk
         xp.append(x.copy())
         pp.append(p.copy())
         if has_gyro:
             hm = np.array([[0.0, 1.0]])
-            s = hm @ p @ hm.T + s_wheel[k] / dt
+            s = hm @ p @ hm.T + (s_g + s_wheel[k]) / dt
             kg = p @ hm.T / s
             x = x + (kg * (gyro[k] - rate[k] - x[1])).ravel()
             p = (np.eye(2) - kg @ hm) @ p
         for j in np.flatnonzero(index == k):
             hm = np.array([[1.0, 0.0]])
-            s = hm @ p @ hm.T + h.vo_yaw_noise_rad**2
+            s = hm @ p @ hm.T + (h.vo_yaw_noise_rad**2 if j > 0 else 0.0)
             kg = p @ hm.T / s
             x = x + (kg * wrap(vo_yaw[j] - x[0])).ravel()
             p = (np.eye(2) - kg @ hm) @ p
@@ -125,10 +134,18 @@ def _textbook(dt, rate, gyro, s_wheel, index, vo_yaw, h: HeadingSettings, p0_yaw
     xs, ps = np.array(xs), np.array(ps)
     if smooth:
         for k in range(n - 2, -1, -1):
-            c = ps[k] @ f.T @ np.linalg.pinv(pp[k + 1])
+            c = ps[k] @ fs[k].T @ np.linalg.pinv(pp[k + 1])
             xs[k] = xs[k] + c @ (xs[k + 1] - xp[k + 1])
             ps[k] = ps[k] + c @ (ps[k + 1] - pp[k + 1]) @ c.T
     return xs[:, 0], np.sqrt(ps[:, 0, 0]), xs[:, 1]
+
+
+FIXED = HeadingSettings(
+    wheel_yaw_rate_noise_rad_per_sqrt_s=2e-3,
+    wheel_yaw_rate_error_ratio=0.05,
+    gyro_noise_rad_per_sqrt_s=1e-3,
+    vo_yaw_noise_rad=5e-3,
+)
 
 
 @pytest.mark.parametrize("with_gyro", [True, False])
@@ -140,7 +157,7 @@ def test_heading_filter_equals_textbook_kalman_and_rts(with_gyro, smooth):
     gyro = rate + 0.01 + 0.002 * rng.standard_normal(n) if with_gyro else None
     index = np.array([0, 57, 120, 121, 260, 399], dtype=np.int64)
     vo_yaw = wrap(np.cumsum(rate)[index] * dt + 3.0 + 0.01 * rng.standard_normal(index.size))
-    h = HeadingSettings()
+    h = FIXED
     got = estimate_heading(
         dt, rate, h, gyro_rad_s=gyro, vo_index=index, vo_yaw_rad=vo_yaw, smooth=smooth
     )
@@ -151,6 +168,7 @@ def test_heading_filter_equals_textbook_kalman_and_rts(with_gyro, smooth):
     if with_gyro:
         np.testing.assert_allclose(got.gyro_bias_rad_s, bias, atol=1e-9)
     assert abs(got.yaw_rad[-1]) > 3.0  # wrapped innovations, continuous output
+    assert got.yaw_rad[0] == pytest.approx(vo_yaw[0], abs=1e-12)  # the first pose: exact
 
 
 def test_heading_and_gyro_bias_recovered_on_a_figure8():

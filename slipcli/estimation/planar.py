@@ -33,7 +33,13 @@ import numpy as np
 
 from slipcli.data import Aligned, VoTrack
 from slipcli.estimation.compiled import compiled
-from slipcli.estimation.heading import HeadingResult, estimate_heading, wheel_yaw_rate, wrap
+from slipcli.estimation.heading import (
+    HeadingResult,
+    estimate_heading,
+    step_rate,
+    wheel_yaw_rate,
+    wrap,
+)
 from slipcli.robot import Robot
 
 MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the heading
@@ -251,18 +257,20 @@ def heading_of(
     fused_vo: bool,
     smooth: bool,
 ) -> HeadingResult:
-    """The heading on the time base from the wheels' speeds, the gyro and (`fused_vo`) the
-    VO poses' yaw: causal, or smoothed (estimation.heading)."""
+    """The heading on the time base from the wheels (the encoder angles' increments, noise
+    scaled by the observer's speeds `v_l_mps`, `v_r_mps`), the gyro and (`fused_vo`) the VO
+    poses' yaw: causal, or smoothed (estimation.heading)."""
     p = robot.plant
-    rate = wheel_yaw_rate(v_l_mps, v_r_mps, p.track_width_m, p.track_width_factor)
+    smooth_rate = wheel_yaw_rate(v_l_mps, v_r_mps, p.track_width_m, p.track_width_factor)
     vo = vo_in_span(aligned.vo, aligned.time_s, 0) if fused_vo else None
     return estimate_heading(
         aligned.dt_s,
-        rate,
+        step_rate(wheel_yaw(aligned, robot), aligned.dt_s),
         robot.heading,
         gyro_rad_s=gyro_on_grid(aligned),
         vo_index=None if vo is None else vo_index(vo, aligned.time_s),
         vo_yaw_rad=None if vo is None else vo.yaw_rad,
+        turn_rate_rad_s=smooth_rate,
         smooth=smooth,
     )
 
