@@ -11,7 +11,10 @@ the best VO-fused track until `smoothed` is merged; `smoothed` is scored too whe
 exists), `wheel+smooth` (wheel odometry's distance with the same planar smoother: no force
 model, the fair offline baseline), `wheel_odometry`, `vo_reset`.
 
-Run: python bench/bench_planar.py [--runs N]
+`--extra`: a second set, seeds 900+, VO at 0.2, 1 or 5 Hz with 1-20 mm
+noise and 0 or 30 % dropouts, a true F_dr of 16 or 20 N (the robot file 20 % low).
+
+Run: python bench/bench_planar.py [--runs N] [--extra]
 """
 
 from __future__ import annotations
@@ -53,6 +56,24 @@ def runs(count: int) -> list[tuple[str, SimulateOptions, bool]]:
     return out
 
 
+def extra_runs(count: int) -> list[tuple[str, SimulateOptions, bool]]:
+    out = []
+    scen = ("figure8", "square", "skid_turns")
+    for i in range(count):
+        opts = SimulateOptions(
+            scenario=scen[i % 3],
+            seed=900 + i,
+            terrain=("concrete", "alumina")[(i // 3) % 2],
+            vo_rate_hz=(0.2, 1.0, 5.0)[(i // 6) % 3],
+            vo_noise_m=(0.001, 0.005, 0.02)[(i // 2) % 3],
+            vo_dropout=0.3 if i % 5 == 4 else 0.0,
+            fdr_n=16.0 if i % 2 else 20.0,
+        )
+        gyro = (i // 3) % 4 < 2
+        out.append((f"x-{opts.scenario}-{opts.terrain}-{i}{'-g' if gyro else ''}", opts, gyro))
+    return out
+
+
 def smooth_layer(a, robot, along, est, left, right):
     speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
     head = heading_of(a, robot, *speeds, fused_vo=True, smooth=True)
@@ -87,18 +108,19 @@ def score(name: str, opts: SimulateOptions, gyro: bool) -> dict[str, tuple[float
 def main() -> None:
     ap = argparse.ArgumentParser()
     ap.add_argument("--runs", type=int, default=12)
+    ap.add_argument("--extra", action="store_true", help="the second set (extra_runs)")
     args = ap.parse_args()
     table = {}
     t0 = time.perf_counter()
-    for name, opts, gyro in runs(args.runs):
+    for name, opts, gyro in (extra_runs if args.extra else runs)(args.runs):
         table[name] = score(name, opts, gyro)
     names = list(next(iter(table.values())))
     print("2-D position RMSE [mm] / heading RMSE [deg] vs truth")
-    print(f"{'run':28s}" + "".join(f"{n:>20s}" for n in names))
+    print(f"{'run':28s}" + "".join(f"{n:>21s}" for n in names))
     for run, row in table.items():
-        print(f"{run:28s}" + "".join(f"{row[n][0]:11.1f} /{row[n][1]:6.2f}" for n in names))
+        print(f"{run:28s}" + "".join(f"{row[n][0]:11.1f} /{row[n][1]:7.3f}" for n in names))
     med = {n: [statistics.median(r[n][i] for r in table.values()) for i in (0, 1)] for n in names}
-    print(f"{'median':28s}" + "".join(f"{med[n][0]:11.1f} /{med[n][1]:6.2f}" for n in names))
+    print(f"{'median':28s}" + "".join(f"{med[n][0]:11.1f} /{med[n][1]:7.3f}" for n in names))
     for best in [n for n in ("smoothed", "B+smooth", "wheel+smooth", "B") if n in names]:
         wins = sum(r[best][0] < r["vo_reset"][0] for r in table.values())
         head = sum(r[best][1] < r["wheel_odometry"][1] for r in table.values())

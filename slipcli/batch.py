@@ -53,8 +53,15 @@ METRICS = (
     "vo_drift_rmse_m",
     "wo_vo_drift_rmse_m",
     "health_findings",
+    # planar logs (report block `planar`, evaluation.planar): 2-D position, heading, along
+    # the path; improvements over the best fair 2-D baseline
+    "planar_rmse_m",
+    "heading_rmse_deg",
+    "along_track_rmse_m",
+    "planar_improvement",
+    "heading_improvement",
 )
-LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct"))} - {"distance_m"}
+LOWER_IS_BETTER = {m for m in METRICS if m.endswith(("_m", "_pct", "_deg"))} - {"distance_m"}
 LOWER_IS_BETTER.add("health_findings")
 COLUMNS = ("run", "method", "best_baseline", *METRICS, "health", "status", "message", "robot_file")
 _OPS = {
@@ -143,6 +150,14 @@ def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = ""
         if vo:
             row["vo_drift_rmse_m"] = vo["tracks"]["estimate"]["rmse_m"]
             row["wo_vo_drift_rmse_m"] = vo["tracks"]["wheel_odometry"]["rmse_m"]
+        planar = report.get("planar")
+        if planar:
+            est = planar["tracks"]["estimate"]
+            row["planar_rmse_m"] = est["position"]["rmse_m"]
+            row["heading_rmse_deg"] = math.degrees(est["heading"]["rmse_rad"])
+            row["along_track_rmse_m"] = est["along_track"]["rmse_m"]
+            row["planar_improvement"] = planar["improvement"]
+            row["heading_improvement"] = planar["heading_improvement"]
     row.update(status=status, message=message)
     row["robot_file"] = job.robot or "<built-in>"  # a folder's robot.yaml overrides --robot
     return row
@@ -293,7 +308,7 @@ def aggregates(rows: list[dict]) -> list[dict]:
                     agg[m] = statistics.fmean(values)
                 elif label == "median":
                     agg[m] = statistics.median(values)
-                elif m == "improvement":
+                elif m.endswith("improvement"):
                     agg[m] = min(values)
                 else:
                     agg[m] = max(values) if m in LOWER_IS_BETTER else None
@@ -364,6 +379,8 @@ def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
         "fdr_final_n",
         "vo_drift_rmse_m",
     )
+    if any(r.get("planar_rmse_m") is not None for r in rows):  # planar logs: the 2-D figures
+        cols += ("planar_rmse_m", "heading_rmse_deg", "planar_improvement", "heading_improvement")
     lines = [
         "# slipcli batch summary",
         "",

@@ -295,6 +295,68 @@ def test_tum_pose_scored_by_evo_equals_report_rmse(tmp_path):
     assert (tmp_path / "out" / "path.png").stat().st_size > 10_000  # a turning run: top-down plot
 
 
+@pytest.fixture(scope="module")
+def planar_report(tmp_path_factory):
+    """`estimate` (B) on a simulated square with a gyro: the report dictionary."""
+    from slipcli.report.files import write_table
+
+    folder = tmp_path_factory.mktemp("square")
+    write_table(simulated(scenario="square", seed=31, terrain="concrete"), folder / "sq.csv")
+    run = run_estimate(folder / "sq.csv", out_dir=folder / "out")
+    return run.report, folder / "out"
+
+
+def test_report_planar_block_names_the_fair_2d_baselines(planar_report):
+    report, out = planar_report
+    block = report["planar"]
+    rmse = {k: v["position"]["rmse_m"] for k, v in block["tracks"].items()}
+    head = {k: v["heading"]["rmse_rad"] for k, v in block["tracks"].items()}
+    assert block["fair_baselines"] == ["wheel_odometry", "vo_reset"]
+    best = min(("wheel_odometry", "vo_reset"), key=rmse.get)
+    assert block["best_baseline"] == best
+    assert block["improvement"] == pytest.approx(rmse[best] / rmse["estimate"])
+    hbest = min(("wheel_odometry", "vo_reset"), key=head.get)
+    assert block["heading_best_baseline"] == hbest
+    assert block["heading_improvement"] == pytest.approx(head[hbest] / head["estimate"])
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert "## Planar error vs truth (2-D)" in md
+    section = md.split("## Planar error vs truth (2-D)")[1].splitlines()
+    row = next(line for line in section if line.startswith("| estimate (B) |"))
+    cells = [c.strip() for c in row.split("|")[2:-2]]
+    assert float(cells[0]) == pytest.approx(rmse["estimate"], rel=1e-3)
+    assert float(cells[2]) == pytest.approx(np.degrees(head["estimate"]), rel=1e-3)  # degrees
+    assert float(cells[4]) == pytest.approx(
+        block["tracks"]["estimate"]["along_track"]["rmse_m"], rel=1e-3
+    )
+    from slipcli.report.markdown import summary_text
+
+    text = summary_text(report)
+    assert "Planar error vs truth (2-D, vo frame)" in text and "heading:" in text
+
+
+def test_batch_planar_columns_and_gates(planar_report):
+    from slipcli.batch import Job, _row, aggregates, parse_gate
+
+    report, _ = planar_report
+    row = _row(Job("sq.csv", "sq.csv", None, "B", "out"), report, "ok")
+    est = report["planar"]["tracks"]["estimate"]
+    assert row["planar_rmse_m"] == est["position"]["rmse_m"]
+    assert row["heading_rmse_deg"] == pytest.approx(np.degrees(est["heading"]["rmse_rad"]))
+    assert row["along_track_rmse_m"] == est["along_track"]["rmse_m"]
+    assert row["planar_improvement"] == report["planar"]["improvement"]
+    assert row["heading_improvement"] == report["planar"]["heading_improvement"]
+    deg = row["heading_rmse_deg"]
+    assert parse_gate(f"heading_rmse_deg > {deg * 0.9}").failed(row)
+    assert not parse_gate(f"B:heading_rmse_deg > {deg * 1.1}").failed(row)
+    assert parse_gate("planar_improvement < 1e6").failed(row)
+    other = {**row, "heading_rmse_deg": 2 * deg, "planar_improvement": 0.5}
+    worst = next(a for a in aggregates([row, other]) if a["run"] == "worst")
+    assert worst["heading_rmse_deg"] == 2 * deg and worst["planar_improvement"] == 0.5
+    straight = _row(Job("s.csv", "s.csv", None, "B", "out"), {**report, "planar": None}, "ok")
+    assert straight["heading_rmse_deg"] is None
+    assert parse_gate("heading_rmse_deg > 1").failed(straight)  # missing fails, as rmse_m
+
+
 def test_trajectory_has_pose_columns_and_distance():
     cols = simulated(scenario="square", seed=0)
     a = aligned_from(cols)

@@ -24,7 +24,7 @@ from slipcli.estimation.planar import (
     wheel_yaw,
 )
 from slipcli.estimation.run import Estimate
-from slipcli.evaluation.metrics import error_stats
+from slipcli.evaluation.metrics import _compare, error_stats
 from slipcli.robot import Robot
 
 
@@ -85,15 +85,24 @@ def planar_errors(track: PlanarScored, truth: dict[str, np.ndarray]) -> dict[str
 
 
 def planar_metrics(est: Estimate, aligned: Aligned, robot: Robot) -> dict[str, Any] | None:
-    """The report's `planar` block, or None without a planar track or a planar truth."""
+    """The report's `planar` block, or None without a planar track or a planar truth: per
+    track its position, heading, along- and cross-track errors; the best fair baseline
+    (metrics.FAIR_BASELINES, of the 2-D tracks) and improvement ratio (its rmse over the
+    estimate's) for position and, separately, for heading."""
     if est.planar is None:
         return None
     truth = planar_truth(est, aligned)
     if truth is None:
         return None
-    tracks = planar_tracks(est, aligned, robot)
+    tracks = {tr.name: planar_errors(tr, truth) for tr in planar_tracks(est, aligned, robot)}
+    method = est.method.value
+    position = _compare({k: v["position"] for k, v in tracks.items()}, method)
+    heading = _compare({k: v["heading"] for k, v in tracks.items()}, method, "rmse_rad")
     return {
         "reference": "truth",
-        "frame": "vo" if est.method.value != "A" and aligned.vo is not None else "start",
-        "tracks": {tr.name: planar_errors(tr, truth) for tr in tracks},
+        "frame": "vo" if method != "A" and aligned.vo is not None else "start",
+        "tracks": tracks,
+        **position,  # fair_baselines, best_baseline, improvement: 2-D position rmse
+        "heading_best_baseline": heading["best_baseline"],
+        "heading_improvement": heading["improvement"],
     }

@@ -96,6 +96,7 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines.append("")
         if "best_baseline" in block:
             lines += [comparison_line(block, method) + ".", ""]
+    lines += planar_lines(report)
     if report.get("slip"):
         lines += ["## Slip ratio error vs truth (while moving)", "", "| wheel | rmse | max |"]
         lines.append("|---|---|---|")
@@ -115,6 +116,52 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
     lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
     return "\n".join(lines)
+
+
+FRAMES = {
+    "vo": "the VO poses' frame (truth moved rigidly onto the first VO pose)",
+    "start": "the start pose's frame (truth moved to start at 0, 0, 0)",
+}
+
+
+def _deg(value: Any) -> Any:
+    return math.degrees(value) if isinstance(value, float) and math.isfinite(value) else value
+
+
+def planar_comparison(block: dict[str, Any], method: str) -> str:
+    """The 2-D position comparison line, and the heading one."""
+    line = comparison_line(block, method)
+    best = block.get("heading_best_baseline")
+    if best is not None:
+        line += (
+            f"; heading: {fmt(block['heading_improvement'], 3)}x, the rmse of {best}"
+            " (the best fair baseline in heading) over the estimate's"
+        )
+    return line
+
+
+def planar_lines(report: dict[str, Any]) -> list[str]:
+    """## Planar error vs truth: 2-D position (evo's APE, translation part), heading,
+    along- and cross-track rmse per track (evaluation.planar)."""
+    block = report.get("planar")
+    if not block:
+        return []
+    method = report["method"]
+    lines = ["## Planar error vs truth (2-D)", ""]
+    lines += [f"Reference: truth, in {FRAMES.get(block['frame'], block['frame'])}; no alignment"
+              " fitted (evo_ape without --align).", ""]  # fmt: skip
+    head = ("position rmse [m]", "position max [m]", "heading rmse [deg]", "heading max [deg]")
+    head += ("along-track rmse [m]", "cross-track rmse [m]")
+    lines += ["| track | " + " | ".join(head) + " | what it is |"]
+    lines += ["|---" * (len(head) + 2) + "|"]
+    for name, e in block["tracks"].items():
+        cells = [e["position"]["rmse_m"], e["position"]["max_m"]]
+        cells += [_deg(e["heading"]["rmse_rad"]), _deg(e["heading"]["max_rad"])]
+        cells += [e["along_track"]["rmse_m"], e["cross_track"]["rmse_m"]]
+        info = METHOD_INFO.get(method, method) if name == "estimate" else TRACK_INFO.get(name, "")
+        row = " | ".join(fmt(c) for c in cells)
+        lines.append(f"| {_label(name, method)} | {row} | {info} |")
+    return [*lines, "", planar_comparison(block, method) + ".", ""]
 
 
 def health_lines(report: dict[str, Any]) -> list[str]:
@@ -183,6 +230,16 @@ def summary_text(report: dict[str, Any]) -> str:
             )
         if "best_baseline" in block:
             lines.append(f"    {comparison_line(block, method)}")
+    planar = report.get("planar")
+    if planar:
+        lines.append(f"  Planar error vs truth (2-D, {planar['frame']} frame)")
+        lines.append(f"    {'track':<22} {'rmse [m]':>10} {'heading [deg]':>14} {'along [m]':>10}")
+        for name, e in planar["tracks"].items():
+            lines.append(
+                f"    {_label(name, method):<22} {fmt(e['position']['rmse_m']):>10}"
+                f" {fmt(_deg(e['heading']['rmse_rad'])):>14} {fmt(e['along_track']['rmse_m']):>10}"
+            )
+        lines.append(f"    {planar_comparison(planar, method)}")
     lines.append(f"  F_dr_hat: {fdr_line(report['fdr'])}")
     health = report.get("health")
     if health:
