@@ -123,6 +123,7 @@ class HeadingSettings:
     vo_yaw_noise_rad: float | str = "auto"
     vo_position_noise_m: float = 5.0e-3
     drift_ratio: float = 0.02
+    wheel_yaw_scale_walk_per_sqrt_s: float | str = "auto"
 
 
 @dataclass(frozen=True)
@@ -465,6 +466,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             ),
             "drift_ratio": _Key(
                 "2-D dead-reckoning drift per metre travelled [m/m]", "pos", low=1e-06, high=10.0
+            ),
+            "wheel_yaw_scale_walk_per_sqrt_s": _Key(
+                "random walk of the wheels' yaw-rate scale error (slip, ICR) [1/sqrt(s)];"
+                " auto: fitted per log",
+                "auto_pos",
+                low=1e-08,
+                high=10.0,
             ),
         },
     ),

@@ -13,7 +13,7 @@ from conftest import aligned_from, simulated
 from slipcli.data import VoTrack
 from slipcli.errors import ConfigError
 from slipcli.estimation import run as run_module
-from slipcli.estimation.heading import estimate_heading, wrap
+from slipcli.estimation.heading import SCALE_PRIOR_STD, estimate_heading, wrap
 from slipcli.estimation.planar import dead_reckon, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.run import Method, estimate, observe
 from slipcli.evaluation.planar import (
@@ -92,52 +92,49 @@ def test_gyro_reads_yaw_rate_plus_bias_and_vo_has_planar_noise():
 
 
 def _textbook(dt, rate, gyro, s_wheel, index, vo_yaw, h: HeadingSettings, p0_yaw, smooth):
-    """Plain matrix Kalman filter and RTS smoother on [yaw, bias] (numpy, per sample): with a
-    gyro, the inverse-variance mean of gyro and wheels drives the yaw, their difference
-    measures the bias; the first VO pose sets the yaw exactly."""
+    """Plain matrix Kalman filter and RTS smoother on [yaw, bias, scale error c] (numpy, per
+    sample): the body's rate is (1 + c) Omega_w; with a gyro, the inverse-variance mean of
+    gyro and wheels drives the yaw and their difference measures b + c Omega_w; without one
+    b is inert (variance 1); the first VO pose sets the yaw exactly."""
     n = rate.size
     has_gyro = gyro is not None
     s_g = h.gyro_noise_rad_per_sqrt_s**2
-    x = np.zeros(2)
-    p = np.diag([p0_yaw, 0.02**2 if has_gyro else 0.0])
-    xs, ps, xp, pp, fs = [], [], [], [], []
+    q_b = h.gyro_bias_walk_rad_s_per_sqrt_s**2 if has_gyro else 0.0
+    q_c = h.wheel_yaw_scale_walk_per_sqrt_s**2
+    x = np.zeros(3)
+    p = np.diag([p0_yaw, 0.02**2 if has_gyro else 1.0, SCALE_PRIOR_STD**2])
+    xs, ps, xp, pp, fs, us, qs = [], [], [], [], [], [], []
     for k in range(n):
         wg = s_wheel[k] / (s_g + s_wheel[k]) if has_gyro else 0.0
-        fs.append(np.array([[1.0, -wg * dt], [0.0, 1.0]]))
+        fs.append(np.array([[1.0, -wg * dt, (1 - wg) * rate[k] * dt], [0, 1, 0], [0, 0, 1]]))
+        us.append(np.array([((wg * gyro[k] if has_gyro else 0) + (1 - wg) * rate[k]) * dt, 0, 0]))
+        qs.append(np.diag([(wg * s_g if has_gyro else s_wheel[k]) * dt, q_b * dt, q_c * dt]))
         if k > 0:
-            f = fs[k - 1]
-            if has_gyro:
-                w = s_wheel[k - 1] / (s_g + s_wheel[k - 1])
-                u = np.array([(w * gyro[k - 1] + (1 - w) * rate[k - 1]) * dt, 0.0])
-                qk = np.diag([w * s_g * dt, h.gyro_bias_walk_rad_s_per_sqrt_s**2 * dt])
-            else:
-                u = np.array([rate[k - 1] * dt, 0.0])
-                qk = np.diag([s_wheel[k - 1] * dt, 0.0])
-            x = f @ x + u
-            p = f @ p @ f.T + qk
+            x = fs[k - 1] @ x + us[k - 1]
+            p = fs[k - 1] @ p @ fs[k - 1].T + qs[k - 1]
         xp.append(x.copy())
         pp.append(p.copy())
         if has_gyro:
-            hm = np.array([[0.0, 1.0]])
+            hm = np.array([[0.0, 1.0, rate[k]]])
             s = hm @ p @ hm.T + (s_g + s_wheel[k]) / dt
             kg = p @ hm.T / s
-            x = x + (kg * (gyro[k] - rate[k] - x[1])).ravel()
-            p = (np.eye(2) - kg @ hm) @ p
+            x = x + (kg * (gyro[k] - rate[k] - hm @ x)).ravel()
+            p = (np.eye(3) - kg @ hm) @ p
         for j in np.flatnonzero(index == k):
-            hm = np.array([[1.0, 0.0]])
+            hm = np.array([[1.0, 0.0, 0.0]])
             s = hm @ p @ hm.T + (h.vo_yaw_noise_rad**2 if j > 0 else 0.0)
             kg = p @ hm.T / s
             x = x + (kg * wrap(vo_yaw[j] - x[0])).ravel()
-            p = (np.eye(2) - kg @ hm) @ p
+            p = (np.eye(3) - kg @ hm) @ p
         xs.append(x.copy())
         ps.append(p.copy())
     xs, ps = np.array(xs), np.array(ps)
     if smooth:
         for k in range(n - 2, -1, -1):
-            c = ps[k] @ fs[k].T @ np.linalg.pinv(pp[k + 1])
+            c = ps[k] @ fs[k].T @ np.linalg.inv(pp[k + 1])
             xs[k] = xs[k] + c @ (xs[k + 1] - xp[k + 1])
             ps[k] = ps[k] + c @ (ps[k + 1] - pp[k + 1]) @ c.T
-    return xs[:, 0], np.sqrt(ps[:, 0, 0]), xs[:, 1]
+    return xs[:, 0], np.sqrt(ps[:, 0, 0]), xs[:, 1], xs[:, 2]
 
 
 FIXED = HeadingSettings(
@@ -145,6 +142,7 @@ FIXED = HeadingSettings(
     wheel_yaw_rate_error_ratio=0.05,
     gyro_noise_rad_per_sqrt_s=1e-3,
     vo_yaw_noise_rad=5e-3,
+    wheel_yaw_scale_walk_per_sqrt_s=1e-3,
 )
 
 
@@ -162,9 +160,10 @@ def test_heading_filter_equals_textbook_kalman_and_rts(with_gyro, smooth):
         dt, rate, h, gyro_rad_s=gyro, vo_index=index, vo_yaw_rad=vo_yaw, smooth=smooth
     )
     s_wheel = h.wheel_yaw_rate_noise_rad_per_sqrt_s + h.wheel_yaw_rate_error_ratio * np.abs(rate)
-    yaw, std, bias = _textbook(dt, rate, gyro, s_wheel**2, index, vo_yaw, h, 10.0, smooth)
+    yaw, std, bias, scale = _textbook(dt, rate, gyro, s_wheel**2, index, vo_yaw, h, 10.0, smooth)
     np.testing.assert_allclose(got.yaw_rad, yaw, atol=1e-9)
     np.testing.assert_allclose(got.yaw_std_rad, std, atol=1e-9)
+    np.testing.assert_allclose(got.wheel_yaw_scale, scale, atol=1e-9)
     if with_gyro:
         np.testing.assert_allclose(got.gyro_bias_rad_s, bias, atol=1e-9)
     assert abs(got.yaw_rad[-1]) > 3.0  # wrapped innovations, continuous output

@@ -1,4 +1,5 @@
-"""Heading: a Kalman filter and RTS smoother on [yaw, gyro bias]; numpy and numba, no files.
+"""Heading: a Kalman filter and RTS smoother on [yaw, gyro bias b, wheel-rate scale error c];
+numpy and numba, no files.
 
 Sources, all on the estimator's time base:
 - the wheels' yaw rate, Omega_w = (V_w,r - V_w,l) / (chi W) (differential-drive kinematics
@@ -7,30 +8,37 @@ Sources, all on the estimator's time base:
   yaw exactly (the observer's low-passed V_w lags by tau: 0.1 deg RMSE on a square of turns
   in place at 0.4 rad/s, where wheel odometry's own yaw was 0.016 deg off);
 - VO yaw at the poses (innovations wrapped to +-pi; the output is continuous, unwrapped);
-- a gyro, when the log has one, with a random-walk bias state.
+- a gyro, when the log has one, with a random-walk bias state b.
 
-Noise densities: the wheels' S_w = (a + k |Omega_w|)^2 (a: floor, k: error per unit of yaw
-rate, taken on the observer's smooth V_w; robot file `heading`), the gyro's S_g.
-Without a gyro the wheels drive the filter: yaw' = Omega_w with process noise S_w.
+The wheels' error is mostly a scale error: slip in turns and a wrong chi (a skid-steer's
+effective track width) make the body turn at (1 + c) Omega_w with c nearly constant, which
+white noise models badly (it either trusts a biased rate or throws the wheels away). So c is
+a state, a random walk (density q_c) from a prior of SCALE_PRIOR_STD, seen by VO yaw and the
+gyro across turns; on top the wheels have white noise of density S_w = (a + k |Omega_w|)^2
+(a: floor, k: per unit of yaw rate, on the observer's smooth V_w). The gyro's density is S_g.
+
+Without a gyro the wheels drive the filter: yaw' = (1 + c) Omega_w with process noise S_w.
 With a gyro, the two rates are two measurements of one yaw rate per step, g = Omega + b + e_g
-and Omega_w = Omega + e_w. Their inverse-variance mean drives the yaw,
+and (1 + c) Omega_w = Omega + e_w. Their inverse-variance mean drives the yaw,
 
-    yaw' = w_g (g - b) + w_w Omega_w,   w_g = S_w / (S_g + S_w),  w_w = S_g / (S_g + S_w),
+    yaw' = w_g (g - b) + w_w (1 + c) Omega_w,   w_g = S_w / (S_g + S_w),  w_w = 1 - w_g,
 
-with process noise S_g S_w / (S_g + S_w), and their difference measures the bias,
-g - Omega_w = b + (e_g - e_w) with R = (S_g + S_w) / T_2; the mean's error and the
-difference's are uncorrelated, so the filter is exact. A straight, unslipping stretch
-calibrates the gyro, a turn on slipping wheels barely moves it, and where the wheels are the
-better sensor (no slip, S_w < S_g) the yaw follows them instead of integrating gyro noise.
+with process noise S_g S_w / (S_g + S_w), and their difference measures bias and scale,
+g - Omega_w = b + c Omega_w + (e_g - e_w) with R = (S_g + S_w) / T_2; the mean's error and
+the difference's are uncorrelated, so the filter is exact. A straight stretch calibrates the
+gyro's bias, a turn the wheels' scale, and where the wheels are the better sensor (no slip,
+S_w < S_g) the yaw follows them instead of integrating gyro noise. The first VO pose is VO's
+frame (its first keyframe), so it sets the yaw exactly.
 
-Noise levels: each of a, k, S_g and the VO yaw noise is a robot-file number or "auto".
+Noise levels: a, k, S_g, q_c and the VO yaw noise are each a robot-file number or "auto".
 Auto levels are fitted per log by maximising the likelihood of the VO yaw innovations of
-the causal filter, with a log-normal prior (PRIOR_DECADES) around GUESSES: a coordinate
-search over log-levels on the log's start up to its FIT_POSES-th VO pose. One set of levels
-cannot suit every robot: on a differential drive on concrete the wheels' yaw was off by
-0.016 deg over a run (k ~ 1e-4), on an uncalibrated skid-steer (chi = 1 for a true 1.6) by
-100 deg (k ~ 0.6). Without VO (or with fewer than MIN_FIT_POSES poses) the guesses are used.
-The first VO pose is VO's frame (its first keyframe), so it sets the yaw exactly.
+the causal filter, with a log-normal prior around GUESSES (PRIOR_DECADES; the VO noise's
+prior VO_PRIOR_DECADES around the scatter the log shows, vo_yaw_noise_guess: the likelihood
+alone fitted 0.3 mrad to 2 mrad of VO noise on a 13-pose run): a coordinate search over
+log-levels on the log's start up to its FIT_POSES-th VO pose. One set of levels suits no
+set of robots: a differential drive on concrete had its wheels' yaw 0.016 deg off over a
+run, an uncalibrated skid-steer (chi = 1 for a true 1.6) 100 deg. Without VO (or with fewer
+than MIN_FIT_POSES poses) the guesses are used.
 
 `smooth=False` is the causal filter (A, B, kalman); `smooth=True` adds the Rauch-Tung-Striebel
 backward pass over the whole log (smoothed).
@@ -52,8 +60,12 @@ GUESSES = {
     "wheel_yaw_rate_error_ratio": 0.05,
     "gyro_noise_rad_per_sqrt_s": 1.0e-3,
     "vo_yaw_noise_rad": 5.0e-3,
+    "wheel_yaw_scale_walk_per_sqrt_s": 1.0e-3,
 }
-PRIOR_DECADES = 1.0
+SCALE_PRIOR_STD = 0.3  # the wheels' yaw-rate scale error c before any turn is seen
+PRIOR_DECADES = 2.0
+VO_PRIOR_DECADES = 0.3  # around the VO yaw noise seen in the log (vo_yaw_noise_guess)
+STRAIGHT_RAD = 0.05  # an interval between VO poses that turned less: VO noise shows alone
 FIT_POSES = 300  # auto levels are fitted on the log's start up to this VO pose
 MIN_FIT_POSES = 4  # fewer VO poses: the guesses
 STEPS_DECADES = (1.0, 0.5, 0.25, 0.125)
@@ -65,6 +77,7 @@ class HeadingResult:
     yaw_std_rad: np.ndarray
     gyro_bias_rad_s: np.ndarray | None  # None without a gyro
     levels: dict[str, float] = field(default_factory=dict)  # the noise levels used
+    wheel_yaw_scale: np.ndarray | None = None  # c: the body's yaw rate is (1 + c) Omega_w
 
 
 def wheel_yaw_rate(
@@ -92,6 +105,61 @@ def _wrap(a):
 
 
 @compiled
+def _sym_inv(p, out):
+    """The inverse of a symmetric 3x3 `p` into `out` (cofactors)."""
+    c00 = p[1, 1] * p[2, 2] - p[1, 2] * p[1, 2]
+    c01 = p[0, 2] * p[1, 2] - p[0, 1] * p[2, 2]
+    c02 = p[0, 1] * p[1, 2] - p[0, 2] * p[1, 1]
+    c11 = p[0, 0] * p[2, 2] - p[0, 2] * p[0, 2]
+    c12 = p[0, 1] * p[0, 2] - p[0, 0] * p[1, 2]
+    c22 = p[0, 0] * p[1, 1] - p[0, 1] * p[0, 1]
+    det = p[0, 0] * c00 + p[0, 1] * c01 + p[0, 2] * c02
+    out[0, 0], out[0, 1], out[0, 2] = c00 / det, c01 / det, c02 / det
+    out[1, 0], out[1, 1], out[1, 2] = c01 / det, c11 / det, c12 / det
+    out[2, 0], out[2, 1], out[2, 2] = c02 / det, c12 / det, c22 / det
+
+
+@compiled
+def _predict(p, f, q, tmp):
+    """p <- f p f' + diag(q) (3x3, in place; tmp: scratch)."""
+    for i in range(3):
+        for j in range(3):
+            tmp[i, j] = f[i, 0] * p[0, j] + f[i, 1] * p[1, j] + f[i, 2] * p[2, j]
+    for i in range(3):
+        for j in range(3):
+            p[i, j] = tmp[i, 0] * f[j, 0] + tmp[i, 1] * f[j, 1] + tmp[i, 2] * f[j, 2]
+        p[i, i] += q[i]
+
+
+@compiled
+def _update(x, p, h, inn, r, ph):
+    """Scalar measurement with row h, innovation inn, noise r: x, p in place; returns the
+    innovation variance."""
+    for i in range(3):
+        ph[i] = p[i, 0] * h[0] + p[i, 1] * h[1] + p[i, 2] * h[2]
+    s = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
+    for i in range(3):
+        x[i] += ph[i] / s * inn
+    for i in range(3):
+        for j in range(3):
+            p[i, j] -= ph[i] * ph[j] / s
+    return s
+
+
+@compiled
+def _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, q_bias, q_scale, f, q):
+    """F, diag(Q) and the input u of step k -> k+1 (module docstring): yaw' = w_g (g - b)
+    + w_w (1 + c) Omega_w; without a gyro w_g = 0."""
+    sw = s_wheel[k]
+    wg = sw / (q_gyro + sw) if has_gyro else 0.0
+    ww = 1.0 - wg
+    f[0, 1], f[0, 2] = -wg * dt, ww * rate[k] * dt
+    q[0] = (wg * q_gyro if has_gyro else sw) * dt
+    q[1], q[2] = q_bias * dt, q_scale * dt
+    return ((wg * gyro[k] if has_gyro else 0.0) + ww * rate[k]) * dt
+
+
+@compiled
 def _heading_filter(  # noqa: PLR0913, PLR0915
     dt,
     rate,
@@ -105,89 +173,106 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
     q_gyro,
     q_bias,
     p0_bias,
+    q_scale,
+    p0_scale,
     smooth,
 ):
+    """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
+    Without a gyro b is inert (variance 1, never measured). Returns yaw, b, c, var(yaw) and
+    -2 log likelihood of the VO yaw innovations after the first pose."""
     n = rate.shape[0]
-    yaw = np.empty(n)
-    bias = np.empty(n)
+    out = np.empty((n, 3))
     var = np.empty(n)
     m = n if smooth else 1
-    fyy, fyb, fbb = np.empty(m), np.empty(m), np.empty(m)  # filtered covariance
-    pyy, pyb, pbb = np.empty(m), np.empty(m), np.empty(m)  # predicted covariance (k | k-1)
-    psi, b = 0.0, 0.0
-    cyy, cyb, cbb = p0_yaw, 0.0, p0_bias if has_gyro else 0.0
-    nll = 0.0  # -2 log likelihood of the VO yaw innovations after the first pose
+    cov = np.empty((m, 6))  # filtered covariance: 00 01 02 11 12 22
+    x = np.zeros(3)
+    p = np.zeros((3, 3))
+    p[0, 0], p[1, 1], p[2, 2] = p0_yaw, p0_bias if has_gyro else 1.0, p0_scale
+    qb = q_bias if has_gyro else 0.0
+    f = np.eye(3)
+    q = np.zeros(3)
+    h = np.zeros(3)
+    tmp = np.empty((3, 3))
+    ph = np.empty(3)
+    nll = 0.0
     j = 0
     for k in range(n):
         if k > 0:
-            if has_gyro:  # the inverse-variance mean of the two rates (module docstring)
-                sw = s_wheel[k - 1]
-                wg = sw / (q_gyro + sw)
-                psi += (wg * (gyro[k - 1] - b) + (1.0 - wg) * rate[k - 1]) * dt
-                f = wg * dt
-                cyy = cyy - 2.0 * f * cyb + f * f * cbb + wg * q_gyro * dt
-                cyb = cyb - f * cbb
-                cbb = cbb + q_bias * dt
-            else:
-                psi += rate[k - 1] * dt
-                cyy += s_wheel[k - 1] * dt
-        if smooth:
-            pyy[k], pyb[k], pbb[k] = cyy, cyb, cbb
-        if has_gyro:  # their difference measures the bias: g - Omega_w = b + e_g - e_w
-            s = cbb + (q_gyro + s_wheel[k]) / dt
-            ky, kb = cyb / s, cbb / s
-            inn = gyro[k] - rate[k] - b
-            psi += ky * inn
-            b += kb * inn
-            cyy, cyb, cbb = cyy - ky * cyb, cyb - ky * cbb, cbb - kb * cbb
+            u = _transition(k - 1, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
+            x[0] += u + f[0, 1] * x[1] + f[0, 2] * x[2]
+            _predict(p, f, q, tmp)
+        if has_gyro:  # g - Omega_w = b + c Omega_w + e_g - e_w
+            h[0], h[1], h[2] = 0.0, 1.0, rate[k]
+            inn = gyro[k] - rate[k] - x[1] - rate[k] * x[2]
+            _update(x, p, h, inn, (q_gyro + s_wheel[k]) / dt, ph)
+        h[0], h[1], h[2] = 1.0, 0.0, 0.0
         while j < vo_index.shape[0] and vo_index[j] == k:
-            s = cyy + (r_vo if j > 0 else 0.0)  # the first pose is VO's frame: exact
-            ky, kb = cyy / s, cyb / s
-            inn = _wrap(vo_yaw[j] - psi)
+            r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
+            inn = _wrap(vo_yaw[j] - x[0])
+            s = _update(x, p, h, inn, r, ph)
             if j > 0:
                 nll += math.log(s) + inn * inn / s
-            psi += ky * inn
-            b += kb * inn
-            cyy, cyb, cbb = cyy - ky * cyy, cyb - ky * cyb, cbb - kb * cyb
             j += 1
-        yaw[k], bias[k], var[k] = psi, b, cyy
+        out[k, 0], out[k, 1], out[k, 2] = x[0], x[1], x[2]
+        var[k] = p[0, 0]
         if smooth:
-            fyy[k], fyb[k], fbb[k] = cyy, cyb, cbb
+            cov[k, 0], cov[k, 1], cov[k, 2] = p[0, 0], p[0, 1], p[0, 2]
+            cov[k, 3], cov[k, 4], cov[k, 5] = p[1, 1], p[1, 2], p[2, 2]
     if not smooth:
-        return yaw, bias, var, nll
-    # Rauch-Tung-Striebel: x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1), C = P_f F' P_p^-1.
-    sbb = fbb[n - 1]
-    syb = fyb[n - 1]
+        return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), var, nll
+    # Rauch-Tung-Striebel, in place: x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1),
+    # P_s,k = P_f,k + C (P_s,k+1 - P_p,k+1) C', C = P_f,k F' P_p,k+1^-1.
+    pf = np.empty((3, 3))
+    pp = np.empty((3, 3))
+    ipp = np.empty((3, 3))
+    gain = np.empty((3, 3))
+    d = np.empty((3, 3))
+    dx = np.empty(3)
     for k in range(n - 2, -1, -1):
-        if has_gyro:
-            wg = s_wheel[k] / (q_gyro + s_wheel[k])
-            f = wg * dt
-            # P_f F' with F = [[1, -w_g dt], [0, 1]]
-            a11, a12 = fyy[k] - f * fyb[k], fyb[k]
-            a21, a22 = fyb[k] - f * fbb[k], fbb[k]
-            det = pyy[k + 1] * pbb[k + 1] - pyb[k + 1] * pyb[k + 1]
-            i11, i12, i22 = pbb[k + 1] / det, -pyb[k + 1] / det, pyy[k + 1] / det
-            c11, c12 = a11 * i11 + a12 * i12, a11 * i12 + a12 * i22
-            c21, c22 = a21 * i11 + a22 * i12, a21 * i12 + a22 * i22
-            # filtered at k predicted to k + 1
-            yp = yaw[k] + (wg * (gyro[k] - bias[k]) + (1.0 - wg) * rate[k]) * dt
-            bp = bias[k]
-            dy, db = yaw[k + 1] - yp, bias[k + 1] - bp
-            # covariance: P_s = P_f + C (P_s,k+1 - P_p,k+1) C'
-            e11, e12, e22 = var[k + 1] - pyy[k + 1], syb - pyb[k + 1], sbb - pbb[k + 1]
-            g11, g12 = c11 * e11 + c12 * e12, c11 * e12 + c12 * e22
-            g21, g22 = c21 * e11 + c22 * e12, c21 * e12 + c22 * e22
-            var[k] = fyy[k] + g11 * c11 + g12 * c12
-            syb = fyb[k] + g11 * c21 + g12 * c22
-            sbb = fbb[k] + g21 * c21 + g22 * c22
-            yaw[k] += c11 * dy + c12 * db
-            bias[k] += c21 * dy + c22 * db
-        else:
-            c = fyy[k] / pyy[k + 1] if pyy[k + 1] > 0 else 0.0
-            yp = yaw[k] + rate[k] * dt
-            var[k] = fyy[k] + c * c * (var[k + 1] - pyy[k + 1])
-            yaw[k] += c * (yaw[k + 1] - yp)
-    return yaw, bias, var, nll
+        u = _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
+        c = cov[k]
+        pf[0, 0], pf[0, 1], pf[0, 2] = c[0], c[1], c[2]
+        pf[1, 0], pf[1, 1], pf[1, 2] = c[1], c[3], c[4]
+        pf[2, 0], pf[2, 1], pf[2, 2] = c[2], c[4], c[5]
+        for a in range(3):
+            for b in range(3):
+                pp[a, b] = pf[a, b]
+        _predict(pp, f, q, tmp)
+        _sym_inv(pp, ipp)
+        for a in range(3):  # tmp = P_f F'
+            for b in range(3):
+                tmp[a, b] = pf[a, 0] * f[b, 0] + pf[a, 1] * f[b, 1] + pf[a, 2] * f[b, 2]
+        for a in range(3):
+            for b in range(3):
+                gain[a, b] = tmp[a, 0] * ipp[0, b] + tmp[a, 1] * ipp[1, b] + tmp[a, 2] * ipp[2, b]
+        xp0 = out[k, 0] + u + f[0, 1] * out[k, 1] + f[0, 2] * out[k, 2]
+        dx[0], dx[1], dx[2] = (
+            out[k + 1, 0] - xp0,
+            out[k + 1, 1] - out[k, 1],
+            out[k + 1, 2] - out[k, 2],
+        )
+        for a in range(3):
+            out[k, a] += gain[a, 0] * dx[0] + gain[a, 1] * dx[1] + gain[a, 2] * dx[2]
+        s = cov[k + 1]
+        d[0, 0], d[0, 1], d[0, 2] = s[0] - pp[0, 0], s[1] - pp[0, 1], s[2] - pp[0, 2]
+        d[1, 1], d[1, 2], d[2, 2] = s[3] - pp[1, 1], s[4] - pp[1, 2], s[5] - pp[2, 2]
+        d[1, 0], d[2, 0], d[2, 1] = d[0, 1], d[0, 2], d[1, 2]
+        for a in range(3):  # tmp = C D
+            for b in range(3):
+                tmp[a, b] = gain[a, 0] * d[0, b] + gain[a, 1] * d[1, b] + gain[a, 2] * d[2, b]
+        for a in range(3):
+            for b in range(a, 3):
+                pf[a, b] += tmp[a, 0] * gain[b, 0] + tmp[a, 1] * gain[b, 1] + tmp[a, 2] * gain[b, 2]
+        c[0], c[1], c[2], c[3], c[4], c[5] = (
+            pf[0, 0],
+            pf[0, 1],
+            pf[0, 2],
+            pf[1, 1],
+            pf[1, 2],
+            pf[2, 2],
+        )
+        var[k] = pf[0, 0]
+    return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), var, nll
 
 
 def _levels(settings: HeadingSettings, has_gyro: bool) -> tuple[dict[str, float], list[str]]:
@@ -224,8 +309,26 @@ def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_ya
         levels.get("gyro_noise_rad_per_sqrt_s", 1.0) ** 2,
         bias_walk**2,
         0.02**2,
+        levels["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
+        SCALE_PRIOR_STD**2,
         smooth,
     )
+
+
+def vo_yaw_noise_guess(
+    dt_s: float, rate: np.ndarray, index: np.ndarray, vo_yaw: np.ndarray
+) -> float:
+    """VO's yaw noise from the log: the robust scatter (1.4826 MAD) of VO's yaw increments
+    against the wheels' over intervals that turned less than STRAIGHT_RAD (all intervals when
+    fewer than 3 did), over sqrt(2); within 1e-5 and 0.5 rad."""
+    psi = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt_s))[index]
+    wheel = np.diff(psi)
+    d = wrap(np.diff(vo_yaw) - wheel)
+    straight = np.abs(wheel) < STRAIGHT_RAD
+    if np.count_nonzero(straight) >= 3:
+        d = d[straight]
+    mad = float(np.median(np.abs(d - np.median(d)))) if d.size else 0.0
+    return float(np.clip(1.4826 * mad / np.sqrt(2.0), 1e-5, 0.5))
 
 
 def fit_levels(
@@ -246,13 +349,18 @@ def fit_levels(
     n = int(index[m - 1]) + 1
     part = (rate[:n], turn[:n], gyro[:n] if has_gyro else gyro)
     walk = settings.gyro_bias_walk_rad_s_per_sqrt_s
-    centre = np.log10([GUESSES[name] for name in free])
+    guesses = dict(GUESSES, vo_yaw_noise_rad=vo_yaw_noise_guess(dt_s, rate, index[:m], vo_yaw[:m]))
+    levels.update((name, guesses[name]) for name in free)
+    centre = np.log10([guesses[name] for name in free])
+    spread = np.array(
+        [VO_PRIOR_DECADES if n == "vo_yaw_noise_rad" else PRIOR_DECADES for n in free]
+    )
 
     def objective(x: np.ndarray) -> float:
         trial = {**levels, **dict(zip(free, 10.0**x, strict=True))}
         nll = _run(dt_s, *part[:2], part[2], has_gyro, index[:m], vo_yaw[:m], trial, walk,
-                   10.0, False)[3]  # fmt: skip
-        return nll + float(np.sum(((x - centre) / PRIOR_DECADES) ** 2))
+                   10.0, False)[4]  # fmt: skip
+        return nll + float(np.sum(((x - centre) / spread) ** 2))
 
     x = centre.copy()
     best = objective(x)
@@ -300,6 +408,7 @@ def estimate_heading(
     levels = fit_levels(dt_s, rate, turn, gyro, has_gyro, index, vo_yaw, settings)
     walk = settings.gyro_bias_walk_rad_s_per_sqrt_s
     p0 = 10.0 if has_vo else 0.0
-    yaw, bias, var, _ = _run(dt_s, rate, turn, gyro, has_gyro, index, vo_yaw, levels, walk, p0,
-                             smooth)  # fmt: skip
-    return HeadingResult(yaw, np.sqrt(np.maximum(var, 0.0)), bias if has_gyro else None, levels)
+    inputs = (rate, turn, gyro, has_gyro, index, vo_yaw)
+    yaw, bias, scale, var, _ = _run(dt_s, *inputs, levels, walk, p0, smooth)
+    std = np.sqrt(np.maximum(var, 0.0))
+    return HeadingResult(yaw, std, bias if has_gyro else None, levels, scale)
