@@ -159,6 +159,8 @@ def trajectory_columns(
         # x, y, yaw: the planar pose (estimation.planar); s: the distance along the path that
         # the longitudinal methods estimate (and err_x, gt_x score). Straight runs: x == s.
         cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
+        if est.planar.y_std_m is not None:  # the Kalman methods' 1-sigma of y and yaw
+            cols.update(y_std=est.planar.y_std_m, yaw_std=est.planar.yaw_std_rad)
     out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
     out["moving"] = est.moving.astype(np.int8)
     return _order(out)

@@ -14,7 +14,13 @@ from slipcli.data import VoTrack
 from slipcli.errors import ConfigError
 from slipcli.estimation import run as run_module
 from slipcli.estimation.heading import SCALE_PRIOR_STD, estimate_heading, wrap
-from slipcli.estimation.planar import dead_reckon, heading_of, planar_layer, vo_along_track
+from slipcli.estimation.planar import (
+    dead_reckon,
+    heading_of,
+    planar_layer,
+    vo_along_track,
+    wheel_yaw,
+)
 from slipcli.estimation.run import Method, estimate, observe
 from slipcli.evaluation.planar import (
     PlanarScored,
@@ -404,3 +410,60 @@ def test_smoothed_method_beats_vo_reset_in_2d(scenario, seed):
     mine = tracks["estimate"]
     assert mine["position"]["rmse_m"] < 0.6 * tracks["vo_reset"]["position"]["rmse_m"]
     assert mine["heading"]["rmse_rad"] < tracks["wheel_odometry"]["heading"]["rmse_rad"]
+
+
+@pytest.mark.parametrize("method", ["kalman", "smoothed"])
+def test_y_and_yaw_std_cover_the_errors(method):
+    """trajectory y_std, yaw_std (Kalman methods only): 2-sigma holds the truth's y about
+    95 % of the time (measured 0.93 kalman, 0.96 smoothed) and its scale is the error's
+    (rms error over median std: measured 1.1, 0.8)."""
+    from slipcli.pipeline import trajectory_columns
+
+    cols = simulated(scenario="figure8", seed=51, vo_noise_m=0.005)
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method(method))
+    truth = planar_truth(est, a)
+    k = a.time_s > 1.0
+    ey = (est.planar.y_m - truth["y_m"])[k]
+    std = est.planar.y_std_m[k]
+    assert np.mean(np.abs(ey) < 2 * std) > 0.88
+    assert 0.6 < np.sqrt(np.mean(ey**2)) / np.median(std) < 1.6
+    eyaw = wrap(est.planar.yaw_rad - truth["yaw_rad"])[k]
+    assert np.mean(np.abs(eyaw) < 2 * est.planar.yaw_std_rad[k]) > 0.9
+    out = trajectory_columns(est, {})
+    np.testing.assert_allclose(out["y_std"], np.round(est.planar.y_std_m, 6))
+    np.testing.assert_allclose(out["yaw_std"], np.round(est.planar.yaw_std_rad, 6))
+    assert "y_std" not in trajectory_columns(estimate(a, Robot(), Method.B), {})
+
+
+def test_heading_without_vo_or_gyro_is_wheel_odometry_yaw():
+    """A on wheels alone: the heading integrates the encoder increments exactly (the
+    observer's low-passed V_w, which lags by tau, was 0.1 deg off on squares)."""
+    cols = simulated(scenario="square", seed=42)
+    cols.pop("imu_wz")
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method.A)
+    np.testing.assert_allclose(est.planar.yaw_rad, wheel_yaw(a, Robot()), atol=1e-12, rtol=0)
+
+
+def test_heading_fit_finds_gyro_noise_vo_noise_and_skid_steer_scale():
+    """Auto levels on an uncalibrated skid-steer (chi = 1 in the robot file): the fitted gyro
+    noise is the simulator's 6.3e-5 rad/sqrt(s) (measured 5.6e-5), VO yaw noise its 2 mrad
+    (measured 2.5), and the wheel-rate scale state the body's yaw rate over the wheels'
+    (measured 1 + c = 0.47 against 0.54, the median over arcs); numbers in the robot file
+    are used as they are."""
+    cols = simulated(scenario="skid_turns", seed=41)
+    wz = np.gradient(cols["gt_yaw"], cols["t"])
+    arc = np.abs(wz) > 0.1
+    ratio = np.median(wz[arc] / _wheel_rate(cols)[arc])
+    a = aligned_from(cols)
+    left, right = observe(a, Robot())
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    head = heading_of(a, Robot(), *speeds, fused_vo=True, smooth=True)
+    assert head.levels["gyro_noise_rad_per_sqrt_s"] == pytest.approx(0.002 * np.sqrt(1e-3), rel=0.5)
+    assert head.levels["vo_yaw_noise_rad"] == pytest.approx(0.002, rel=0.35)
+    assert 1 + np.median(head.wheel_yaw_scale) == pytest.approx(ratio, abs=0.1)
+    fixed = dataclasses.replace(Robot(), heading=FIXED)
+    levels = heading_of(a, fixed, *speeds, fused_vo=True, smooth=True).levels
+    assert levels["vo_yaw_noise_rad"] == FIXED.vo_yaw_noise_rad
+    assert levels["wheel_yaw_rate_error_ratio"] == FIXED.wheel_yaw_rate_error_ratio

@@ -54,6 +54,7 @@ class Planar:
     yaw_rad: np.ndarray
     yaw_std_rad: np.ndarray
     gyro_bias_rad_s: np.ndarray | None
+    y_std_m: np.ndarray | None = None  # 1-sigma of y, kalman and smoothed only (position_std)
 
 
 def gyro_on_grid(aligned: Aligned) -> np.ndarray | None:
@@ -153,13 +154,14 @@ def _offsets(
     ry = vo.y_m - np.interp(t, time_s, y)
     yaw_i = np.interp(t, time_s, yaw)
     q = (drift_ratio * np.abs(np.diff(np.interp(t, time_s, path_m)))) ** 2 + 1e-12
-    return _offset_filter(rx, ry, yaw_i, q, noise_m**2, smooth)
+    return _offset_filter(rx, ry, yaw_i, q, noise_m**2, smooth)[:2]
 
 
 @compiled
 def _offset_filter(rx, ry, yaw, q, r, smooth):
     """2-D random-walk offset d, P = [[a, b], [b, c]]; H = I (smooth) or the across-heading
-    row (-sin, cos); RTS with C = P_f P_p^-1 (F = I)."""
+    row (-sin, cos); RTS with C = P_f P_p^-1 (F = I). Returns dx, dy and P's a, b, c per pose
+    (filtered, or smoothed)."""
     m = rx.shape[0]
     dx, dy = np.empty(m), np.empty(m)
     fa, fb, fc = np.empty(m), np.empty(m), np.empty(m)
@@ -199,7 +201,14 @@ def _offset_filter(rx, ry, yaw, q, r, smooth):
             ex, ey = dx[j + 1] - dx[j], dy[j + 1] - dy[j]
             dx[j] += ca * ex + cb * ey
             dy[j] += cc * ex + cd * ey
-    return dx, dy
+            # P_s = P_f + C (P_s,j+1 - P_p) C'
+            ea, eb, ec = fa[j + 1] - pa, fb[j + 1] - pb, fc[j + 1] - pc
+            ga, gb = ca * ea + cb * eb, ca * eb + cb * ec
+            gc, gd = cc * ea + cd * eb, cc * eb + cd * ec
+            fa[j] += ga * ca + gb * cb
+            fb[j] += ga * cc + gb * cd
+            fc[j] += gc * cc + gd * cd
+    return dx, dy, fa, fb, fc
 
 
 def correct_to_vo(
@@ -234,6 +243,40 @@ def _hold_offsets(time_s, vo_time, ox, oy, x, y):
             j += 1
         xo[k], yo[k] = x[k] + ox[j], y[k] + oy[j]
     return xo, yo
+
+
+def y_std(
+    vo: VoTrack,
+    time_s: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    yaw: np.ndarray,
+    path_m: np.ndarray,
+    robot: Robot,
+    smooth: bool,
+    along_std_m: np.ndarray,
+) -> np.ndarray:
+    """1-sigma of y under the planar layer's model: the offset filter's covariance P at the
+    poses, grown by the drift (drift_ratio x distance)^2 since the latest pose (causal) or
+    interpolated in distance between the smoothed poses' (smooth; the bridge between poses
+    is taken as linear). Causal, P is used across the heading only and the along-track part
+    is the longitudinal filter's `along_std_m`; smoothed, P is the whole 2-D covariance."""
+    h = robot.heading
+    t = vo.time_s
+    rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
+    yaw_i = np.interp(t, time_s, yaw)
+    s_i = np.interp(t, time_s, path_m)
+    q = (h.drift_ratio * np.abs(np.diff(s_i))) ** 2 + 1e-12
+    _, _, pa, pb, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, smooth)
+    if smooth:
+        u = path_m + 1e-3 * time_s
+        return np.sqrt(np.interp(u, np.interp(t, time_s, u), pc))
+    j = np.maximum(np.searchsorted(t, time_s, side="right") - 1, 0)
+    grow = (h.drift_ratio * np.abs(path_m - s_i[j])) ** 2
+    sn, cs = np.sin(yaw_i[j]), np.cos(yaw_i[j])
+    across = sn * sn * pa[j] - 2.0 * sn * cs * pb[j] + cs * cs * pc[j] + grow
+    sy, cy = np.sin(yaw), np.cos(yaw)
+    return np.sqrt(sy * sy * along_std_m**2 + cy * cy * across)
 
 
 def anchor_to(
@@ -284,8 +327,10 @@ def planar_layer(
     *,
     fused_vo: bool,
     smooth: bool,
+    along_std_m: np.ndarray | None = None,
 ) -> Planar:
     """The planar track of a longitudinal estimate `along_m` with `heading` (module docstring).
+    `along_std_m` (the Kalman methods' 1-sigma of `along_m`): also y's 1-sigma (y_std).
 
     `fused_vo`: the method fuses VO (B, kalman, smoothed): heading and position corrected to
     the poses; A uses VO for nothing, so its pose is wheels (and gyro) only, in the start frame.
@@ -295,10 +340,13 @@ def planar_layer(
     yaw = heading.yaw_rad
     x, y = dead_reckon(along_m, yaw)
     vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
+    std = None
     if vo is not None:
         path = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(along_m)))))
+        if along_std_m is not None:
+            std = y_std(vo, t, x, y, yaw, path, robot, smooth, along_std_m)
         x, y = correct_to_vo(vo, t, x, y, yaw, path, robot, smooth)
-    return Planar(x, y, yaw, heading.yaw_std_rad, heading.gyro_bias_rad_s)
+    return Planar(x, y, yaw, heading.yaw_std_rad, heading.gyro_bias_rad_s, std)
 
 
 def wheel_yaw(aligned: Aligned, robot: Robot) -> np.ndarray:

@@ -246,7 +246,7 @@ def estimate(
     if method in (Method.KALMAN, Method.SMOOTHED):
         est = _fused_estimate(aligned, robot, method, left, right, heading)
         planar = planar_layer(aligned, robot, heading, est.x_m, est.start_index, fused_vo=True,
-                              smooth=smooth)  # fmt: skip
+                              smooth=smooth, along_std_m=est.x_std_m)  # fmt: skip
         return dataclasses.replace(est, planar=planar)
     problem = build_problem(aligned, robot, method, (left, right), heading)
     integrate = integrate_reference if reference else integrate_fast
