@@ -340,7 +340,8 @@ def test_report_planar_block_names_the_fair_2d_baselines(planar_report):
 
 
 def test_batch_planar_columns_and_gates(planar_report):
-    from slipcli.batch import Job, _row, aggregates, parse_gate
+    from slipcli.batch import Job, aggregates, parse_gate
+    from slipcli.batch.summary import _row
 
     report, _ = planar_report
     row = _row(Job("sq.csv", "sq.csv", None, "B", "out"), report, "ok")
