@@ -34,7 +34,8 @@ Noise levels: a, k, S_g, q_c and the VO yaw noise are each a robot-file number o
 Auto levels are fitted per log by maximising the likelihood of the VO yaw innovations of
 the causal filter, with a log-normal prior around GUESSES (PRIOR_DECADES; the VO noise's
 prior VO_PRIOR_DECADES around the scatter the log shows, vo_yaw_noise_guess: the likelihood
-alone fitted 0.3 mrad to 2 mrad of VO noise on a 13-pose run): a coordinate search over
+is nearly flat in it; on a 13-pose run it alone gave 0.3 mrad for a true 2 mrad, and the
+scatter of so few poses 0.5 mrad, so such runs stay off): a coordinate search over
 log-levels on the log's start up to its FIT_POSES-th VO pose. One set of levels suits no
 set of robots: a differential drive on concrete had its wheels' yaw 0.016 deg off over a
 run, an uncalibrated skid-steer (chi = 1 for a true 1.6) 100 deg. Without VO (or with fewer
