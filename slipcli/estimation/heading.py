@@ -121,15 +121,16 @@ def _sym_inv(p, out):
 
 
 @compiled
-def _predict(p, f, q, tmp):
-    """p <- f p f' + diag(q) (3x3, in place; tmp: scratch)."""
-    for i in range(3):
-        for j in range(3):
-            tmp[i, j] = f[i, 0] * p[0, j] + f[i, 1] * p[1, j] + f[i, 2] * p[2, j]
-    for i in range(3):
-        for j in range(3):
-            p[i, j] = tmp[i, 0] * f[j, 0] + tmp[i, 1] * f[j, 1] + tmp[i, 2] * f[j, 2]
-        p[i, i] += q[i]
+def _predict(p, f, q):
+    """p <- f p f' + diag(q) in place, for f = I except its first row (1, f01, f02)."""
+    f01, f02 = f[0, 1], f[0, 2]
+    p01 = p[0, 1] + f01 * p[1, 1] + f02 * p[1, 2]
+    p02 = p[0, 2] + f01 * p[1, 2] + f02 * p[2, 2]
+    p[0, 0] += f01 * (p[0, 1] + p01) + f02 * (p[0, 2] + p02) + q[0]
+    p[0, 1] = p[1, 0] = p01
+    p[0, 2] = p[2, 0] = p02
+    p[1, 1] += q[1]
+    p[2, 2] += q[2]
 
 
 @compiled
@@ -201,7 +202,7 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
         if k > 0:
             u = _transition(k - 1, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
             x[0] += u + f[0, 1] * x[1] + f[0, 2] * x[2]
-            _predict(p, f, q, tmp)
+            _predict(p, f, q)
         if has_gyro:  # g - Omega_w = b + c Omega_w + e_g - e_w
             h[0], h[1], h[2] = 0.0, 1.0, rate[k]
             inn = gyro[k] - rate[k] - x[1] - rate[k] * x[2]
@@ -238,7 +239,7 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
         for a in range(3):
             for b in range(3):
                 pp[a, b] = pf[a, b]
-        _predict(pp, f, q, tmp)
+        _predict(pp, f, q)
         _sym_inv(pp, ipp)
         for a in range(3):  # tmp = P_f F'
             for b in range(3):
