@@ -73,10 +73,11 @@ noise:
   baseline_wheel_speed_std_mps: auto  # wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]; range 1e-06 .. 10
   slip_walk_mps_per_rts: auto  # kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]; range 1e-06 .. 10
 heading:
-  wheel_yaw_rate_noise_rad_per_sqrt_s: 0.002  # wheel yaw rate noise density, floor [rad/sqrt(s)]; range 1e-06 .. 10
-  wheel_yaw_rate_error_ratio: 0.05  # wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; range 0 .. 10
-  gyro_noise_rad_per_sqrt_s: 0.001  # gyro angle random walk [rad/sqrt(s)]; range 1e-07 .. 10
+  wheel_yaw_rate_noise_rad_per_sqrt_s: auto  # wheel yaw rate noise density, floor [rad/sqrt(s)]; auto: fitted per log; range 1e-06 .. 10
+  wheel_yaw_rate_error_ratio: auto  # wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; auto: fitted per log; range 0 .. 10
+  gyro_noise_rad_per_sqrt_s: auto  # gyro angle random walk [rad/sqrt(s)]; auto: fitted per log; range 1e-07 .. 10
   gyro_bias_walk_rad_s_per_sqrt_s: 0.0001  # gyro bias random walk [rad/s/sqrt(s)]; range 1e-08 .. 10
-  vo_yaw_noise_rad: 0.005  # 1-sigma noise of a VO pose's yaw [rad]; range 1e-06 .. 3.2
+  vo_yaw_noise_rad: auto  # 1-sigma noise of a VO pose's yaw [rad]; auto: fitted per log; range 1e-06 .. 3.2
   vo_position_noise_m: 0.005  # 1-sigma noise of a VO pose's x and y [m]; range 1e-06 .. 100
   drift_ratio: 0.02  # 2-D dead-reckoning drift per metre travelled [m/m]; range 1e-06 .. 10
+  wheel_yaw_scale_walk_per_sqrt_s: auto  # random walk of the wheels' yaw-rate scale error (slip, ICR) [1/sqrt(s)]; auto: fitted per log; range 1e-08 .. 10
