@@ -291,28 +291,44 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         "heading",
         {
             "wheel_yaw_rate_noise_rad_per_sqrt_s": _Key(
-                "wheel yaw rate noise density, floor [rad/sqrt(s)]", "pos", low=1e-06, high=10.0
+                "wheel yaw rate noise density, floor [rad/sqrt(s)]; auto: fitted per log",
+                "auto_pos",
+                low=1e-06,
+                high=10.0,
             ),
             "wheel_yaw_rate_error_ratio": _Key(
-                "wheel yaw rate error per unit of yaw rate (slip, ICR) [-]",
-                "nonneg",
+                "wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; auto: fitted per log",
+                "auto_nonneg",
                 low=0.0,
                 high=10.0,
             ),
             "gyro_noise_rad_per_sqrt_s": _Key(
-                "gyro angle random walk [rad/sqrt(s)]", "pos", low=1e-07, high=10.0
+                "gyro angle random walk [rad/sqrt(s)]; auto: fitted per log",
+                "auto_pos",
+                low=1e-07,
+                high=10.0,
             ),
             "gyro_bias_walk_rad_s_per_sqrt_s": _Key(
                 "gyro bias random walk [rad/s/sqrt(s)]", "pos", low=1e-08, high=10.0
             ),
             "vo_yaw_noise_rad": _Key(
-                "1-sigma noise of a VO pose's yaw [rad]", "pos", low=1e-06, high=3.2
+                "1-sigma noise of a VO pose's yaw [rad]; auto: fitted per log",
+                "auto_pos",
+                low=1e-06,
+                high=3.2,
             ),
             "vo_position_noise_m": _Key(
                 "1-sigma noise of a VO pose's x and y [m]", "pos", low=1e-06, high=100.0
             ),
             "drift_ratio": _Key(
                 "2-D dead-reckoning drift per metre travelled [m/m]", "pos", low=1e-06, high=10.0
+            ),
+            "wheel_yaw_scale_walk_per_sqrt_s": _Key(
+                "random walk of the wheels' yaw-rate scale error (slip, ICR) [1/sqrt(s)];"
+                " auto: fitted per log",
+                "auto_pos",
+                low=1e-08,
+                high=10.0,
             ),
         },
     ),
