@@ -529,3 +529,21 @@ def test_estimate_says_where_every_output_went(tmp_path):
         f"  wrote {tmp_path / 'o'}/ (overview.png, report.json, report.md, trajectory.csv)"
         f" and {tmp_path / 'r.mcap'}, {tmp_path / 'e.tum'}, {tmp_path / 'tum'}/"
     )
+
+
+@pytest.mark.parametrize("scenario", ["figure8", "square", "skid_turns"])
+def test_simulate_refuses_a_planar_scenario_to_mcap(tmp_path, scenario):
+    """Its truth topic would hold x only, which estimate scored as the distance along the
+    path: every track 7 m off on a figure 8, with no warning."""
+    from click.testing import CliRunner
+
+    from slipcli.cli import cli
+
+    out = tmp_path / "run.mcap"
+    result = CliRunner().invoke(cli, ["simulate", str(out), "--scenario", scenario])
+    assert result.exit_code == 2
+    assert result.output == (
+        f"Error: {out}: --scenario {scenario} turns, and the .mcap writer has no planar truth"
+        " yet; simulate it to .csv, .csv.gz or .parquet\n"
+    )
+    assert not out.exists()
