@@ -1,6 +1,6 @@
 """Everyday use (issue 17) as a new user meets it: `info` in every time unit and format,
-report tables with evo's statistics, readable plots, the batch summary, and the README's
-command table and examples checked against the CLI."""
+report tables with evo's statistics, readable plots, the batch summary, messages and exit
+codes (the README's own checks are in test_readme.py)."""
 
 from __future__ import annotations
 
@@ -181,7 +181,6 @@ BLOCK_TITLES = {
 
 
 def test_report_md_shows_evos_six_statistics_for_every_error(paper_run):
-    import json
 
     from slipcli.report.markdown import fmt
 
@@ -204,7 +203,6 @@ def test_report_md_shows_evos_six_statistics_for_every_error(paper_run):
 
 def test_report_md_names_version_date_input_checksum_and_robot_file(paper_run):
     import hashlib
-    import json
 
     root, _ = paper_run
     report = json.loads((root / "out" / "report.json").read_text())
@@ -238,7 +236,6 @@ def test_overview_text_is_readable_and_the_off_scale_note_sits_over_the_line(pap
 
 def test_overview_error_panel_is_scaled_to_the_estimate_and_vo_markers_sit_under_it(paper_run):
     """#17 item 6: wheel odometry's error flattened the estimate's to a line; VO dots hid it."""
-    import json
 
     root, _ = paper_run
     tracks = json.loads((root / "out" / "report.json").read_text())["position"]["tracks"]
@@ -315,99 +312,6 @@ def test_batch_shows_each_runs_robot_file_on_screen_and_in_summary_md(tmp_path):
     (root / "sub" / "robot.yaml").unlink()
     bare = CliRunner().invoke(cli, ["batch", str(root / "sub"), "--out", str(tmp_path / "o2")])
     assert "robot file: <built-in> (every run)" in bare.output.splitlines()
-
-
-# ---- the README: its command table is the CLI's, and its examples run as written ---------
-
-README = Path(__file__).resolve().parents[1] / "README.md"
-# Choices the table leaves out on purpose: tune-fdr refuses kalman and smoothed (the README
-# says why).
-UNDOCUMENTED_CHOICES = {("tune-fdr", "method"): {"kalman", "smoothed"}}
-
-
-def _commands():
-    import click
-
-    from slipcli.cli import cli
-
-    def walk(cmd, prefix):
-        if isinstance(cmd, click.Group):
-            for name, sub in cmd.commands.items():
-                yield from walk(sub, [*prefix, name])
-        else:
-            yield " ".join(prefix), cmd
-
-    return list(walk(cli, []))
-
-
-def test_readme_command_table_lists_every_command_option_and_choice():
-    import re
-
-    import click
-
-    rows = {}
-    for line in README.read_text().splitlines():
-        found = re.match(r"\| `slipcli ([a-z-]+(?: show| check)?)\b([^`]*)` \|", line)
-        if found:
-            rows[found.group(1)] = found.group(2).replace("\\|", "|")
-    for name, cmd in _commands():
-        assert name in rows, f"README command table has no row for `slipcli {name}`"
-        for param in cmd.params:
-            if not isinstance(param, click.Option):
-                continue
-            long = [o for o in param.opts if o.startswith("--") and o != "--help"]
-            assert all(re.search(rf"{o}\b", rows[name]) for o in long), (name, long)
-            if isinstance(param.type, click.Choice):
-                left_out = UNDOCUMENTED_CHOICES.get((name, param.name), set())
-                missing = [c for c in param.type.choices if c not in left_out]
-                missing = [c for c in missing if not re.search(rf"[ |]{c}\b", rows[name])]
-                assert not missing, (name, param.name, missing)
-
-
-def _readme_examples() -> list[str]:
-    text = README.read_text()
-    start = text.index("Examples, one per command")
-    block = text[start:].split("```\n", 2)[1]
-    return [line for line in block.splitlines() if line.strip()]
-
-
-def test_readme_examples_cover_every_command():
-    names = [name for name, _ in _commands()]
-    examples = _readme_examples()
-    for name in names:
-        assert any(line.startswith(f"slipcli {name} ") for line in examples), name
-
-
-def test_readme_examples_run_as_written(tmp_path, monkeypatch):
-    """Each line of the README's example block, in a copy of this folder's sample_logs (in
-    this process, through click, a `> FILE` redirect done here); each must succeed and
-    write what it names."""
-    import shlex
-    import shutil
-
-    from click.testing import CliRunner
-    from conftest import SAMPLE_LOGS
-
-    from slipcli.cli import cli
-
-    shutil.copytree(SAMPLE_LOGS, tmp_path / "sample_logs")
-    (tmp_path / "results").mkdir()
-    monkeypatch.chdir(tmp_path)
-    for line in _readme_examples():
-        words = shlex.split(line)
-        assert words[0] == "slipcli", line
-        redirect = words[words.index(">") + 1] if ">" in words else None
-        args = words[1 : words.index(">")] if redirect else words[1:]
-        result = CliRunner().invoke(cli, args)
-        assert result.exit_code == 0, (line, result.output[-800:], result.exception)
-        if redirect:
-            Path(redirect).write_text(result.output)
-    results = tmp_path / "results"
-    for name in ("paper/report.md", "paper-tum/truth.tum", "sg/trajectory.parquet",
-                 "long.json", "sim/report.json", "sim-result.mcap", "tuned.yaml",
-                 "batch/summary.png", "my_robot.yaml"):  # fmt: skip
-        assert (results / name).exists(), name
-    assert json.loads((results / "long.json").read_text())["method"] == "kalman"
 
 
 # ---- batch aggregates: per method, signed errors by magnitude ----------------------------
