@@ -5,7 +5,9 @@ stamps, a 250 Hz log, stop-and-go and reversing; the robot's F_dr_hat is 20 % of
 mean (low on most runs, high on some). The seeds (500+) are not used by any test or by the
 tuning of a default, so these runs are unseen by the methods.
 
-Run: python bench/bench_accuracy.py [--runs N] [--json FILE]
+Run: python bench/bench_accuracy.py [--set bench|own] [--runs N] [--json FILE]
+(`--set own`: 14 other runs, seeds 900-913, for tuning and checking changes; the default
+set stays unseen.)
 Prints one table of position RMSE vs truth [mm] per run and method/baseline, the medians,
 and the checks of issue 12's "done when" (each marked pass/FAIL).
 """
@@ -191,6 +193,176 @@ RUNS = (
         fdr_factor=1.2,
     ),
 )
+# A second set (seeds 900+) for tuning and checking changes to kalman / smoothed, so that
+# the 14 runs above stay unseen: other seeds, other mixes of terrain, rate, noise and drift.
+OWN_RUNS = (
+    Run(
+        "own-paper-con-1Hz-5mm",
+        _o(
+            scenario="paper",
+            seed=900,
+            terrain="concrete",
+            fdr_n=15,
+            fdr_amplitude_n=2,
+            vo_rate_hz=1,
+            vo_noise_m=0.005,
+        ),
+    ),
+    Run(
+        "own-paper-alu-2Hz-15mm",
+        _o(scenario="paper", seed=901, fdr_n=17, fdr_amplitude_n=1, vo_rate_hz=2, vo_noise_m=0.015),
+    ),
+    Run(
+        "own-sg-con-0.5Hz-3mm",
+        _o(
+            scenario="stop_and_go",
+            seed=902,
+            terrain="concrete",
+            fdr_n=16,
+            fdr_amplitude_n=2,
+            vo_rate_hz=0.5,
+            vo_noise_m=0.003,
+        ),
+    ),
+    Run(
+        "own-sg-alu-2Hz-10mm-drop",
+        _o(
+            scenario="stop_and_go",
+            seed=903,
+            fdr_n=15,
+            fdr_amplitude_n=3,
+            vo_rate_hz=2,
+            vo_noise_m=0.01,
+            vo_dropout=0.3,
+        ),
+    ),
+    Run(
+        "own-long-alu-5s-5mm",
+        _o(
+            scenario="long",
+            seed=904,
+            duration_s=80,
+            fdr_n=15,
+            fdr_amplitude_n=2,
+            vo_rate_hz=0.2,
+            vo_noise_m=0.005,
+        ),
+    ),
+    Run(
+        "own-long-con-5s-3mm",
+        _o(
+            scenario="long",
+            seed=905,
+            duration_s=80,
+            terrain="concrete",
+            fdr_n=18,
+            fdr_amplitude_n=3,
+            vo_rate_hz=0.2,
+            vo_noise_m=0.003,
+        ),
+    ),
+    Run(
+        "own-sg-alu-5s-10mm",
+        _o(
+            scenario="stop_and_go",
+            seed=906,
+            fdr_n=17,
+            fdr_amplitude_n=1,
+            vo_rate_hz=0.2,
+            vo_noise_m=0.01,
+        ),
+    ),
+    Run(
+        "own-long-alu-1Hz-20mm",
+        _o(
+            scenario="long",
+            seed=907,
+            duration_s=60,
+            fdr_n=14,
+            fdr_amplitude_n=1,
+            vo_rate_hz=1,
+            vo_noise_m=0.02,
+        ),
+    ),
+    Run(
+        "own-long-con-2Hz-10mm",
+        _o(
+            scenario="long",
+            seed=908,
+            duration_s=60,
+            terrain="concrete",
+            fdr_n=16,
+            fdr_amplitude_n=1,
+            vo_rate_hz=2,
+            vo_noise_m=0.01,
+        ),
+    ),
+    Run(
+        "own-long-alu-speedF-3s",
+        _o(
+            scenario="long",
+            seed=909,
+            duration_s=90,
+            fdr_n=12,
+            fdr_speed_coeff_ns_per_m=8,
+            vo_rate_hz=0.33,
+            vo_noise_m=0.004,
+        ),
+    ),
+    Run(
+        "own-paper-con-0.5Hz-2mm-high",
+        _o(
+            scenario="paper",
+            seed=910,
+            terrain="concrete",
+            fdr_n=16,
+            fdr_amplitude_n=1,
+            vo_rate_hz=0.5,
+            vo_noise_m=0.002,
+        ),
+        fdr_factor=1.2,
+    ),
+    Run(
+        "own-long-alu-250Hz-2Hz",
+        _o(
+            scenario="long",
+            seed=911,
+            duration_s=60,
+            fdr_n=16,
+            fdr_amplitude_n=2,
+            vo_rate_hz=2,
+            vo_noise_m=0.005,
+        ),
+        every=4,
+    ),
+    Run(
+        "own-sg-con-1Hz-8mm-jitter",
+        _o(
+            scenario="stop_and_go",
+            seed=912,
+            terrain="concrete",
+            fdr_n=14,
+            fdr_amplitude_n=1,
+            vo_rate_hz=1,
+            vo_noise_m=0.008,
+        ),
+        jitter_s=2e-4,
+    ),
+    Run(
+        "own-long-alu-5s-2mm-high",
+        _o(
+            scenario="long",
+            seed=913,
+            duration_s=90,
+            fdr_n=18,
+            fdr_amplitude_n=3,
+            vo_rate_hz=0.2,
+            vo_noise_m=0.002,
+        ),
+        fdr_factor=1.2,
+    ),
+)
+SETS = {"bench": RUNS, "own": OWN_RUNS}
 CAUSAL = ("wheel_odometry", "vo_reset", "wheel_kf")
 OFFLINE = ("wheel_rts",)
 
@@ -229,7 +401,9 @@ def _median(values: list[float]) -> float:
     return statistics.median(values) if values else float("nan")
 
 
-def checks(rows: dict[str, dict[str, float]]) -> list[tuple[str, bool, str]]:
+def checks(
+    rows: dict[str, dict[str, float]], runs: tuple[Run, ...] = RUNS
+) -> list[tuple[str, bool, str]]:
     """Issue 12's "done when", on these runs."""
     names = list(rows)
     med = {k: _median([rows[r][k] for r in names if k in rows[r]]) for k in rows[names[0]]}
@@ -269,7 +443,7 @@ def checks(rows: dict[str, dict[str, float]]) -> list[tuple[str, bool, str]]:
     if "smoothed" in med and "wheel_rts" in med:
         ratio = med["smoothed"] / med["wheel_rts"]
         out.append(("smoothed median <= 0.95x wheel_rts", ratio <= 0.95, f"{ratio:.2f}x"))
-        sparse = [r for r, run in zip(names, RUNS, strict=False) if run.opts.vo_rate_hz <= 0.2]
+        sparse = [r for r, run in zip(names, runs, strict=False) if run.opts.vo_rate_hz <= 0.2]
         if sparse:
             ratio = _median([rows[r]["smoothed"] for r in sparse]) / _median(
                 [rows[r]["wheel_rts"] for r in sparse]
@@ -282,12 +456,17 @@ def checks(rows: dict[str, dict[str, float]]) -> list[tuple[str, bool, str]]:
 
 def main() -> None:
     parser = argparse.ArgumentParser()
-    parser.add_argument("--runs", type=int, default=len(RUNS), help="first N runs only")
+    parser.add_argument("--runs", type=int, default=None, help="first N runs only")
     parser.add_argument("--json", default=None, help="also write the table as JSON")
+    parser.add_argument(
+        "--set", choices=tuple(SETS), default="bench",
+        help="bench: the 14 unseen runs (seeds 500+); own: the tuning/check runs (seeds 900+)",
+    )  # fmt: skip
     args = parser.parse_args()
+    runs = SETS[args.set]
     rows: dict[str, dict[str, float]] = {}
     started = time.perf_counter()
-    for run in RUNS[: args.runs]:
+    for run in runs[: args.runs]:
         rows[run.name] = evaluate(run)
         print(f"  {run.name}: done ({time.perf_counter() - started:.0f} s)", file=sys.stderr)
     cols = list(next(iter(rows.values())))
@@ -300,7 +479,7 @@ def main() -> None:
     medians = [_median([row[c] for row in rows.values()]) * 1e3 for c in cols]
     print("| **median** | " + " | ".join(f"**{m:.1f}**" for m in medians) + " |")
     print("\nposition RMSE vs truth [mm]; * marks methods at or below the run's best baseline")
-    for text, ok, figure in checks(rows):
+    for text, ok, figure in checks(rows, runs[: args.runs]):
         print(f"- {'pass' if ok else 'FAIL'}: {text}: {figure}")
     if args.json:
         with open(args.json, "w", encoding="utf-8") as f:
