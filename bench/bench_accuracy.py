@@ -362,6 +362,32 @@ OWN_RUNS = (
         fdr_factor=1.2,
     ),
 )
+OWN_RUNS += (
+    Run(
+        "own-paper-con-2Hz-20mm",
+        _o(
+            scenario="paper",
+            seed=914,
+            terrain="concrete",
+            fdr_n=13,
+            fdr_amplitude_n=1,
+            vo_rate_hz=2,
+            vo_noise_m=0.02,
+        ),
+    ),
+    Run(
+        "own-sg-con-2Hz-15mm",
+        _o(
+            scenario="stop_and_go",
+            seed=915,
+            terrain="concrete",
+            fdr_n=15,
+            fdr_amplitude_n=2,
+            vo_rate_hz=2,
+            vo_noise_m=0.015,
+        ),
+    ),
+)  # concrete with noisy VO: where the wheels alone are hard to beat
 SETS = {"bench": RUNS, "own": OWN_RUNS}
 CAUSAL = ("wheel_odometry", "vo_reset", "wheel_kf")
 OFFLINE = ("wheel_rts",)

@@ -71,7 +71,7 @@ noise:
   zupt_std_mps: auto  # kalman: zero-velocity update at rest, 1-sigma [m/s]; auto: 1 mm/s; range 1e-06 .. 1
   baseline_accel_mps2_per_rthz: auto  # wheel_kf/wheel_rts: white acceleration density [m/s^2/sqrt(Hz)]; range 1e-06 .. 100
   baseline_wheel_speed_std_mps: auto  # wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]; range 1e-06 .. 10
-  slip_walk_mps_per_rts: auto  # kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]; range 1e-06 .. 10
+  slip_walk_per_rts: auto  # kalman: random-walk density of the slip ratio (V_w - V) / V_w [1/sqrt(s)]; range 1e-07 .. 1
 heading:
   wheel_yaw_rate_noise_rad_per_sqrt_s: 0.002  # wheel yaw rate noise density, floor [rad/sqrt(s)]; range 1e-06 .. 10
   wheel_yaw_rate_error_ratio: 0.05  # wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; range 0 .. 10

@@ -137,7 +137,7 @@ class NoiseSettings:
     zupt_std_mps: float | str = "auto"
     baseline_accel_mps2_per_rthz: float | str = "auto"
     baseline_wheel_speed_std_mps: float | str = "auto"
-    slip_walk_mps_per_rts: float | str = "auto"
+    slip_walk_per_rts: float | str = "auto"
 
 
 @dataclass(frozen=True)
@@ -421,11 +421,11 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 low=1e-06,
                 high=10.0,
             ),
-            "slip_walk_mps_per_rts": _Key(
-                "kalman: random-walk density of the slip velocity V_w - V [m/s/sqrt(s)]",
+            "slip_walk_per_rts": _Key(
+                "kalman: random-walk density of the slip ratio (V_w - V) / V_w [1/sqrt(s)]",
                 "auto_pos",
-                low=1e-06,
-                high=10.0,
+                low=1e-07,
+                high=1.0,
             ),
         },
     ),

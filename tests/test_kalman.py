@@ -26,9 +26,9 @@ LEVELS = Levels(
     wheel_speed_std_mps=0.004,
     slip_gain=0.7,
     zupt_std_mps=0.001,
-    slip_walk_mps_per_rts=0.01,
+    slip_walk_per_rts=0.01,
 )
-MODEL = Model(MASS, 0.0, 0.4, 15.0, 0.05, 3.0, 0.02, 0.01)
+MODEL = Model(MASS, 0.0, 0.4, 15.0, 0.05, 3.0, 0.02, 0.01, slip0=0.03)
 
 
 def _segments(
@@ -70,7 +70,7 @@ def _van_loan(t: float, sgn: float, lv: Levels) -> tuple[np.ndarray, np.ndarray]
     a = np.zeros((5, 5))
     a[0, 1], a[1, 2] = 1.0, -sgn / MASS
     qc = np.diag([0.0, lv.accel_mps2_per_rthz**2, lv.fdr_walk_n_per_rts**2,
-                  lv.slip_walk_mps_per_rts**2, 0.0])  # fmt: skip
+                  lv.slip_walk_per_rts**2, 0.0])  # fmt: skip
     big = np.zeros((10, 10))
     big[:5, :5], big[:5, 5:], big[5:, 5:] = -a, qc, a.T
     e = scipy.linalg.expm(big * t)
@@ -80,8 +80,8 @@ def _van_loan(t: float, sgn: float, lv: Levels) -> tuple[np.ndarray, np.ndarray]
 
 def _textbook(seg: Segments, model: Model, lv: Levels):
     """A plain Kalman filter with numpy matrices, one step per segment (same model)."""
-    x = np.array([model.x0_m, model.v0_mps, model.fdr0_n, 0.0, 0.0])
-    p = np.diag([1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std_mps**2,
+    x = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0, 0.0])
+    p = np.diag([1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std**2,
                  kalman.VO_FRAME_STD_M**2])  # fmt: skip
     eye = np.eye(5)
 
@@ -97,6 +97,9 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
         v, f = x[1], x[2]
         rest = bool(seg.still[j] and abs(seg.mean_u[j]) <= max(f, 0) and abs(v) <= 0.01)
         sgn = 0.0 if rest else (np.sign(v) if abs(v) > 0.01 else np.sign(seg.wheel_end[j]))
+        if rest:  # ZUPT at the segment's start too: the wheels are still all through it
+            x, p, _, _ = update(x, p, [0, 1, 0, 0, 0], 0.0, lv.zupt_std_mps**2)
+            ms[-1], ps[-1] = x, p
         phi, q = _van_loan(seg.length_s[j], sgn, lv)
         bu = np.zeros(5)
         if not rest:
@@ -106,9 +109,10 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
         if rest:
             x, p, _, _ = update(x, p, [0, 1, 0, 0, 0], 0.0, lv.zupt_std_mps**2)
         else:
-            d = seg.wheel_end[j] - x[1] - x[3]
+            w = seg.wheel_end[j]  # V_w = V + lambda V_w
+            d = w - x[1] - w * x[3]
             r = lv.wheel_speed_std_mps**2 + lv.slip_gain**2 * d * d
-            x, p, _, _ = update(x, p, [0, 1, 0, 1, 0], seg.wheel_end[j], r)
+            x, p, _, _ = update(x, p, [0, 1, 0, w, 0], w, r)
         kind = seg.vo_kind[j + 1]
         if kind:
             back = seg.vo_back_s[j + 1]
@@ -128,7 +132,10 @@ def test_filter_matches_textbook_kalman_filter(rest_from):
     seg = _segments(rest_from=rest_from)
     fp = forward(seg, MODEL, LEVELS)
     m, p, rest, nll = _textbook(seg, MODEL, LEVELS)
-    np.testing.assert_allclose(fp.m_f, m, rtol=1e-9, atol=1e-12)
+    # Means to 2e-9 of their standard deviation (measured: 1.3e-9, V held at rest by the
+    # ZUPT, where its sigma is 1e-3 m/s and sequential and matrix updates part at 1e-12).
+    sigma = np.sqrt(np.einsum("kii->ki", p))
+    np.testing.assert_allclose(fp.m_f / sigma, m / sigma, rtol=0, atol=2e-9)
     # Covariances to 1e-9 of their scale: of each sigma_a sigma_b (cancellation in the
     # update leaves 1e-15 absolute on entries made of terms 1e6 x larger).
     scale = np.sqrt(np.einsum("kii->ki", p))
@@ -152,9 +159,9 @@ def test_smoother_equals_batch_least_squares():
     mu = np.zeros((nb, nx))
     cov = np.zeros((nb * nx, nb * nx))
     o0 = MODEL.x0_m - seg.vo_back_s[0] * MODEL.v0_mps - seg.vo_z[0]  # o's prior: first pose
-    mu[0] = [MODEL.x0_m, MODEL.v0_mps, MODEL.fdr0_n, 0.0, o0]
+    mu[0] = [MODEL.x0_m, MODEL.v0_mps, MODEL.fdr0_n, MODEL.slip0, o0]
     cov[:nx, :nx] = np.diag([1e-12, MODEL.v0_std_mps**2, MODEL.fdr0_std_n**2,
-                             MODEL.slip0_std_mps**2, kalman.VO_FRAME_STD_M**2])  # fmt: skip
+                             MODEL.slip0_std**2, kalman.VO_FRAME_STD_M**2])  # fmt: skip
     for j in range(nb - 1):
         phi, q = _van_loan(seg.length_s[j], 1.0, lv)
         mu[j + 1] = phi @ mu[j] + [seg.sum_wu[j] / MASS, seg.sum_u[j] / MASS, 0, 0, 0]
@@ -166,7 +173,7 @@ def test_smoother_equals_batch_least_squares():
     for j in range(nb):
         if j > 0:
             h = np.zeros(nb * nx)
-            h[j * nx + 1] = h[j * nx + 3] = 1.0
+            h[j * nx + 1], h[j * nx + 3] = 1.0, seg.wheel_end[j - 1]  # V_w = V + lambda V_w
             rows.append(h), ys.append(seg.wheel_end[j - 1]), rs.append(lv.wheel_speed_std_mps**2)
         if seg.vo_kind[j]:
             h = np.zeros(nb * nx)

@@ -86,7 +86,7 @@ def vo_baselines(
         fdr0_n=0.0,
         v0_std_mps=0.1,
         fdr0_std_n=1.0,
-        slip0_std_mps=1.0,
+        slip0_std=1.0,
         rest_speed_mps=0.0,
         force_model=False,
     )

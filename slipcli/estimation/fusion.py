@@ -16,6 +16,7 @@ an hour has 360 000 segments. With fewer than 3 VO measurements the guesses are 
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -39,17 +40,18 @@ from slipcli.robot import NoiseSettings
 # few VO poses the likelihood alone over-fits; with many it dominates).
 PRIOR_DECADES = {"vo_std_m": 0.3}
 PRIOR_DEFAULT_DECADES = 1.0
-SLIP_TIME_S = 10.0  # the time over which the slip velocity is taken to change by its size
+NO_SLIP_PRIOR_STD = 0.01  # the slip ratio's prior std where VO cannot tell it: lean on the wheels
+SLIP_TIME_S = 10.0  # the time over which the slip ratio is taken to change by its size
 
 
 def _slip_walk_guess(
     t_vo: np.ndarray, vo_minus_wheels: np.ndarray, vo_std: float, speed_scale: float
 ) -> float:
-    """A start for b's walk from how fast VO and wheel odometry part: the slip velocity's
-    size (the RMS rate of VO minus wheel odometry, less VO noise's share), over
-    sqrt(SLIP_TIME_S); kept within 0.04 % and 3 % of the speed per sqrt(s), and the lower
-    bound where that rate is within twice what VO noise alone gives."""
-    low, high = 4e-4 * speed_scale, 0.03 * speed_scale
+    """A start for the slip ratio's walk from how fast VO and wheel odometry part: the slip
+    velocity's size (the RMS rate of VO minus wheel odometry, less VO noise's share) over
+    the speed scale, over sqrt(SLIP_TIME_S); kept within 4e-4 and 0.03 per sqrt(s), and the
+    lower bound where that rate is within twice what VO noise alone gives."""
+    low, high = 4e-4, 0.03
     if t_vo.size < 2:
         return high
     lag = int(np.clip(round(SLIP_TIME_S / 2 / max(np.median(np.diff(t_vo)), 1e-3)), 1,
@@ -59,7 +61,8 @@ def _slip_walk_guess(
     noise2 = float(np.median(2.0 * vo_std**2 / dt**2))
     if rate2 < 4.0 * noise2:
         return low  # VO and the wheels part no faster than VO noise explains: no slip seen
-    return float(np.clip(np.sqrt(rate2 - noise2) / np.sqrt(SLIP_TIME_S), low, high))
+    slip_rate = np.sqrt(rate2 - noise2) / speed_scale
+    return float(np.clip(slip_rate / np.sqrt(SLIP_TIME_S), low, high))
 
 
 def _objective(seg: Segments, model: Model, lv: Levels, start: Levels, free: tuple) -> float:
@@ -98,6 +101,21 @@ def fit_levels(
                 if moved:
                     break
     return best, best_nll
+
+
+def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
+    """(mean, std) of the slip ratio's prior from the log: VO against wheel odometry at
+    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares; the std is half the
+    mean's size plus twice what VO noise leaves over the distance driven, at least 0.002."""
+    at = seg.vo_kind > 0
+    wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[at]
+    vo_z = seg.vo_z[at]
+    spread = float(np.sqrt(np.sum((wheel_x - wheel_x.mean()) ** 2))) if wheel_x.size else 0.0
+    if wheel_x.size < 3 or spread < 10 * vo_std_m:
+        return 0.0, NO_SLIP_PRIOR_STD
+    gain = float(np.sum((wheel_x - wheel_x.mean()) * (vo_z - vo_z.mean()))) / spread**2
+    lam = float(np.clip(1.0 - gain, -0.5, 0.5))
+    return lam, 0.5 * abs(lam) + vo_std_m / spread + 0.002
 
 
 def _robust_std(values: np.ndarray) -> float:
@@ -143,7 +161,7 @@ KALMAN_KEYS = {
     "wheel_speed_std_mps": "wheel_speed_std_mps",
     "slip_gain": "slip_gain",
     "zupt_std_mps": "zupt_std_mps",
-    "slip_walk_mps_per_rts": "slip_walk_mps_per_rts",
+    "slip_walk_per_rts": "slip_walk_per_rts",
 }
 BASELINE_KEYS = {
     "vo_std_m": "vo_std_m",
@@ -182,6 +200,9 @@ def fuse(
     tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
                              cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
     guess = _guesses(tune_seg, model, time_s, wheel_mps, start, dt_s)
+    if model.force_model:
+        slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
+        model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
     values, free = {}, []
     for field, default in guess.items():
         key = keys.get(field)
@@ -222,7 +243,11 @@ def _guesses(
     has_vo = int(np.sum(seg.vo_kind == 2)) >= 1
     speed_scale = max(float(np.percentile(np.abs(seg.wheel_end), 90)), 0.01)
     t_vo = np.concatenate([[0.0], np.cumsum(seg.length_s)])[vo_at] - seg.vo_back_s[vo_at]
-    slip_walk = _slip_walk_guess(t_vo, seg.vo_z[vo_at] - wheel_x[vo_at], vo_std, speed_scale)
+    # The walk is of the slip ratio's changes: VO less wheel odometry scaled by the log's
+    # steady slip ratio (slip_prior), whose part is the prior's, not the walk's.
+    slip0, _ = slip_prior(seg, vo_std)
+    off_line = seg.vo_z[vo_at] - (1.0 - slip0) * wheel_x[vo_at]
+    slip_walk = _slip_walk_guess(t_vo, off_line, vo_std, speed_scale)
     force_scale = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
     if model.force_model:
         accel = max(0.1 * np.std(seg.mean_u) / model.mass_kg, 1e-3)
@@ -231,11 +256,11 @@ def _guesses(
             "accel_mps2_per_rthz": accel,
             "fdr_walk_n_per_rts": 0.02 * force_scale,
             "wheel_speed_std_mps": wheel_std,
-            "slip_gain": 0.5,
+            "slip_gain": 2.0,
             "zupt_std_mps": 1e-3,
-            # Without VO, b (slip) is unobservable: held nearly constant, so V follows the
-            # wheels' changes (and the force model's where the slip gain says so).
-            "slip_walk_mps_per_rts": slip_walk if has_vo else 4e-4 * speed_scale,
+            # Without VO the slip ratio is unobservable: held nearly constant, so V follows
+            # the wheels' changes (and the force model's where the slip gain says so).
+            "slip_walk_per_rts": slip_walk if has_vo else 4e-4,
         }
     return {
         "vo_std_m": vo_std,
@@ -244,5 +269,5 @@ def _guesses(
         "wheel_speed_std_mps": wheel_std,
         "slip_gain": 0.0,
         "zupt_std_mps": 1.0,  # unused without the force model
-        "slip_walk_mps_per_rts": 1.0,  # no slip state without the force model
+        "slip_walk_per_rts": 1.0,  # no slip state without the force model
     }

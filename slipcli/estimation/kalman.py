@@ -1,14 +1,19 @@
 """`kalman` / `smoothed`: the paper's motion model (eq. (2)) as a Kalman filter, and its
 Rauch-Tung-Striebel smoother. Numpy + numba only; no files.
 
-State z = [x, V, F_dr, b, o]; input u = sum F_x_hat, the driving force observer's output
+State z = [x, V, F_dr, lambda, o]; input u = sum F_x_hat, the driving force observer's output
 (eq. (1)); s = direction of motion. Per fine step dt (the paper's eqs. (2), (17)):
 
     a = (u - s F_dr) / M,   x+ = x + dt V + dt^2/2 a,   V+ = V + dt a,   F_dr+ = F_dr (+ walk)
 
-and b = V_w - V, the wheels' slip velocity, a random walk (added to the paper: slip is not
-white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping wheels),
-and o, VO's frame offset, a constant (added: VO measures x - o).
+and lambda, the wheels' slip ratio in the paper's driving form (eq. (4): lambda =
+(V_w - V) / V_w, so V_w = V + lambda V_w), a random walk (added to the paper: slip is not
+white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping
+wheels). A slip *ratio* rather than a slip velocity V_w - V, because at a steady force the
+ratio stays put while the speed changes: a velocity state had to re-learn the slip from
+VO after every speed change (sparse VO: 1.7x the wheel-speed smoother's error, now 0.4x).
+Its prior (mean and std) comes from the log: VO against wheel odometry (fusion.slip_prior).
+o is VO's frame offset, a constant (added: VO measures x - o).
 
 Macro steps. The filter runs on a coarse grid of "segments" (about 10 ms, cut also at every
 VO pose), whose prediction integrates the fine input exactly, because the model is linear in
@@ -18,21 +23,25 @@ u: over L fine steps of a segment of length T = L dt,
     V+ = V - s T/M F_dr + (dt/M) sum_k u_k
 
 Process noise (continuous white noise, discretised exactly): white acceleration of density
-q_a (the force model's error), random walks of F_dr (density q_f) and of b (density q_b).
+q_a (the force model's error), random walks of F_dr (density q_f) and of lambda (density q_b).
 Only the segment means and covariances are stored (5 + 25 floats each, filtered and
 predicted: 173 MB for an hour at 10 ms, plus 86 MB smoothed), then the fine trajectory is
 rebuilt from the segment states plus the integrated input between them; for the smoother
 the small mismatch at a segment's end (process noise) is spread linearly over the segment.
 
 Measurements (sequential scalar updates, in this order at a segment's end):
-- wheel speed V_w (mean of both wheels, eq. (3)): z = V + b, variance
-  sigma_w^2 + (k_slip (V_w - V_pred - b_pred))^2, so where the wheels disagree with the force
-  model (slip changing) they count less, and where they agree they count fully; where the
-  force model is poor (large q_a) V follows the wheels' changes, and b, the slow part of
-  the slip, is held by VO;
-- at rest, instead, a zero-velocity update V = 0 (rest: both wheels still for the whole
-  segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a locked wheel sliding keeps |V_hat| up,
-  so it is not taken for rest). At rest the body does not move: no input, no resistance;
+- wheel speed V_w (mean of both wheels, eq. (3)): z = V_w = V + lambda V_w (H = [0, 1, 0,
+  V_w, 0], linear given the measured V_w), variance
+  sigma_w^2 + (k_slip (V_w - V_pred - lambda_pred V_w))^2, so where the wheels disagree with
+  the force model (slip changing) they count less, and where they agree they count fully;
+  where the force model is poor (large q_a) V follows the wheels' changes, and lambda, the
+  slow part of the slip, is held by VO;
+- at rest, instead, a zero-velocity update V = 0 at the segment's start and again at its end
+  (rest: both wheels still for the whole segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a
+  locked wheel sliding keeps |V_hat| up, so it is not taken for rest). At rest the body does
+  not move: no input, no resistance. (At the start too, because the wheels are known to be
+  still all through the segment: with only the end's update, a V_hat of a few mm/s left by
+  the braking force model crept on through the first rest segment);
 - a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x - (t - t_vo) V - o.
   The first pose sets o's prior mean (VO's frame anchored to the estimate, as B does) with
   a prior std of VO_FRAME_STD_M, then is a measurement like the others; only poses after
@@ -41,7 +50,7 @@ F_dr_hat is kept >= 0 (projected after each step).
 
 Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input, no
 ZUPT, no slip state (z = V), constant wheel variance: the constant-velocity filter of wheel
-speed + VO (F_dr and b then decoupled, never measured).
+speed + VO (F_dr and lambda then decoupled, never measured).
 """
 
 from __future__ import annotations
@@ -56,7 +65,7 @@ from slipcli.estimation.compiled import compiled
 SEGMENT_S = 0.01  # macro step of the filter
 TUNE_POSES = 300  # noise levels are fitted on the log's start up to this many VO poses,
 TUNE_MIN_S = 120.0  # but on at least this long a stretch (or the whole log)
-N = 5  # state size: x, V, F_dr, b (the slip velocity V_w - V), o (VO frame offset)
+N = 5  # state size: x, V, F_dr, lambda (slip ratio (V_w - V) / V_w), o (VO frame offset)
 VO_FRAME_STD_M = 10.0  # prior of o around the first pose's value: effectively unknown
 
 
@@ -70,7 +79,7 @@ class Levels:
     wheel_speed_std_mps: float
     slip_gain: float
     zupt_std_mps: float
-    slip_walk_mps_per_rts: float
+    slip_walk_per_rts: float
 
 
 @dataclass(frozen=True)
@@ -235,6 +244,13 @@ def _filter(
                     sgn = 1.0 if wheel_end[j] > 0 else -1.0
                 elif mean_u[j] != 0.0:
                     sgn = 1.0 if mean_u[j] > 0 else -1.0
+        if rest:  # the wheels are still over the whole segment: V = 0 from its start on
+            h[:] = 0.0
+            h[1] = 1.0
+            _scalar_update(m, P, h, 0.0, var_zupt, ph)  # ZUPT at the segment's start
+            if store:
+                m_f[j] = m
+                p_f[j] = P
         _transition(phi, q, length[j], sgn, mass, qa, qf, qb)
         t01, t02, t12 = phi[0, 1], phi[0, 2], phi[1, 2]  # F: identity but for these three
         m[0] += t01 * m[1] + t02 * m[2]  # x = F x + B u
@@ -263,7 +279,7 @@ def _filter(
         else:
             h[1] = 1.0
             if force_model:
-                h[3] = 1.0  # V_w = V + b
+                h[3] = wheel_end[j]  # V_w = V + lambda V_w
             d = wheel_end[j] - m[1] - h[3] * m[3]
             _scalar_update(m, P, h, wheel_end[j], var_w + slip2 * d * d, ph)  # wheel speed
         kind = vo_kind[j + 1]
@@ -393,9 +409,10 @@ class Model:
     fdr0_n: float
     v0_std_mps: float
     fdr0_std_n: float
-    slip0_std_mps: float
+    slip0_std: float  # the slip ratio's prior std [-]
     rest_speed_mps: float  # |V_hat| at or below this can be rest (ZUPT)
     force_model: bool = True
+    slip0: float = 0.0  # the slip ratio's prior mean
 
 
 @dataclass(frozen=True)
@@ -415,16 +432,16 @@ class Pass:
 
 
 def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
-    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, 0.0, 0.0])
+    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0, 0.0])
     p0 = np.diag(
-        [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std_mps**2,
+        [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std**2,
          VO_FRAME_STD_M**2]
     )  # fmt: skip
     return (
         seg.length_s, seg.sum_u, seg.sum_wu, seg.mean_u, seg.still, seg.wheel_end,
         seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var, float(model.mass_kg),
         float(lv.accel_mps2_per_rthz) ** 2, float(lv.fdr_walk_n_per_rts) ** 2,
-        float(lv.slip_walk_mps_per_rts) ** 2,
+        float(lv.slip_walk_per_rts) ** 2,
         float(lv.wheel_speed_std_mps) ** 2, float(lv.slip_gain) ** 2,
         float(lv.zupt_std_mps) ** 2, float(lv.vo_std_m) ** 2,
         float(model.rest_speed_mps), bool(model.force_model), m0, p0,

@@ -28,7 +28,7 @@ from slipcli.estimation.dfo import (
     encoder_quantum_rad,
     still_speed_mps,
 )
-from slipcli.estimation.fusion import fuse
+from slipcli.estimation.fusion import NO_SLIP_PRIOR_STD, fuse
 from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
 from slipcli.estimation.kalman import Model
 from slipcli.estimation.methods import Method
@@ -314,7 +314,7 @@ def _fused_estimate(
         fdr0_n=fdr0,
         v0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
         fdr0_std_n=max(0.3 * fdr0, 0.01 * plant.mass_kg * 9.81),
-        slip0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
+        slip0_std=NO_SLIP_PRIOR_STD,  # fusion: from VO against the wheels where it can
         rest_speed_mps=est.epsilon_mps,
     )
     fused = fuse(aligned.time_s, aligned.dt_s, k0, problem.force_sum_n, v_wo, still, model,
