@@ -15,8 +15,9 @@ LEVELS = NoiseSettings(
 )
 
 
-def _run(n: int = 400, dt: float = 0.01, seed: int = 0):
-    """A robot speeding up with slipping wheels; VO on samples every 0.5 s from t = 0.2 s."""
+def _run(n: int = 400, dt: float = kalman.SEGMENT_S, seed: int = 0):
+    """A robot speeding up with slipping wheels, one sample per filter segment; VO on every
+    50th sample from the 20th."""
     rng = np.random.default_rng(seed)
     t = np.arange(n) * dt
     v_true = 0.3 * (1 - np.exp(-t / 0.8))

@@ -7,7 +7,7 @@ All from the same arrays the estimate uses, numpy only, no files:
   t_j <= t < t_(j+1) (causal; what a user writes in ten minutes).
 - `wheel_kf`: a linear Kalman filter, state (x, v), constant-velocity model (white
   acceleration), wheel speed and VO x as measurements: robot_localization's approach
-  (causal). It is `kalman`'s loop without the force model, on the same 10 ms segments.
+  (causal). It is `kalman`'s loop without the force model, on the same 20 ms segments.
 - `wheel_rts`: the Rauch-Tung-Striebel smoother of wheel_kf: no force model, uses the
   future; the fair baseline of an offline method.
 

@@ -11,7 +11,7 @@ The VO noise's prior is tighter (0.3 decades): the innovation likelihood alone i
 flat in it (a VO noise of 26 um and one of 8 mm fitted a 10 mm-noise run about equally).
 Levels are fitted on the log's start up to its TUNE_POSES-th VO pose (at least
 TUNE_MIN_S), then the whole log is filtered with them: each evaluation is a fast pass, but
-an hour has 360 000 segments. With fewer than 3 VO measurements the guesses are used.
+an hour has 180 000 segments. With fewer than 3 VO measurements the guesses are used.
 """
 
 from __future__ import annotations

@@ -15,7 +15,7 @@ VO after every speed change (sparse VO: 1.7x the wheel-speed smoother's error, n
 Its prior (mean and std) comes from the log: VO against wheel odometry (fusion.slip_prior).
 o is VO's frame offset, a constant (added: VO measures x - o).
 
-Macro steps. The filter runs on a coarse grid of "segments" (about 10 ms, cut also at every
+Macro steps. The filter runs on a coarse grid of "segments" (about 20 ms, cut also at every
 VO pose), whose prediction integrates the fine input exactly, because the model is linear in
 u: over L fine steps of a segment of length T = L dt,
 
@@ -25,7 +25,7 @@ u: over L fine steps of a segment of length T = L dt,
 Process noise (continuous white noise, discretised exactly): white acceleration of density
 q_a (the force model's error), random walks of F_dr (density q_f) and of lambda (density q_b).
 Only the segment means and covariances are stored (5 + 25 floats each, filtered and
-predicted: 173 MB for an hour at 10 ms, plus 86 MB smoothed), then the fine trajectory is
+predicted: 86 MB for an hour at 20 ms, plus 43 MB smoothed), then the fine trajectory is
 rebuilt from the segment states plus the integrated input between them; for the smoother
 the small mismatch at a segment's end (process noise) is spread linearly over the segment.
 
@@ -55,15 +55,14 @@ speed + VO (F_dr and lambda then decoupled, never measured).
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
 
-SEGMENT_S = 0.01  # macro step of the filter
-TUNE_POSES = 300  # noise levels are fitted on the log's start up to this many VO poses,
+SEGMENT_S = 0.02  # macro step of the filter (10 ms: same accuracy on `--set own`, 2x time)
+TUNE_POSES = 120  # noise levels are fitted on the log's start up to this many VO poses,
 TUNE_MIN_S = 120.0  # but on at least this long a stretch (or the whole log)
 N = 5  # state size: x, V, F_dr, lambda (slip ratio (V_w - V) / V_w), o (VO frame offset)
 VO_FRAME_STD_M = 10.0  # prior of o around the first pose's value: effectively unknown
@@ -372,7 +371,7 @@ def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, 
     """The fine trajectory: each segment propagated from its start state m_b[j] with the
     fine input (eqs. (2), (17)); with `blend`, the mismatch with m_end[j + 1] at the
     segment's end is spread linearly over it. Standard deviations are interpolated
-    linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1 (two threads)."""
+    linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1."""
     for j in range(j0, j1):
         b, e = bounds[j], bounds[j + 1]
         x, v, f = m_b[j, 0], m_b[j, 1], m_b[j, 2]
@@ -504,9 +503,7 @@ def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: 
     args = (np.ascontiguousarray(force_n, dtype=float), bounds, float(dt_s),
             float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
             p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
-    nseg = bounds.size - 1
-    with ThreadPoolExecutor(max_workers=2) as pool:  # the loop releases the GIL
-        list(pool.map(lambda r: _rebuild(*args, *r), ((0, nseg // 2), (nseg // 2, nseg))))
+    _rebuild(*args, 0, bounds.size - 1)
     rest = np.zeros(n, dtype=np.bool_)
     lengths = np.diff(bounds)
     rest[bounds[0] : bounds[-1]] = np.repeat(fp.rest, lengths)

@@ -305,7 +305,8 @@ def _fused_estimate(
     vo = aligned.vo
     vo_t, vo_x, vo_std = np.zeros(0), np.zeros(0), None
     if vo is not None and vo.time_s.size >= 2:
-        vo_t, vo_x, vo_std = vo.time_s, _vo_along(aligned, robot, left, right, heading), vo.std_m
+        vo_t, vo_std = vo.time_s, vo.std_m
+        vo_x = vo_along_track(vo, aligned.time_s, x_wo, heading.yaw_rad)  # as _vo_along
     fdr0 = problem.fdr0_n
     model = Model(
         mass_kg=plant.mass_kg,
@@ -323,8 +324,8 @@ def _fused_estimate(
     x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
     x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
     eps = est.epsilon_mps
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        slip_l, slip_r = pool.map(lambda w: slip_ratio(w.wheel_speed_mps, v, eps), (left, right))
+    slip_l = slip_ratio(left.wheel_speed_mps, v, eps)  # no threads: 0.03 s of an hour's 11 s
+    slip_r = slip_ratio(right.wheel_speed_mps, v, eps)
     return Estimate(
         method=method,
         time_s=aligned.time_s,
