@@ -244,8 +244,7 @@ def test_locked_wheels_sliding_are_not_rest():
     """Wheels still, braking force below F_dr_hat, but V_hat = 0.4 m/s: the body slides, so
     no ZUPT; it decelerates by (u + F_dr)/M until it stops, then rests."""
     seg = _segments(n_seg=200, rest_from=0)
-    seg = dataclasses.replace(
-        seg,
+    seg = seg._replace(
         mean_u=np.full(200, -5.0),
         sum_u=np.full(200, -0.05),
         sum_wu=np.full(200, -5.0e-4),

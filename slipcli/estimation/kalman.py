@@ -56,6 +56,7 @@ speed + VO (F_dr and lambda then decoupled, never measured).
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
@@ -81,9 +82,9 @@ class Levels:
     slip_walk_per_rts: float
 
 
-@dataclass(frozen=True)
-class Segments:
-    """The macro grid: boundaries (fine sample indices) and per-segment input sums."""
+class Segments(NamedTuple):
+    """The macro grid: boundaries (fine sample indices) and per-segment input sums (a named
+    tuple, so the compiled loops take it whole)."""
 
     bounds: np.ndarray  # int64, boundary j is fine sample bounds[j]
     length_s: np.ndarray  # T_j
@@ -203,18 +204,19 @@ def _transition(phi, q, t, sgn, mass, qa, qf, qb):
 
 
 @compiled
-def _filter(
-    length, sum_u, sum_wu, mean_u, still, wheel_end, vo_kind, vo_z, vo_back, vo_var,
-    mass, qa, qf, qb, var_w, slip2, var_zupt, var_vo, v_rest, force_model, m0, p0,
-    store, m_f, p_f, m_p, p_p, sgn_out, rest_out, nu_out, s_out,
-):  # fmt: skip
-    """The forward pass over the segments; returns -2 log-likelihood of the VO innovations.
-    With `store`, filtered (m_f, p_f: boundary j) and predicted (m_p, p_p: boundary j + 1
-    before its updates) means and covariances, the direction s and rest flag per segment,
-    and each boundary's VO innovation and its variance are written.
+def _filter(seg, par, store, out):
+    """The forward pass over the segments `seg` (Segments) with `par` (FilterParams); returns
+    -2 log-likelihood of the VO innovations. With `store`, `out` (Store) receives filtered
+    (m_f, p_f: boundary j) and predicted (m_p, p_p: boundary j + 1 before its updates) means
+    and covariances, the direction s and rest flag per segment, and each boundary's VO
+    innovation and its variance.
     """
-    m = m0.copy()
-    P = p0.copy()
+    length, mean_u, still, wheel_end = seg.length_s, seg.mean_u, seg.still, seg.wheel_end
+    vo_kind, vo_z, vo_back, vo_var = seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var
+    mass, force_model, var_vo, var_zupt = par.mass_kg, par.force_model, par.var_vo, par.var_zupt
+    m_f, p_f, m_p, p_p = out.m_f, out.p_f, out.m_p, out.p_p
+    m = par.m0.copy()
+    P = par.p0.copy()
     phi, q = np.zeros((N, N)), np.zeros((N, N))
     h, ph = np.zeros(N), np.zeros(N)
     nll = 0.0
@@ -225,8 +227,8 @@ def _filter(
         r = vo_var[0] if vo_var[0] == vo_var[0] else var_vo
         nu, s = _scalar_update(m, P, h, vo_z[0], r, ph)
         if store:
-            nu_out[0] = nu
-            s_out[0] = s
+            out.nu[0] = nu
+            out.s[0] = s
     if store:
         m_f[0] = m
         p_f[0] = P
@@ -235,9 +237,9 @@ def _filter(
         rest = False
         sgn = 0.0
         if force_model:
-            rest = still[j] and abs(mean_u[j]) <= max(f, 0.0) and abs(v) <= v_rest
-            if not rest:
-                if abs(v) > v_rest:
+            rest = still[j] and abs(mean_u[j]) <= max(f, 0.0) and abs(v) <= par.v_rest_mps
+            if not rest:  # s = sgn(V), else the wheels' direction, else the force's
+                if abs(v) > par.v_rest_mps:
                     sgn = 1.0 if v > 0 else -1.0
                 elif wheel_end[j] != 0.0:
                     sgn = 1.0 if wheel_end[j] > 0 else -1.0
@@ -250,13 +252,13 @@ def _filter(
             if store:
                 m_f[j] = m
                 p_f[j] = P
-        _transition(phi, q, length[j], sgn, mass, qa, qf, qb)
+        _transition(phi, q, length[j], sgn, mass, par.qa, par.qf, par.qb)  # Phi, Q
         t01, t02, t12 = phi[0, 1], phi[0, 2], phi[1, 2]  # F: identity but for these three
         m[0] += t01 * m[1] + t02 * m[2]  # x = F x + B u
         m[1] += t12 * m[2]
-        if force_model and not rest:
-            m[0] += sum_wu[j] / mass
-            m[1] += sum_u[j] / mass
+        if force_model and not rest:  # B u: eq. (2) integrated over the segment's input
+            m[0] += seg.sum_wu[j] / mass
+            m[1] += seg.sum_u[j] / mass
         for b in range(N):  # P = F P F' + Q: rows (F P), then columns ((F P) F'), then Q
             P[0, b] += t01 * P[1, b] + t02 * P[2, b]
             P[1, b] += t12 * P[2, b]
@@ -269,8 +271,8 @@ def _filter(
         if store:
             m_p[j + 1] = m
             p_p[j + 1] = P
-            sgn_out[j] = sgn
-            rest_out[j] = rest
+            out.sgn[j] = sgn
+            out.rest[j] = rest
         h[:] = 0.0
         if rest:
             h[1] = 1.0
@@ -279,8 +281,8 @@ def _filter(
             h[1] = 1.0
             if force_model:
                 h[3] = wheel_end[j]  # V_w = V + lambda V_w
-            d = wheel_end[j] - m[1] - h[3] * m[3]
-            _scalar_update(m, P, h, wheel_end[j], var_w + slip2 * d * d, ph)  # wheel speed
+            d = wheel_end[j] - m[1] - h[3] * m[3]  # R = sigma_w^2 + (k d)^2, d the innovation
+            _scalar_update(m, P, h, wheel_end[j], par.var_w + par.slip2 * d * d, ph)
         kind = vo_kind[j + 1]
         if kind > 0:
             if kind == 1:  # the first pose: o's prior mean from it (VO's frame anchored)
@@ -289,11 +291,11 @@ def _filter(
             h[:] = 0.0
             h[0], h[1], h[4] = 1.0, -vo_back[j + 1], -1.0  # z = x(t_vo) - o = x - (t - t_vo) V - o
             nu, s = _scalar_update(m, P, h, vo_z[j + 1], r, ph)
-            if kind == 2:
+            if kind == 2:  # -2 log L += log S + y^2 / S
                 nll += np.log(s) + nu * nu / s
             if store:
-                nu_out[j + 1] = nu
-                s_out[j + 1] = s
+                out.nu[j + 1] = nu
+                out.s[j + 1] = s
         if force_model and m[2] < 0.0:
             m[2] = 0.0  # F_dr >= 0
         if store:
@@ -430,28 +432,63 @@ class Pass:
     nll: float
 
 
-def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
+class FilterParams(NamedTuple):
+    """The compiled filter's numbers: the model and the squared noise levels."""
+
+    mass_kg: float
+    qa: float  # white acceleration density^2 [m^2/s^3]
+    qf: float  # F_dr walk density^2 [N^2/s]
+    qb: float  # slip-ratio walk density^2 [1/s]
+    var_w: float  # wheel-speed variance at no slip [m^2/s^2]
+    slip2: float  # slip gain^2
+    var_zupt: float  # zero-velocity update variance [m^2/s^2]
+    var_vo: float  # VO variance where a pose has none [m^2]
+    v_rest_mps: float  # |V_hat| at or below this can be rest
+    force_model: bool
+    m0: np.ndarray  # start mean
+    p0: np.ndarray  # start covariance
+
+
+class Store(NamedTuple):
+    """Where the compiled filter writes its pass (see _filter)."""
+
+    m_f: np.ndarray
+    p_f: np.ndarray
+    m_p: np.ndarray
+    p_p: np.ndarray
+    sgn: np.ndarray
+    rest: np.ndarray
+    nu: np.ndarray
+    s: np.ndarray
+
+
+def _params(model: Model, lv: Levels) -> FilterParams:
     m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0, 0.0])
     p0 = np.diag(
         [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std**2,
          VO_FRAME_STD_M**2]
     )  # fmt: skip
-    return (
-        seg.length_s, seg.sum_u, seg.sum_wu, seg.mean_u, seg.still, seg.wheel_end,
-        seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var, float(model.mass_kg),
-        float(lv.accel_mps2_per_rthz) ** 2, float(lv.fdr_walk_n_per_rts) ** 2,
-        float(lv.slip_walk_per_rts) ** 2,
-        float(lv.wheel_speed_std_mps) ** 2, float(lv.slip_gain) ** 2,
-        float(lv.zupt_std_mps) ** 2, float(lv.vo_std_m) ** 2,
-        float(model.rest_speed_mps), bool(model.force_model), m0, p0,
-    )  # fmt: skip
+    return FilterParams(
+        mass_kg=float(model.mass_kg),
+        qa=float(lv.accel_mps2_per_rthz) ** 2,
+        qf=float(lv.fdr_walk_n_per_rts) ** 2,
+        qb=float(lv.slip_walk_per_rts) ** 2,
+        var_w=float(lv.wheel_speed_std_mps) ** 2,
+        slip2=float(lv.slip_gain) ** 2,
+        var_zupt=float(lv.zupt_std_mps) ** 2,
+        var_vo=float(lv.vo_std_m) ** 2,
+        v_rest_mps=float(model.rest_speed_mps),
+        force_model=bool(model.force_model),
+        m0=m0,
+        p0=p0,
+    )
 
 
 def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
     """-2 log-likelihood (up to a constant) of the VO innovations: no storage, fast."""
     e1, e3 = np.zeros((1, N)), np.zeros((1, N, N))
     z1, zb = np.zeros(1), np.zeros(1, dtype=np.bool_)
-    return float(_filter(*_args(seg, model, lv), False, e1, e3, e1, e3, z1, zb, z1, z1))
+    return float(_filter(seg, _params(model, lv), False, Store(e1, e3, e1, e3, z1, zb, z1, z1)))
 
 
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
@@ -462,7 +499,7 @@ def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
     m_p[0], p_p[0] = np.nan, np.nan
     sgn, rest = np.zeros(nb - 1), np.zeros(nb - 1, dtype=np.bool_)
     nu, s = np.full(nb, np.nan), np.full(nb, np.nan)
-    nll = _filter(*_args(seg, model, lv), True, m_f, p_f, m_p, p_p, sgn, rest, nu, s)
+    nll = _filter(seg, _params(model, lv), True, Store(m_f, p_f, m_p, p_p, sgn, rest, nu, s))
     return Pass(seg, m_f, p_f, m_p, p_p, sgn, rest, nu, s, float(nll))
 
 
