@@ -14,7 +14,8 @@ from slipcli.data import Aligned, VoTrack
 from slipcli.errors import ConfigError
 from slipcli.estimation import kalman
 from slipcli.estimation.baselines import CAUSAL, vo_baselines
-from slipcli.estimation.kalman import Levels, Model, Segments, forward, smooth
+from slipcli.estimation.kalman import Levels, Model, Segments, forward
+from slipcli.estimation.rts import smooth
 from slipcli.estimation.run import Method, estimate
 from slipcli.robot import NoiseSettings, Robot, robot_from_mapping
 

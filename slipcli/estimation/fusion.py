@@ -28,12 +28,11 @@ from slipcli.estimation.kalman import (
     Levels,
     Model,
     Segments,
-    Trajectory,
     forward,
     make_segments,
     neg_log_likelihood,
-    rebuild,
 )
+from slipcli.estimation.rts import Trajectory, rebuild
 from slipcli.robot import NoiseSettings
 
 # Prior spread of each fitted level around its guess, in decades (a log-normal prior: with

@@ -1,0 +1,164 @@
+"""The Rauch-Tung-Striebel smoother of `kalman`'s filter and the rebuild of the fine (1 kHz)
+trajectory from the stored segment states (see kalman.py for the model). Numpy + numba only;
+no files.
+
+Smoother, per segment j backwards (the filter's stored means m and covariances P, filtered
+f at boundary j and predicted p at j + 1):
+
+    C = P_f[j] F' P_p[j+1]^-1,  m_s[j] = m_f[j] + C (m_s[j+1] - m_p[j+1]),
+    P_s[j] = P_f[j] + C (P_s[j+1] - P_p[j+1]) C'
+
+Rebuild: each segment propagated from its start state with the fine input (eqs. (2), (17));
+for the smoother the small mismatch with the next boundary's state (process noise) is spread
+linearly over the segment.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from slipcli.estimation.compiled import compiled
+from slipcli.estimation.kalman import Model, N, Pass, transition
+
+
+@compiled
+def _cholesky_solve(a, b, low, out):
+    """out = a^-1 b for a symmetric positive definite a (Cholesky, in place of low)."""
+    for i in range(N):
+        for k in range(i + 1):
+            acc = a[i, k]
+            for c in range(k):
+                acc -= low[i, c] * low[k, c]
+            low[i, k] = np.sqrt(max(acc, 1e-300)) if i == k else acc / low[k, k]
+    for col in range(b.shape[1]):
+        for i in range(N):  # L y = b
+            acc = b[i, col]
+            for c in range(i):
+                acc -= low[i, c] * out[c, col]
+            out[i, col] = acc / low[i, i]
+        for i in range(N - 1, -1, -1):  # L' x = y
+            acc = out[i, col]
+            for c in range(i + 1, N):
+                acc -= low[c, i] * out[c, col]
+            out[i, col] = acc / low[i, i]
+
+
+@compiled
+def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
+    """Rauch-Tung-Striebel backward pass over the stored segment states."""
+    nb = m_f.shape[0]
+    m_s[nb - 1] = m_f[nb - 1]
+    p_s[nb - 1] = p_f[nb - 1]
+    phi, q = np.zeros((N, N)), np.zeros((N, N))
+    fp, gain_t, low, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
+    dm = np.zeros(N)
+    for j in range(nb - 2, -1, -1):
+        transition(phi, q, length[j], sgn[j], mass, 0.0, 0.0, 0.0)
+        for a in range(N):  # F P
+            for b in range(N):
+                acc = 0.0
+                for c in range(N):
+                    acc += phi[a, c] * p_f[j, c, b]
+                fp[a, b] = acc
+        _cholesky_solve(p_p[j + 1], fp, low, gain_t)  # C' = Pp^-1 F P, C = P F' Pp^-1
+        for a in range(N):
+            dm[a] = m_s[j + 1, a] - m_p[j + 1, a]
+        for a in range(N):  # xs = x + C (xs+ - xp+)
+            acc = m_f[j, a]
+            for c in range(N):
+                acc += gain_t[c, a] * dm[c]
+            m_s[j, a] = acc
+        for a in range(N):  # Ps = P + C (Ps+ - Pp+) C'
+            for b in range(N):
+                acc = 0.0
+                for c in range(N):
+                    acc += gain_t[c, a] * (p_s[j + 1, c, b] - p_p[j + 1, c, b])
+                tmp[a, b] = acc
+        for a in range(N):
+            for b in range(N):
+                acc = p_f[j, a, b]
+                for c in range(N):
+                    acc += tmp[a, c] * gain_t[c, b]
+                p_s[j, a, b] = acc
+        if force_model and m_s[j, 2] < 0.0:
+            m_s[j, 2] = 0.0  # F_dr >= 0
+
+
+@compiled
+def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, blend,
+             x_out, v_out, f_out, xs_out, vs_out, j0, j1):  # fmt: skip
+    """The fine trajectory: each segment propagated from its start state m_b[j] with the
+    fine input (eqs. (2), (17)); with `blend`, the mismatch with m_end[j + 1] at the
+    segment's end is spread linearly over it. Standard deviations are interpolated
+    linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1."""
+    for j in range(j0, j1):
+        b, e = bounds[j], bounds[j + 1]
+        x, v, f = m_b[j, 0], m_b[j, 1], m_b[j, 2]
+        for k in range(b, e):
+            x_out[k], v_out[k], f_out[k] = x, v, f
+            a = 0.0
+            if force_model and not rest[j]:
+                a = (u[k] - sgn[j] * f) / mass
+            x += dt * v + 0.5 * dt * dt * a  # eq. (17)
+            v += dt * a  # eq. (2)
+        dx, dv = m_end[j + 1, 0] - x, m_end[j + 1, 1] - v
+        sx0, sx1 = np.sqrt(p_a[j, 0, 0]), np.sqrt(p_b[j + 1, 0, 0])
+        sv0, sv1 = np.sqrt(p_a[j, 1, 1]), np.sqrt(p_b[j + 1, 1, 1])
+        for k in range(b, e):
+            w = (k - b) / (e - b)
+            if blend:
+                x_out[k] += w * dx
+                v_out[k] += w * dv
+            xs_out[k] = sx0 + w * (sx1 - sx0)
+            vs_out[k] = sv0 + w * (sv1 - sv0)
+    if j1 == bounds.size - 1:
+        n = bounds[-1]
+        x_out[n], v_out[n], f_out[n] = m_end[-1, 0], m_end[-1, 1], m_end[-1, 2]
+        xs_out[n], vs_out[n] = np.sqrt(p_b[-1, 0, 0]), np.sqrt(p_b[-1, 1, 1])
+
+
+def smooth(fp: Pass, model: Model) -> tuple[np.ndarray, np.ndarray]:
+    """(means, covariances) of the RTS smoother at the segment boundaries."""
+    m_s, p_s = np.empty_like(fp.m_f), np.empty_like(fp.p_f)
+    _smooth(fp.seg.length_s, fp.sgn, float(model.mass_kg), bool(model.force_model),
+            fp.m_f, fp.p_f, fp.m_p, fp.p_p, m_s, p_s)  # fmt: skip
+    return m_s, p_s
+
+
+@dataclass(frozen=True)
+class Trajectory:
+    """Fine-grid output from `start` on (samples before it are left for the caller)."""
+
+    x_m: np.ndarray
+    v_mps: np.ndarray
+    fdr_n: np.ndarray
+    x_std_m: np.ndarray
+    v_std_mps: np.ndarray
+    rest: np.ndarray
+
+
+def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: bool,
+            n: int) -> Trajectory:  # fmt: skip
+    """The fine trajectory of the filter (causal: each segment predicted from its start)
+    or of the smoother (blended to the smoothed states at both ends)."""
+    if smoothed:
+        m_s, p_s = smooth(fp, model)
+        m_b, m_end, p_a, p_b = m_s, m_s, p_s, p_s
+    else:
+        p_b = fp.p_p.copy()
+        p_b[-1] = fp.p_f[-1]
+        m_b, m_end, p_a = fp.m_f, fp.m_f, fp.p_f
+    x, v, f = np.zeros(n), np.zeros(n), np.zeros(n)
+    xs, vs = np.zeros(n), np.zeros(n)
+    bounds = fp.seg.bounds
+    args = (np.ascontiguousarray(force_n, dtype=float), bounds, float(dt_s),
+            float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
+            p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
+    _rebuild(*args, 0, bounds.size - 1)
+    rest = np.zeros(n, dtype=np.bool_)
+    lengths = np.diff(bounds)
+    rest[bounds[0] : bounds[-1]] = np.repeat(fp.rest, lengths)
+    rest[bounds[-1]] = fp.rest[-1] if fp.rest.size else False
+    return Trajectory(x, v, f, xs, vs, rest)
