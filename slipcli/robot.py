@@ -142,7 +142,7 @@ class NoiseSettings:
     zupt_std_mps: float | str = "auto"
     baseline_accel_mps2_per_rthz: float | str = "auto"
     baseline_wheel_speed_std_mps: float | str = "auto"
-    slip_walk_mps_per_rts: float | str = "auto"
+    slip_walk_per_rts: float | str = "auto"
 
 
 @dataclass(frozen=True)
