@@ -116,15 +116,17 @@ class McapMapping:
 
 @dataclass(frozen=True)
 class HeadingSettings:
-    """Noise of the planar layer's heading filter and 2-D VO correction (estimation.heading)."""
+    """Noise of the planar layer's heading filter and 2-D VO correction (estimation.heading):
+    a number, or "auto" (fitted per log to the VO yaw innovations)."""
 
-    wheel_yaw_rate_noise_rad_per_sqrt_s: float = 2.0e-3
-    wheel_yaw_rate_error_ratio: float = 0.05
-    gyro_noise_rad_per_sqrt_s: float = 1.0e-3
+    wheel_yaw_rate_noise_rad_per_sqrt_s: float | str = "auto"
+    wheel_yaw_rate_error_ratio: float | str = "auto"
+    gyro_noise_rad_per_sqrt_s: float | str = "auto"
     gyro_bias_walk_rad_s_per_sqrt_s: float = 1.0e-4
-    vo_yaw_noise_rad: float = 5.0e-3
+    vo_yaw_noise_rad: float | str = "auto"
     vo_position_noise_m: float = 5.0e-3
     drift_ratio: float = 0.02
+    wheel_yaw_scale_walk_per_sqrt_s: float | str = "auto"
 
 
 @dataclass(frozen=True)
@@ -140,7 +142,7 @@ class NoiseSettings:
     zupt_std_mps: float | str = "auto"
     baseline_accel_mps2_per_rthz: float | str = "auto"
     baseline_wheel_speed_std_mps: float | str = "auto"
-    slip_walk_mps_per_rts: float | str = "auto"
+    slip_walk_per_rts: float | str = "auto"
 
 
 @dataclass(frozen=True)

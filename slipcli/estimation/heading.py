@@ -1,16 +1,45 @@
-"""Heading: a Kalman filter and RTS smoother on [yaw, gyro bias]; numpy and numba, no files.
+"""Heading: a Kalman filter and RTS smoother on [yaw, gyro bias b, wheel-rate scale error c];
+numpy and numba, no files.
 
 Sources, all on the estimator's time base:
 - the wheels' yaw rate, Omega_w = (V_w,r - V_w,l) / (chi W) (differential-drive kinematics
-  with track width W and ICR factor chi; not slip-corrected, see estimation.planar);
+  with track width W and ICR factor chi; not slip-corrected, see estimation.planar), taken
+  from the encoder angles' increments per step, so that it integrates to wheel odometry's
+  yaw exactly (the observer's low-passed V_w lags by tau: 0.1 deg RMSE on a square of turns
+  in place at 0.4 rad/s, where wheel odometry's own yaw was 0.016 deg off);
 - VO yaw at the poses (innovations wrapped to +-pi; the output is continuous, unwrapped);
-- a gyro, when the log has one, with a random-walk bias state.
+- a gyro, when the log has one, with a random-walk bias state b.
 
-Without a gyro the wheels drive the filter: yaw' = Omega_w, with process noise density
-S_w = (a + k |Omega_w|)^2 (a: floor, k: error per unit of yaw rate; robot file `heading`).
-With a gyro, the gyro drives it: yaw' = g - b, b' = white (random walk), and the wheels
-measure the bias, g - Omega_w = b + v with R = S_w / T_2, so a straight, unslipping stretch
-calibrates the gyro and a turn on slipping wheels barely moves it.
+The wheels' error is mostly a scale error: slip in turns and a wrong chi (a skid-steer's
+effective track width) make the body turn at (1 + c) Omega_w with c nearly constant, which
+white noise models badly (it either trusts a biased rate or throws the wheels away). So c is
+a state, a random walk (density q_c) from a prior of SCALE_PRIOR_STD, seen by VO yaw and the
+gyro across turns; on top the wheels have white noise of density S_w = (a + k |Omega_w|)^2
+(a: floor, k: per unit of yaw rate, on the observer's smooth V_w). The gyro's density is S_g.
+
+Without a gyro the wheels drive the filter: yaw' = (1 + c) Omega_w with process noise S_w.
+With a gyro, the two rates are two measurements of one yaw rate per step, g = Omega + b + e_g
+and (1 + c) Omega_w = Omega + e_w. Their inverse-variance mean drives the yaw,
+
+    yaw' = w_g (g - b) + w_w (1 + c) Omega_w,   w_g = S_w / (S_g + S_w),  w_w = 1 - w_g,
+
+with process noise S_g S_w / (S_g + S_w), and their difference measures bias and scale,
+g - Omega_w = b + c Omega_w + (e_g - e_w) with R = (S_g + S_w) / T_2; the mean's error and
+the difference's are uncorrelated, so the filter is exact. A straight stretch calibrates the
+gyro's bias, a turn the wheels' scale, and where the wheels are the better sensor (no slip,
+S_w < S_g) the yaw follows them instead of integrating gyro noise. The first VO pose is VO's
+frame (its first keyframe), so it sets the yaw exactly.
+
+Noise levels: a, k, S_g, q_c and the VO yaw noise are each a robot-file number or "auto".
+Auto levels are fitted per log by maximising the likelihood of the VO yaw innovations of
+the causal filter, with a log-normal prior around GUESSES (PRIOR_DECADES; the VO noise's
+prior VO_PRIOR_DECADES around the scatter the log shows, vo_yaw_noise_guess: the likelihood
+is nearly flat in it; on a 13-pose run it alone gave 0.3 mrad for a true 2 mrad, and the
+scatter of so few poses 0.5 mrad, so such runs stay off): a coordinate search over
+log-levels on the log's start up to its FIT_POSES-th VO pose. One set of levels suits no
+set of robots: a differential drive on concrete had its wheels' yaw 0.016 deg off over a
+run, an uncalibrated skid-steer (chi = 1 for a true 1.6) 100 deg. Without VO (or with fewer
+than MIN_FIT_POSES poses) the guesses are used.
 
 `smooth=False` is the causal filter (A, B, kalman); `smooth=True` adds the Rauch-Tung-Striebel
 backward pass over the whole log (smoothed).
@@ -19,12 +48,28 @@ backward pass over the whole log (smoothed).
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
 from slipcli.robot import HeadingSettings
+
+# Starting guesses and prior centres of the auto levels, and the prior's spread in decades.
+GUESSES = {
+    "wheel_yaw_rate_noise_rad_per_sqrt_s": 2.0e-3,
+    "wheel_yaw_rate_error_ratio": 0.05,
+    "gyro_noise_rad_per_sqrt_s": 1.0e-3,
+    "vo_yaw_noise_rad": 5.0e-3,
+    "wheel_yaw_scale_walk_per_sqrt_s": 1.0e-3,
+}
+SCALE_PRIOR_STD = 0.3  # the wheels' yaw-rate scale error c before any turn is seen
+PRIOR_DECADES = 2.0
+VO_PRIOR_DECADES = 0.3  # around the VO yaw noise seen in the log (vo_yaw_noise_guess)
+STRAIGHT_RAD = 0.05  # an interval between VO poses that turned less: VO noise shows alone
+FIT_POSES = 300  # auto levels are fitted on the log's start up to this VO pose
+MIN_FIT_POSES = 4  # fewer VO poses: the guesses
+STEPS_DECADES = (1.0, 0.5, 0.25, 0.125)
 
 
 @dataclass(frozen=True)
@@ -32,6 +77,8 @@ class HeadingResult:
     yaw_rad: np.ndarray
     yaw_std_rad: np.ndarray
     gyro_bias_rad_s: np.ndarray | None  # None without a gyro
+    levels: dict[str, float] = field(default_factory=dict)  # the noise levels used
+    wheel_yaw_scale: np.ndarray | None = None  # c: the body's yaw rate is (1 + c) Omega_w
 
 
 def wheel_yaw_rate(
@@ -39,6 +86,13 @@ def wheel_yaw_rate(
 ) -> np.ndarray:
     """Omega_w = (V_w,r - V_w,l) / (chi W): yaw rate of wheels that roll without slip."""
     return (v_r_mps - v_l_mps) / (factor * track_width_m)
+
+
+def step_rate(angle_rad: np.ndarray, dt_s: float) -> np.ndarray:
+    """The rate over each step k -> k+1 of an angle on the time base (the last step's
+    repeated), so that integrating it step by step gives the angle back exactly."""
+    d = np.diff(np.asarray(angle_rad, dtype=float)) / dt_s
+    return np.concatenate((d, d[-1:])) if d.size else np.zeros_like(angle_rad, dtype=float)
 
 
 def wrap(angle: np.ndarray | float) -> np.ndarray | float:
@@ -49,6 +103,62 @@ def wrap(angle: np.ndarray | float) -> np.ndarray | float:
 @compiled
 def _wrap(a):
     return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@compiled
+def _sym_inv(p, out):
+    """The inverse of a symmetric 3x3 `p` into `out` (cofactors)."""
+    c00 = p[1, 1] * p[2, 2] - p[1, 2] * p[1, 2]
+    c01 = p[0, 2] * p[1, 2] - p[0, 1] * p[2, 2]
+    c02 = p[0, 1] * p[1, 2] - p[0, 2] * p[1, 1]
+    c11 = p[0, 0] * p[2, 2] - p[0, 2] * p[0, 2]
+    c12 = p[0, 1] * p[0, 2] - p[0, 0] * p[1, 2]
+    c22 = p[0, 0] * p[1, 1] - p[0, 1] * p[0, 1]
+    det = p[0, 0] * c00 + p[0, 1] * c01 + p[0, 2] * c02
+    out[0, 0], out[0, 1], out[0, 2] = c00 / det, c01 / det, c02 / det
+    out[1, 0], out[1, 1], out[1, 2] = c01 / det, c11 / det, c12 / det
+    out[2, 0], out[2, 1], out[2, 2] = c02 / det, c12 / det, c22 / det
+
+
+@compiled
+def _predict(p, f, q):
+    """p <- f p f' + diag(q) in place, for f = I except its first row (1, f01, f02)."""
+    f01, f02 = f[0, 1], f[0, 2]
+    p01 = p[0, 1] + f01 * p[1, 1] + f02 * p[1, 2]
+    p02 = p[0, 2] + f01 * p[1, 2] + f02 * p[2, 2]
+    p[0, 0] += f01 * (p[0, 1] + p01) + f02 * (p[0, 2] + p02) + q[0]
+    p[0, 1] = p[1, 0] = p01
+    p[0, 2] = p[2, 0] = p02
+    p[1, 1] += q[1]
+    p[2, 2] += q[2]
+
+
+@compiled
+def _update(x, p, h, inn, r, ph):
+    """Scalar measurement with row h, innovation inn, noise r: x, p in place; returns the
+    innovation variance."""
+    for i in range(3):
+        ph[i] = p[i, 0] * h[0] + p[i, 1] * h[1] + p[i, 2] * h[2]
+    s = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
+    for i in range(3):
+        x[i] += ph[i] / s * inn
+    for i in range(3):
+        for j in range(3):
+            p[i, j] -= ph[i] * ph[j] / s
+    return s
+
+
+@compiled
+def _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, q_bias, q_scale, f, q):
+    """F, diag(Q) and the input u of step k -> k+1 (module docstring): yaw' = w_g (g - b)
+    + w_w (1 + c) Omega_w; without a gyro w_g = 0."""
+    sw = s_wheel[k]
+    wg = sw / (q_gyro + sw) if has_gyro else 0.0
+    ww = 1.0 - wg
+    f[0, 1], f[0, 2] = -wg * dt, ww * rate[k] * dt
+    q[0] = (wg * q_gyro if has_gyro else sw) * dt
+    q[1], q[2] = q_bias * dt, q_scale * dt
+    return ((wg * gyro[k] if has_gyro else 0.0) + ww * rate[k]) * dt
 
 
 @compiled
@@ -65,80 +175,210 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
     q_gyro,
     q_bias,
     p0_bias,
+    q_scale,
+    p0_scale,
     smooth,
 ):
+    """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
+    Without a gyro b is inert (variance 1, never measured). Returns yaw, b, c, var(yaw) and
+    -2 log likelihood of the VO yaw innovations after the first pose."""
     n = rate.shape[0]
-    yaw = np.empty(n)
-    bias = np.empty(n)
+    out = np.empty((n, 3))
     var = np.empty(n)
     m = n if smooth else 1
-    fyy, fyb, fbb = np.empty(m), np.empty(m), np.empty(m)  # filtered covariance
-    pyy, pyb, pbb = np.empty(m), np.empty(m), np.empty(m)  # predicted covariance (k | k-1)
-    psi, b = 0.0, 0.0
-    cyy, cyb, cbb = p0_yaw, 0.0, p0_bias if has_gyro else 0.0
+    cov = np.empty((m, 6))  # filtered covariance: 00 01 02 11 12 22
+    x = np.zeros(3)
+    p = np.zeros((3, 3))
+    p[0, 0], p[1, 1], p[2, 2] = p0_yaw, p0_bias if has_gyro else 1.0, p0_scale
+    qb = q_bias if has_gyro else 0.0
+    f = np.eye(3)
+    q = np.zeros(3)
+    h = np.zeros(3)
+    tmp = np.empty((3, 3))
+    ph = np.empty(3)
+    nll = 0.0
     j = 0
     for k in range(n):
         if k > 0:
-            if has_gyro:
-                psi += (gyro[k - 1] - b) * dt
-                cyy = cyy - 2.0 * dt * cyb + dt * dt * cbb + q_gyro * dt
-                cyb = cyb - dt * cbb
-                cbb = cbb + q_bias * dt
-            else:
-                psi += rate[k - 1] * dt
-                cyy += s_wheel[k - 1] * dt
-        if smooth:
-            pyy[k], pyb[k], pbb[k] = cyy, cyb, cbb
-        if has_gyro:  # the wheels measure the bias: g - Omega_w = b + v
-            s = cbb + s_wheel[k] / dt
-            ky, kb = cyb / s, cbb / s
-            inn = gyro[k] - rate[k] - b
-            psi += ky * inn
-            b += kb * inn
-            cyy, cyb, cbb = cyy - ky * cyb, cyb - ky * cbb, cbb - kb * cbb
+            u = _transition(k - 1, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
+            x[0] += u + f[0, 1] * x[1] + f[0, 2] * x[2]
+            _predict(p, f, q)
+        if has_gyro:  # g - Omega_w = b + c Omega_w + e_g - e_w
+            h[0], h[1], h[2] = 0.0, 1.0, rate[k]
+            inn = gyro[k] - rate[k] - x[1] - rate[k] * x[2]
+            _update(x, p, h, inn, (q_gyro + s_wheel[k]) / dt, ph)
+        h[0], h[1], h[2] = 1.0, 0.0, 0.0
         while j < vo_index.shape[0] and vo_index[j] == k:
-            s = cyy + r_vo
-            ky, kb = cyy / s, cyb / s
-            inn = _wrap(vo_yaw[j] - psi)
-            psi += ky * inn
-            b += kb * inn
-            cyy, cyb, cbb = cyy - ky * cyy, cyb - ky * cyb, cbb - kb * cyb
+            r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
+            inn = _wrap(vo_yaw[j] - x[0])
+            s = _update(x, p, h, inn, r, ph)
+            if j > 0:
+                nll += math.log(s) + inn * inn / s
             j += 1
-        yaw[k], bias[k], var[k] = psi, b, cyy
+        out[k, 0], out[k, 1], out[k, 2] = x[0], x[1], x[2]
+        var[k] = p[0, 0]
         if smooth:
-            fyy[k], fyb[k], fbb[k] = cyy, cyb, cbb
+            cov[k, 0], cov[k, 1], cov[k, 2] = p[0, 0], p[0, 1], p[0, 2]
+            cov[k, 3], cov[k, 4], cov[k, 5] = p[1, 1], p[1, 2], p[2, 2]
     if not smooth:
-        return yaw, bias, var
-    # Rauch-Tung-Striebel: x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1), C = P_f F' P_p^-1.
-    sbb = fbb[n - 1]
-    syb = fyb[n - 1]
+        return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), var, nll
+    # Rauch-Tung-Striebel, in place: x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1),
+    # P_s,k = P_f,k + C (P_s,k+1 - P_p,k+1) C', C = P_f,k F' P_p,k+1^-1.
+    pf = np.empty((3, 3))
+    pp = np.empty((3, 3))
+    ipp = np.empty((3, 3))
+    gain = np.empty((3, 3))
+    d = np.empty((3, 3))
+    dx = np.empty(3)
     for k in range(n - 2, -1, -1):
-        if has_gyro:
-            # P_f F' with F = [[1, -dt], [0, 1]]
-            a11, a12 = fyy[k] - dt * fyb[k], fyb[k]
-            a21, a22 = fyb[k] - dt * fbb[k], fbb[k]
-            det = pyy[k + 1] * pbb[k + 1] - pyb[k + 1] * pyb[k + 1]
-            i11, i12, i22 = pbb[k + 1] / det, -pyb[k + 1] / det, pyy[k + 1] / det
-            c11, c12 = a11 * i11 + a12 * i12, a11 * i12 + a12 * i22
-            c21, c22 = a21 * i11 + a22 * i12, a21 * i12 + a22 * i22
-            yp = yaw[k] + (gyro[k] - bias[k]) * dt  # filtered at k predicted to k + 1
-            bp = bias[k]
-            dy, db = yaw[k + 1] - yp, bias[k + 1] - bp
-            # covariance: P_s = P_f + C (P_s,k+1 - P_p,k+1) C'
-            e11, e12, e22 = var[k + 1] - pyy[k + 1], syb - pyb[k + 1], sbb - pbb[k + 1]
-            g11, g12 = c11 * e11 + c12 * e12, c11 * e12 + c12 * e22
-            g21, g22 = c21 * e11 + c22 * e12, c21 * e12 + c22 * e22
-            var[k] = fyy[k] + g11 * c11 + g12 * c12
-            syb = fyb[k] + g11 * c21 + g12 * c22
-            sbb = fbb[k] + g21 * c21 + g22 * c22
-            yaw[k] += c11 * dy + c12 * db
-            bias[k] += c21 * dy + c22 * db
+        u = _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
+        c = cov[k]
+        pf[0, 0], pf[0, 1], pf[0, 2] = c[0], c[1], c[2]
+        pf[1, 0], pf[1, 1], pf[1, 2] = c[1], c[3], c[4]
+        pf[2, 0], pf[2, 1], pf[2, 2] = c[2], c[4], c[5]
+        for a in range(3):
+            for b in range(3):
+                pp[a, b] = pf[a, b]
+        _predict(pp, f, q)
+        _sym_inv(pp, ipp)
+        for a in range(3):  # tmp = P_f F'
+            for b in range(3):
+                tmp[a, b] = pf[a, 0] * f[b, 0] + pf[a, 1] * f[b, 1] + pf[a, 2] * f[b, 2]
+        for a in range(3):
+            for b in range(3):
+                gain[a, b] = tmp[a, 0] * ipp[0, b] + tmp[a, 1] * ipp[1, b] + tmp[a, 2] * ipp[2, b]
+        xp0 = out[k, 0] + u + f[0, 1] * out[k, 1] + f[0, 2] * out[k, 2]
+        dx[0], dx[1], dx[2] = (
+            out[k + 1, 0] - xp0,
+            out[k + 1, 1] - out[k, 1],
+            out[k + 1, 2] - out[k, 2],
+        )
+        for a in range(3):
+            out[k, a] += gain[a, 0] * dx[0] + gain[a, 1] * dx[1] + gain[a, 2] * dx[2]
+        s = cov[k + 1]
+        d[0, 0], d[0, 1], d[0, 2] = s[0] - pp[0, 0], s[1] - pp[0, 1], s[2] - pp[0, 2]
+        d[1, 1], d[1, 2], d[2, 2] = s[3] - pp[1, 1], s[4] - pp[1, 2], s[5] - pp[2, 2]
+        d[1, 0], d[2, 0], d[2, 1] = d[0, 1], d[0, 2], d[1, 2]
+        for a in range(3):  # tmp = C D
+            for b in range(3):
+                tmp[a, b] = gain[a, 0] * d[0, b] + gain[a, 1] * d[1, b] + gain[a, 2] * d[2, b]
+        for a in range(3):
+            for b in range(a, 3):
+                pf[a, b] += tmp[a, 0] * gain[b, 0] + tmp[a, 1] * gain[b, 1] + tmp[a, 2] * gain[b, 2]
+        c[0], c[1], c[2], c[3], c[4], c[5] = (
+            pf[0, 0],
+            pf[0, 1],
+            pf[0, 2],
+            pf[1, 1],
+            pf[1, 2],
+            pf[2, 2],
+        )
+        var[k] = pf[0, 0]
+    return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), var, nll
+
+
+def _levels(settings: HeadingSettings, has_gyro: bool) -> tuple[dict[str, float], list[str]]:
+    """The robot file's levels (guesses where auto) and the names of the auto ones."""
+    names = list(GUESSES) if has_gyro else [n for n in GUESSES if not n.startswith("gyro")]
+    levels, free = {}, []
+    for name in names:
+        value = getattr(settings, name)
+        if value == "auto":
+            levels[name] = GUESSES[name]
+            free.append(name)
         else:
-            c = fyy[k] / pyy[k + 1] if pyy[k + 1] > 0 else 0.0
-            yp = yaw[k] + rate[k] * dt
-            var[k] = fyy[k] + c * c * (var[k + 1] - pyy[k + 1])
-            yaw[k] += c * (yaw[k + 1] - yp)
-    return yaw, bias, var
+            levels[name] = float(value)
+    return levels, free
+
+
+def _wheel_density(levels: dict[str, float], turn: np.ndarray) -> np.ndarray:
+    """S_w = (a + k |Omega|)^2 (module docstring)."""
+    a, k = levels["wheel_yaw_rate_noise_rad_per_sqrt_s"], levels["wheel_yaw_rate_error_ratio"]
+    return np.ascontiguousarray((a + k * np.abs(turn)) ** 2, dtype=float)
+
+
+def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_yaw, smooth):
+    return _heading_filter(
+        dt,
+        rate,
+        gyro,
+        has_gyro,
+        _wheel_density(levels, turn),
+        index,
+        vo_yaw,
+        levels["vo_yaw_noise_rad"] ** 2,
+        p0_yaw,
+        levels.get("gyro_noise_rad_per_sqrt_s", 1.0) ** 2,
+        bias_walk**2,
+        0.02**2,
+        levels["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
+        SCALE_PRIOR_STD**2,
+        smooth,
+    )
+
+
+def vo_yaw_noise_guess(
+    dt_s: float, rate: np.ndarray, index: np.ndarray, vo_yaw: np.ndarray
+) -> float:
+    """VO's yaw noise from the log: the robust scatter (1.4826 MAD) of VO's yaw increments
+    against the wheels' over intervals that turned less than STRAIGHT_RAD (all intervals when
+    fewer than 3 did), over sqrt(2); within 1e-5 and 0.5 rad."""
+    psi = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt_s))[index]
+    wheel = np.diff(psi)
+    d = wrap(np.diff(vo_yaw) - wheel)
+    straight = np.abs(wheel) < STRAIGHT_RAD
+    if np.count_nonzero(straight) >= 3:
+        d = d[straight]
+    mad = float(np.median(np.abs(d - np.median(d)))) if d.size else 0.0
+    return float(np.clip(1.4826 * mad / np.sqrt(2.0), 1e-5, 0.5))
+
+
+def fit_levels(
+    dt_s: float,
+    rate: np.ndarray,
+    turn: np.ndarray,
+    gyro: np.ndarray,
+    has_gyro: bool,
+    index: np.ndarray,
+    vo_yaw: np.ndarray,
+    settings: HeadingSettings,
+) -> dict[str, float]:
+    """The noise levels: the robot file's numbers, the auto ones fitted (module docstring)."""
+    levels, free = _levels(settings, has_gyro)
+    if not free or index.size < MIN_FIT_POSES:
+        return levels
+    m = min(index.size, FIT_POSES)
+    n = int(index[m - 1]) + 1
+    part = (rate[:n], turn[:n], gyro[:n] if has_gyro else gyro)
+    walk = settings.gyro_bias_walk_rad_s_per_sqrt_s
+    guesses = dict(GUESSES, vo_yaw_noise_rad=vo_yaw_noise_guess(dt_s, rate, index[:m], vo_yaw[:m]))
+    levels.update((name, guesses[name]) for name in free)
+    centre = np.log10([guesses[name] for name in free])
+    spread = np.array(
+        [VO_PRIOR_DECADES if n == "vo_yaw_noise_rad" else PRIOR_DECADES for n in free]
+    )
+
+    def objective(x: np.ndarray) -> float:
+        trial = {**levels, **dict(zip(free, 10.0**x, strict=True))}
+        nll = _run(dt_s, *part[:2], part[2], has_gyro, index[:m], vo_yaw[:m], trial, walk,
+                   10.0, False)[4]  # fmt: skip
+        return nll + float(np.sum(((x - centre) / spread) ** 2))
+
+    x = centre.copy()
+    best = objective(x)
+    for step in STEPS_DECADES:
+        improved = True
+        while improved:
+            improved = False
+            for i in range(x.size):
+                for d in (step, -step):
+                    trial = x.copy()
+                    trial[i] += d
+                    value = objective(trial)
+                    if value < best - 1e-9:
+                        x, best, improved = trial, value, True
+                        break
+    return {**levels, **dict(zip(free, (float(v) for v in 10.0**x), strict=True))}
 
 
 def estimate_heading(
@@ -149,35 +389,28 @@ def estimate_heading(
     gyro_rad_s: np.ndarray | None = None,
     vo_index: np.ndarray | None = None,
     vo_yaw_rad: np.ndarray | None = None,
+    turn_rate_rad_s: np.ndarray | None = None,
     smooth: bool = False,
 ) -> HeadingResult:
-    """Yaw on the time base from the wheels' yaw rate, VO yaw at `vo_index` samples (sorted)
-    and, when given, a gyro on the time base (finite everywhere).
+    """Yaw on the time base from the wheels' yaw rate (`wheel_rate_rad_s[k]`: over step
+    k -> k+1), VO yaw at `vo_index` samples (sorted) and, when given, a gyro on the time base
+    (finite everywhere). The wheels' noise S_w scales with |`turn_rate_rad_s`| (default: the
+    wheels' rate; estimation.planar passes the observer's smooth one).
 
     Frame: with VO poses the first one sets the yaw (a diffuse prior, 10 rad^2); without, the
     start is yaw 0 (the start pose's frame).
     """
     rate = np.ascontiguousarray(wheel_rate_rad_s, dtype=float)
-    a, ratio = settings.wheel_yaw_rate_noise_rad_per_sqrt_s, settings.wheel_yaw_rate_error_ratio
-    s_wheel = (a + ratio * np.abs(rate)) ** 2
+    turn = rate if turn_rate_rad_s is None else np.asarray(turn_rate_rad_s, dtype=float)
     has_vo = vo_index is not None and vo_index.size > 0
     index = np.asarray(vo_index if has_vo else np.zeros(0), dtype=np.int64)
     vo_yaw = np.asarray(vo_yaw_rad if has_vo else np.zeros(0), dtype=float)
     has_gyro = gyro_rad_s is not None
     gyro = np.ascontiguousarray(gyro_rad_s if has_gyro else np.zeros(1), dtype=float)
-    yaw, bias, var = _heading_filter(
-        dt_s,
-        rate,
-        gyro,
-        has_gyro,
-        s_wheel,
-        index,
-        vo_yaw,
-        settings.vo_yaw_noise_rad**2,
-        10.0 if has_vo else 0.0,
-        settings.gyro_noise_rad_per_sqrt_s**2,
-        settings.gyro_bias_walk_rad_s_per_sqrt_s**2,
-        0.02**2,
-        smooth,
-    )
-    return HeadingResult(yaw, np.sqrt(np.maximum(var, 0.0)), bias if has_gyro else None)
+    levels = fit_levels(dt_s, rate, turn, gyro, has_gyro, index, vo_yaw, settings)
+    walk = settings.gyro_bias_walk_rad_s_per_sqrt_s
+    p0 = 10.0 if has_vo else 0.0
+    inputs = (rate, turn, gyro, has_gyro, index, vo_yaw)
+    yaw, bias, scale, var, _ = _run(dt_s, *inputs, levels, walk, p0, smooth)
+    std = np.sqrt(np.maximum(var, 0.0))
+    return HeadingResult(yaw, std, bias if has_gyro else None, levels, scale)

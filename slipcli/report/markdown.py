@@ -22,12 +22,14 @@ METHOD_INFO = {
     "kalman": "Kalman filter of the force model with wheel speed and VO (causal)",
     "smoothed": "RTS smoother of the kalman filter (offline: uses the future)",
 }
+# evo's statistics of |error|, shown for every error in report.md (report.json holds them too)
+EVO_STATS = ("rmse", "mean", "median", "std", "min", "max")
 # (report key, title, unit, statistics shown)
 BLOCKS = (
-    ("position", "Position error vs truth", "m", ("rmse", "mean", "median", "std", "max")),
-    ("holdout", "Position error at withheld VO poses", "m", ("rmse", "mean", "median", "max")),
-    ("velocity", "Velocity error vs truth", "mps", ("rmse", "mean", "max")),
-    ("vo_intervals", "Drift between consecutive VO poses", "m", ("rmse", "mean", "max")),
+    ("position", "Position error vs truth", "m", EVO_STATS),
+    ("holdout", "Position error at withheld VO poses", "m", EVO_STATS),
+    ("velocity", "Velocity error vs truth", "mps", EVO_STATS),
+    ("vo_intervals", "Drift between consecutive VO poses", "m", EVO_STATS),
 )
 
 
@@ -66,6 +68,7 @@ def report_markdown(report: dict[str, Any]) -> str:
         f"- distance travelled: {fmt(report['distance_m'])} m",
         f"- reference: {report['reference'] or 'none (use --holdout-vo K to score VO methods)'}",
         f"- F_dr_hat: {fdr_line(report['fdr'])}",
+        *provenance_lines(report),
         "",
     ]
     for key, title, unit, stats in BLOCKS:
@@ -96,13 +99,15 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines.append("")
         if "best_baseline" in block:
             lines += [comparison_line(block, method) + ".", ""]
+    lines += planar_lines(report)
     if report.get("slip"):
-        lines += ["## Slip ratio error vs truth (while moving)", "", "| wheel | rmse | max |"]
-        lines.append("|---|---|---|")
+        lines += ["## Slip ratio error vs truth (while moving) [-]", ""]
+        lines += [f"Reference: {report['slip'].get('reference', 'truth')}.", ""]
+        lines += ["| wheel | " + " | ".join(EVO_STATS) + " |", "|---" * (len(EVO_STATS) + 1) + "|"]
         for side, stats in report["slip"].items():
-            if side == "reference":
-                continue
-            lines.append(f"| {side} | {fmt(stats['rmse_ratio'])} | {fmt(stats['max_ratio'])} |")
+            if side != "reference":
+                cells = [fmt(stats.get(f"{k}_ratio")) for k in EVO_STATS]
+                lines.append(f"| {side} | " + " | ".join(cells) + " |")
         lines.append("")
     tum = report.get("tum")
     if tum:  # what --tum / --tum-all hold, and how it scores
@@ -115,6 +120,64 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
     lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
     return "\n".join(lines)
+
+
+def provenance_lines(report: dict[str, Any]) -> list[str]:
+    """Which slipcli, when, on which input (SHA-256) and with which robot file."""
+    lines = []
+    if report.get("slipcli_version"):
+        lines.append(f"- slipcli {report['slipcli_version']}, {report.get('created_utc', '')}")
+    if report.get("input_sha256"):
+        lines.append(f"- input SHA-256: {report['input_sha256']}")
+    if report.get("robot_file"):
+        lines.append(f"- robot file: {report['robot_file']}")
+    return lines
+
+
+FRAMES = {
+    "vo": "the VO poses' frame (truth moved rigidly onto the first VO pose)",
+    "start": "the start pose's frame (truth moved to start at 0, 0, 0)",
+}
+
+
+def _deg(value: Any) -> Any:
+    return math.degrees(value) if isinstance(value, float) and math.isfinite(value) else value
+
+
+def planar_comparison(block: dict[str, Any], method: str) -> str:
+    """The 2-D position comparison line, and the heading one."""
+    line = comparison_line(block, method)
+    best = block.get("heading_best_baseline")
+    if best is not None:
+        line += (
+            f"; heading: {fmt(block['heading_improvement'], 3)}x, the rmse of {best}"
+            " (the best fair baseline in heading) over the estimate's"
+        )
+    return line
+
+
+def planar_lines(report: dict[str, Any]) -> list[str]:
+    """## Planar error vs truth: 2-D position (evo's APE, translation part), heading,
+    along- and cross-track rmse per track (evaluation.planar)."""
+    block = report.get("planar")
+    if not block:
+        return []
+    method = report["method"]
+    lines = ["## Planar error vs truth (2-D)", ""]
+    lines += [f"Reference: truth, in {FRAMES.get(block['frame'], block['frame'])}; no alignment"
+              " fitted (evo_ape without --align).", ""]  # fmt: skip
+    head = ("position rmse [m]", "position max [m]", "heading rmse [deg]", "heading max [deg]")
+    head += ("along-track rmse [m]", "cross-track rmse [m]")
+    lines += ["| track | " + " | ".join(head) + " | what it is |"]
+    lines += ["|---" * (len(head) + 2) + "|"]
+    for name, e in block["tracks"].items():
+        cells = [e["position"]["rmse_m"], e["position"]["max_m"]]
+        cells += [_deg(e["heading"]["rmse_rad"]), _deg(e["heading"]["max_rad"])]
+        cells += [e["along_track"]["rmse_m"], e["cross_track"]["rmse_m"]]
+        info = METHOD_INFO.get(method, method) if name == "estimate" else TRACK_INFO.get(name, "")
+        row = " | ".join(fmt(c) for c in cells)
+        lines.append(f"| {_label(name, method)} | {row} | {info} |")
+    return [*lines, "", planar_comparison(block, method) + ".", ""]
 
 
 def health_lines(report: dict[str, Any]) -> list[str]:
@@ -183,6 +246,21 @@ def summary_text(report: dict[str, Any]) -> str:
             )
         if "best_baseline" in block:
             lines.append(f"    {comparison_line(block, method)}")
+    if not any(report.get(k) for k in ("position", "holdout", "planar")):
+        lines.append(
+            "  position not scored: no truth in the log (--holdout-vo K scores every track at"
+            " withheld VO poses)"
+        )
+    planar = report.get("planar")
+    if planar:
+        lines.append(f"  Planar error vs truth (2-D, {planar['frame']} frame)")
+        lines.append(f"    {'track':<22} {'rmse [m]':>10} {'heading [deg]':>14} {'along [m]':>10}")
+        for name, e in planar["tracks"].items():
+            lines.append(
+                f"    {_label(name, method):<22} {fmt(e['position']['rmse_m']):>10}"
+                f" {fmt(_deg(e['heading']['rmse_rad'])):>14} {fmt(e['along_track']['rmse_m']):>10}"
+            )
+        lines.append(f"    {planar_comparison(planar, method)}")
     lines.append(f"  F_dr_hat: {fdr_line(report['fdr'])}")
     health = report.get("health")
     if health:
