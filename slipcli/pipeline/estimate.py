@@ -28,7 +28,6 @@ from slipcli.logs.mcap_files import mcap_sources
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.pipeline.common import Progress, _check_extras, _quiet, default_out_dir, provenance
 from slipcli.report import export
-from slipcli.report.csv_text import round_micro
 from slipcli.report.files import atomic_dir, atomic_file, to_json, write_table
 from slipcli.report.markdown import report_markdown
 from slipcli.report.plots import overview_figure, path_figure
@@ -81,7 +80,7 @@ def trajectory_columns(
         cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
         if est.planar.y_std_m is not None:  # the Kalman methods' 1-sigma of y and yaw
             cols.update(y_std=est.planar.y_std_m, yaw_std=est.planar.yaw_std_rad)
-    out = {k: round_micro(v) for k, v in cols.items()}  # np.round(v, 6) + 0.0, one pass
+    out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
     out["moving"] = est.moving.astype(np.int8)
     return _order(out)
 

@@ -44,12 +44,6 @@ def table_format(path: Path) -> str:
 def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     """Write named columns to `path` (type from its name); NaN becomes an empty CSV cell."""
     kind = table_format(path)
-    if kind == ".csv":
-        from slipcli.report.csv_text import write_csv_text  # numba: not for `info --json`
-
-        with open(path, "wb") as out:
-            if write_csv_text(columns, out):  # rounded tables (trajectory.csv): 3-4x faster
-                return
     table = pa.table({k: pa.array(v, from_pandas=True) for k, v in columns.items()})
     if kind == ".parquet":
         pq.write_table(table, path, compression="zstd")
