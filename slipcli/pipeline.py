@@ -56,6 +56,7 @@ from slipcli.robot import (
 from slipcli.sim.names import SCENARIOS
 from slipcli.sim.planar import PlanarScenario, simulate_planar
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
+from slipcli.sim.ros2_log import write_log_mcap
 from slipcli.sim.scenarios import scenario
 
 Progress = Callable[[str], None]
@@ -391,7 +392,7 @@ def run_simulate(
     with atomic_file(out_path, force, [Path(p) for p in inputs]) as tmp:
         cols = simulate_columns(opts, plant, progress)
         if as_mcap:
-            export.write_log_mcap(cols, tmp, plant.gear_ratio)
+            write_log_mcap(cols, tmp, plant.gear_ratio)
         else:
             write_table(cols, tmp)
     return cols

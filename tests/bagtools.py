@@ -11,7 +11,7 @@ from mcap.writer import Writer as McapWriter
 from mcap_ros2.writer import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_typestore
 
-from slipcli.report.export import odometry_msg, ros_stamp
+from slipcli.sim.ros2_log import odometry_msg, ros_stamp
 
 G = 31.0
 TYPESTORE = get_typestore(Stores.ROS2_HUMBLE)

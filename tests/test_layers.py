@@ -41,8 +41,8 @@ ALLOWED = {
     "commands": {"base", "readers", "estimator", "evaluation", "output", "simulator", "commands"},
     "cli": {"base", "commands", "readers", "output", "cli"},
 }
-# Known debt (issue 18): the simulator's ROS 2 log writer lives in report/export.py.
-EXCEPTIONS = {("slipcli.report.export", "slipcli.sim.rosmsg")}
+# Imports that run against the layers on purpose, as (module, target) pairs: none.
+EXCEPTIONS: set[tuple[str, str]] = set()
 
 
 def _layer(module: str) -> str:

@@ -30,3 +30,14 @@ ODOMETRY = _join(
     "MSG: geometry_msgs/Twist\ngeometry_msgs/Vector3 linear\ngeometry_msgs/Vector3 angular",
     f"MSG: geometry_msgs/Vector3\n{_VECTOR}",
 )
+
+IMU = _join(
+    "std_msgs/Header header\ngeometry_msgs/Quaternion orientation\n"
+    "float64[9] orientation_covariance\ngeometry_msgs/Vector3 angular_velocity\n"
+    "float64[9] angular_velocity_covariance\ngeometry_msgs/Vector3 linear_acceleration\n"
+    "float64[9] linear_acceleration_covariance",
+    _HEADER,
+    _TIME,
+    f"MSG: geometry_msgs/Quaternion\n{_VECTOR}\nfloat64 w",
+    f"MSG: geometry_msgs/Vector3\n{_VECTOR}",
+)
