@@ -99,8 +99,8 @@ class McapMapping:
     """Where slipcli's inputs live in an MCAP file or ROS 2 bag."""
 
     joint_topic: str = "/joint_states"
-    left_joint: str = "left_wheel_joint"
-    right_joint: str = "right_wheel_joint"
+    left_joint: Columns = "left_wheel_joint"
+    right_joint: Columns = "right_wheel_joint"
     joint_side: Side = "wheel"
     torque_topic: str = ""
     torque_side: Side = "wheel"
@@ -109,6 +109,7 @@ class McapMapping:
     truth_joint: str = ""
     truth_wheel_radius_m: float = 0.0
     time_source: Literal["header", "log"] = "header"
+    imu_topic: str = "/imu/data"
 
 
 @dataclass(frozen=True)
@@ -342,8 +343,12 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         "mcap",
         {
             "joint_topic": _Key("JointState topic with the wheel encoders (and effort = torque)"),
-            "left_joint": _Key("joint name of the left driven wheel"),
-            "right_joint": _Key("joint name of the right driven wheel"),
+            "left_joint": _Key(
+                "joint name of the left driven wheel, or a list of them (four-wheel skid-steer:"
+                " [front_left, rear_left]; efforts summed, positions averaged)",
+                "columns",
+            ),
+            "right_joint": _Key("joint name(s) of the right driven wheel(s)", "columns"),
             "joint_side": _Key(
                 "JointState position/effort at the wheel (ROS convention) or at the motor",
                 choices=("motor", "wheel"),
@@ -366,6 +371,10 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "time_source": _Key(
                 "header: message header.stamp (default); log: the recorder's log time",
                 choices=("header", "log"),
+            ),
+            "imu_topic": _Key(
+                "optional sensor_msgs/Imu topic: linear_acceleration.x (forward) and"
+                " angular_velocity.z (yaw rate); the default is read if present; empty: none"
             ),
         },
     ),
@@ -636,12 +645,16 @@ def _check_consistency(robot: Robot, where: Any) -> list[str]:
                     f" log.{seen[column]}; each input needs its own column"
                 )
             seen.setdefault(column, key)
-    if mcap.left_joint == mcap.right_joint:
+    left, right = _column_names(mcap.left_joint), _column_names(mcap.right_joint)
+    for key, names in (("left_joint", left), ("right_joint", right)):
+        if not all(n.strip() for n in names) or len(set(names)) < len(names):
+            out.append(f"{where('mcap', key)}: each driven wheel needs its own joint name")
+    for joint in dict.fromkeys(j for j in right if j in left):
         out.append(
-            f"{where('mcap', 'right_joint')}: '{mcap.right_joint}' is also mcap.left_joint;"
+            f"{where('mcap', 'right_joint')}: '{joint}' is also mcap.left_joint;"
             f" the two driven wheels need their own joints"
         )
-    if mcap.truth_joint and mcap.truth_joint in (mcap.left_joint, mcap.right_joint):
+    if mcap.truth_joint and mcap.truth_joint in left + right:
         out.append(
             f"{where('mcap', 'truth_joint')}: '{mcap.truth_joint}' is a driven wheel;"
             f" truth needs an undriven wheel"

@@ -423,10 +423,14 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     accel, gyro = optional.get(m.imu_accel_x), optional.get(m.imu_gyro_z)
     if accel is None and gyro is None:
         return log
-    # a row is still when neither wheel turns over the intervals on either side of it
-    step = np.zeros(time_s.size + 1)
-    step[1:-1] = np.maximum(np.abs(np.diff(log.angle_l_rad)), np.abs(np.diff(log.angle_r_rad)))
-    step[1:-1] *= robot.plant.r_over_g_m / np.diff(time_s)
-    wheel_speed = np.maximum(step[:-1], step[1:])
-    imu = imu_track(time_s, accel, gyro, wheel_speed, source, warnings)
+    imu = imu_track(time_s, accel, gyro, still_speed_mps(log, robot), source, warnings)
     return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(warnings))
+
+
+def still_speed_mps(log: Log, robot: Robot) -> np.ndarray:
+    """Per log row, the faster wheel's surface speed [m/s] over the intervals on either side
+    of it: a row is still (for the IMU bias) when neither wheel turns next to it."""
+    step = np.zeros(log.time_s.size + 1)
+    step[1:-1] = np.maximum(np.abs(np.diff(log.angle_l_rad)), np.abs(np.diff(log.angle_r_rad)))
+    step[1:-1] *= robot.plant.r_over_g_m / np.diff(log.time_s)
+    return np.maximum(step[:-1], step[1:])

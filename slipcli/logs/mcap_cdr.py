@@ -1,9 +1,11 @@
-"""The ROS 2 CDR fast path for sensor_msgs/JointState.
+"""The ROS 2 CDR fast paths for sensor_msgs/JointState and sensor_msgs/Imu.
 
 A 1 kHz `/joint_states` topic is 3.6 M messages an hour, which a generic decoder reads at
 well under 100 k msg/s. When a message has exactly the layout of the topic's first one
 (same length, same frame_id, joint names and array sizes, checked byte for byte) its
 numbers sit at the same offsets, so they are read with numpy for all such messages at once.
+An Imu message is fixed-size after its frame_id, so the same check (length and frame_id)
+fixes its layout.
 """
 
 from __future__ import annotations
@@ -39,12 +41,24 @@ class JointLayout:
 
     def matches(self, buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray) -> np.ndarray:
         """Which messages (payloads at `offsets` in `buf`) have exactly this layout."""
-        ok = lengths == self.length
-        cand = offsets[ok]
-        if cand.size:
-            same = (buf[cand[:, None] + self.fixed] == self.reference).all(axis=1)
-            ok[np.flatnonzero(ok)[~same]] = False
-        return ok
+        return _matching(self.length, self.fixed, self.reference, buf, offsets, lengths)
+
+
+def _matching(
+    length: int,
+    fixed: np.ndarray,
+    reference: np.ndarray,
+    buf: np.ndarray,
+    offsets: np.ndarray,
+    lengths: np.ndarray,
+) -> np.ndarray:
+    """Which payloads are `length` bytes long with the `reference` bytes at `fixed`."""
+    ok = lengths == length
+    cand = offsets[ok]
+    if cand.size:
+        same = (buf[cand[:, None] + fixed] == reference).all(axis=1)
+        ok[np.flatnonzero(ok)[~same]] = False
+    return ok
 
 
 def joint_layout(data: bytes) -> JointLayout | None:
@@ -96,3 +110,53 @@ def stamp_ns(buf: np.ndarray, offsets: np.ndarray) -> np.ndarray:
     sec = buf[offsets[:, None] + np.arange(4, 8)].view("<i4")[:, 0].astype(np.int64)
     nsec = buf[offsets[:, None] + np.arange(8, 12)].view("<u4")[:, 0].astype(np.int64)
     return sec * 1_000_000_000 + nsec
+
+
+# sensor_msgs/Imu after its header, float64 throughout (8-aligned): orientation (4),
+# orientation_covariance (9), angular_velocity (3), its covariance (9), linear_acceleration
+# (3), its covariance (9).
+IMU_BODY_BYTES = 8 * (4 + 9 + 3 + 9 + 3 + 9)
+_GYRO_Z, _GYRO_COV = 8 * (4 + 9 + 2), 8 * (4 + 9 + 3)
+_ACCEL_X, _ACCEL_COV = 8 * (4 + 9 + 3 + 9), 8 * (4 + 9 + 3 + 9 + 3)
+
+
+@dataclass(frozen=True)
+class ImuLayout:
+    """Where an Imu message's numbers sit, read from one message (same length and frame_id:
+    same offsets)."""
+
+    length: int
+    fixed: np.ndarray
+    reference: np.ndarray
+    body: int  # offset of orientation.x
+
+    def matches(self, buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+        """Which messages (payloads at `offsets` in `buf`) have exactly this layout."""
+        return _matching(self.length, self.fixed, self.reference, buf, offsets, lengths)
+
+    def read(self, buf: np.ndarray, offsets: np.ndarray) -> dict[str, np.ndarray]:
+        """gyro_z [rad/s], accel_x [m/s^2] and their 3x3 covariances (n x 9) per payload."""
+
+        def block(at: int, count: int) -> np.ndarray:
+            raw = buf[offsets[:, None] + (self.body + at + np.arange(8 * count))]
+            return raw.view("<f8").reshape(offsets.size, count)
+
+        return {
+            "gyro_z": block(_GYRO_Z, 1)[:, 0],
+            "gyro_cov": block(_GYRO_COV, 9),
+            "accel_x": block(_ACCEL_X, 1)[:, 0],
+            "accel_cov": block(_ACCEL_COV, 9),
+        }
+
+
+def imu_layout(data: bytes) -> ImuLayout | None:
+    """An Imu CDR message's layout, or None if it is not plain little-endian CDR of it."""
+    if len(data) < 20 or data[:4] != CDR_LE:
+        return None
+    flen = _u32(data, 12)
+    body = _align(16 + flen, 8)
+    if body + IMU_BODY_BYTES != len(data):
+        return None
+    fixed = np.arange(12, 16 + flen, dtype=np.int64)
+    ref = np.frombuffer(data, dtype=np.uint8)[fixed]
+    return ImuLayout(len(data), fixed, ref, body)

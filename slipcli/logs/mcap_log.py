@@ -1,6 +1,8 @@
 """From an MCAP file or ROS 2 bag folder to a `Log`, mapped by the robot file's `mcap`
-section: the wheel joints' angles and torques on the joint topic's time base, VO poses
-and truth, each sorted by time with repeated stamps dropped (with warnings)."""
+section: the wheel joints' angles and torques on the joint topic's time base (several
+joints per side: positions averaged, efforts summed, as logs.convert does for columns),
+VO poses, planar truth (x, y, yaw) and the IMU, each sorted by time with repeated stamps
+dropped (with warnings)."""
 
 from __future__ import annotations
 
@@ -9,10 +11,11 @@ from pathlib import Path
 
 import numpy as np
 
-from slipcli.data import Log, Truth, VoTrack
+from slipcli.data import Imu, Log, Truth, VoTrack
 from slipcli.errors import LogFormatError
-from slipcli.logs.convert import log_from_arrays
+from slipcli.logs.convert import imu_track, log_from_arrays, still_speed_mps
 from slipcli.logs.mcap_decode import Series, decode_float_arrays, decode_joint_states, decode_poses
+from slipcli.logs.mcap_imu import check_imu_channel, decode_imu
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions, scan
 from slipcli.logs.mcap_types import Messages, Scan
 from slipcli.robot import McapMapping, Robot
@@ -45,7 +48,18 @@ def _sorted_unique(time_s: np.ndarray, what: str, source: str, warnings: list[st
 def bag_topics(robot: Robot) -> set[str]:
     """The topics the robot file's `mcap` section reads."""
     mm = robot.mcap
-    return {mm.joint_topic, mm.vo_topic} | {t for t in (mm.torque_topic, mm.truth_topic) if t}
+    optional = (mm.torque_topic, mm.truth_topic, mm.imu_topic)
+    return {mm.joint_topic, mm.vo_topic} | {t for t in optional if t}
+
+
+def joint_names(robot: Robot) -> tuple[tuple[str, ...], tuple[str, ...]]:
+    """The left and right driven wheels' joint names (one or several per side)."""
+    mm = robot.mcap
+    return tuple(_listed(mm.left_joint)), tuple(_listed(mm.right_joint))
+
+
+def _listed(names: str | tuple[str, ...]) -> list[str]:
+    return [names] if isinstance(names, str) else list(names)
 
 
 def read_bag(
@@ -66,7 +80,8 @@ def read_bag(
             f"{path}: topic '{mm.joint_topic}' not found (robot file: mcap.joint_topic);"
             f" topics are: {sc.topic_list()}"
         )
-    joints = [mm.left_joint, mm.right_joint]
+    left, right = joint_names(robot)
+    joints = [*left, *right]
     js = decode_joint_states(joint_ch, sc.messages.get(joint_ch.id, Messages()), joints)
     warnings.extend(js.warnings)
     missing = [j for j in joints if j not in js.names_seen]
@@ -80,7 +95,7 @@ def read_bag(
         what = "all" if js.stamp_ns.size == 0 else str(js.empty_count)
         message = (
             f"{path}: {what} {mm.joint_topic} message(s) lack position values for the wheel"
-            " joints (empty arrays)"
+            " joints (empty arrays, or not all of the named joints)"
         )
         if js.stamp_ns.size < 2:
             raise LogFormatError(message)
@@ -90,7 +105,7 @@ def read_bag(
     time_s = _times(js.stamp_ns, js.log_ns, robot, origin)
     keep = _sorted_unique(time_s, mm.joint_topic, source, warnings)
     time_s = time_s[keep]
-    angles = (js.position[mm.left_joint][keep], js.position[mm.right_joint][keep])
+    angles = ([js.position[j][keep] for j in left], [js.position[j][keep] for j in right])
     if mm.torque_topic:
         torque_ch = sc.by_topic(mm.torque_topic)
         if torque_ch is None:
@@ -105,22 +120,19 @@ def read_bag(
         t_tq = (tq.log_ns - origin) * 1e-9
         order = _sorted_unique(t_tq, mm.torque_topic, source, warnings)
         held = np.clip(np.searchsorted(t_tq[order], time_s + 1e-9, side="right") - 1, 0, None)
-        torque = (tq.values["left"][order][held], tq.values["right"][order][held])
+        torque = ([tq.values["left"][order][held]], [tq.values["right"][order][held]])
         torque_side = mm.torque_side
     else:
-        torque = (js.effort[mm.left_joint][keep], js.effort[mm.right_joint][keep])
-        if not np.isfinite(torque[0]).any():
+        torque = ([js.effort[j][keep] for j in left], [js.effort[j][keep] for j in right])
+        no_effort = [j for j in joints if not np.isfinite(js.effort[j][keep]).any()]
+        if no_effort:
             raise LogFormatError(
-                f"{path}: {mm.joint_topic} has no effort for the wheel joints; give the torque"
-                " command topic in the robot file (mcap.torque_topic)"
+                f"{path}: {mm.joint_topic} has no effort for the wheel joint(s)"
+                f" {', '.join(repr(j) for j in no_effort)}; give the torque command topic in"
+                " the robot file (mcap.torque_topic)"
             )
         torque_side = mm.joint_side
-    bad = ~(
-        np.isfinite(torque[0])
-        & np.isfinite(torque[1])
-        & np.isfinite(angles[0])
-        & np.isfinite(angles[1])
-    )
+    bad = ~np.logical_and.reduce([np.isfinite(c) for side in (*torque, *angles) for c in side])
     if bad.any():
         raise LogFormatError(
             f"{path}: {int(bad.sum())} {mm.joint_topic} sample(s) with NaN/inf position or"
@@ -137,9 +149,14 @@ def read_bag(
             encoder_input="angle_rad",
         ),
     )
-    return log_from_arrays(
+    log = log_from_arrays(
         source, conv, time_s, torque, angles, vo, truth, tuple(warnings), start_ns=origin
     )
+    more: list[str] = []
+    imu = _imu(sc, robot, log, more, origin)
+    if imu is None and not more:
+        return log
+    return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(more))
 
 
 def _pose_series(sc: Scan, topic: str, robot: Robot, warnings: list[str]) -> Series | None:
@@ -204,10 +221,47 @@ def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int
     t = _times(series.stamp_ns, series.log_ns, robot, origin)
     keep = _sorted_unique(t, mm.truth_topic, source, warnings)
     v = series.values
-    track = VoTrack(t[keep], v["x"][keep], np.nan_to_num(v["y"][keep]), v["yaw"][keep])
     speed = v["v"][keep]
-    return Truth(
+    return Truth(  # planar truth in its own frame, as a table's gt_x, gt_y, gt_yaw
         time_s=t[keep],
-        x_m=track.along_track_m(),
+        x_m=v["x"][keep],
         v_mps=speed if np.isfinite(speed).all() else None,
+        y_m=np.nan_to_num(v["y"][keep]),
+        yaw_rad=v["yaw"][keep],
     )
+
+
+def _imu(sc: Scan, robot: Robot, log: Log, warnings: list[str], origin: int) -> Imu | None:
+    """The IMU topic's forward acceleration and yaw rate, the accelerometer bias taken where
+    the wheels stand (logs.convert.imu_track); None without the topic."""
+    mm = robot.mcap
+    if not mm.imu_topic:
+        return None
+    channel = sc.by_topic(mm.imu_topic)
+    if channel is None and mm.imu_topic == McapMapping().imu_topic:
+        return None  # the default IMU topic is optional
+    if channel is None:
+        raise LogFormatError(
+            f"{log.source}: topic '{mm.imu_topic}' not found (robot file: mcap.imu_topic);"
+            f" topics are: {sc.topic_list()}"
+        )
+    check_imu_channel(channel, "mcap.imu_topic")
+    try:
+        series = decode_imu(channel, sc.messages.get(channel.id, Messages()))
+    except LogFormatError as exc:
+        raise LogFormatError(f"{exc} (robot file: mcap.imu_topic; empty: no IMU)") from None
+    warnings.extend(series.warnings)
+    if series.log_ns.size == 0:
+        raise LogFormatError(f"{log.source}: no messages on {mm.imu_topic} (mcap.imu_topic)")
+    t = _times(series.stamp_ns, series.log_ns, robot, origin)
+    keep = _sorted_unique(t, mm.imu_topic, log.source, warnings)
+    t = t[keep]
+    still = np.interp(t, log.time_s, still_speed_mps(log, robot))
+    accel, gyro = series.accel_x_mps2[keep], series.gyro_z_rad_s[keep]
+    imu = imu_track(t, accel, gyro, still, log.source, warnings)
+    if imu is None:
+        warnings.append(
+            f"{log.source}: every {mm.imu_topic} message flags linear_acceleration and"
+            " angular_velocity as absent (covariance[0] = -1); no IMU used"
+        )
+    return imu
