@@ -52,8 +52,8 @@ log:
   imu_gyro_z: imu_wz  # IMU yaw rate column [rad/s] (optional)
 mcap:
   joint_topic: /joint_states  # JointState topic with the wheel encoders (and effort = torque)
-  left_joint: left_wheel_joint  # joint name of the left driven wheel
-  right_joint: right_wheel_joint  # joint name of the right driven wheel
+  left_joint: left_wheel_joint  # joint name of the left driven wheel, or a list of them (four-wheel skid-steer: [front_left, rear_left]; efforts summed, positions averaged)
+  right_joint: right_wheel_joint  # joint name(s) of the right driven wheel(s)
   joint_side: wheel  # JointState position/effort at the wheel (ROS convention) or at the motor
   torque_topic: ''  # optional commanded torque topic, Float64MultiArray [left, right]; empty: JointState effort
   torque_side: wheel  # torque_topic values at the wheel or motor
@@ -62,6 +62,7 @@ mcap:
   truth_joint: ''  # joint name of the undriven truth wheel (JointState truth)
   truth_wheel_radius_m: 0.0  # radius of the undriven truth wheel [m]; range 0 .. 5
   time_source: header  # header: message header.stamp (default); log: the recorder's log time
+  imu_topic: /imu/data  # optional sensor_msgs/Imu topic: linear_acceleration.x (forward) and angular_velocity.z (yaw rate); the default is read if present; empty: none
 noise:
   vo_std_m: auto  # VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log (the scatter of VO minus wheel odometry); range 1e-06 .. 100
   accel_mps2_per_rthz: auto  # kalman: white acceleration density, the force model's error [m/s^2/sqrt(Hz)]; range 1e-06 .. 100

@@ -53,9 +53,12 @@ def write_ros2_mcap(
     torque_topic=False,
     log_jitter_ns=0,
     offset_ns=0,
+    imu_msgs=None,
+    imu_topic="/imu/data",
 ):
     """JointState on /joint_states at every sample, Odometry on /vo/odom at VO rows;
-    `offset_ns` shifts every stamp (e.g. to epoch time)."""
+    `offset_ns` shifts every stamp (e.g. to epoch time); `imu_msgs(t, cols, k)`: an Imu
+    message dict (or None) per sample on `imu_topic`."""
     with open(path, "wb") as f:
         writer = Ros2Writer(f, chunk_size=chunk_size, compression=compression)
         js = writer.register_msgdef(
@@ -65,6 +68,7 @@ def write_ros2_mcap(
         fa = writer.register_msgdef(
             "std_msgs/msg/Float64MultiArray", msgdef("std_msgs/msg/Float64MultiArray")
         )
+        imu = writer.register_msgdef("sensor_msgs/msg/Imu", msgdef("sensor_msgs/msg/Imu"))
         vo_rows = set(np.flatnonzero(np.isfinite(cols["vo_x"])).tolist())
         rng = np.random.default_rng(0)
         for k, t in enumerate(cols["t"].tolist()):
@@ -74,6 +78,9 @@ def write_ros2_mcap(
             if offset_ns:
                 msg["header"]["stamp"] = ros_stamp(stamp_ns)
             writer.write_message("/joint_states", js, msg, log_time=log_ns, publish_time=log_ns)
+            reading = imu_msgs(t, cols, k) if imu_msgs else None
+            if reading is not None:
+                writer.write_message(imu_topic, imu, reading, log_time=log_ns, publish_time=log_ns)
             if torque_topic:
                 data = {
                     "layout": {"dim": [], "data_offset": 0},

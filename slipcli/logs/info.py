@@ -25,6 +25,7 @@ from slipcli.logs.convert import (
 )
 from slipcli.logs.mcap_decode import decode_joint_states
 from slipcli.logs.mcap_files import mcap_files
+from slipcli.logs.mcap_log import joint_names
 from slipcli.logs.mcap_records import (
     DEFAULT_OPTIONS,
     MAGIC,
@@ -197,9 +198,10 @@ def bag_inputs(
         status = "ok" if present else ("MISSING" if required else "absent (optional)")
         inputs[name] = {"source": f"{topic} {detail}".strip(), "status": status}
 
-    for side, joint in (("left", mm.left_joint), ("right", mm.right_joint)):
+    for side, joints in zip(("left", "right"), joint_names(robot), strict=True):
+        joint = "', '".join(joints)  # several: positions averaged, efforts summed
         feed(f"encoder_{side}", mm.joint_topic, f"position['{joint}'] ({mm.joint_side} side)", True)
-        if mm.joint_topic in topics and names and joint not in names:
+        if mm.joint_topic in topics and names and not set(joints) <= set(names):
             inputs[f"encoder_{side}"]["status"] = f"MISSING joint; names are: {', '.join(names)}"
         if mm.torque_topic:
             feed(
@@ -214,6 +216,7 @@ def bag_inputs(
             )
     feed("vo", mm.vo_topic, "pose (projected on the direction of travel)", False)
     feed("truth", mm.truth_topic, "", False)
+    feed("imu", mm.imu_topic, "linear_acceleration.x, angular_velocity.z", False)
     return inputs
 
 

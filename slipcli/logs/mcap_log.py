@@ -25,9 +25,11 @@ def _times(
     series_stamp: np.ndarray, series_log: np.ndarray, robot: Robot, origin_ns: int
 ) -> np.ndarray:
     """Seconds since `origin_ns`, differenced in integer nanoseconds (epoch stamps keep
-    their precision)."""
+    their precision), then divided by 1e9: correctly rounded, so a stamp of 15 000 000 000 ns
+    is exactly the 15.0 a table's "15.0" parses to (times 1e-9 gives 15.000000000000002,
+    one sample later on a 1 ms grid's VO update)."""
     ns = series_log if robot.mcap.time_source == "log" else series_stamp
-    return (ns - origin_ns).astype(np.float64) * 1e-9
+    return (ns - origin_ns).astype(np.float64) / 1e9
 
 
 def _sorted_unique(time_s: np.ndarray, what: str, source: str, warnings: list[str]) -> np.ndarray:
@@ -117,7 +119,7 @@ def read_bag(
         warnings.extend(tq.warnings)
         if tq.log_ns.size == 0:
             raise LogFormatError(f"{path}: no [left, right] values on {mm.torque_topic}")
-        t_tq = (tq.log_ns - origin) * 1e-9
+        t_tq = (tq.log_ns - origin).astype(np.float64) / 1e9
         order = _sorted_unique(t_tq, mm.torque_topic, source, warnings)
         held = np.clip(np.searchsorted(t_tq[order], time_s + 1e-9, side="right") - 1, 0, None)
         torque = ([tq.values["left"][order][held]], [tq.values["right"][order][held]])
@@ -222,12 +224,13 @@ def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int
     keep = _sorted_unique(t, mm.truth_topic, source, warnings)
     v = series.values
     speed = v["v"][keep]
+    yaw = v["yaw"][keep]
     return Truth(  # planar truth in its own frame, as a table's gt_x, gt_y, gt_yaw
         time_s=t[keep],
         x_m=v["x"][keep],
         v_mps=speed if np.isfinite(speed).all() else None,
         y_m=np.nan_to_num(v["y"][keep]),
-        yaw_rad=v["yaw"][keep],
+        yaw_rad=np.unwrap(yaw) if np.isfinite(yaw).all() else yaw,  # a quaternion drops turns
     )
 
 
