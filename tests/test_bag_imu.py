@@ -404,14 +404,14 @@ def test_info_maps_four_joints_and_the_imu(tmp_path, cols):
     assert log_info(plain, Robot())["inputs"]["imu"]["status"] == "absent (optional)"
 
 
-def _ros_imu(store, ns: int, ax: float, wz: float, seq: int):
+def _ros_imu(store, ns: int, ax: float, wz: float, seq: int, frame: str = "imu_link"):
     t = store.types
     header_type = t["std_msgs/msg/Header"]
     stamp_ = t["builtin_interfaces/msg/Time"](sec=ns // 10**9, nanosec=ns % 10**9)
     extra = {"seq": seq} if "seq" in header_type.__dataclass_fields__ else {}
     vector = t["geometry_msgs/msg/Vector3"]
     return t["sensor_msgs/msg/Imu"](
-        header=header_type(stamp=stamp_, frame_id="imu_link", **extra),
+        header=header_type(stamp=stamp_, frame_id=frame, **extra),
         orientation=t["geometry_msgs/msg/Quaternion"](x=0.0, y=0.0, z=0.0, w=1.0),
         orientation_covariance=np.array([-1.0] + [0.0] * 8),
         angular_velocity=vector(x=0.0, y=0.0, z=wz),
@@ -421,8 +421,10 @@ def _ros_imu(store, ns: int, ax: float, wz: float, seq: int):
     )
 
 
-@pytest.mark.parametrize("kind", ["ros1", "sqlite"])
-def test_imu_from_ros1_and_sqlite_bags_equals_mcap(tmp_path, cols, kind):
+@pytest.mark.parametrize("kind", ["ros1", "ros1_two_frames", "sqlite"])
+def test_imu_from_ros1_and_sqlite_bags_equals_mcap(tmp_path, cols, kind, monkeypatch):
+    """ROS 1 Imu messages of one layout are converted to CDR in bulk: rosbags converts only
+    the first (the template) and those of another layout (here every other frame_id)."""
     from bagtools import TYPESTORE as ROS2
     from rosbags.rosbag1 import Writer as Writer1
     from rosbags.rosbag2 import StoragePlugin
@@ -433,7 +435,7 @@ def test_imu_from_ros1_and_sqlite_bags_equals_mcap(tmp_path, cols, kind):
     expected = open_log(mcap, Robot())
     sc = scan(mcap, {"/joint_states"})
     joints = sc.messages[sc.by_topic("/joint_states").id]
-    if kind == "ros1":
+    if kind.startswith("ros1"):
         store, path = get_typestore(Stores.ROS1_NOETIC), tmp_path / "run.bag"
         writer, serialize = Writer1(path), store.serialize_ros1
         cdr_to_ros1 = get_typestore(Stores.EMPTY)  # ROS 1 types with ROS 2's Header, as CDR
@@ -449,11 +451,27 @@ def test_imu_from_ros1_and_sqlite_bags_equals_mcap(tmp_path, cols, kind):
         js = writer.add_connection("/joint_states", js_type, typestore=store)
         imu = writer.add_connection("/imu/data", imu_type, typestore=store)
         for k, (data, log_ns, _) in enumerate(joints.each()):
-            raw = cdr_to_ros1.cdr_to_ros1(data, js_type) if kind == "ros1" else data
+            raw = cdr_to_ros1.cdr_to_ros1(data, js_type) if kind != "sqlite" else data
             writer.write(js, log_ns, raw)
-            msg = _ros_imu(store, log_ns, float(cols["imu_ax"][k]), float(cols["imu_wz"][k]), k)
-            writer.write(imu, log_ns, serialize(msg, imu_type))
+            frame = "imu" if kind == "ros1_two_frames" and k % 2 else "imu_link"
+            ax, wz = float(cols["imu_ax"][k]), float(cols["imu_wz"][k])
+            writer.write(
+                imu, log_ns, serialize(_ros_imu(store, log_ns, ax, wz, k, frame), imu_type)
+            )
+    from rosbags.typesys.store import Typestore
+
+    converted = []
+    original = Typestore.ros1_to_cdr
+
+    def counted(self, raw, typename):
+        converted.append(typename)
+        return original(self, raw, typename)
+
+    monkeypatch.setattr(Typestore, "ros1_to_cdr", counted)
     got = open_log(path, Robot())
+    if kind.startswith("ros1"):
+        one_by_one = 1 + (cols["t"].size // 2 if kind == "ros1_two_frames" else 0)
+        assert converted.count(imu_type) == one_by_one
     np.testing.assert_array_equal(got.imu.time_s, expected.imu.time_s)
     np.testing.assert_array_equal(got.imu.accel_x_mps2, expected.imu.accel_x_mps2)
     np.testing.assert_array_equal(got.imu.gyro_z_rad_s, expected.imu.gyro_z_rad_s)

@@ -179,13 +179,14 @@ def _packed(parts: list[bytes]) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
 def to_cdr(
     buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, msgtype: str, store: Any
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """ROS 1 payloads as CDR: JointState messages laid out like the first one (checked byte
-    for byte, as the CDR fast path does) by moving their bytes with numpy, every other one
-    by rosbags' converter."""
+    """ROS 1 payloads as CDR: JointState and Imu messages laid out like the first one (checked
+    byte for byte, as the CDR fast paths do) by moving their bytes with numpy, every other
+    one by rosbags' converter."""
     cdr = np.zeros(offsets.size, dtype=object)
     done = np.zeros(offsets.size, dtype=bool)
-    if msgtype == "sensor_msgs/msg/JointState":
-        done, rows = _joint_states_to_cdr(buf, offsets, lengths, store)
+    bulk = {"sensor_msgs/msg/JointState": _joint_states_to_cdr, "sensor_msgs/msg/Imu": _imu_to_cdr}
+    if msgtype in bulk:
+        done, rows = bulk[msgtype](buf, offsets, lengths, store)
         if done.all():
             size = rows.shape[1]
             return rows.reshape(-1), np.arange(done.size) * size, np.full(done.size, size)
@@ -250,6 +251,32 @@ def _joint_states_to_cdr(
     done[np.flatnonzero(same)[match]] = True
     rows = np.tile(np.frombuffer(template, dtype=np.uint8), (int(done.sum()), 1))
     rows[:, dst_i] = buf[offsets[done][:, None] + src_i]
+    return done, rows
+
+
+def _imu_to_cdr(
+    buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, store: Any
+) -> tuple[np.ndarray, np.ndarray]:
+    """Which Imu messages have the first one's length and frame_id, and their CDR: ROS 1
+    packs the float64s right after the frame_id, CDR 8-aligned after its NUL."""
+    from slipcli.logs.mcap_cdr import IMU_BODY_BYTES, imu_layout
+
+    done = np.zeros(offsets.size, dtype=bool)
+    first = buf[offsets[0] : offsets[0] + lengths[0]].tobytes()
+    template = bytes(store.ros1_to_cdr(first, "sensor_msgs/msg/Imu"))
+    layout = imu_layout(template)
+    tail = len(first) - IMU_BODY_BYTES  # ROS 1: seq, stamp, frame_id, then the numbers
+    if layout is None or tail < 16 or tail != 16 + struct.unpack_from("<I", first, 12)[0]:
+        return done, np.zeros((0, 0), dtype=np.uint8)
+    fixed = np.arange(12, tail, dtype=np.int64)  # frame_id's length and bytes
+    same = lengths == lengths[0]
+    cand = offsets[same]
+    reference = np.frombuffer(first, dtype=np.uint8)[fixed]
+    done[np.flatnonzero(same)[(buf[cand[:, None] + fixed] == reference).all(axis=1)]] = True
+    dst = np.concatenate([np.arange(4, 12), layout.body + np.arange(IMU_BODY_BYTES)])
+    src = np.concatenate([np.arange(4, 12), tail + np.arange(IMU_BODY_BYTES)])
+    rows = np.tile(np.frombuffer(template, dtype=np.uint8), (int(done.sum()), 1))
+    rows[:, dst] = buf[offsets[done][:, None] + src]
     return done, rows
 
 
