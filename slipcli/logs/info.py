@@ -214,7 +214,7 @@ def bag_inputs(
             feed(
                 f"torque_{side}", mm.joint_topic, f"effort['{joint}'] ({mm.joint_side} side)", True
             )
-    feed("vo", mm.vo_topic, "pose (projected on the direction of travel)", False)
+    feed("vo", mm.vo_topic, "pose (x, y, yaw)", False)
     feed("truth", mm.truth_topic, "", False)
     feed("imu", mm.imu_topic, "linear_acceleration.x, angular_velocity.z", False)
     return inputs
