@@ -39,6 +39,7 @@ from slipcli.logs import open_log  # noqa: E402
 from slipcli.logs.align import align  # noqa: E402
 from slipcli.logs.info import log_info  # noqa: E402
 from slipcli.robot import Robot  # noqa: E402
+from slipcli.sim.ros2_log import imu_msg  # noqa: E402
 
 SAMPLE = Path(__file__).resolve().parents[1] / "sample_logs" / "paper.csv"
 KEEP = Path(tempfile.gettempdir()) / "slipcli-fuzz-failures"  # one input per kind of failure
@@ -54,9 +55,17 @@ def seeds() -> dict[str, bytes]:
     with tempfile.TemporaryDirectory() as tmp:
         for name, compression in (("zstd", CompressionType.ZSTD), ("raw", CompressionType.NONE)):
             path = Path(tmp) / f"seed.{name}.mcap"
-            write_ros2_mcap(path, columns, compression=compression, chunk_size=8 * 1024)
+            write_ros2_mcap(
+                path, columns, compression=compression, chunk_size=8 * 1024, imu_msgs=_imu
+            )
             out[f".{name}.mcap"] = path.read_bytes()
     return out
+
+
+def _imu(t: float, cols: dict, k: int) -> dict:
+    """An Imu message per sample (gyro and accelerometer; every 7th gyro-only)."""
+    accel = None if k % 7 == 0 else float(cols["torque_l"][k]) * 10
+    return imu_msg(int(round(t * 1e9)), accel, 0.01 * float(cols["torque_r"][k]))
 
 
 def mutate(data: bytes, rng: np.random.Generator) -> bytes:
@@ -80,7 +89,8 @@ def mutate(data: bytes, rng: np.random.Generator) -> bytes:
 
 
 def _numbers(log) -> tuple[np.ndarray, ...]:
-    return (log.time_s, log.torque_l_nm, log.torque_r_nm, log.angle_l_rad, log.angle_r_rad)
+    imu = () if log.imu is None else (log.imu.time_s, log.imu.accel_x_mps2, log.imu.gyro_z_rad_s)
+    return (log.time_s, log.torque_l_nm, log.torque_r_nm, log.angle_l_rad, log.angle_r_rad, *imu)
 
 
 def run_case(path: Path, reference: tuple | None, limit_bytes: int, conn) -> None:
@@ -93,8 +103,8 @@ def run_case(path: Path, reference: tuple | None, limit_bytes: int, conn) -> Non
         log = open_log(path, robot)
         if reference is not None and not log.warnings:
             got = _numbers(log)
-            same = all(
-                a.shape == b.shape and np.array_equal(a, b)
+            same = len(got) == len(reference) and all(
+                a.shape == b.shape and np.array_equal(a, b, equal_nan=True)
                 for a, b in zip(got, reference, strict=True)
             )
             if not same:

@@ -93,7 +93,9 @@ def _covariance(obj: Any, path: str) -> list[float]:
     name = f"{path}_covariance"
     if isinstance(obj, _Json) and not obj.has(name):
         return [0.0] * 9
-    cov = list(_field(obj, name))
+    cov = _field(obj, name)
+    if not isinstance(cov, list | tuple | np.ndarray):
+        raise _BadMessage(f"{name} is {type(cov).__name__}, not a list of numbers")
     if len(cov) != 9:
         raise _BadMessage(f"{name} has {len(cov)} values, not 9")
     return [_number(v, name) for v in cov]
