@@ -15,6 +15,7 @@ built from one mcap_ros2-serialised template message.
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import statistics
 import sys
 import tempfile
@@ -108,13 +109,15 @@ def write_mixed_bag(path: Path, cols: dict) -> int:
             channels.append(w.register_channel(topic, "cdr", _schema(w, name)))
             encode = serialize_dynamic(name, msgdef(name))[name]
             templates.append(encode(_zero_message(name)))
+        imu = [topic for topic, _ in OTHER_TOPICS].index("/imu") + 1
+        stamped = _stamped(np.frombuffer(templates[imu], dtype=np.uint8), ns)
         order = np.arange(len(channels))
         for k in range(n):
             rng.shuffle(order)
             t = int(ns[k])
             for i in order.tolist():
-                data = joint[k].tobytes() if i == 0 else templates[i]
-                w.add_message(channels[i], t, data, t)
+                data = joint[k] if i == 0 else (stamped[k] if i == imu else templates[i])
+                w.add_message(channels[i], t, bytes(data), t)
         w.finish()
     return n * len(channels)
 
@@ -126,6 +129,15 @@ def _schema(w: Writer, name: str) -> int:
 def _zero_message(name: str) -> dict:
     """A message of type `name` with every field zero (mcap_ros2 fills missing fields)."""
     return {"data": [0.0, 0.0]} if name.endswith("Float64MultiArray") else {}
+
+
+def _stamped(template: np.ndarray, ns: np.ndarray) -> np.ndarray:
+    """One copy of a CDR message with a Header per stamp, header.stamp set (uint8 rows)."""
+    n = ns.size
+    payload = np.tile(template, (n, 1))
+    payload[:, 4:8] = (ns // 10**9).astype("<i4").view(np.uint8).reshape(n, 4)
+    payload[:, 8:12] = (ns % 10**9).astype("<u4").view(np.uint8).reshape(n, 4)
+    return payload
 
 
 def _joint_payloads(cols: dict) -> np.ndarray:
@@ -170,6 +182,17 @@ def mixed(minutes: float, repeat: int, tmp: Path) -> None:
         f" ({path.stat().st_size / 1e6:.0f} MB zstd, written in {written:.0f} s);"
         f" open_log median {read:.2f} s ({records / read / 1e6:.2f} M records/s);"
         f" one hour at that rate: {read * 60 / minutes:.1f} s; angle error {error:.1e} rad"
+    )
+    with_imu = Robot(mcap=dataclasses.replace(Robot().mcap, imu_topic="/imu"))
+    times = []
+    for _ in range(repeat):
+        start = time.perf_counter()
+        log = open_log(path, with_imu)
+        times.append(time.perf_counter() - start)
+    imu = statistics.median(times)
+    print(
+        f"  the same with its 1 kHz /imu read too (mcap.imu_topic): median {imu:.2f} s"
+        f" (+{imu - read:.2f} s for {log.imu.time_s.size} Imu messages)"
     )
     path.unlink()
 

@@ -476,3 +476,23 @@ def test_imu_from_ros1_and_sqlite_bags_equals_mcap(tmp_path, cols, kind, monkeyp
     np.testing.assert_array_equal(got.imu.accel_x_mps2, expected.imu.accel_x_mps2)
     np.testing.assert_array_equal(got.imu.gyro_z_rad_s, expected.imu.gyro_z_rad_s)
     assert got.imu.accel_bias_mps2 == expected.imu.accel_bias_mps2
+
+
+def test_imu_layout_reads_back_to_back_and_scattered_payloads_alike(tmp_path, cols):
+    """Payloads next to each other are read as rows of one block, others gathered."""
+    from slipcli.logs.mcap_cdr import imu_layout
+
+    path = write_ros2_mcap(tmp_path / "imu.mcap", cols, imu_msgs=_imu)
+    sc = scan(path, {"/imu/data"})
+    (group, *_) = sc.messages[sc.by_topic("/imu/data").id].groups
+    spans = zip(group.offsets.tolist(), group.lengths.tolist(), strict=True)
+    payloads = [group.buf[o : o + n].tobytes() for o, n in spans]
+    layout = imu_layout(payloads[0])
+    packed = np.frombuffer(b"".join(payloads), dtype=np.uint8)
+    size = len(payloads[0])
+    spread = np.frombuffer(b"".join(p + b"\x07" * 5 for p in payloads), dtype=np.uint8)
+    a = layout.read(packed, np.arange(len(payloads)) * size)
+    b = layout.read(spread, np.arange(len(payloads)) * (size + 5))
+    for name in a:
+        np.testing.assert_array_equal(a[name], b[name])
+    np.testing.assert_array_equal(a["gyro_z"], cols["imu_wz"][: len(payloads)])

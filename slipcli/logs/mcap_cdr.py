@@ -137,9 +137,18 @@ class ImuLayout:
     def read(self, buf: np.ndarray, offsets: np.ndarray) -> dict[str, np.ndarray]:
         """gyro_z [rad/s], accel_x [m/s^2] and their 3x3 covariances (n x 9) per payload."""
 
+        first, end = self.body + _GYRO_Z, self.body + IMU_BODY_BYTES  # the bytes read
+        n = offsets.size
+        if n and np.all(np.diff(offsets) == self.length):  # back to back (compacted chunk)
+            rows = buf[offsets[0] : offsets[0] + n * self.length].reshape(n, self.length)
+            raw = np.ascontiguousarray(rows[:, first:end])
+        else:
+            raw = buf[offsets[:, None] + np.arange(first, end)]
+        values = raw.view("<f8").reshape(n, (end - first) // 8)
+
         def block(at: int, count: int) -> np.ndarray:
-            raw = buf[offsets[:, None] + (self.body + at + np.arange(8 * count))]
-            return raw.view("<f8").reshape(offsets.size, count)
+            i = (at - _GYRO_Z) // 8
+            return values[:, i : i + count]
 
         return {
             "gyro_z": block(_GYRO_Z, 1)[:, 0],

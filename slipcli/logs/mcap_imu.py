@@ -61,10 +61,10 @@ def check_imu_channel(channel: Channel, key: str) -> None:
 
 def _values(
     accel: np.ndarray, accel_cov: np.ndarray, gyro: np.ndarray, gyro_cov: np.ndarray
-) -> tuple[np.ndarray, np.ndarray, list[str | None]]:
-    """accel_x and gyro_z with flagged fields set to NaN, and per message why it is damaged
-    (None if it is not). Covariances are n x 9."""
-    reasons: list[str | None] = [None] * accel.size
+) -> tuple[np.ndarray, np.ndarray, dict[int, str]]:
+    """accel_x and gyro_z with flagged fields set to NaN, and why each damaged message is
+    damaged (by its index; the others are fine). Covariances are n x 9."""
+    reasons: dict[int, str] = {}
     out = []
     for name, reading, cov, what in (
         ("linear_acceleration", accel, accel_cov, "x"),
@@ -74,12 +74,12 @@ def _values(
         bad_cov = np.isnan(cov).any(axis=1)
         bad_value = ~absent & ~np.isfinite(reading)
         for i in np.flatnonzero(bad_cov | bad_value).tolist():
-            if reasons[i] is None:
-                reasons[i] = (
-                    f"{name}_covariance holds NaN"
-                    if bad_cov[i]
-                    else f"{name}.{what} is {reading[i]} (covariance does not flag it absent)"
-                )
+            reasons.setdefault(
+                i,
+                f"{name}_covariance holds NaN"
+                if bad_cov[i]
+                else f"{name}.{what} is {reading[i]} (covariance does not flag it absent)",
+            )
         out.append(np.where(absent, np.nan, reading))
     return out[0], out[1], reasons
 
@@ -138,8 +138,9 @@ def decode_imu(channel: Channel, msgs: Messages, fast: bool = True) -> ImuSeries
 
     def keep(order: np.ndarray, stamps: np.ndarray, logs: np.ndarray, v: dict, file) -> None:
         ax, wz, reasons = _values(v["accel_x"], v["accel_cov"], v["gyro_z"], v["gyro_cov"])
-        good = np.array([r is None for r in reasons], dtype=bool)
-        for i in np.flatnonzero(~good).tolist():
+        good = np.ones(ax.size, dtype=bool)
+        for i in sorted(reasons):
+            good[i] = False
             skipped.add(file, int(order[i]), int(logs[i]), reasons[i])
         for key, values in zip(
             ("stamp", "log", "order", "ax", "wz"), (stamps, logs, order, ax, wz), strict=True
