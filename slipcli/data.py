@@ -43,6 +43,18 @@ class Truth:
     y_m: np.ndarray | None = None  # planar truth: x_m, y_m, yaw_rad in the world frame
     yaw_rad: np.ndarray | None = None
 
+    def along_path_m(self) -> np.ndarray | None:
+        """Signed distance travelled along the path [m], 0 at the first sample: for a planar
+        truth the increments on its own heading (midpoint yaw; NaN rows held over), else x_m."""
+        if self.x_m is None or self.y_m is None or self.yaw_rad is None:
+            return self.x_m
+        ok = np.isfinite(self.x_m) & np.isfinite(self.y_m) & np.isfinite(self.yaw_rad)
+        x, y, yaw = self.x_m[ok], self.y_m[ok], np.unwrap(self.yaw_rad[ok])
+        mid = 0.5 * (yaw[1:] + yaw[:-1])
+        steps = np.diff(x) * np.cos(mid) + np.diff(y) * np.sin(mid)
+        along = np.concatenate(([0.0], np.cumsum(steps)))
+        return np.interp(self.time_s, self.time_s[ok], along)
+
 
 @dataclass(frozen=True)
 class Imu:

@@ -182,9 +182,10 @@ def prepare(
                 f"{name}: no truth position (gt_x) to fit against; use --reference vo"
             )
         index = np.arange(k0, t.size, TRUTH_STRIDE)
-        ok = np.isfinite(truth.x_m)
-        ref = np.interp(t[index], truth.time_s[ok], truth.x_m[ok])
-        ref = ref - np.interp(t[k0], truth.time_s[ok], truth.x_m[ok]) + problem.x0_m
+        along = truth.along_path_m()  # a planar truth's distance along its path
+        ok = np.isfinite(along)
+        ref = np.interp(t[index], truth.time_s[ok], along[ok])
+        ref = ref - np.interp(t[k0], truth.time_s[ok], along[ok]) + problem.x0_m
         times, kind = t[index], "absolute"
     else:
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
