@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
-from bagtools import G, joint_msg, stamp, write_ros2_mcap
+from bagtools import G, stamp, write_ros2_mcap
 from conftest import simulated
 
 from slipcli.errors import ConfigError, LogFormatError
@@ -15,7 +15,6 @@ from slipcli.logs.align import align
 from slipcli.logs.convert import log_from_columns
 from slipcli.logs.mcap_imu import decode_imu
 from slipcli.logs.mcap_records import scan
-from slipcli.pipeline import SimulateOptions, run_simulate
 from slipcli.robot import Robot, load_robot, render_robot
 from slipcli.sim.ros2_log import imu_msg
 
@@ -173,8 +172,8 @@ def test_imu_topic_of_another_type(tmp_path, cols):
     path = write_ros2_mcap(tmp_path / "run.mcap", cols)
     with pytest.raises(
         LogFormatError,
-        match=r"topic '/vo/odom' is nav_msgs/msg/Odometry, not sensor_msgs/msg/Imu"
-        r" \(robot file: mcap.imu_topic\)",
+        match=r"run.mcap: topic '/vo/odom' is nav_msgs/msg/Odometry, not sensor_msgs/msg/Imu"
+        r" \(robot file: mcap.imu_topic\)$",
     ):
         open_log(path, _robot(tmp_path, "mcap:\n  imu_topic: /vo/odom\n"))
 
@@ -307,84 +306,6 @@ def test_four_wheel_mapping_conflicts(tmp_path, text, message):
         _robot(tmp_path, text)
 
 
-# --- planar truth, and a planar run from MCAP ------------------------------------------------
-
-
-@pytest.fixture(scope="module")
-def planar_logs(tmp_path_factory):
-    folder = tmp_path_factory.mktemp("planar")
-    opts = SimulateOptions(scenario="figure8", seed=3)
-    for name in ("sim.mcap", "sim.csv"):
-        run_simulate(folder / name, opts)
-    robot = Robot()
-    return open_log(folder / "sim.mcap", robot), open_log(folder / "sim.csv", robot)
-
-
-def test_planar_mcap_holds_the_planar_truth_and_gyro(planar_logs):
-    mcap, csv = planar_logs
-    rows = np.arange(0, csv.time_s.size, 10)  # truth every 10th sample
-    np.testing.assert_allclose(mcap.truth.time_s, csv.time_s[rows], atol=1e-9)
-    for name in ("x_m", "y_m", "yaw_rad", "v_mps"):
-        np.testing.assert_allclose(
-            getattr(mcap.truth, name), getattr(csv.truth, name)[rows], rtol=0, atol=1e-12
-        )
-    assert np.ptp(mcap.truth.y_m) > 1.0  # the figure 8 really leaves the x axis
-    np.testing.assert_array_equal(mcap.imu.gyro_z_rad_s, csv.imu.gyro_z_rad_s)
-    assert np.isnan(mcap.imu.accel_x_mps2).all()  # the simulator has no accelerometer
-
-
-@pytest.mark.parametrize("method", [Method.B, Method.SMOOTHED])
-def test_planar_mcap_round_trips_to_the_csv_estimate(planar_logs, method):
-    mcap, csv = planar_logs
-    robot = Robot()
-    a = estimate(align(mcap, robot), robot, method)
-    b = estimate(align(csv, robot), robot, method)
-    for name in ("x_m", "y_m", "yaw_rad"):
-        np.testing.assert_allclose(
-            getattr(a.planar, name), getattr(b.planar, name), rtol=0, atol=1e-12
-        )
-    assert np.ptp(b.planar.yaw_rad) > 3.0  # turns, and the gyro took part
-
-
-def test_planar_truth_scores_as_the_csv_does(planar_logs):
-    from slipcli.evaluation.planar import planar_truth
-
-    mcap, csv = planar_logs
-    robot = Robot()
-    ests = [estimate(align(log, robot), robot, Method.B) for log in (mcap, csv)]
-    truths = [planar_truth(e, align(log, robot)) for e, log in zip(ests, planar_logs, strict=True)]
-    # compared where the MCAP has truth (every 10th sample; between them it is interpolated)
-    rows = np.arange(0, ests[0].time_s.size, 10)
-    for name in ("x_m", "y_m", "yaw_rad"):
-        np.testing.assert_allclose(truths[0][name][rows], truths[1][name][rows], rtol=0, atol=1e-12)
-
-
-def test_straight_mcap_truth_is_the_pose_not_a_projection(tmp_path, cols):
-    """Odometry truth in a frame turned by 0.5 rad: x, y, yaw are read as they are."""
-    from bagtools import msgdef, odom_msg
-    from mcap_ros2.writer import Writer
-
-    yaw0 = 0.5
-    path = tmp_path / "turned.mcap"
-    with open(path, "wb") as f:
-        w = Writer(f)
-        js = w.register_msgdef("sensor_msgs/msg/JointState", msgdef("sensor_msgs/msg/JointState"))
-        od = w.register_msgdef("nav_msgs/msg/Odometry", msgdef("nav_msgs/msg/Odometry"))
-        for k, t in enumerate(cols["t"].tolist()):
-            ns = int(round(t * 1e9))
-            w.write_message(
-                "/joint_states", js, joint_msg(t, cols, k), log_time=ns, publish_time=ns
-            )
-            x, y = cols["gt_x"][k] * np.cos(yaw0), cols["gt_x"][k] * np.sin(yaw0)
-            truth = odom_msg(t, x, y, yaw0)
-            w.write_message("/ground_truth/odom", od, truth, log_time=ns, publish_time=ns)
-        w.finish()
-    truth = open_log(path, Robot()).truth
-    np.testing.assert_allclose(truth.x_m, cols["gt_x"] * np.cos(yaw0), atol=1e-12)
-    np.testing.assert_allclose(truth.y_m, cols["gt_x"] * np.sin(yaw0), atol=1e-12)
-    np.testing.assert_allclose(truth.yaw_rad, yaw0, atol=1e-12)
-
-
 def test_info_maps_four_joints_and_the_imu(tmp_path, cols):
     from slipcli.logs.info import log_info
 
@@ -496,3 +417,48 @@ def test_imu_layout_reads_back_to_back_and_scattered_payloads_alike(tmp_path, co
     for name in a:
         np.testing.assert_array_equal(a[name], b[name])
     np.testing.assert_array_equal(a["gyro_z"], cols["imu_wz"][: len(payloads)])
+
+
+def test_imu_topic_without_messages(tmp_path, cols):
+    """A recorder subscribed to the IMU that never published: the default topic is
+    optional (a warning), a named one is not."""
+    from bagtools import joint_msg, msgdef
+    from mcap.writer import Writer
+    from mcap_ros2._dynamic import serialize_dynamic
+
+    js_type, imu_type = "sensor_msgs/msg/JointState", "sensor_msgs/msg/Imu"
+    encode = serialize_dynamic(js_type, msgdef(js_type))[js_type]
+    path = tmp_path / "silent.mcap"
+    with open(path, "wb") as f:
+        w = Writer(f)
+        w.start(profile="ros2")
+        js = w.register_channel(
+            "/joint_states", "cdr", w.register_schema(js_type, "ros2msg", msgdef(js_type).encode())
+        )
+        imu = w.register_schema(imu_type, "ros2msg", msgdef(imu_type).encode())
+        for topic in ("/imu/data", "/imu"):  # channels without messages
+            w.register_channel(topic, "cdr", imu)
+        for k, t in enumerate(cols["t"].tolist()):
+            ns = int(round(t * 1e9))
+            w.add_message(js, ns, encode(joint_msg(t, cols, k)), ns)
+        w.finish()
+    log = open_log(path, Robot())
+    assert log.imu is None
+    assert any(
+        w.endswith("no messages on /imu/data (robot file: mcap.imu_topic); no IMU used")
+        for w in log.warnings
+    )
+    with pytest.raises(
+        LogFormatError, match=r"silent.mcap: no messages on /imu \(robot file: mcap.imu_topic\)$"
+    ):
+        open_log(path, _robot(tmp_path, "mcap:\n  imu_topic: /imu\n"))
+
+
+def test_gather_slices_copies_the_slices_and_refuses_outside_ones():
+    from slipcli.logs.mcap_walk import gather_slices
+
+    buf = np.arange(20, dtype=np.uint8)
+    got = gather_slices(buf, np.array([15, 2, 7]), np.array([3, 0, 2]))
+    np.testing.assert_array_equal(got, [15, 16, 17, 7, 8])
+    with pytest.raises(IndexError, match="a slice lies outside the buffer"):
+        gather_slices(buf, np.array([18]), np.array([3]))

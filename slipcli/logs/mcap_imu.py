@@ -51,11 +51,14 @@ class ImuSeries:
 
 
 def check_imu_channel(channel: Channel, key: str) -> None:
-    """The topic must carry sensor_msgs/Imu (a JSON channel may have no schema name)."""
+    """A CDR topic must carry sensor_msgs/Imu (JSON schema names are free: its fields
+    decide); `key` is the robot-file key that named the topic."""
+    check_encoding(channel)
     name = channel.schema_name
-    if name and name not in IMU_TYPES:
+    if channel.message_encoding == "cdr" and name not in IMU_TYPES:
         raise LogFormatError(
-            f"topic '{channel.topic}' is {name}, not sensor_msgs/msg/Imu (robot file: {key})"
+            f"topic '{channel.topic}' is {name or 'without a schema'}, not sensor_msgs/msg/Imu"
+            f" (robot file: {key})"
         )
 
 

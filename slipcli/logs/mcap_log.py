@@ -248,14 +248,21 @@ def _imu(sc: Scan, robot: Robot, log: Log, warnings: list[str], origin: int) -> 
             f"{log.source}: topic '{mm.imu_topic}' not found (robot file: mcap.imu_topic);"
             f" topics are: {sc.topic_list()}"
         )
-    check_imu_channel(channel, "mcap.imu_topic")
+    try:
+        check_imu_channel(channel, "mcap.imu_topic")
+    except LogFormatError as exc:
+        raise LogFormatError(f"{log.source}: {exc}") from None
     try:
         series = decode_imu(channel, sc.messages.get(channel.id, Messages()))
     except LogFormatError as exc:
         raise LogFormatError(f"{exc} (robot file: mcap.imu_topic; empty: no IMU)") from None
     warnings.extend(series.warnings)
     if series.log_ns.size == 0:
-        raise LogFormatError(f"{log.source}: no messages on {mm.imu_topic} (mcap.imu_topic)")
+        message = f"{log.source}: no messages on {mm.imu_topic} (robot file: mcap.imu_topic)"
+        if mm.imu_topic != McapMapping().imu_topic:
+            raise LogFormatError(message)
+        warnings.append(message + "; no IMU used")  # the default topic is optional
+        return None
     t = _times(series.stamp_ns, series.log_ns, robot, origin)
     keep = _sorted_unique(t, mm.imu_topic, log.source, warnings)
     t = t[keep]

@@ -25,7 +25,7 @@ import numpy as np
 from slipcli.errors import LogFormatError
 from slipcli.logs.mcap_files import mcap_files
 from slipcli.logs.mcap_types import Channel, Group, Messages, Scan
-from slipcli.logs.mcap_walk import walk_records
+from slipcli.logs.mcap_walk import gather_slices, walk_records
 
 MAGIC = b"\x89MCAP0\r\n"
 FOOTER_OP = 0x02
@@ -274,8 +274,7 @@ def _scan_chunk(state: _State, buf: bytes, where: str, file: Path) -> None:
         flat = np.concatenate([offs for _, offs, _, _ in kept])
         lens = np.concatenate([n for _, _, n, _ in kept])
         new_offs = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
-        index = np.repeat(flat - new_offs, lens) + np.arange(total, dtype=np.int64)
-        arr = arr[index]
+        arr = gather_slices(arr, flat, lens)
         split = np.cumsum([offs.size for _, offs, _, _ in kept])[:-1]
         kept = [
             (cid, o, n, lg)

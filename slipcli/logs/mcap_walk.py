@@ -1,4 +1,5 @@
-"""The one sequential step of reading an MCAP chunk: finding where each record starts.
+"""The sequential steps of reading an MCAP chunk: finding where each record starts, and
+copying the wanted messages' payloads together.
 
 Each record's start depends on the length of the one before it, so this is a loop; compiled
 (numba) it walks 300 M records/s in any mix of topics, where a Python loop manages about 1 M/s.
@@ -48,3 +49,24 @@ def walk_records(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, i
     ops = np.empty(count, np.uint8)
     _walk(buf, starts, ops, lens)
     return starts, ops, lens, end
+
+
+@_compiled
+def _gather(buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray, out: np.ndarray) -> None:
+    pos = 0
+    for i in range(offsets.size):
+        n = lengths[i]
+        out[pos : pos + n] = buf[offsets[i] : offsets[i] + n]
+        pos += n
+
+
+def gather_slices(buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray) -> np.ndarray:
+    """buf[offsets[i] : offsets[i] + lengths[i]] for every i, back to back in one new array
+    (the compiled copy does not check bounds, so this does: a slice outside is a bug)."""
+    if offsets.size and not (
+        (offsets >= 0).all() and (lengths >= 0).all() and (offsets + lengths <= buf.size).all()
+    ):
+        raise IndexError("gather_slices: a slice lies outside the buffer")
+    out = np.empty(int(lengths.sum()), dtype=buf.dtype)
+    _gather(buf, offsets.astype(np.int64), lengths.astype(np.int64), out)
+    return out
