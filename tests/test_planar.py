@@ -13,8 +13,14 @@ from conftest import aligned_from, simulated
 from slipcli.data import VoTrack
 from slipcli.errors import ConfigError
 from slipcli.estimation import run as run_module
-from slipcli.estimation.heading import estimate_heading, wrap
-from slipcli.estimation.planar import dead_reckon, heading_of, planar_layer, vo_along_track
+from slipcli.estimation.heading import SCALE_PRIOR_STD, estimate_heading, wrap
+from slipcli.estimation.planar import (
+    dead_reckon,
+    heading_of,
+    planar_layer,
+    vo_along_track,
+    wheel_yaw,
+)
 from slipcli.estimation.run import Method, estimate, observe
 from slipcli.evaluation.planar import (
     PlanarScored,
@@ -92,43 +98,58 @@ def test_gyro_reads_yaw_rate_plus_bias_and_vo_has_planar_noise():
 
 
 def _textbook(dt, rate, gyro, s_wheel, index, vo_yaw, h: HeadingSettings, p0_yaw, smooth):
-    """Plain matrix Kalman filter and RTS smoother on [yaw, bias] (numpy, per sample)."""
+    """Plain matrix Kalman filter and RTS smoother on [yaw, bias, scale error c] (numpy, per
+    sample): the body's rate is (1 + c) Omega_w; with a gyro, the inverse-variance mean of
+    gyro and wheels drives the yaw and their difference measures b + c Omega_w; without one
+    b is inert (variance 1); the first VO pose sets the yaw exactly."""
     n = rate.size
     has_gyro = gyro is not None
-    f = np.array([[1.0, -dt], [0.0, 1.0]]) if has_gyro else np.eye(2)
-    q = np.diag([h.gyro_noise_rad_per_sqrt_s**2 * dt, h.gyro_bias_walk_rad_s_per_sqrt_s**2 * dt])
-    x = np.zeros(2)
-    p = np.diag([p0_yaw, 0.02**2 if has_gyro else 0.0])
-    xs, ps, xp, pp = [], [], [], []
+    s_g = h.gyro_noise_rad_per_sqrt_s**2
+    q_b = h.gyro_bias_walk_rad_s_per_sqrt_s**2 if has_gyro else 0.0
+    q_c = h.wheel_yaw_scale_walk_per_sqrt_s**2
+    x = np.zeros(3)
+    p = np.diag([p0_yaw, 0.02**2 if has_gyro else 1.0, SCALE_PRIOR_STD**2])
+    xs, ps, xp, pp, fs, us, qs = [], [], [], [], [], [], []
     for k in range(n):
+        wg = s_wheel[k] / (s_g + s_wheel[k]) if has_gyro else 0.0
+        fs.append(np.array([[1.0, -wg * dt, (1 - wg) * rate[k] * dt], [0, 1, 0], [0, 0, 1]]))
+        us.append(np.array([((wg * gyro[k] if has_gyro else 0) + (1 - wg) * rate[k]) * dt, 0, 0]))
+        qs.append(np.diag([(wg * s_g if has_gyro else s_wheel[k]) * dt, q_b * dt, q_c * dt]))
         if k > 0:
-            u = np.array([gyro[k - 1] * dt, 0.0]) if has_gyro else np.array([rate[k - 1] * dt, 0])
-            x = f @ x + u
-            qk = q if has_gyro else np.diag([s_wheel[k - 1] * dt, 0.0])
-            p = f @ p @ f.T + qk
+            x = fs[k - 1] @ x + us[k - 1]
+            p = fs[k - 1] @ p @ fs[k - 1].T + qs[k - 1]
         xp.append(x.copy())
         pp.append(p.copy())
         if has_gyro:
-            hm = np.array([[0.0, 1.0]])
-            s = hm @ p @ hm.T + s_wheel[k] / dt
+            hm = np.array([[0.0, 1.0, rate[k]]])
+            s = hm @ p @ hm.T + (s_g + s_wheel[k]) / dt
             kg = p @ hm.T / s
-            x = x + (kg * (gyro[k] - rate[k] - x[1])).ravel()
-            p = (np.eye(2) - kg @ hm) @ p
+            x = x + (kg * (gyro[k] - rate[k] - hm @ x)).ravel()
+            p = (np.eye(3) - kg @ hm) @ p
         for j in np.flatnonzero(index == k):
-            hm = np.array([[1.0, 0.0]])
-            s = hm @ p @ hm.T + h.vo_yaw_noise_rad**2
+            hm = np.array([[1.0, 0.0, 0.0]])
+            s = hm @ p @ hm.T + (h.vo_yaw_noise_rad**2 if j > 0 else 0.0)
             kg = p @ hm.T / s
             x = x + (kg * wrap(vo_yaw[j] - x[0])).ravel()
-            p = (np.eye(2) - kg @ hm) @ p
+            p = (np.eye(3) - kg @ hm) @ p
         xs.append(x.copy())
         ps.append(p.copy())
     xs, ps = np.array(xs), np.array(ps)
     if smooth:
         for k in range(n - 2, -1, -1):
-            c = ps[k] @ f.T @ np.linalg.pinv(pp[k + 1])
+            c = ps[k] @ fs[k].T @ np.linalg.inv(pp[k + 1])
             xs[k] = xs[k] + c @ (xs[k + 1] - xp[k + 1])
             ps[k] = ps[k] + c @ (ps[k + 1] - pp[k + 1]) @ c.T
-    return xs[:, 0], np.sqrt(ps[:, 0, 0]), xs[:, 1]
+    return xs[:, 0], np.sqrt(ps[:, 0, 0]), xs[:, 1], xs[:, 2]
+
+
+FIXED = HeadingSettings(
+    wheel_yaw_rate_noise_rad_per_sqrt_s=2e-3,
+    wheel_yaw_rate_error_ratio=0.05,
+    gyro_noise_rad_per_sqrt_s=1e-3,
+    vo_yaw_noise_rad=5e-3,
+    wheel_yaw_scale_walk_per_sqrt_s=1e-3,
+)
 
 
 @pytest.mark.parametrize("with_gyro", [True, False])
@@ -140,17 +161,19 @@ def test_heading_filter_equals_textbook_kalman_and_rts(with_gyro, smooth):
     gyro = rate + 0.01 + 0.002 * rng.standard_normal(n) if with_gyro else None
     index = np.array([0, 57, 120, 121, 260, 399], dtype=np.int64)
     vo_yaw = wrap(np.cumsum(rate)[index] * dt + 3.0 + 0.01 * rng.standard_normal(index.size))
-    h = HeadingSettings()
+    h = FIXED
     got = estimate_heading(
         dt, rate, h, gyro_rad_s=gyro, vo_index=index, vo_yaw_rad=vo_yaw, smooth=smooth
     )
     s_wheel = h.wheel_yaw_rate_noise_rad_per_sqrt_s + h.wheel_yaw_rate_error_ratio * np.abs(rate)
-    yaw, std, bias = _textbook(dt, rate, gyro, s_wheel**2, index, vo_yaw, h, 10.0, smooth)
+    yaw, std, bias, scale = _textbook(dt, rate, gyro, s_wheel**2, index, vo_yaw, h, 10.0, smooth)
     np.testing.assert_allclose(got.yaw_rad, yaw, atol=1e-9)
     np.testing.assert_allclose(got.yaw_std_rad, std, atol=1e-9)
+    np.testing.assert_allclose(got.wheel_yaw_scale, scale, atol=1e-9)
     if with_gyro:
         np.testing.assert_allclose(got.gyro_bias_rad_s, bias, atol=1e-9)
     assert abs(got.yaw_rad[-1]) > 3.0  # wrapped innovations, continuous output
+    assert got.yaw_rad[0] == pytest.approx(vo_yaw[0], abs=1e-12)  # the first pose: exact
 
 
 def test_heading_and_gyro_bias_recovered_on_a_figure8():
@@ -277,6 +300,69 @@ def test_tum_pose_scored_by_evo_equals_report_rmse(tmp_path):
     assert (tmp_path / "out" / "path.png").stat().st_size > 10_000  # a turning run: top-down plot
 
 
+@pytest.fixture(scope="module")
+def planar_report(tmp_path_factory):
+    """`estimate` (B) on a simulated square with a gyro: the report dictionary."""
+    from slipcli.report.files import write_table
+
+    folder = tmp_path_factory.mktemp("square")
+    write_table(simulated(scenario="square", seed=31, terrain="concrete"), folder / "sq.csv")
+    run = run_estimate(folder / "sq.csv", out_dir=folder / "out")
+    return run.report, folder / "out"
+
+
+def test_report_planar_block_names_the_fair_2d_baselines(planar_report):
+    report, out = planar_report
+    block = report["planar"]
+    rmse = {k: v["position"]["rmse_m"] for k, v in block["tracks"].items()}
+    head = {k: v["heading"]["rmse_rad"] for k, v in block["tracks"].items()}
+    assert block["fair_baselines"] == ["wheel_odometry", "vo_reset"]
+    best = min(("wheel_odometry", "vo_reset"), key=rmse.get)
+    assert block["best_baseline"] == best
+    assert block["improvement"] == pytest.approx(rmse[best] / rmse["estimate"])
+    hbest = min(("wheel_odometry", "vo_reset"), key=head.get)
+    assert block["heading_best_baseline"] == hbest
+    assert block["heading_improvement"] == pytest.approx(head[hbest] / head["estimate"])
+    md = (out / "report.md").read_text(encoding="utf-8")
+    assert "## Planar error vs truth (2-D)" in md
+    section = md.split("## Planar error vs truth (2-D)")[1].splitlines()
+    row = next(line for line in section if line.startswith("| estimate (B) |"))
+    cells = [c.strip() for c in row.split("|")[2:-2]]
+    assert float(cells[0]) == pytest.approx(rmse["estimate"], rel=1e-3)
+    assert float(cells[2]) == pytest.approx(np.degrees(head["estimate"]), rel=1e-3)  # degrees
+    assert float(cells[4]) == pytest.approx(
+        block["tracks"]["estimate"]["along_track"]["rmse_m"], rel=1e-3
+    )
+    from slipcli.report.markdown import summary_text
+
+    text = summary_text(report)
+    assert "Planar error vs truth (2-D, vo frame)" in text and "heading:" in text
+
+
+def test_batch_planar_columns_and_gates(planar_report):
+    from slipcli.batch import Job, aggregates, parse_gate
+    from slipcli.batch.summary import _row
+
+    report, _ = planar_report
+    row = _row(Job("sq.csv", "sq.csv", None, "B", "out"), report, "ok")
+    est = report["planar"]["tracks"]["estimate"]
+    assert row["planar_rmse_m"] == est["position"]["rmse_m"]
+    assert row["heading_rmse_deg"] == pytest.approx(np.degrees(est["heading"]["rmse_rad"]))
+    assert row["along_track_rmse_m"] == est["along_track"]["rmse_m"]
+    assert row["planar_improvement"] == report["planar"]["improvement"]
+    assert row["heading_improvement"] == report["planar"]["heading_improvement"]
+    deg = row["heading_rmse_deg"]
+    assert parse_gate(f"heading_rmse_deg > {deg * 0.9}").failed(row)
+    assert not parse_gate(f"B:heading_rmse_deg > {deg * 1.1}").failed(row)
+    assert parse_gate("planar_improvement < 1e6").failed(row)
+    other = {**row, "heading_rmse_deg": 2 * deg, "planar_improvement": 0.5}
+    worst = next(a for a in aggregates([row, other]) if a["run"] == "worst")
+    assert worst["heading_rmse_deg"] == 2 * deg and worst["planar_improvement"] == 0.5
+    straight = _row(Job("s.csv", "s.csv", None, "B", "out"), {**report, "planar": None}, "ok")
+    assert straight["heading_rmse_deg"] is None
+    assert parse_gate("heading_rmse_deg > 1").failed(straight)  # missing fails, as rmse_m
+
+
 def test_trajectory_has_pose_columns_and_distance():
     cols = simulated(scenario="square", seed=0)
     a = aligned_from(cols)
@@ -325,3 +411,60 @@ def test_smoothed_method_beats_vo_reset_in_2d(scenario, seed):
     mine = tracks["estimate"]
     assert mine["position"]["rmse_m"] < 0.6 * tracks["vo_reset"]["position"]["rmse_m"]
     assert mine["heading"]["rmse_rad"] < tracks["wheel_odometry"]["heading"]["rmse_rad"]
+
+
+@pytest.mark.parametrize("method", ["kalman", "smoothed"])
+def test_y_and_yaw_std_cover_the_errors(method):
+    """trajectory y_std, yaw_std (Kalman methods only): 2-sigma holds the truth's y about
+    95 % of the time (measured 0.93 kalman, 0.96 smoothed) and its scale is the error's
+    (rms error over median std: measured 1.1, 0.8)."""
+    from slipcli.pipeline import trajectory_columns
+
+    cols = simulated(scenario="figure8", seed=51, vo_noise_m=0.005)
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method(method))
+    truth = planar_truth(est, a)
+    k = a.time_s > 1.0
+    ey = (est.planar.y_m - truth["y_m"])[k]
+    std = est.planar.y_std_m[k]
+    assert np.mean(np.abs(ey) < 2 * std) > 0.88
+    assert 0.6 < np.sqrt(np.mean(ey**2)) / np.median(std) < 1.6
+    eyaw = wrap(est.planar.yaw_rad - truth["yaw_rad"])[k]
+    assert np.mean(np.abs(eyaw) < 2 * est.planar.yaw_std_rad[k]) > 0.9
+    out = trajectory_columns(est, {})
+    np.testing.assert_allclose(out["y_std"], np.round(est.planar.y_std_m, 6))
+    np.testing.assert_allclose(out["yaw_std"], np.round(est.planar.yaw_std_rad, 6))
+    assert "y_std" not in trajectory_columns(estimate(a, Robot(), Method.B), {})
+
+
+def test_heading_without_vo_or_gyro_is_wheel_odometry_yaw():
+    """A on wheels alone: the heading integrates the encoder increments exactly (the
+    observer's low-passed V_w, which lags by tau, was 0.1 deg off on squares)."""
+    cols = simulated(scenario="square", seed=42)
+    cols.pop("imu_wz")
+    a = aligned_from(cols)
+    est = estimate(a, Robot(), Method.A)
+    np.testing.assert_allclose(est.planar.yaw_rad, wheel_yaw(a, Robot()), atol=1e-12, rtol=0)
+
+
+def test_heading_fit_finds_gyro_noise_vo_noise_and_skid_steer_scale():
+    """Auto levels on an uncalibrated skid-steer (chi = 1 in the robot file): the fitted gyro
+    noise is the simulator's 6.3e-5 rad/sqrt(s) (measured 5.6e-5), VO yaw noise its 2 mrad
+    (measured 2.5), and the wheel-rate scale state the body's yaw rate over the wheels'
+    (measured 1 + c = 0.47 against 0.54, the median over arcs); numbers in the robot file
+    are used as they are."""
+    cols = simulated(scenario="skid_turns", seed=41)
+    wz = np.gradient(cols["gt_yaw"], cols["t"])
+    arc = np.abs(wz) > 0.1
+    ratio = np.median(wz[arc] / _wheel_rate(cols)[arc])
+    a = aligned_from(cols)
+    left, right = observe(a, Robot())
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    head = heading_of(a, Robot(), *speeds, fused_vo=True, smooth=True)
+    assert head.levels["gyro_noise_rad_per_sqrt_s"] == pytest.approx(0.002 * np.sqrt(1e-3), rel=0.5)
+    assert head.levels["vo_yaw_noise_rad"] == pytest.approx(0.002, rel=0.35)
+    assert 1 + np.median(head.wheel_yaw_scale) == pytest.approx(ratio, abs=0.1)
+    fixed = dataclasses.replace(Robot(), heading=FIXED)
+    levels = heading_of(a, fixed, *speeds, fused_vo=True, smooth=True).levels
+    assert levels["vo_yaw_noise_rad"] == FIXED.vo_yaw_noise_rad
+    assert levels["wheel_yaw_rate_error_ratio"] == FIXED.wheel_yaw_rate_error_ratio
