@@ -7,7 +7,7 @@ All from the same arrays the estimate uses, numpy only, no files:
   t_j <= t < t_(j+1) (causal; what a user writes in ten minutes).
 - `wheel_kf`: a linear Kalman filter, state (x, v), constant-velocity model (white
   acceleration), wheel speed and VO x as measurements: robot_localization's approach
-  (causal). It is `kalman`'s loop without the force model, on the same 10 ms segments.
+  (causal). It is `kalman`'s loop without the force model, on the same 20 ms segments.
 - `wheel_rts`: the Rauch-Tung-Striebel smoother of wheel_kf: no force model, uses the
   future; the fair baseline of an offline method.
 
@@ -86,7 +86,7 @@ def vo_baselines(
         fdr0_n=0.0,
         v0_std_mps=0.1,
         fdr0_std_n=1.0,
-        slip0_std_mps=1.0,
+        slip0_std=1.0,
         rest_speed_mps=0.0,
         force_model=False,
     )

@@ -1,16 +1,22 @@
-"""`kalman` / `smoothed`: the paper's motion model (eq. (2)) as a Kalman filter, and its
-Rauch-Tung-Striebel smoother. Numpy + numba only; no files.
+"""`kalman` / `smoothed`: the paper's motion model (eq. (2)) as a Kalman filter (its
+Rauch-Tung-Striebel smoother and the fine-grid rebuild are in rts.py). Numpy + numba only;
+no files.
 
-State z = [x, V, F_dr, b, o]; input u = sum F_x_hat, the driving force observer's output
+State z = [x, V, F_dr, lambda, o]; input u = sum F_x_hat, the driving force observer's output
 (eq. (1)); s = direction of motion. Per fine step dt (the paper's eqs. (2), (17)):
 
     a = (u - s F_dr) / M,   x+ = x + dt V + dt^2/2 a,   V+ = V + dt a,   F_dr+ = F_dr (+ walk)
 
-and b = V_w - V, the wheels' slip velocity, a random walk (added to the paper: slip is not
-white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping wheels),
-and o, VO's frame offset, a constant (added: VO measures x - o).
+and lambda, the wheels' slip ratio in the paper's driving form (eq. (4): lambda =
+(V_w - V) / V_w, so V_w = V + lambda V_w), a random walk (added to the paper: slip is not
+white noise; modelled as white, 100 wheel speeds a second would pin V to the slipping
+wheels). A slip *ratio* rather than a slip velocity V_w - V, because at a steady force the
+ratio stays put while the speed changes: a velocity state had to re-learn the slip from
+VO after every speed change (sparse VO: 1.7x the wheel-speed smoother's error, now 0.4x).
+Its prior (mean and std) comes from the log: VO against wheel odometry (fusion.slip_prior).
+o is VO's frame offset, a constant (added: VO measures x - o).
 
-Macro steps. The filter runs on a coarse grid of "segments" (about 10 ms, cut also at every
+Macro steps. The filter runs on a coarse grid of "segments" (about 20 ms, cut also at every
 VO pose), whose prediction integrates the fine input exactly, because the model is linear in
 u: over L fine steps of a segment of length T = L dt,
 
@@ -18,21 +24,25 @@ u: over L fine steps of a segment of length T = L dt,
     V+ = V - s T/M F_dr + (dt/M) sum_k u_k
 
 Process noise (continuous white noise, discretised exactly): white acceleration of density
-q_a (the force model's error), random walks of F_dr (density q_f) and of b (density q_b).
+q_a (the force model's error), random walks of F_dr (density q_f) and of lambda (density q_b).
 Only the segment means and covariances are stored (5 + 25 floats each, filtered and
-predicted: 173 MB for an hour at 10 ms, plus 86 MB smoothed), then the fine trajectory is
+predicted: 86 MB for an hour at 20 ms, plus 43 MB smoothed), then the fine trajectory is
 rebuilt from the segment states plus the integrated input between them; for the smoother
 the small mismatch at a segment's end (process noise) is spread linearly over the segment.
 
 Measurements (sequential scalar updates, in this order at a segment's end):
-- wheel speed V_w (mean of both wheels, eq. (3)): z = V + b, variance
-  sigma_w^2 + (k_slip (V_w - V_pred - b_pred))^2, so where the wheels disagree with the force
-  model (slip changing) they count less, and where they agree they count fully; where the
-  force model is poor (large q_a) V follows the wheels' changes, and b, the slow part of
-  the slip, is held by VO;
-- at rest, instead, a zero-velocity update V = 0 (rest: both wheels still for the whole
-  segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a locked wheel sliding keeps |V_hat| up,
-  so it is not taken for rest). At rest the body does not move: no input, no resistance;
+- wheel speed V_w (mean of both wheels, eq. (3)): z = V_w = V + lambda V_w (H = [0, 1, 0,
+  V_w, 0], linear given the measured V_w), variance
+  sigma_w^2 + (k_slip (V_w - V_pred - lambda_pred V_w))^2, so where the wheels disagree with
+  the force model (slip changing) they count less, and where they agree they count fully;
+  where the force model is poor (large q_a) V follows the wheels' changes, and lambda, the
+  slow part of the slip, is held by VO;
+- at rest, instead, a zero-velocity update V = 0 at the segment's start and again at its end
+  (rest: both wheels still for the whole segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a
+  locked wheel sliding keeps |V_hat| up, so it is not taken for rest). At rest the body does
+  not move: no input, no resistance. (At the start too, because the wheels are known to be
+  still all through the segment: with only the end's update, a V_hat of a few mm/s left by
+  the braking force model crept on through the first rest segment);
 - a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x - (t - t_vo) V - o.
   The first pose sets o's prior mean (VO's frame anchored to the estimate, as B does) with
   a prior std of VO_FRAME_STD_M, then is a measurement like the others; only poses after
@@ -41,22 +51,22 @@ F_dr_hat is kept >= 0 (projected after each step).
 
 Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input, no
 ZUPT, no slip state (z = V), constant wheel variance: the constant-velocity filter of wheel
-speed + VO (F_dr and b then decoupled, never measured).
+speed + VO (F_dr and lambda then decoupled, never measured).
 """
 
 from __future__ import annotations
 
-from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
 
-SEGMENT_S = 0.01  # macro step of the filter
-TUNE_POSES = 300  # noise levels are fitted on the log's start up to this many VO poses,
+SEGMENT_S = 0.02  # macro step of the filter (10 ms: same accuracy on `--set own`, 2x time)
+TUNE_POSES = 120  # noise levels are fitted on the log's start up to this many VO poses,
 TUNE_MIN_S = 120.0  # but on at least this long a stretch (or the whole log)
-N = 5  # state size: x, V, F_dr, b (the slip velocity V_w - V), o (VO frame offset)
+N = 5  # state size: x, V, F_dr, lambda (slip ratio (V_w - V) / V_w), o (VO frame offset)
 VO_FRAME_STD_M = 10.0  # prior of o around the first pose's value: effectively unknown
 
 
@@ -70,12 +80,12 @@ class Levels:
     wheel_speed_std_mps: float
     slip_gain: float
     zupt_std_mps: float
-    slip_walk_mps_per_rts: float
+    slip_walk_per_rts: float
 
 
-@dataclass(frozen=True)
-class Segments:
-    """The macro grid: boundaries (fine sample indices) and per-segment input sums."""
+class Segments(NamedTuple):
+    """The macro grid: boundaries (fine sample indices) and per-segment input sums (a named
+    tuple, so the compiled loops take it whole)."""
 
     bounds: np.ndarray  # int64, boundary j is fine sample bounds[j]
     length_s: np.ndarray  # T_j
@@ -175,7 +185,7 @@ def _scalar_update(m, P, h, z, r, ph):
 
 
 @compiled
-def _transition(phi, q, t, sgn, mass, qa, qf, qb):
+def transition(phi, q, t, sgn, mass, qa, qf, qb):
     """Phi and Q of one segment of length t (continuous white noise, discretised exactly)."""
     c = -sgn / mass
     phi[:, :] = 0.0
@@ -195,18 +205,19 @@ def _transition(phi, q, t, sgn, mass, qa, qf, qb):
 
 
 @compiled
-def _filter(
-    length, sum_u, sum_wu, mean_u, still, wheel_end, vo_kind, vo_z, vo_back, vo_var,
-    mass, qa, qf, qb, var_w, slip2, var_zupt, var_vo, v_rest, force_model, m0, p0,
-    store, m_f, p_f, m_p, p_p, sgn_out, rest_out, nu_out, s_out,
-):  # fmt: skip
-    """The forward pass over the segments; returns -2 log-likelihood of the VO innovations.
-    With `store`, filtered (m_f, p_f: boundary j) and predicted (m_p, p_p: boundary j + 1
-    before its updates) means and covariances, the direction s and rest flag per segment,
-    and each boundary's VO innovation and its variance are written.
+def _filter(seg, par, store, out):
+    """The forward pass over the segments `seg` (Segments) with `par` (FilterParams); returns
+    -2 log-likelihood of the VO innovations. With `store`, `out` (Store) receives filtered
+    (m_f, p_f: boundary j) and predicted (m_p, p_p: boundary j + 1 before its updates) means
+    and covariances, the direction s and rest flag per segment, and each boundary's VO
+    innovation and its variance.
     """
-    m = m0.copy()
-    P = p0.copy()
+    length, mean_u, still, wheel_end = seg.length_s, seg.mean_u, seg.still, seg.wheel_end
+    vo_kind, vo_z, vo_back, vo_var = seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var
+    mass, force_model, var_vo, var_zupt = par.mass_kg, par.force_model, par.var_vo, par.var_zupt
+    m_f, p_f, m_p, p_p = out.m_f, out.p_f, out.m_p, out.p_p
+    m = par.m0.copy()
+    P = par.p0.copy()
     phi, q = np.zeros((N, N)), np.zeros((N, N))
     h, ph = np.zeros(N), np.zeros(N)
     nll = 0.0
@@ -217,8 +228,8 @@ def _filter(
         r = vo_var[0] if vo_var[0] == vo_var[0] else var_vo
         nu, s = _scalar_update(m, P, h, vo_z[0], r, ph)
         if store:
-            nu_out[0] = nu
-            s_out[0] = s
+            out.nu[0] = nu
+            out.s[0] = s
     if store:
         m_f[0] = m
         p_f[0] = P
@@ -227,21 +238,28 @@ def _filter(
         rest = False
         sgn = 0.0
         if force_model:
-            rest = still[j] and abs(mean_u[j]) <= max(f, 0.0) and abs(v) <= v_rest
-            if not rest:
-                if abs(v) > v_rest:
+            rest = still[j] and abs(mean_u[j]) <= max(f, 0.0) and abs(v) <= par.v_rest_mps
+            if not rest:  # s = sgn(V), else the wheels' direction, else the force's
+                if abs(v) > par.v_rest_mps:
                     sgn = 1.0 if v > 0 else -1.0
                 elif wheel_end[j] != 0.0:
                     sgn = 1.0 if wheel_end[j] > 0 else -1.0
                 elif mean_u[j] != 0.0:
                     sgn = 1.0 if mean_u[j] > 0 else -1.0
-        _transition(phi, q, length[j], sgn, mass, qa, qf, qb)
+        if rest:  # the wheels are still over the whole segment: V = 0 from its start on
+            h[:] = 0.0
+            h[1] = 1.0
+            _scalar_update(m, P, h, 0.0, var_zupt, ph)  # ZUPT at the segment's start
+            if store:
+                m_f[j] = m
+                p_f[j] = P
+        transition(phi, q, length[j], sgn, mass, par.qa, par.qf, par.qb)  # Phi, Q
         t01, t02, t12 = phi[0, 1], phi[0, 2], phi[1, 2]  # F: identity but for these three
         m[0] += t01 * m[1] + t02 * m[2]  # x = F x + B u
         m[1] += t12 * m[2]
-        if force_model and not rest:
-            m[0] += sum_wu[j] / mass
-            m[1] += sum_u[j] / mass
+        if force_model and not rest:  # B u: eq. (2) integrated over the segment's input
+            m[0] += seg.sum_wu[j] / mass
+            m[1] += seg.sum_u[j] / mass
         for b in range(N):  # P = F P F' + Q: rows (F P), then columns ((F P) F'), then Q
             P[0, b] += t01 * P[1, b] + t02 * P[2, b]
             P[1, b] += t12 * P[2, b]
@@ -254,8 +272,8 @@ def _filter(
         if store:
             m_p[j + 1] = m
             p_p[j + 1] = P
-            sgn_out[j] = sgn
-            rest_out[j] = rest
+            out.sgn[j] = sgn
+            out.rest[j] = rest
         h[:] = 0.0
         if rest:
             h[1] = 1.0
@@ -263,9 +281,9 @@ def _filter(
         else:
             h[1] = 1.0
             if force_model:
-                h[3] = 1.0  # V_w = V + b
-            d = wheel_end[j] - m[1] - h[3] * m[3]
-            _scalar_update(m, P, h, wheel_end[j], var_w + slip2 * d * d, ph)  # wheel speed
+                h[3] = wheel_end[j]  # V_w = V + lambda V_w
+            d = wheel_end[j] - m[1] - h[3] * m[3]  # R = sigma_w^2 + (k d)^2, d the innovation
+            _scalar_update(m, P, h, wheel_end[j], par.var_w + par.slip2 * d * d, ph)
         kind = vo_kind[j + 1]
         if kind > 0:
             if kind == 1:  # the first pose: o's prior mean from it (VO's frame anchored)
@@ -274,113 +292,17 @@ def _filter(
             h[:] = 0.0
             h[0], h[1], h[4] = 1.0, -vo_back[j + 1], -1.0  # z = x(t_vo) - o = x - (t - t_vo) V - o
             nu, s = _scalar_update(m, P, h, vo_z[j + 1], r, ph)
-            if kind == 2:
+            if kind == 2:  # -2 log L += log S + y^2 / S
                 nll += np.log(s) + nu * nu / s
             if store:
-                nu_out[j + 1] = nu
-                s_out[j + 1] = s
+                out.nu[j + 1] = nu
+                out.s[j + 1] = s
         if force_model and m[2] < 0.0:
             m[2] = 0.0  # F_dr >= 0
         if store:
             m_f[j + 1] = m
             p_f[j + 1] = P
     return nll
-
-
-@compiled
-def _cholesky_solve(a, b, low, out):
-    """out = a^-1 b for a symmetric positive definite a (Cholesky, in place of low)."""
-    for i in range(N):
-        for k in range(i + 1):
-            acc = a[i, k]
-            for c in range(k):
-                acc -= low[i, c] * low[k, c]
-            low[i, k] = np.sqrt(max(acc, 1e-300)) if i == k else acc / low[k, k]
-    for col in range(b.shape[1]):
-        for i in range(N):  # L y = b
-            acc = b[i, col]
-            for c in range(i):
-                acc -= low[i, c] * out[c, col]
-            out[i, col] = acc / low[i, i]
-        for i in range(N - 1, -1, -1):  # L' x = y
-            acc = out[i, col]
-            for c in range(i + 1, N):
-                acc -= low[c, i] * out[c, col]
-            out[i, col] = acc / low[i, i]
-
-
-@compiled
-def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
-    """Rauch-Tung-Striebel backward pass over the stored segment states."""
-    nb = m_f.shape[0]
-    m_s[nb - 1] = m_f[nb - 1]
-    p_s[nb - 1] = p_f[nb - 1]
-    phi, q = np.zeros((N, N)), np.zeros((N, N))
-    fp, gain_t, low, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
-    dm = np.zeros(N)
-    for j in range(nb - 2, -1, -1):
-        _transition(phi, q, length[j], sgn[j], mass, 0.0, 0.0, 0.0)
-        for a in range(N):  # F P
-            for b in range(N):
-                acc = 0.0
-                for c in range(N):
-                    acc += phi[a, c] * p_f[j, c, b]
-                fp[a, b] = acc
-        _cholesky_solve(p_p[j + 1], fp, low, gain_t)  # C' = Pp^-1 F P, C = P F' Pp^-1
-        for a in range(N):
-            dm[a] = m_s[j + 1, a] - m_p[j + 1, a]
-        for a in range(N):  # xs = x + C (xs+ - xp+)
-            acc = m_f[j, a]
-            for c in range(N):
-                acc += gain_t[c, a] * dm[c]
-            m_s[j, a] = acc
-        for a in range(N):  # Ps = P + C (Ps+ - Pp+) C'
-            for b in range(N):
-                acc = 0.0
-                for c in range(N):
-                    acc += gain_t[c, a] * (p_s[j + 1, c, b] - p_p[j + 1, c, b])
-                tmp[a, b] = acc
-        for a in range(N):
-            for b in range(N):
-                acc = p_f[j, a, b]
-                for c in range(N):
-                    acc += tmp[a, c] * gain_t[c, b]
-                p_s[j, a, b] = acc
-        if force_model and m_s[j, 2] < 0.0:
-            m_s[j, 2] = 0.0  # F_dr >= 0
-
-
-@compiled
-def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, blend,
-             x_out, v_out, f_out, xs_out, vs_out, j0, j1):  # fmt: skip
-    """The fine trajectory: each segment propagated from its start state m_b[j] with the
-    fine input (eqs. (2), (17)); with `blend`, the mismatch with m_end[j + 1] at the
-    segment's end is spread linearly over it. Standard deviations are interpolated
-    linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1 (two threads)."""
-    for j in range(j0, j1):
-        b, e = bounds[j], bounds[j + 1]
-        x, v, f = m_b[j, 0], m_b[j, 1], m_b[j, 2]
-        for k in range(b, e):
-            x_out[k], v_out[k], f_out[k] = x, v, f
-            a = 0.0
-            if force_model and not rest[j]:
-                a = (u[k] - sgn[j] * f) / mass
-            x += dt * v + 0.5 * dt * dt * a  # eq. (17)
-            v += dt * a  # eq. (2)
-        dx, dv = m_end[j + 1, 0] - x, m_end[j + 1, 1] - v
-        sx0, sx1 = np.sqrt(p_a[j, 0, 0]), np.sqrt(p_b[j + 1, 0, 0])
-        sv0, sv1 = np.sqrt(p_a[j, 1, 1]), np.sqrt(p_b[j + 1, 1, 1])
-        for k in range(b, e):
-            w = (k - b) / (e - b)
-            if blend:
-                x_out[k] += w * dx
-                v_out[k] += w * dv
-            xs_out[k] = sx0 + w * (sx1 - sx0)
-            vs_out[k] = sv0 + w * (sv1 - sv0)
-    if j1 == bounds.size - 1:
-        n = bounds[-1]
-        x_out[n], v_out[n], f_out[n] = m_end[-1, 0], m_end[-1, 1], m_end[-1, 2]
-        xs_out[n], vs_out[n] = np.sqrt(p_b[-1, 0, 0]), np.sqrt(p_b[-1, 1, 1])
 
 
 @dataclass(frozen=True)
@@ -393,9 +315,10 @@ class Model:
     fdr0_n: float
     v0_std_mps: float
     fdr0_std_n: float
-    slip0_std_mps: float
+    slip0_std: float  # the slip ratio's prior std [-]
     rest_speed_mps: float  # |V_hat| at or below this can be rest (ZUPT)
     force_model: bool = True
+    slip0: float = 0.0  # the slip ratio's prior mean
 
 
 @dataclass(frozen=True)
@@ -414,28 +337,63 @@ class Pass:
     nll: float
 
 
-def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
-    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, 0.0, 0.0])
+class FilterParams(NamedTuple):
+    """The compiled filter's numbers: the model and the squared noise levels."""
+
+    mass_kg: float
+    qa: float  # white acceleration density^2 [m^2/s^3]
+    qf: float  # F_dr walk density^2 [N^2/s]
+    qb: float  # slip-ratio walk density^2 [1/s]
+    var_w: float  # wheel-speed variance at no slip [m^2/s^2]
+    slip2: float  # slip gain^2
+    var_zupt: float  # zero-velocity update variance [m^2/s^2]
+    var_vo: float  # VO variance where a pose has none [m^2]
+    v_rest_mps: float  # |V_hat| at or below this can be rest
+    force_model: bool
+    m0: np.ndarray  # start mean
+    p0: np.ndarray  # start covariance
+
+
+class Store(NamedTuple):
+    """Where the compiled filter writes its pass (see _filter)."""
+
+    m_f: np.ndarray
+    p_f: np.ndarray
+    m_p: np.ndarray
+    p_p: np.ndarray
+    sgn: np.ndarray
+    rest: np.ndarray
+    nu: np.ndarray
+    s: np.ndarray
+
+
+def _params(model: Model, lv: Levels) -> FilterParams:
+    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0, 0.0])
     p0 = np.diag(
-        [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std_mps**2,
+        [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std**2,
          VO_FRAME_STD_M**2]
     )  # fmt: skip
-    return (
-        seg.length_s, seg.sum_u, seg.sum_wu, seg.mean_u, seg.still, seg.wheel_end,
-        seg.vo_kind, seg.vo_z, seg.vo_back_s, seg.vo_var, float(model.mass_kg),
-        float(lv.accel_mps2_per_rthz) ** 2, float(lv.fdr_walk_n_per_rts) ** 2,
-        float(lv.slip_walk_mps_per_rts) ** 2,
-        float(lv.wheel_speed_std_mps) ** 2, float(lv.slip_gain) ** 2,
-        float(lv.zupt_std_mps) ** 2, float(lv.vo_std_m) ** 2,
-        float(model.rest_speed_mps), bool(model.force_model), m0, p0,
-    )  # fmt: skip
+    return FilterParams(
+        mass_kg=float(model.mass_kg),
+        qa=float(lv.accel_mps2_per_rthz) ** 2,
+        qf=float(lv.fdr_walk_n_per_rts) ** 2,
+        qb=float(lv.slip_walk_per_rts) ** 2,
+        var_w=float(lv.wheel_speed_std_mps) ** 2,
+        slip2=float(lv.slip_gain) ** 2,
+        var_zupt=float(lv.zupt_std_mps) ** 2,
+        var_vo=float(lv.vo_std_m) ** 2,
+        v_rest_mps=float(model.rest_speed_mps),
+        force_model=bool(model.force_model),
+        m0=m0,
+        p0=p0,
+    )
 
 
 def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
     """-2 log-likelihood (up to a constant) of the VO innovations: no storage, fast."""
     e1, e3 = np.zeros((1, N)), np.zeros((1, N, N))
     z1, zb = np.zeros(1), np.zeros(1, dtype=np.bool_)
-    return float(_filter(*_args(seg, model, lv), False, e1, e3, e1, e3, z1, zb, z1, z1))
+    return float(_filter(seg, _params(model, lv), False, Store(e1, e3, e1, e3, z1, zb, z1, z1)))
 
 
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
@@ -446,52 +404,5 @@ def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
     m_p[0], p_p[0] = np.nan, np.nan
     sgn, rest = np.zeros(nb - 1), np.zeros(nb - 1, dtype=np.bool_)
     nu, s = np.full(nb, np.nan), np.full(nb, np.nan)
-    nll = _filter(*_args(seg, model, lv), True, m_f, p_f, m_p, p_p, sgn, rest, nu, s)
+    nll = _filter(seg, _params(model, lv), True, Store(m_f, p_f, m_p, p_p, sgn, rest, nu, s))
     return Pass(seg, m_f, p_f, m_p, p_p, sgn, rest, nu, s, float(nll))
-
-
-def smooth(fp: Pass, model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """(means, covariances) of the RTS smoother at the segment boundaries."""
-    m_s, p_s = np.empty_like(fp.m_f), np.empty_like(fp.p_f)
-    _smooth(fp.seg.length_s, fp.sgn, float(model.mass_kg), bool(model.force_model),
-            fp.m_f, fp.p_f, fp.m_p, fp.p_p, m_s, p_s)  # fmt: skip
-    return m_s, p_s
-
-
-@dataclass(frozen=True)
-class Trajectory:
-    """Fine-grid output from `start` on (samples before it are left for the caller)."""
-
-    x_m: np.ndarray
-    v_mps: np.ndarray
-    fdr_n: np.ndarray
-    x_std_m: np.ndarray
-    v_std_mps: np.ndarray
-    rest: np.ndarray
-
-
-def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: bool,
-            n: int) -> Trajectory:  # fmt: skip
-    """The fine trajectory of the filter (causal: each segment predicted from its start)
-    or of the smoother (blended to the smoothed states at both ends)."""
-    if smoothed:
-        m_s, p_s = smooth(fp, model)
-        m_b, m_end, p_a, p_b = m_s, m_s, p_s, p_s
-    else:
-        p_b = fp.p_p.copy()
-        p_b[-1] = fp.p_f[-1]
-        m_b, m_end, p_a = fp.m_f, fp.m_f, fp.p_f
-    x, v, f = np.zeros(n), np.zeros(n), np.zeros(n)
-    xs, vs = np.zeros(n), np.zeros(n)
-    bounds = fp.seg.bounds
-    args = (np.ascontiguousarray(force_n, dtype=float), bounds, float(dt_s),
-            float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
-            p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
-    nseg = bounds.size - 1
-    with ThreadPoolExecutor(max_workers=2) as pool:  # the loop releases the GIL
-        list(pool.map(lambda r: _rebuild(*args, *r), ((0, nseg // 2), (nseg // 2, nseg))))
-    rest = np.zeros(n, dtype=np.bool_)
-    lengths = np.diff(bounds)
-    rest[bounds[0] : bounds[-1]] = np.repeat(fp.rest, lengths)
-    rest[bounds[-1]] = fp.rest[-1] if fp.rest.size else False
-    return Trajectory(x, v, f, xs, vs, rest)
