@@ -435,19 +435,20 @@ def test_estimate_says_where_every_output_went(tmp_path):
     )
 
 
-@pytest.mark.parametrize("scenario", ["figure8", "square", "skid_turns"])
-def test_simulate_refuses_a_planar_scenario_to_mcap(tmp_path, scenario):
-    """Its truth topic would hold x only, which estimate scored as the distance along the
-    path: every track 7 m off on a figure 8, with no warning."""
+def test_simulate_a_planar_scenario_to_mcap_scores_it_in_2d(tmp_path):
+    """Its truth topic carries the planar pose (it once held x alone, which estimate scored
+    as the distance along the path: every track 7 m off on a figure 8)."""
+    import json
+
     from click.testing import CliRunner
 
     from slipcli.cli import cli
 
     out = tmp_path / "run.mcap"
-    result = CliRunner().invoke(cli, ["simulate", str(out), "--scenario", scenario])
-    assert result.exit_code == 2
-    assert result.output == (
-        f"Error: {out}: --scenario {scenario} turns, and the .mcap writer has no planar truth"
-        " yet; simulate it to .csv, .csv.gz or .parquet\n"
-    )
-    assert not out.exists()
+    result = CliRunner().invoke(cli, ["simulate", str(out), "--scenario", "figure8"])
+    assert result.exit_code == 0, result.output
+    result = CliRunner().invoke(cli, ["estimate", str(out), "--out", str(tmp_path / "o")])
+    assert result.exit_code == 0, result.output
+    report = json.loads((tmp_path / "o" / "report.json").read_text())
+    rmse = report["position"]["tracks"]["estimate"]["rmse_m"]
+    assert rmse < 0.05  # B on a figure 8 (measured 9 mm; 7 m when truth held x alone)

@@ -117,18 +117,8 @@ def simulate(out: Path, robot_path, force, **options) -> None:
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
-    from slipcli.errors import ConfigError
     from slipcli.pipeline import SimulateOptions, run_simulate
     from slipcli.robot import load_robot
-    from slipcli.sim.names import PLANAR_SCENARIOS
-
-    if options["scenario"] in PLANAR_SCENARIOS and out.name.lower().endswith(".mcap"):
-        # its /ground_truth/odom would carry x only, which estimate scores as the distance
-        # along the path: every track metres off (7 m on a figure 8)
-        raise ConfigError(
-            f"{out}: --scenario {options['scenario']} turns, and the .mcap writer has no planar"
-            " truth yet; simulate it to .csv, .csv.gz or .parquet"
-        )
 
     robot = load_robot(robot_path) if robot_path else None
     inputs = [robot_path] if robot_path else []
