@@ -102,8 +102,8 @@ class McapMapping:
     """Where slipcli's inputs live in an MCAP file or ROS 2 bag."""
 
     joint_topic: str = "/joint_states"
-    left_joint: str = "left_wheel_joint"
-    right_joint: str = "right_wheel_joint"
+    left_joint: Columns = "left_wheel_joint"
+    right_joint: Columns = "right_wheel_joint"
     joint_side: Side = "wheel"
     torque_topic: str = ""
     torque_side: Side = "wheel"
@@ -112,6 +112,7 @@ class McapMapping:
     truth_joint: str = ""
     truth_wheel_radius_m: float = 0.0
     time_source: Literal["header", "log"] = "header"
+    imu_topic: str = "/imu/data"
 
 
 @dataclass(frozen=True)

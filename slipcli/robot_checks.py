@@ -112,12 +112,16 @@ def _check_consistency(robot: Robot, where: Any) -> list[str]:
                     f" log.{seen[column]}; each input needs its own column"
                 )
             seen.setdefault(column, key)
-    if mcap.left_joint == mcap.right_joint:
+    left, right = _column_names(mcap.left_joint), _column_names(mcap.right_joint)
+    for key, names in (("left_joint", left), ("right_joint", right)):
+        if not all(n.strip() for n in names) or len(set(names)) < len(names):
+            out.append(f"{where('mcap', key)}: each driven wheel needs its own joint name")
+    for joint in dict.fromkeys(j for j in right if j in left):
         out.append(
-            f"{where('mcap', 'right_joint')}: '{mcap.right_joint}' is also mcap.left_joint;"
+            f"{where('mcap', 'right_joint')}: '{joint}' is also mcap.left_joint;"
             f" the two driven wheels need their own joints"
         )
-    if mcap.truth_joint and mcap.truth_joint in (mcap.left_joint, mcap.right_joint):
+    if mcap.truth_joint and mcap.truth_joint in left + right:
         out.append(
             f"{where('mcap', 'truth_joint')}: '{mcap.truth_joint}' is a driven wheel;"
             f" truth needs an undriven wheel"

@@ -200,8 +200,12 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         "mcap",
         {
             "joint_topic": _Key("JointState topic with the wheel encoders (and effort = torque)"),
-            "left_joint": _Key("joint name of the left driven wheel"),
-            "right_joint": _Key("joint name of the right driven wheel"),
+            "left_joint": _Key(
+                "joint name of the left driven wheel, or a list of them (four-wheel skid-steer:"
+                " [front_left, rear_left]; efforts summed, positions averaged)",
+                "columns",
+            ),
+            "right_joint": _Key("joint name(s) of the right driven wheel(s)", "columns"),
             "joint_side": _Key(
                 "JointState position/effort at the wheel (ROS convention) or at the motor",
                 choices=("motor", "wheel"),
@@ -224,6 +228,10 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "time_source": _Key(
                 "header: message header.stamp (default); log: the recorder's log time",
                 choices=("header", "log"),
+            ),
+            "imu_topic": _Key(
+                "optional sensor_msgs/Imu topic: linear_acceleration.x (forward) and"
+                " angular_velocity.z (yaw rate); the default is read if present; empty: none"
             ),
         },
     ),

@@ -240,7 +240,7 @@ def _check_chunk_crc(buf: bytes, crc: int, where: str) -> None:
 def _scan_chunk(state: _State, buf: bytes, where: str, file: Path) -> None:
     """Index one chunk's records and keep the wanted channels' messages."""
     arr = np.frombuffer(buf, dtype=np.uint8)
-    from slipcli.logs.mcap_walk import walk_records  # numba: only once a chunk is walked
+    from slipcli.logs.mcap_walk import gather_slices, walk_records  # numba: once a chunk is walked
 
     starts, ops, lengths, end = walk_records(arr)
     if end != len(buf):
@@ -275,8 +275,7 @@ def _scan_chunk(state: _State, buf: bytes, where: str, file: Path) -> None:
         flat = np.concatenate([offs for _, offs, _, _ in kept])
         lens = np.concatenate([n for _, _, n, _ in kept])
         new_offs = np.concatenate([[0], np.cumsum(lens)[:-1]]).astype(np.int64)
-        index = np.repeat(flat - new_offs, lens) + np.arange(total, dtype=np.int64)
-        arr = arr[index]
+        arr = gather_slices(arr, flat, lens)
         split = np.cumsum([offs.size for _, offs, _, _ in kept])[:-1]
         kept = [
             (cid, o, n, lg)

@@ -10,12 +10,12 @@ from pathlib import Path
 import numpy as np
 
 from slipcli.errors import ConfigError, OutputError
-from slipcli.report import export
 from slipcli.report.files import TABLE_FORMATS, atomic_file, write_table
 from slipcli.robot import Plant, Robot
 from slipcli.sim.names import SCENARIOS
 from slipcli.sim.planar import PlanarScenario, simulate_planar
 from slipcli.sim.plant import TERRAINS, SimConfig, simulate
+from slipcli.sim.ros2_log import write_log_mcap
 from slipcli.sim.scenarios import scenario
 
 MAX_SEED = 2**32 - 1
@@ -134,7 +134,7 @@ def run_simulate(
     with atomic_file(out_path, force, [Path(p) for p in inputs]) as tmp:
         cols = simulate_columns(opts, plant, progress)
         if as_mcap:
-            export.write_log_mcap(cols, tmp, plant.gear_ratio)
+            write_log_mcap(cols, tmp, plant.gear_ratio)
         else:
             write_table(cols, tmp)
     return cols
