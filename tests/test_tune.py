@@ -389,3 +389,61 @@ def test_traction_bound_off_fast_path_matches_reference(method):
         ends[bound] = fast.x_m[-1]
     if method == "A":  # measured: 1.94 m with the bound, 9.54 m without (truth 1.69 m)
         assert ends[False] - ends[True] > 5.0
+
+
+# --- tune3: block sandwich intervals, every basin refined, VO along the path ----------------
+
+
+def test_block_contributions_add_up_to_the_residual():
+    """The sandwich's blocks split the residual exactly (telescoping), with the carried
+    velocity error cut at each stop."""
+    from slipcli.evaluation.tune_interval import blocks, contributions
+
+    rng = np.random.default_rng(840)
+    t = np.arange(300) * 0.1
+    moving = np.ones(300, dtype=bool)
+    moving[50:80] = moving[200:210] = False
+    r = np.cumsum(np.cumsum(rng.normal(size=300))) * 0.01
+    r[50:80], r[200:210] = r[49], r[199]
+    edges = blocks(t, moving)
+    assert list(edges) == [0, 79, 129, 179, 209, 259, 299]  # drive starts, then every 5 s
+    u = contributions(t, r, moving, edges)
+    np.testing.assert_allclose(u.sum(axis=0), r - r[0], rtol=0, atol=1e-12)
+    assert np.all(u[0, 80:] == u[0, 79])  # the first drive ended at rest: no carry after it
+
+
+@pytest.mark.parametrize("scale0", [0.25, 4.0])
+def test_joint_fit_finds_the_same_optimum_from_far_starts(tmp_path, scale0):
+    """The outer scan's grid moves with the start (start / 10 .. start * 10, 1.78x steps);
+    refining every local minimum and its bracket finds the same optimum from any start."""
+    from conftest import aligned_from
+
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    cols = simulated(scenario="long", seed=1, duration_s=60.0, fdr_n=14.0)
+    truth = _moving_mean_fdr(cols)
+    cols["torque_l"] = cols["torque_l"] * 1.25
+    cols["torque_r"] = cols["torque_r"] * 1.25
+    run = tune.prepare("sim", aligned_from(cols), Robot(), "truth")
+    f = tune.fit([run], (tune.FDR, tune.SCALE), np.array([16.0, scale0]))
+    assert abs(f.params[1] - 0.8) < 0.03 * 0.8
+    assert abs(f.params[0] - truth) < 0.03 * truth
+
+
+def test_vo_reference_along_the_path_on_a_figure8():
+    """--reference vo on a turning log: VO taken along the path (as Estimate.vo_along_m),
+    not projected on the first pose's direction (there the figure 8 folds onto a line and
+    tune-fdr refused it: 1 N moved the position by 0.32 mm rms). Measured: 14.007 N for a
+    true moving mean of 14.008 N, interval 13.89 .. 14.12 N."""
+    from conftest import aligned_from
+
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    cols = simulated(scenario="figure8", seed=830, fdr_n=14.0)
+    truth = _moving_mean_fdr(cols)
+    run = tune.prepare("sim", aligned_from(cols), Robot(), "vo", "A")
+    f = tune.fit([run], (tune.FDR,), np.array([16.0]))
+    assert abs(f.params[0] - truth) < 0.01 * truth
+    assert f.low[0] <= truth <= f.high[0]

@@ -35,9 +35,10 @@ from scipy.special import stdtrit
 
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, LogFormatError
-from slipcli.estimation.run import Method, build_problem
+from slipcli.estimation.planar import heading_of, vo_along_track
+from slipcli.estimation.run import Method, build_problem, observe, wheel_odometry
 from slipcli.estimation.sre import integrate_fast
-from slipcli.evaluation.tune_interval import covariance
+from slipcli.evaluation.tune_interval import covariance, separability
 from slipcli.robot import Robot
 
 Reference = Literal["truth", "vo"]
@@ -53,6 +54,8 @@ FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surfa
 # 2-15 % in torque_scale and 10-50 % in F_dr, while those rising more were within 1.3 % / 4 %.
 WEAK_RISE = 10.0
 GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
+GRID_FINE = 7  # a 1-D outer bracket rescanned at this many points before Brent
+BASIN_RATIO = 4.0  # local minima of the outer scan up to 4x the best MSE are refined too
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
 UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
 
@@ -160,7 +163,11 @@ def prepare(
     if method not in ESTIMATORS:
         raise ConfigError(
             f"--method {method.value}: tune-fdr fits A or B only; {method.value} estimates F_dr"
-            " itself (the robot file's value is only its starting guess)"
+            " itself as a state from the VO poses, and the robot file's driving_resistance_n"
+            " is only its prior mean (it also scales the noise levels fitted per log), so its"
+            " error is not a function of that value with a minimum at the true F_dr"
+            " (measured on a 60 s 14 N run: not monotone, lowest at 24 N); tune with"
+            " --method B, whose F_dr_hat starts from the robot file's value"
         )
     factory, fuses_vo = ESTIMATORS[method]
     truth, vo = aligned.truth, aligned.vo
@@ -189,7 +196,7 @@ def prepare(
     else:
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         index = np.clip(np.searchsorted(t, vo.time_s[keep]), 0, t.size - 1)
-        ref = vo.along_track_m()[keep]
+        ref = vo_along(aligned, robot, method)[keep]
         ref = ref - ref[0]
         times, kind = vo.time_s[keep], "drift" if fuses_vo else "relative"
     distance = float(np.sum(np.abs(np.diff(ref)))) if ref.size > 1 else 0.0
@@ -201,6 +208,18 @@ def prepare(
     if kind == "drift" and ref.size < 4:
         raise LogFormatError(f"{name}: fewer than 4 VO poses in the estimated span")
     return RunProblem(name, run, index, ref, times, kind)
+
+
+def vo_along(aligned: Aligned, robot: Robot, method: Method) -> np.ndarray:
+    """VO along the path as `method`'s estimate sees it (`Estimate.vo_along_m`): each VO
+    increment on the wheels' dead-reckoned path over its interval, on the heading of that
+    method (VO yaw fused for B, wheels and gyro only for A); not the first pose's direction,
+    which is wrong as soon as the robot turns."""
+    left, right = observe(aligned, robot)
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    heading = heading_of(aligned, robot, *speeds, fused_vo=method is not Method.A, smooth=False)
+    _, x_wo = wheel_odometry(aligned, left, right)
+    return vo_along_track(aligned.vo, aligned.time_s, x_wo, heading.yaw_rad)
 
 
 @dataclass(frozen=True)
@@ -295,14 +314,7 @@ class _Search:
         cell = cells[int(np.argmin(scores))]
         step = np.array([a[0][1] - a[0][0] for a in axes])
         if len(outer) == 1:
-            grid = axes[0][0]
-            res = optimize.minimize_scalar(
-                lambda u: prof(np.array([u])),
-                bounds=(max(grid[0], cell[0] - step[0]), min(grid[-1], cell[0] + step[0])),
-                method="bounded",
-                options={"xatol": 1e-4 * step[0]},
-            )
-            u = np.array([res.x])
+            return self._refine_1d(axes[0], np.asarray(scores), prof, decode)
         else:
             simplex = np.vstack([cell, cell + np.diag(step / 2)])
             res = optimize.minimize(
@@ -314,6 +326,38 @@ class _Search:
             u = res.x
         candidates = [self.profile(decode(u)), self.profile(decode(cell))]
         return min(candidates, key=lambda c: c[0])[1]
+
+    def _refine_1d(self, axis, scores: np.ndarray, prof, decode) -> np.ndarray:
+        """Brent inside the bracket of every local minimum of the scan within BASIN_RATIO of
+        the best (not only the best cell's: with 1.78x gain steps a narrow global basin can
+        sit next to a wider, shallower one), each bracket first rescanned at GRID_FINE
+        points; the lowest wins."""
+        grid = axis[0]
+        n = grid.size
+        lows = [
+            i
+            for i in range(n)
+            if scores[i] <= scores[max(i - 1, 0)]
+            and scores[i] <= scores[min(i + 1, n - 1)]
+            and scores[i] <= BASIN_RATIO * scores.min()
+        ]
+        best = None
+        for i in lows:
+            lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
+            fine = np.linspace(lo, hi, GRID_FINE)
+            values = [prof(np.array([u])) for u in fine]
+            j = int(np.argmin(values))
+            res = optimize.minimize_scalar(
+                lambda u: prof(np.array([u])),
+                bounds=(fine[max(j - 1, 0)], fine[min(j + 1, GRID_FINE - 1)]),
+                method="bounded",
+                options={"xatol": 1e-4 * (grid[1] - grid[0])},
+            )
+            u = res.x if res.fun < values[j] else fine[j]
+            found = self.profile(decode(np.array([u])))
+            if best is None or found[0] < best[0]:
+                best = found
+        return best[1]
 
 
 def _label(name: str, value: float) -> str:
@@ -346,7 +390,7 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
         )
     sd = np.sqrt(np.diag(cov))
     if best.size > 1:
-        _check_separable(runs, names, corr)
+        _check_separable(runs, names, separability(runs, jacs))
     half = stdtrit(dof, 0.975) * sd if dof >= 1 else np.full(best.size, np.nan)
     notes += _bound_notes(search, best)
     notes += _flat_notes(search, best)

@@ -1,11 +1,33 @@
-"""95 % intervals of tune-fdr's fit, from innovations rather than position residuals.
+"""95 % intervals of tune-fdr's fit: a sandwich over blocks of the run, not the position
+residuals' own scatter.
 
-Position residuals accumulate, so neighbours are not independent. The residual is cut
-into windows (up to 5 s, at least ten per run); the change of the mean velocity error from
-one window to the next is a local innovation: the force error over the two windows, over M
-(while moving, d(v_hat - v)/dt = (sum F_x_hat - F_dr_hat - (sum F_x - F_dr)) / M, eq. (2)).
-The innovations are regressed on those of the fit's Jacobian; their spread gives the
-standard errors and the correlation of the parameters.
+Why the old intervals (innovation OLS) were too narrow for joint fits (F_dr + torque
+gain: 2 of 15 covered the truth): the error of the fit is not white noise but the
+estimator's model error, concentrated at a few events. At each start from rest the
+observer's filtered F_x_hat lags a torque step (measured on a simulated start: F_x_hat
+crosses 0.5 F_dr 8 ms after the body moves and reaches the true force after ~40 ms), so
+V_hat starts 5-13 mm/s low and keeps that deficit until the next stop; the position error
+then grows linearly over the whole drive. The deficit scales with the force step, i.e.
+with the torque, so the joint fit absorbs it into torque_scale (+0.1 .. +3 % on constant-
+F_dr runs) and, along the F_dr / gain valley, into F_dr (up to 15 %). OLS on the
+innovations weighs every window alike and sees a handful of such events as a small,
+well-fitted disturbance; the position fit weighs an early start's deficit by all the
+positions after it.
+
+The sandwich measures the fit itself: theta_hat - theta = H^-1 J^T r with H = J^T J (J
+the Jacobian of the residual r at the fit). r is split exactly into the contributions u_k
+of consecutive blocks k (each drive from rest to rest, longer drives cut every BLOCK_S):
+a block's position change, and after it the velocity error it left behind, carried as a
+ramp until the robot next stops (telescoping: sum_k u_k = r). Blocks are taken as
+independent; the score contributions psi_k = J^T u_k give
+Cov = H^-1 (K / (K - p)) (sum psi_k psi_k^T) H^-1, with Student-t quantiles on K - p
+degrees of freedom (K blocks, p parameters). A VO-fused method (B) is judged by its drift
+over each VO interval, which is local already: there u_k is the drifts inside block k.
+
+The correlation reported is the sandwich's (how the fitted values' errors go together).
+Whether the logs can tell the parameters apart is checked on the local force balance
+instead (`separability`): the position design J^T J is nearly singular along the F_dr /
+gain valley on every log (0.998-0.99996 on good 40 s runs), its innovations are not.
 """
 
 from __future__ import annotations
@@ -17,7 +39,8 @@ import numpy as np
 if TYPE_CHECKING:
     from slipcli.evaluation.tune import RunProblem
 
-BLOCK_S = 5.0
+BLOCK_S = 5.0  # drives longer than this are cut into blocks of at most this
+SLOPE_S = 0.5  # the velocity error at a block boundary: the residual's slope over this
 FLOORS = {"fdr_n": 0.05, "speed_coeff_ns_per_m": 0.2, "torque_scale": 1e-3}
 
 
@@ -39,66 +62,138 @@ def jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.nda
     return np.stack(cols, axis=1)
 
 
-def _windows(run: RunProblem) -> np.ndarray:
-    """Boundaries (point indices) of windows of up to BLOCK_S, at least ~10 per run."""
+def blocks(time_s: np.ndarray, moving: np.ndarray) -> np.ndarray:
+    """Block boundaries (point indices, first 0, last n - 1): the last point at rest before
+    each drive, and inside a drive every BLOCK_S."""
+    n = time_s.size
+    edges = [0]
+    for k in range(1, n):
+        if moving[k] and not moving[k - 1] and k - 1 > edges[-1]:
+            edges.append(k - 1)
+        elif moving[k] and time_s[k] - time_s[edges[-1]] >= BLOCK_S:
+            edges.append(k)
+    if edges[-1] != n - 1:
+        edges.append(n - 1)
+    return np.unique(np.array(edges))
+
+
+def _slope(time_s: np.ndarray, r: np.ndarray, j: int) -> np.ndarray:
+    """The residual's slope (velocity error) just before point j, over about SLOPE_S."""
+    i = int(np.searchsorted(time_s, time_s[j] - SLOPE_S))
+    i = min(i, j - 1)
+    if i < 0:
+        return np.zeros(r.shape[1:])
+    return (r[j] - r[i]) / max(time_s[j] - time_s[i], 1e-12)
+
+
+def _block_scores(
+    time_s: np.ndarray, r: np.ndarray, jac: np.ndarray, moving: np.ndarray, edges: np.ndarray
+) -> np.ndarray:
+    """psi_k = sum_i J_i u_k(i) for each block k (module docstring). Block k's part u_k is
+    its own change of the residual (less the velocity error it inherited) inside it, and
+    after it dx_k + dv_k (t - t_end) (the velocity error it left behind; a stop ends the
+    carry, as the next block then inherits none); sum_k u_k = r - r[0] exactly."""
+    t = time_s
+    rate = np.array([_slope(t, r, j) if moving[j] and j > 0 else 0.0 for j in edges])
+    # suffix sums of J and of J t: sum over i > b of J_i (t_i - t_b) = S_t(b+1) - t_b S(b+1)
+    tail = np.vstack([np.cumsum(jac[::-1], axis=0)[::-1], np.zeros((1, jac.shape[1]))])
+    tail_t = np.vstack(
+        [np.cumsum((jac * t[:, None])[::-1], axis=0)[::-1], np.zeros((1, jac.shape[1]))]
+    )
+    out = np.empty((edges.size - 1, jac.shape[1]))
+    for k in range(edges.size - 1):
+        a, b = edges[k], edges[k + 1]
+        u = r[a : b + 1] - r[a] - rate[k] * (t[a : b + 1] - t[a])
+        dv = rate[k + 1] - rate[k]
+        out[k] = (
+            jac[a : b + 1].T @ u + u[-1] * tail[b + 1] + dv * (tail_t[b + 1] - t[b] * tail[b + 1])
+        )
+    return out
+
+
+def contributions(
+    time_s: np.ndarray, r: np.ndarray, moving: np.ndarray, edges: np.ndarray
+) -> np.ndarray:
+    """u[k, i], block k's part of r at point i, in full (for tests: sum over k is r - r[0])."""
+    n = time_s.size
+    return np.stack(
+        [_block_scores(time_s, r, np.eye(n)[:, [i]], moving, edges)[:, 0] for i in range(n)],
+        axis=1,
+    )
+
+
+def _scores(
+    run: RunProblem, r: np.ndarray, jac: np.ndarray, moving: np.ndarray | None
+) -> np.ndarray:
+    """psi_k = J^T u_k for each block k of one run."""
     t = run.time_s
-    span = float(t[-1] - t[0]) if t.size > 1 else 0.0
-    block = max(1.0, min(BLOCK_S, span / 10))
-    edges = np.searchsorted(t, t[0] + block * np.arange(int(span / block) + 1))
-    return np.unique(np.append(edges, t.size - 1))
+    if moving is None:  # a drift residual (VO-fused method) is local: the drifts per block
+        edges = blocks(t, np.ones(t.size, dtype=bool))
+        block = np.minimum(
+            np.searchsorted(edges, np.arange(t.size), side="right") - 1, edges.size - 2
+        )
+        return np.array([jac[block == k].T @ r[block == k] for k in range(edges.size - 1)])
+    return _block_scores(t, r, jac, moving, blocks(t, moving))
 
 
-def _innovations(run: RunProblem, r: np.ndarray, jac: np.ndarray) -> tuple[np.ndarray, ...]:
-    """(d, D J): the innovations of one run's residual and of its Jacobian.
-
-    Positions accumulate: with e_u the mean velocity error over window u, the innovations are
-    d_0 = e_0, d_u = e_u - e_(u-1), local (the force error over two windows, over M). A drift
-    residual (a VO-fused method) is local already: one innovation per VO interval.
-    """
-    if run.kind == "drift":
-        return r, jac
-    t = run.time_s
-    b = _windows(run)
-    b = b[np.concatenate([[True], np.diff(t[b]) > 0])]
-    b0, b1 = b[:-1], b[1:]
-    both = np.column_stack([r, jac])
-    e = (both[b1] - both[b0]) / (t[b1] - t[b0])[:, None]
-    d = np.concatenate([e[:1], np.diff(e, axis=0)])
-    return d[:, 0], d[:, 1:]
+def separability(runs: list[RunProblem], jacs: list[np.ndarray]) -> np.ndarray:
+    """Correlation of the parameters in the local force balance: the Jacobian's innovations
+    (the change of its mean slope from one window of up to BLOCK_S to the next, at least
+    ten windows a run; a drift residual is local already), (D^T D)^-1 normalised. Measured:
+    constant speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985."""
+    rows = []
+    for run, jac in zip(runs, jacs, strict=True):
+        if run.kind == "drift":
+            rows.append(jac)
+            continue
+        t = run.time_s
+        span = float(t[-1] - t[0]) if t.size > 1 else 0.0
+        width = max(1.0, min(BLOCK_S, span / 10))
+        b = np.unique(
+            np.append(
+                np.searchsorted(t, t[0] + width * np.arange(int(span / width) + 1)), t.size - 1
+            )
+        )
+        b = b[np.concatenate([[True], np.diff(t[b]) > 0])]
+        e = (jac[b[1:]] - jac[b[:-1]]) / (t[b[1:]] - t[b[:-1]])[:, None]
+        rows.append(np.concatenate([e[:1], np.diff(e, axis=0)]))
+    d = np.concatenate(rows)
+    try:
+        inv = np.linalg.inv(d.T @ d)
+    except np.linalg.LinAlgError:
+        return np.ones((d.shape[1], d.shape[1]))
+    sd = np.sqrt(np.abs(np.diag(inv)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        return inv / np.outer(sd, sd)
 
 
 def covariance(runs: list[RunProblem], names, p: np.ndarray):
-    """(covariance, its degrees of freedom, correlation, each run's Jacobian).
-
-    The innovations d of all runs are regressed on those of the Jacobian, d = D J beta + e:
-    beta is what the local force balance says is left to correct, and its OLS covariance
-    s^2 (D J^T D J)^-1 what the local noise allows. The position fit weighs the windows
-    differently (early errors last), so beta is not zero; the interval adds beta^2 to the
-    variance: it is at least as wide as the two estimates disagree.
-    """
+    """(covariance, its degrees of freedom, correlation, each run's Jacobian)."""
     q = dict(zip(names, p, strict=True))
     steps = steps_for(names, p)
-    jacs, ds, djs = [], [], []
+    jacs, scores = [], []
+    h = np.zeros((p.size, p.size))
     for run in runs:
         jac = jacobian(run, names, p, steps)
-        d, dj = _innovations(run, run.residual(q), jac)
+        out = run.run(q)
+        r = run.residual(q, out)
+        moving = np.asarray(out.moving, dtype=bool)[run.index] if run.kind != "drift" else None
+        w = 1.0 / r.size  # the objective: each run's mean squared error, runs alike
         jacs.append(jac)
-        ds.append(d)
-        djs.append(dj)
-    d, dj = np.concatenate(ds), np.concatenate(djs)
+        h += w * jac.T @ jac
+        scores.append(w * _scores(run, r, jac, moving))
+    psi = np.concatenate(scores)
     m = p.size
-    dof = d.size - m
-    if dof < 1:
-        nan = np.full((m, m), np.nan)
-        return nan, 0, nan, jacs
-    beta, *_ = np.linalg.lstsq(dj, d, rcond=None)
-    s2 = float(np.sum((d - dj @ beta) ** 2)) / dof
+    dof = psi.shape[0] - m
+    nan = np.full((m, m), np.nan)
     try:
-        ols = s2 * np.linalg.inv(dj.T @ dj)
+        h_inv = np.linalg.inv(h)
     except np.linalg.LinAlgError:
-        inf = np.full((m, m), np.inf)
-        return inf, dof, np.ones((m, m)), jacs
-    sd = np.sqrt(np.diag(ols))
+        return np.full((m, m), np.inf), max(dof, 0), np.ones((m, m)), jacs
+    if dof < 1:
+        return nan, 0, nan, jacs
+    cov = h_inv @ (psi.T @ psi * (psi.shape[0] / dof)) @ h_inv
+    sd = np.sqrt(np.abs(np.diag(cov)))
     with np.errstate(invalid="ignore", divide="ignore"):
-        corr = ols / np.outer(sd, sd)
-    return ols + np.diag(beta**2), dof, corr, jacs
+        corr = cov / np.outer(sd, sd)
+    return cov, dof, corr, jacs
