@@ -25,12 +25,10 @@ them every fit is within 3 % of the truth (tests/test_tune.py).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy import optimize
 from scipy.special import stdtrit
 
 from slipcli.data import Aligned
@@ -39,25 +37,23 @@ from slipcli.estimation.planar import heading_of, vo_along_track
 from slipcli.estimation.run import Method, build_problem, observe, wheel_odometry
 from slipcli.estimation.sre import integrate_fast
 from slipcli.evaluation.tune_interval import covariance, separability
+from slipcli.evaluation.tune_search import (  # noqa: F401 (re-exported)
+    FDR,
+    MAX_CORRELATION,
+    SCALE,
+    SPEED,
+    UNITS,
+    _bound_notes,
+    _flat_notes,
+    _Search,
+    _valley_notes,
+    error_surface,
+)
 from slipcli.robot import Robot
 
 Reference = Literal["truth", "vo"]
 TRUTH_STRIDE = 10  # truth points used: every 10th sample (100 Hz at 1 kHz)
 MIN_SENSITIVITY_M_PER_N = 1e-3
-SCALE_RANGE = 10.0  # torque scale searched over start / 10 .. start * 10
-# |correlation| above this: the logs cannot tell the parameters apart (measured: constant
-# speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985)
-MAX_CORRELATION = 0.9995
-FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surface is flat
-# Joint fits: the best RMSE (F_dr refitted) rising < 10x for a 10 % change of the other
-# parameter leaves F_dr and it along a valley; on simulated 30 s runs such fits were off by
-# 2-15 % in torque_scale and 10-50 % in F_dr, while those rising more were within 1.3 % / 4 %.
-WEAK_RISE = 10.0
-GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
-GRID_FINE = 7  # a 1-D outer bracket rescanned at this many points before Brent
-BASIN_RATIO = 4.0  # local minima of the outer scan up to 4x the best MSE are refined too
-FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
-UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
 
 
 def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
@@ -237,133 +233,6 @@ class Fit:
     warnings: tuple[str, ...]
 
 
-class _Search:
-    """Cached objective, the F_dr profile, and the outer scans."""
-
-    def __init__(self, runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray):
-        self.runs, self.names, self.start = runs, names, start
-        self.seen: dict[tuple[float, ...], float] = {}
-        self.base_scale = runs[0].run.robot.plant.torque_scale
-
-    def params(self, p: np.ndarray) -> dict[str, float]:
-        return {n: float(v) for n, v in zip(self.names, p, strict=True)}
-
-    def objective(self, p: np.ndarray) -> float:
-        """Mean over runs of the mean squared error (each run weighs the same)."""
-        key = tuple(float(v) for v in p)
-        if key not in self.seen:
-            q = self.params(p)
-            self.seen[key] = float(np.mean([np.mean(r.residual(q) ** 2) for r in self.runs]))
-        return self.seen[key]
-
-    def scale_of(self, p: np.ndarray) -> float:
-        return float(p[self.names.index(SCALE)]) if SCALE in self.names else self.base_scale
-
-    def fdr_high(self, scale: float) -> float:
-        """Above the largest drive force in the logs the estimator never moves: a plateau."""
-        return max(max(r.run.drive_force_n(scale) for r in self.runs), 1e-3)
-
-    def profile(self, rest: np.ndarray) -> tuple[float, np.ndarray]:
-        """min over F_dr with the other parameters at `rest`: a scan over 0 .. the largest
-        drive force, then Brent inside the best scan point's bracket."""
-
-        def full(f: float) -> np.ndarray:
-            return np.concatenate([[f], rest])
-
-        grid = np.linspace(0.0, self.fdr_high(self.scale_of(full(0.0))), GRID_F)
-        values = [self.objective(full(f)) for f in grid]
-        i = int(np.argmin(values))
-        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, GRID_F - 1)]
-        res = optimize.minimize_scalar(
-            lambda f: self.objective(full(f)),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-4 * max(1.0, grid[i])},
-        )
-        best = full(float(res.x)) if res.fun < values[i] else full(float(grid[i]))
-        return self.objective(best), best
-
-    def axis(self, name: str) -> tuple[np.ndarray, Callable[[float], float]]:
-        """Scan grid of an outer parameter in search coordinates, and the map back."""
-        i = self.names.index(name)
-        if name == SCALE:  # a gain: a log grid around the start
-            c, span = float(np.log(self.start[i])), float(np.log(SCALE_RANGE))
-            return np.linspace(c - span, c + span, GRID_SCALE), lambda u: float(np.exp(u))
-        # b of F_dr = a + b|V|: 0 .. what alone would balance the largest drive force at
-        # the top speed of the references.
-        top = max(max(r.top_speed_mps for r in self.runs), 0.05)
-        high = self.fdr_high(self.scale_of(self.start)) / top
-        return np.linspace(0.0, high, GRID_SPEED), lambda u: max(float(u), 0.0)
-
-    def run(self) -> np.ndarray:
-        """The global optimum: profile in F_dr, scanned and refined over the rest."""
-        outer = self.names[1:]
-        if not outer:
-            return self.profile(np.zeros(0))[1]
-        axes = [self.axis(n) for n in outer]
-
-        def decode(u: np.ndarray) -> np.ndarray:
-            return np.array([to(v) for v, (_, to) in zip(u, axes, strict=True)])
-
-        def prof(u: np.ndarray) -> float:
-            return self.profile(decode(u))[0]
-
-        mesh = np.meshgrid(*[a[0] for a in axes], indexing="ij")
-        cells = np.stack([m.ravel() for m in mesh], axis=1)
-        scores = [prof(c) for c in cells]
-        cell = cells[int(np.argmin(scores))]
-        step = np.array([a[0][1] - a[0][0] for a in axes])
-        if len(outer) == 1:
-            return self._refine_1d(axes[0], np.asarray(scores), prof, decode)
-        else:
-            simplex = np.vstack([cell, cell + np.diag(step / 2)])
-            res = optimize.minimize(
-                prof,
-                cell,
-                method="Nelder-Mead",
-                options={"initial_simplex": simplex, "xatol": 1e-4, "maxfev": 80},
-            )
-            u = res.x
-        candidates = [self.profile(decode(u)), self.profile(decode(cell))]
-        return min(candidates, key=lambda c: c[0])[1]
-
-    def _refine_1d(self, axis, scores: np.ndarray, prof, decode) -> np.ndarray:
-        """Brent inside the bracket of every local minimum of the scan within BASIN_RATIO of
-        the best (not only the best cell's: with 1.78x gain steps a narrow global basin can
-        sit next to a wider, shallower one), each bracket first rescanned at GRID_FINE
-        points; the lowest wins."""
-        grid = axis[0]
-        n = grid.size
-        lows = [
-            i
-            for i in range(n)
-            if scores[i] <= scores[max(i - 1, 0)]
-            and scores[i] <= scores[min(i + 1, n - 1)]
-            and scores[i] <= BASIN_RATIO * scores.min()
-        ]
-        best = None
-        for i in lows:
-            lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
-            fine = np.linspace(lo, hi, GRID_FINE)
-            values = [prof(np.array([u])) for u in fine]
-            j = int(np.argmin(values))
-            res = optimize.minimize_scalar(
-                lambda u: prof(np.array([u])),
-                bounds=(fine[max(j - 1, 0)], fine[min(j + 1, GRID_FINE - 1)]),
-                method="bounded",
-                options={"xatol": 1e-4 * (grid[1] - grid[0])},
-            )
-            u = res.x if res.fun < values[j] else fine[j]
-            found = self.profile(decode(np.array([u])))
-            if best is None or found[0] < best[0]:
-                best = found
-        return best[1]
-
-
-def _label(name: str, value: float) -> str:
-    return f"{name} = {value:.4g}{(' ' + UNITS[name]) if UNITS[name] else ''}"
-
-
 def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fit:
     """Fit `names` (fdr_n first; then speed_coeff_ns_per_m and/or torque_scale) to all
     runs together, from `start` (the robot file's values)."""
@@ -426,96 +295,3 @@ def _check_separable(runs: list[RunProblem], names, corr: np.ndarray) -> None:
             f" {worst:.4f} > {MAX_CORRELATION}): the logs need acceleration and braking, not"
             f" only constant speed; fit {a} alone, or add logs that change speed"
         )
-
-
-def _bound_notes(search: _Search, best: np.ndarray) -> list[str]:
-    notes = []
-    names = search.names
-    high = search.fdr_high(search.scale_of(best))
-    if best[0] <= 1e-3 * high:
-        notes.append(f"{_label(FDR, best[0])} sits on its lower bound 0 N")
-    elif best[0] >= (1 - 1e-3) * high:
-        notes.append(
-            f"{_label(FDR, best[0])} sits on the largest drive force in the logs: the estimator"
-            " never moves there (a plateau of the error)"
-        )
-    for n in names[1:]:
-        grid, to = search.axis(n)
-        i = names.index(n)
-        lo, hi = to(grid[0]), to(grid[-1])
-        if best[i] <= lo * (1 + 1e-3) + 1e-9 or best[i] >= hi * (1 - 1e-3):
-            notes.append(
-                f"{_label(n, best[i])} sits on a bound of its search range {lo:.4g} .. {hi:.4g}"
-            )
-    return notes
-
-
-def _flat_notes(search: _Search, best: np.ndarray) -> list[str]:
-    """Say so when a 10 % change of a parameter changes the RMSE by less than 1 %."""
-    notes = []
-    floor = {FDR: 0.5, SPEED: 1.0, SCALE: 0.01}
-    rmse = np.sqrt(search.objective(best))
-    for i, n in enumerate(search.names):
-        h = max(0.1 * abs(best[i]), floor[n])
-        rises = []
-        for sign in (1, -1):
-            q = best.copy()
-            q[i] = max(q[i] + sign * h, 0.0)
-            rises.append(np.sqrt(search.objective(q)) - rmse)
-        if max(rises) < FLAT_CHANGE * max(rmse, 1e-9):
-            notes.append(
-                f"the error is flat in {n}: changing it by {h:.3g} changes the RMSE by less than"
-                f" {100 * FLAT_CHANGE:g} %; the logs do not determine it"
-            )
-    return notes
-
-
-def _valley_notes(search: _Search, best: np.ndarray) -> list[str]:
-    """Joint fits: how much the best RMSE (F_dr refitted) rises when the other parameter
-    moves by 10 %; say so when the valley along which they trade is nearly flat."""
-    notes = []
-    rmse = np.sqrt(search.objective(best))
-    for i, n in enumerate(search.names[1:], start=1):
-        h = 0.1 * best[i] if n == SCALE else max(0.1 * best[i], 1.0)
-        rises = []
-        for sign in (1, -1):
-            rest = best[1:].copy()
-            rest[i - 1] = max(best[i] + sign * h, 1e-9 if n == SCALE else 0.0)
-            rises.append(np.sqrt(search.profile(rest)[0]) / max(rmse, 1e-12) - 1.0)
-        if min(rises) < WEAK_RISE:
-            notes.append(
-                f"{n} is weakly determined: changing it by {h:.3g} (F_dr refitted) raises the"
-                f" RMSE only {100 * min(rises):.0f} %; expect errors of several % in {n} and"
-                " more in F_dr; use longer logs with more starts, stops and speed changes"
-            )
-    return notes
-
-
-def error_surface(runs: list[RunProblem], result: Fit, points: int = 11):
-    """RMSE (all runs) around the optimum, for the plot: over F_dr (a) alone, or over F_dr
-    and the second fitted parameter (torque_scale if fitted), the others at the fit.
-
-    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x]."""
-    search = _Search(runs, result.names, result.params)
-    p = result.params
-
-    def span(i: int) -> np.ndarray:
-        width = result.high[i] - result.low[i]
-        floor = {FDR: 0.3, SPEED: 1.0, SCALE: 0.02}[result.names[i]]
-        s = max(2 * width, floor, 0.05 * abs(p[i])) if np.isfinite(width) else 0.2 * abs(p[i])
-        s = max(s, floor)
-        return np.linspace(max(p[i] - s, 0.0), p[i] + s, points)
-
-    xs = span(0)
-    if p.size == 1:
-        curve = np.array([np.sqrt(search.objective(np.array([x]))) for x in xs])
-        return (FDR,), (xs,), curve
-    j = result.names.index(SCALE) if SCALE in result.names else 1
-    ys = span(j)
-    grid = np.empty((ys.size, xs.size))
-    for a, y in enumerate(ys):
-        for b, x in enumerate(xs):
-            q = p.copy()
-            q[0], q[j] = x, y
-            grid[a, b] = np.sqrt(search.objective(q))
-    return (FDR, result.names[j]), (xs, ys), grid
