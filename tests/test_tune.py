@@ -443,7 +443,80 @@ def test_vo_reference_along_the_path_on_a_figure8():
 
     cols = simulated(scenario="figure8", seed=830, fdr_n=14.0)
     truth = _moving_mean_fdr(cols)
-    run = tune.prepare("sim", aligned_from(cols), Robot(), "vo", "A")
-    f = tune.fit([run], (tune.FDR,), np.array([16.0]))
-    assert abs(f.params[0] - truth) < 0.01 * truth
-    assert f.low[0] <= truth <= f.high[0]
+    aligned = aligned_from(cols)
+    for reference in ("vo", "truth"):  # truth: its distance along its own path, not gt_x
+        run = tune.prepare("sim", aligned, Robot(), reference, "A")
+        f = tune.fit([run], (tune.FDR,), np.array([16.0]))
+        assert abs(f.params[0] - truth) < 0.01 * truth
+        assert f.low[0] <= truth <= f.high[0]
+
+
+# --- issue 15: track width factor and turning resistance (--turning) ------------------------
+
+
+def test_track_width_factor_minimises_the_heading_error():
+    """chi from the heading (least squares on yaw increments): the wheels' heading with the
+    fitted chi is closer to the truth's than with chi 10 % either side, and than chi = 1.
+    Measured on this skid-steer run: chi 1.381; heading rmse 0.25 rad against 1.96 at 1."""
+    from conftest import aligned_from
+
+    from slipcli.estimation.planar import wheel_yaw
+    from slipcli.evaluation.tune_turning import fit_track_width_factor, robot_with_chi
+    from slipcli.robot import Robot
+
+    cols = simulated(scenario="skid_turns", seed=850, fdr_n=14.0, fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    chi = fit_track_width_factor([("sim", aligned)], Robot(), "truth")
+    true_yaw = np.interp(aligned.time_s, cols["t"], np.unwrap(cols["gt_yaw"]))
+
+    def heading_rmse(factor: float) -> float:
+        yaw = wheel_yaw(aligned, robot_with_chi(Robot(), factor))
+        return float(np.sqrt(np.mean((yaw - (true_yaw - true_yaw[0])) ** 2)))
+
+    best = heading_rmse(chi.value)
+    assert best < heading_rmse(0.9 * chi.value) and best < heading_rmse(1.1 * chi.value)
+    assert best < 0.2 * heading_rmse(1.0)
+    assert chi.low < chi.value < chi.high and chi.high - chi.low < 0.2
+
+
+def test_turning_fits_fdr_and_turning_resistance_with_intervals(tmp_path):
+    """Two skid-steer runs (simulated c_turn 10 N s/rad, F_dr 14 N) against VO: both
+    intervals cover the truth (measured: F_dr 14.17 [12.05, 16.29] N, c 7.2 [-1.6, 16.1]
+    N s/rad: one minute of turns determines c only roughly), --write writes chi and c."""
+    paths = []
+    for seed in (850, 851):
+        cols = simulated(scenario="skid_turns", seed=seed, fdr_n=14.0, fdr_amplitude_n=0.0)
+        paths.append(_tune_columns(cols, tmp_path, f"skid{seed}.csv", drop_truth=True))
+    result = run_tune(
+        paths, out_dir=tmp_path / "t", reference="vo", turning=True, write=tmp_path / "w.yaml"
+    )
+    fit = result.report["fit"]
+    for name, truth in (("fdr_n", 14.0), ("turning_resistance_ns_per_rad", 10.0)):
+        assert fit[name]["low_95"] <= truth <= fit[name]["high_95"], (name, fit[name])
+    assert abs(fit["fdr_n"]["value"] - 14.0) < 0.05 * 14.0
+    assert 1.2 < fit["track_width_factor"]["value"] < 1.5
+    assert result.report["rmse_fit_m"] < 0.2 * result.report["rmse_start_m"]
+    from slipcli.robot import load_robot
+
+    plant = load_robot(tmp_path / "w.yaml").plant
+    assert plant.track_width_factor == pytest.approx(fit["track_width_factor"]["value"], 1e-5)
+    assert plant.turning_resistance_ns_per_rad == pytest.approx(
+        fit["turning_resistance_ns_per_rad"]["value"], 1e-5
+    )
+
+
+def test_turning_refused_on_a_straight_log(three_runs, tmp_path):
+    with pytest.raises(LogFormatError, match=r"the wheels turned by only 0 deg in all"):
+        run_tune([three_runs[0][0]], out_dir=tmp_path / "t", reference="vo", turning=True)
+    assert not (tmp_path / "t").exists()
+
+
+def test_cli_turning_prints_the_track_width_factor(tmp_path):
+    cols = simulated(scenario="skid_turns", seed=850, fdr_n=14.0, fdr_amplitude_n=0.0)
+    path = _tune_columns(cols, tmp_path, "skid.csv")
+    result = CliRunner().invoke(
+        cli, ["tune-fdr", str(path), "--turning", "--out", str(tmp_path / "t")]
+    )
+    assert result.exit_code == 0, result.output
+    assert "track_width_factor = 1.38" in result.output
+    assert "turning_resistance_ns_per_rad =" in result.output

@@ -45,6 +45,12 @@ from slipcli.estimation.methods import Method
     help="Also fit a gain on the torque input (needs logs with acceleration and braking).",
 )
 @click.option(
+    "--turning",
+    is_flag=True,
+    help="Also fit the track width factor (from the heading) and the turning resistance"
+    " (planar logs that turn).",
+)
+@click.option(
     "--write",
     type=click.Path(dir_okay=False, path_type=Path),
     default=None,
@@ -61,6 +67,7 @@ def tune_fdr(
     model,
     method,
     torque_scale,
+    turning,
     write,
     out_dir,
     force,
@@ -85,6 +92,7 @@ def tune_fdr(
         model=model,
         method=method,
         torque_scale=torque_scale,
+        turning=turning,
         write=write,
         out_dir=out_dir,
         force=force,

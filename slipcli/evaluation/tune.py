@@ -31,7 +31,7 @@ from typing import Literal
 import numpy as np
 from scipy.special import stdtrit
 
-from slipcli.data import Aligned
+from slipcli.data import Aligned, Truth
 from slipcli.errors import ConfigError, LogFormatError
 from slipcli.estimation.planar import heading_of, vo_along_track
 from slipcli.estimation.run import Method, build_problem, observe, wheel_odometry
@@ -42,6 +42,7 @@ from slipcli.evaluation.tune_search import (  # noqa: F401 (re-exported)
     MAX_CORRELATION,
     SCALE,
     SPEED,
+    TURN,
     UNITS,
     _bound_notes,
     _flat_notes,
@@ -49,6 +50,7 @@ from slipcli.evaluation.tune_search import (  # noqa: F401 (re-exported)
     _valley_notes,
     error_surface,
 )
+from slipcli.evaluation.tune_turning import turn_force_per_coeff
 from slipcli.robot import Robot
 
 Reference = Literal["truth", "vo"]
@@ -57,7 +59,8 @@ MIN_SENSITIVITY_M_PER_N = 1e-3
 
 
 def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
-    """`robot` with the values of `params` (fdr_n, speed_coeff_ns_per_m, torque_scale)."""
+    """`robot` with the values of `params` (fdr_n, speed_coeff_ns_per_m, torque_scale,
+    turning_resistance_ns_per_rad)."""
     plant = robot.plant
     plant = dataclasses.replace(
         plant,
@@ -66,6 +69,7 @@ def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
             SPEED, plant.driving_resistance_speed_ns_per_m
         ),
         torque_scale=params.get(SCALE, plant.torque_scale),
+        turning_resistance_ns_per_rad=params.get(TURN, plant.turning_resistance_ns_per_rad),
     )
     return dataclasses.replace(robot, plant=plant)
 
@@ -78,6 +82,18 @@ class _Integrated:
         self.aligned, self.robot, self.method = aligned, robot, method
         self.cache: dict[float, object] = {}
         self.speed0 = robot.plant.driving_resistance_speed_ns_per_m
+        self.turn0 = robot.plant.turning_resistance_ns_per_rad
+        self._turn: np.ndarray | None = None
+
+    def turn_force(self) -> np.ndarray:
+        """d(force sum)/dc of the turning resistance (tune_turning.turn_force_per_coeff)."""
+        if self._turn is None:
+            self._turn = turn_force_per_coeff(self.aligned, self.robot)
+        return self._turn
+
+    def top_yaw_rate_rad_s(self) -> float:
+        """The wheels' top yaw rate (99th percentile of |Omega_w|)."""
+        return float(np.percentile(np.abs(self.turn_force()), 99))
 
     def problem(self, scale: float):
         if scale not in self.cache:
@@ -88,8 +104,13 @@ class _Integrated:
         return self.cache[scale]
 
     def __call__(self, params: dict[str, float]):
+        base = self.problem(params.get(SCALE, self.robot.plant.torque_scale))
+        force = base.force_sum_n
+        if TURN in params:  # build_problem took off turn0 |Omega| sgn V_w already
+            force = force + (params[TURN] - self.turn0) * self.turn_force()
         p = dataclasses.replace(
-            self.problem(params.get(SCALE, self.robot.plant.torque_scale)),
+            base,
+            force_sum_n=force,
             fdr0_n=params[FDR],
             fdr_speed_ns_per_m=params.get(SPEED, self.speed0),
             traction_bound=False,  # calibration fits the physical model (module docstring)
@@ -185,9 +206,10 @@ def prepare(
                 f"{name}: no truth position (gt_x) to fit against; use --reference vo"
             )
         index = np.arange(k0, t.size, TRUTH_STRIDE)
-        ok = np.isfinite(truth.x_m)
-        ref = np.interp(t[index], truth.time_s[ok], truth.x_m[ok])
-        ref = ref - np.interp(t[k0], truth.time_s[ok], truth.x_m[ok]) + problem.x0_m
+        along = truth_along(truth)
+        ok = np.isfinite(along)
+        ref = np.interp(t[index], truth.time_s[ok], along[ok])
+        ref = ref - np.interp(t[k0], truth.time_s[ok], along[ok]) + problem.x0_m
         times, kind = t[index], "absolute"
     else:
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
@@ -204,6 +226,18 @@ def prepare(
     if kind == "drift" and ref.size < 4:
         raise LogFormatError(f"{name}: fewer than 4 VO poses in the estimated span")
     return RunProblem(name, run, index, ref, times, kind)
+
+
+def truth_along(truth: Truth) -> np.ndarray:
+    """The truth's distance along its path: x on a straight log; with planar truth (y and
+    yaw) each step's displacement on the mid-step heading, summed (signed: reversing counts
+    back), as the estimators' x_hat."""
+    if truth.y_m is None or truth.yaw_rad is None:
+        return truth.x_m
+    yaw = np.unwrap(np.nan_to_num(truth.yaw_rad))
+    mid = 0.5 * (yaw[1:] + yaw[:-1])
+    step = np.diff(truth.x_m) * np.cos(mid) + np.diff(truth.y_m) * np.sin(mid)
+    return np.concatenate(([0.0], np.cumsum(np.nan_to_num(step))))
 
 
 def vo_along(aligned: Aligned, robot: Robot, method: Method) -> np.ndarray:

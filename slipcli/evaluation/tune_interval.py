@@ -41,7 +41,12 @@ if TYPE_CHECKING:
 
 BLOCK_S = 5.0  # drives longer than this are cut into blocks of at most this
 SLOPE_S = 0.5  # the velocity error at a block boundary: the residual's slope over this
-FLOORS = {"fdr_n": 0.05, "speed_coeff_ns_per_m": 0.2, "torque_scale": 1e-3}
+FLOORS = {
+    "fdr_n": 0.05,
+    "speed_coeff_ns_per_m": 0.2,
+    "torque_scale": 1e-3,
+    "turning_resistance_ns_per_rad": 0.2,
+}
 
 
 def steps_for(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:

@@ -27,7 +27,8 @@ GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
 GRID_FINE = 7  # a 1-D outer bracket rescanned at this many points before Brent
 BASIN_RATIO = 4.0  # local minima of the outer scan up to 4x the best MSE are refined too
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
-UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
+TURN = "turning_resistance_ns_per_rad"  # c in F_dr + c |yaw rate| (tune_turning.py)
+UNITS = {FDR: "N", SPEED: "N s/m", SCALE: "", TURN: "N s/rad"}
 
 
 class _Search:
@@ -82,9 +83,12 @@ class _Search:
         if name == SCALE:  # a gain: a log grid around the start
             c, span = float(np.log(self.start[i])), float(np.log(SCALE_RANGE))
             return np.linspace(c - span, c + span, GRID_SCALE), lambda u: float(np.exp(u))
-        # b of F_dr = a + b|V|: 0 .. what alone would balance the largest drive force at
-        # the top speed of the references.
-        top = max(max(r.top_speed_mps for r in self.runs), 0.05)
+        # b of F_dr = a + b|V| (c of + c |Omega|): 0 .. what alone would balance the largest
+        # drive force at the top speed of the references (the wheels' top yaw rate).
+        if name == TURN:
+            top = max(max(r.run.top_yaw_rate_rad_s() for r in self.runs), 0.05)
+        else:
+            top = max(max(r.top_speed_mps for r in self.runs), 0.05)
         high = self.fdr_high(self.scale_of(self.start)) / top
         return np.linspace(0.0, high, GRID_SPEED), lambda u: max(float(u), 0.0)
 
@@ -182,7 +186,7 @@ def _bound_notes(search: _Search, best: np.ndarray) -> list[str]:
 def _flat_notes(search: _Search, best: np.ndarray) -> list[str]:
     """Say so when a 10 % change of a parameter changes the RMSE by less than 1 %."""
     notes = []
-    floor = {FDR: 0.5, SPEED: 1.0, SCALE: 0.01}
+    floor = {FDR: 0.5, SPEED: 1.0, SCALE: 0.01, TURN: 1.0}
     rmse = np.sqrt(search.objective(best))
     for i, n in enumerate(search.names):
         h = max(0.1 * abs(best[i]), floor[n])
@@ -230,7 +234,7 @@ def error_surface(runs: list[RunProblem], result: Fit, points: int = 11):
 
     def span(i: int) -> np.ndarray:
         width = result.high[i] - result.low[i]
-        floor = {FDR: 0.3, SPEED: 1.0, SCALE: 0.02}[result.names[i]]
+        floor = {FDR: 0.3, SPEED: 1.0, SCALE: 0.02, TURN: 1.0}[result.names[i]]
         s = max(2 * width, floor, 0.05 * abs(p[i])) if np.isfinite(width) else 0.2 * abs(p[i])
         s = max(s, floor)
         return np.linspace(max(p[i] - s, 0.0), p[i] + s, points)

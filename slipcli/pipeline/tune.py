@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -18,6 +18,9 @@ from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.pipeline.common import Progress, _check_extras, _quiet, default_out_dir
 from slipcli.report.files import atomic_dir, atomic_file, to_json
 from slipcli.robot import load_robot, render_robot, set_plant_values
+
+if TYPE_CHECKING:
+    from slipcli.evaluation.tune_turning import ChiFit
 
 
 @dataclass(frozen=True)
@@ -35,6 +38,7 @@ def run_tune(
     model: str = "constant",
     method: Method | str = Method.A,
     torque_scale: bool = False,
+    turning: bool = False,
     write: str | Path | None = None,
     out_dir: str | Path | None = None,
     force: bool = False,
@@ -42,8 +46,10 @@ def run_tune(
     read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|), and with `torque_scale` the torque gain,
-    for the estimator `method`, to logs with a position reference."""
+    for the estimator `method`, to logs with a position reference; with `turning` the
+    track width factor (from the heading) and the turning resistance too (tune_turning)."""
     from slipcli.evaluation import tune
+    from slipcli.evaluation.tune_turning import robot_with_chi
     from slipcli.report.plots import tune_figure
 
     if not log_paths:
@@ -62,15 +68,21 @@ def run_tune(
     plant = robot.plant
     names = (tune.FDR,) + ((tune.SPEED,) if model == "linear" else ())
     names += (tune.SCALE,) if torque_scale else ()
+    names += (tune.TURN,) if turning else ()
     initial = {
         tune.FDR: plant.driving_resistance_n,
         tune.SPEED: plant.driving_resistance_speed_ns_per_m,
         tune.SCALE: plant.torque_scale,
+        tune.TURN: plant.turning_resistance_ns_per_rad,
     }
     start = np.array([initial[n] for n in names])
     with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
         aligned = [align(open_log(p, robot, read_options), robot) for p in paths]
+        chi = None
+        if turning:
+            chi = _fit_chi(paths, aligned, robot, reference)
+            robot = robot_with_chi(robot, chi.value)
         runs = [
             tune.prepare(str(p), a, robot, reference, method)
             for p, a in zip(paths, aligned, strict=True)
@@ -100,14 +112,16 @@ def run_tune(
                     "high_95": float(together.high[i]),
                 }
                 for i, n in enumerate(names)
-            },
+            }
+            | _chi_report(chi),
             "correlation": {
                 f"{a}/{b}": float(together.correlation[i, j])
                 for i, a in enumerate(names)
                 for j, b in enumerate(names)
                 if j > i
             },
-            "initial": {n: float(start[i]) for i, n in enumerate(names)},
+            "initial": {n: float(start[i]) for i, n in enumerate(names)}
+            | ({"track_width_factor": plant.track_width_factor} if chi is not None else {}),
             "rmse_start_m": together.rmse_start_m,
             "rmse_fit_m": together.rmse_fit_m,
             "warnings": list(together.warnings),
@@ -140,9 +154,37 @@ def run_tune(
                 tune.FDR: "driving_resistance_n",
                 tune.SPEED: "driving_resistance_speed_ns_per_m",
                 tune.SCALE: "torque_scale",
+                tune.TURN: "turning_resistance_ns_per_rad",
             }
             values = {keys[n]: v for n, v in fitted.items()}
+            if chi is not None:
+                values["track_width_factor"] = chi.value
             with atomic_file(Path(write), force, inputs) as part:
                 part.write_text(set_plant_values(text, values, str(write)), encoding="utf-8")
             written = Path(write)
     return TuneRun(report, out, written)
+
+
+def _fit_chi(paths: list[Path], aligned, robot, reference: str | None) -> ChiFit:
+    """track_width_factor from the heading: against truth yaw when every log has it (or
+    --reference truth), else VO yaw."""
+    from slipcli.evaluation.tune_turning import fit_track_width_factor
+
+    has_yaw = all(a.truth is not None and a.truth.yaw_rad is not None for a in aligned)
+    ref = reference or ("truth" if has_yaw else "vo")
+    return fit_track_width_factor(
+        [(str(p), a) for p, a in zip(paths, aligned, strict=True)], robot, ref
+    )
+
+
+def _chi_report(chi: ChiFit | None) -> dict[str, dict[str, float]]:
+    if chi is None:
+        return {}
+    return {
+        "track_width_factor": {
+            "value": chi.value,
+            "low_95": chi.low,
+            "high_95": chi.high,
+            "intervals": chi.intervals,
+        }
+    }

@@ -169,6 +169,7 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
             else "F_dr [N]",
             "speed_coeff_ns_per_m": "b of F_dr = a + b|V| [N s/m]",
             "torque_scale": "torque_scale [-]",
+            "turning_resistance_ns_per_rad": "c of F_dr + c |yaw rate| [N s/rad]",
         }
         if len(axes) == 1:
             top.plot(axes[0], rmse, "b.-", lw=1)
