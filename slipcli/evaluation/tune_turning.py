@@ -16,6 +16,7 @@ the heading, and then c is a parameter of the position fit like F_dr's speed coe
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass
 
 import numpy as np
@@ -64,8 +65,7 @@ def _yaw_pairs(aligned: Aligned, robot: Robot, reference: str) -> tuple[np.ndarr
         )
         if np.count_nonzero(ok) < 3:
             raise LogFormatError(
-                f"{aligned.source}: fewer than 3 VO poses with a yaw: cannot fit"
-                " track_width_factor"
+                f"{aligned.source}: fewer than 3 VO poses with a yaw: cannot fit track_width_factor"
             )
         times, ref = vo.time_s[ok], np.unwrap(vo.yaw_rad[ok])
     unit = robot_with_chi(robot, 1.0)
@@ -74,16 +74,13 @@ def _yaw_pairs(aligned: Aligned, robot: Robot, reference: str) -> tuple[np.ndarr
 
 
 def robot_with_chi(robot: Robot, chi: float) -> Robot:
-    import dataclasses
-
+    """`robot` with track_width_factor `chi`."""
     return dataclasses.replace(
         robot, plant=dataclasses.replace(robot.plant, track_width_factor=chi)
     )
 
 
-def fit_track_width_factor(
-    logs: list[tuple[str, Aligned]], robot: Robot, reference: str
-) -> ChiFit:
+def fit_track_width_factor(logs: list[tuple[str, Aligned]], robot: Robot, reference: str) -> ChiFit:
     """chi from all logs together (module docstring); refused when they barely turn."""
     pairs = [_yaw_pairs(a, robot, reference) for _, a in logs]
     a = np.concatenate([p[0] for p in pairs])
