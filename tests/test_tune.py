@@ -520,3 +520,26 @@ def test_cli_turning_prints_the_track_width_factor(tmp_path):
     assert result.exit_code == 0, result.output
     assert "track_width_factor = 1.38" in result.output
     assert "turning_resistance_ns_per_rad =" in result.output
+
+
+def test_joint_fit_finds_a_basin_between_two_gain_grid_points():
+    """Seed 818 (F_dr 8.4 N, torque column 0.69x): the profile at gains 1.0 and 1.78 (grid
+    points) is 1.50 and 0.45 m rms, its only scan minimum 0.41 m at 5.6; the truth's basin
+    (0.17 m) lies between 1.0 and 1.78. Before the affine seed the fit returned 112.9 N and
+    gain 4.48; now F_dr and the gain are within 1.2 % / 0.2 %."""
+    from conftest import aligned_from
+
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    rng = np.random.default_rng(818)
+    fdr = float(rng.uniform(8, 24))
+    gain = float(np.exp(rng.uniform(np.log(0.6), np.log(1.5))))
+    cols = simulated(scenario="long", seed=818, duration_s=40.0, fdr_n=fdr)
+    truth = _moving_mean_fdr(cols)
+    cols["torque_l"] = cols["torque_l"] * gain
+    cols["torque_r"] = cols["torque_r"] * gain
+    run = tune.prepare("sim", aligned_from(cols), Robot(), "truth")
+    f = tune.fit([run], (tune.FDR, tune.SCALE), np.array([16.0, 1.0]))
+    assert abs(f.params[1] * gain - 1.0) < 0.01
+    assert abs(f.params[0] - truth) < 0.03 * truth

@@ -25,6 +25,7 @@ FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surfa
 WEAK_RISE = 10.0
 GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
 GRID_FINE = 7  # a 1-D outer bracket rescanned at this many points before Brent
+SEED_SPAN = 0.1  # the affine seed's bracket: log gain +- 0.1 (about +- 10 %)
 BASIN_RATIO = 4.0  # local minima of the outer scan up to 4x the best MSE are refined too
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
 TURN = "turning_resistance_ns_per_rad"  # c in F_dr + c |yaw rate| (tune_turning.py)
@@ -111,7 +112,8 @@ class _Search:
         cell = cells[int(np.argmin(scores))]
         step = np.array([a[0][1] - a[0][0] for a in axes])
         if len(outer) == 1:
-            return self._refine_1d(axes[0], np.asarray(scores), prof, decode)
+            seed = gain_seed(self.runs, self.base_scale) if outer[0] == SCALE else None
+            return self._refine_1d(axes[0], np.asarray(scores), prof, decode, seed)
         else:
             simplex = np.vstack([cell, cell + np.diag(step / 2)])
             res = optimize.minimize(
@@ -124,11 +126,12 @@ class _Search:
         candidates = [self.profile(decode(u)), self.profile(decode(cell))]
         return min(candidates, key=lambda c: c[0])[1]
 
-    def _refine_1d(self, axis, scores: np.ndarray, prof, decode) -> np.ndarray:
+    def _refine_1d(self, axis, scores: np.ndarray, prof, decode, seed=None) -> np.ndarray:
         """Brent inside the bracket of every local minimum of the scan within BASIN_RATIO of
         the best (not only the best cell's: with 1.78x gain steps a narrow global basin can
-        sit next to a wider, shallower one), each bracket first rescanned at GRID_FINE
-        points; the lowest wins."""
+        sit next to a wider, shallower one), and around the affine seed (`gain_seed`: the
+        basin of the truth can fall between two grid points, measured: 1.0 and 1.78 both
+        far above it), each bracket first rescanned at GRID_FINE points; the lowest wins."""
         grid = axis[0]
         n = grid.size
         lows = [
@@ -138,9 +141,12 @@ class _Search:
             and scores[i] <= scores[min(i + 1, n - 1)]
             and scores[i] <= BASIN_RATIO * scores.min()
         ]
+        brackets = [(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]) for i in lows]
+        if seed is not None and grid[0] < np.log(seed) < grid[-1]:
+            u = float(np.log(seed))
+            brackets.append((u - SEED_SPAN, u + SEED_SPAN))
         best = None
-        for i in lows:
-            lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]
+        for lo, hi in brackets:
             fine = np.linspace(lo, hi, GRID_FINE)
             values = [prof(np.array([u])) for u in fine]
             j = int(np.argmin(values))
@@ -155,6 +161,41 @@ class _Search:
             if best is None or found[0] < best[0]:
                 best = found
         return best[1]
+
+
+def _integrate_moving(f: np.ndarray, moving: np.ndarray, dt: float) -> np.ndarray:
+    """x of x'' = f while `moving`, x' = 0 (reset) at rest; x carries across rests."""
+    c = np.cumsum(np.where(moving, f, 0.0)) * dt
+    last_rest = np.maximum.accumulate(np.where(moving, 0, np.arange(f.size)))
+    v = np.where(moving, c - c[last_rest], 0.0)
+    return np.cumsum(v) * dt
+
+
+def gain_seed(runs: list[RunProblem], scale0: float) -> float | None:
+    """A first guess of the torque gain from the affine model: while the wheels turn,
+    M V' = s A + B - F_dr (A the force per unit gain, B the rest of sum F_x_hat, both from
+    the observer at two gains), V = 0 at rest; positions are then linear in (s, F_dr), and
+    least squares on the references gives s (no rest rules, no parking: a seed for the
+    search, not a fit). None for VO-fused drifts or a singular design."""
+    rows, rhs = [], []
+    for r in runs:
+        if r.kind == "drift":
+            return None
+        run = r.run
+        lo, hi = run.problem(scale0), run.problem(2.0 * scale0)
+        per_gain = (hi.force_sum_n - lo.force_sum_n) / scale0
+        rest = lo.force_sum_n - scale0 * per_gain
+        moving = np.abs(lo.wheel_speed_mps) > max(lo.still_mps, 1e-3)
+        m, dt = lo.mass_kg, lo.dt_s
+        xa = _integrate_moving(per_gain / m, moving, dt)[r.index]
+        xb = _integrate_moving(rest / m, moving, dt)[r.index]
+        x1 = _integrate_moving(np.ones(moving.size) / m, moving, dt)[r.index]
+        y = r.ref_x_m - r.ref_x_m[0] - (xb - xb[0])
+        rows.append(np.column_stack([xa - xa[0], -(x1 - x1[0])]) / np.sqrt(y.size))
+        rhs.append(y / np.sqrt(y.size))
+    design, target = np.concatenate(rows), np.concatenate(rhs)
+    coef, *_ = np.linalg.lstsq(design, target, rcond=None)
+    return float(coef[0]) if np.all(np.isfinite(coef)) and coef[0] > 0 else None
 
 
 def _label(name: str, value: float) -> str:
