@@ -3,6 +3,10 @@ stop-and-go run repeated, `hour_csv(path, 600)`), in fresh processes: constant m
 linear model, and constant with --torque-scale (the log's torque columns 1.25x the truth).
 
 Run: python bench/bench_tune.py [--repeat 3]
+
+`--coverage N`: instead, how often the 95 % intervals cover the truth on N simulated 40 s
+`long` runs (seeds 800 .. 800 + N - 1, used by no test but the seed-818 basin test): F_dr
+alone (F_dr 8-24 N), and F_dr jointly with the torque gain (the torque column 0.6-1.5x).
 """
 
 from __future__ import annotations
@@ -33,10 +37,58 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
+def coverage(n: int) -> None:
+    import numpy as np
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+    from conftest import aligned_from, simulated
+
+    from slipcli.errors import SlipError
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    hits = {"fdr_n alone": [], "fdr_n joint": [], "torque_scale joint": []}
+    for seed in range(800, 800 + n):
+        rng = np.random.default_rng(seed)
+        fdr = float(rng.uniform(8, 24))
+        gain = float(np.exp(rng.uniform(np.log(0.6), np.log(1.5))))
+        cols = simulated(scenario="long", seed=seed, duration_s=40.0, fdr_n=fdr)
+        moving = np.abs(cols["gt_v"]) > 0.01
+        truth = float(np.mean(cols["gt_fdr"][moving]))
+        alone = tune.fit([tune.prepare("sim", aligned_from(cols), Robot(), "truth")],
+                         (tune.FDR,), np.array([16.0]))  # fmt: skip
+        hits["fdr_n alone"].append(alone.low[0] <= truth <= alone.high[0])
+        for key in ("torque_l", "torque_r"):
+            cols[key] = cols[key] * gain
+        run = tune.prepare("sim", aligned_from(cols), Robot(), "truth")
+        try:
+            f = tune.fit([run], (tune.FDR, tune.SCALE), np.array([16.0, 1.0]))
+        except SlipError as e:
+            print(f"seed {seed}: joint fit refused: {e}")
+            continue
+        truths = (truth, 1.0 / gain)
+        ok = [f.low[i] <= truths[i] <= f.high[i] for i in range(2)]
+        hits["fdr_n joint"].append(ok[0])
+        hits["torque_scale joint"].append(ok[1])
+        print(
+            f"seed {seed}: F_dr {truth:.3f} alone {alone.params[0]:.3f}"
+            f" [{alone.low[0]:.3f}, {alone.high[0]:.3f}]; joint {f.params[0]:.3f}"
+            f" [{f.low[0]:.3f}, {f.high[0]:.3f}], gain {truths[1]:.4f} fit {f.params[1]:.4f}"
+            f" [{f.low[1]:.4f}, {f.high[1]:.4f}]",
+            flush=True,
+        )
+    for name, h in hits.items():
+        print(f"{name}: {sum(h)} of {len(h)} intervals cover the truth")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=3)
+    parser.add_argument("--coverage", type=int, default=0, metavar="N")
     args = parser.parse_args()
+    if args.coverage:
+        coverage(args.coverage)
+        return
     with tempfile.TemporaryDirectory() as tmp:
         cols = hour_columns(600.0)
         plain = Path(tmp) / "ten_minutes.csv"

@@ -172,6 +172,12 @@ def _integrate_moving(f: np.ndarray, moving: np.ndarray, dt: float) -> np.ndarra
 
 
 def gain_seed(runs: list[RunProblem], scale0: float) -> float | None:
+    """The affine model's gain (`affine_fit`), or None."""
+    coef = affine_fit(runs, scale0)
+    return None if coef is None else float(coef[0])
+
+
+def affine_fit(runs: list[RunProblem], scale0: float) -> np.ndarray | None:
     """A first guess of the torque gain from the affine model: while the wheels turn,
     M V' = s A + B - F_dr (A the force per unit gain, B the rest of sum F_x_hat, both from
     the observer at two gains), V = 0 at rest; positions are then linear in (s, F_dr), and
@@ -195,7 +201,7 @@ def gain_seed(runs: list[RunProblem], scale0: float) -> float | None:
         rhs.append(y / np.sqrt(y.size))
     design, target = np.concatenate(rows), np.concatenate(rhs)
     coef, *_ = np.linalg.lstsq(design, target, rcond=None)
-    return float(coef[0]) if np.all(np.isfinite(coef)) and coef[0] > 0 else None
+    return coef if np.all(np.isfinite(coef)) and coef[0] > 0 else None
 
 
 def _label(name: str, value: float) -> str:
