@@ -24,9 +24,8 @@ FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surfa
 # 2-15 % in torque_scale and 10-50 % in F_dr, while those rising more were within 1.3 % / 4 %.
 WEAK_RISE = 10.0
 GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
-GRID_FINE = 7  # a 1-D outer bracket rescanned at this many points before Brent
 SEED_SPAN = 0.1  # the affine seed's bracket: log gain +- 0.1 (about +- 10 %)
-BASIN_RATIO = 4.0  # local minima of the outer scan up to 4x the best MSE are refined too
+COARSE_XATOL = 0.02  # each basin first to 2 % of a grid step (~1 % in gain), the best then finer
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
 TURN = "turning_resistance_ns_per_rad"  # c in F_dr + c |yaw rate| (tune_turning.py)
 UNITS = {FDR: "N", SPEED: "N s/m", SCALE: "", TURN: "N s/rad"}
@@ -127,39 +126,51 @@ class _Search:
         return min(candidates, key=lambda c: c[0])[1]
 
     def _refine_1d(self, axis, scores: np.ndarray, prof, decode, seed=None) -> np.ndarray:
-        """Brent inside the bracket of every local minimum of the scan within BASIN_RATIO of
-        the best (not only the best cell's: with 1.78x gain steps a narrow global basin can
-        sit next to a wider, shallower one), and around the affine seed (`gain_seed`: the
-        basin of the truth can fall between two grid points, measured: 1.0 and 1.78 both
-        far above it), each bracket first rescanned at GRID_FINE points; the lowest wins."""
+        """Brent inside the best scan point's bracket and, when it lies outside and beats
+        that point, around the affine seed (`gain_seed`): the truth's basin can fall between
+        two grid points 1.78x apart (measured: the profile 1.50 and 0.45 m rms at 1.0 and
+        1.78, 0.17 m between, the scan's minimum 0.41 m at 5.6); with two basins each to
+        COARSE_XATOL first, the better then refined."""
         grid = axis[0]
         n = grid.size
-        lows = [
-            i
-            for i in range(n)
-            if scores[i] <= scores[max(i - 1, 0)]
-            and scores[i] <= scores[min(i + 1, n - 1)]
-            and scores[i] <= BASIN_RATIO * scores.min()
-        ]
+        lows = [int(np.argmin(scores))]
         brackets = [(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]) for i in lows]
         if seed is not None and grid[0] < np.log(seed) < grid[-1]:
             u = float(np.log(seed))
-            brackets.append((u - SEED_SPAN, u + SEED_SPAN))
-        best = None
-        for lo, hi in brackets:
-            fine = np.linspace(lo, hi, GRID_FINE)
-            values = [prof(np.array([u])) for u in fine]
-            j = int(np.argmin(values))
+            outside = not any(lo <= u <= hi for lo, hi in brackets)  # else Brent goes there
+            if outside and prof(np.array([u])) < scores[lows[0]]:  # a better basin
+                brackets.append((u - SEED_SPAN, u + SEED_SPAN))
+        step = grid[1] - grid[0]
+        if len(brackets) == 1:  # one basin: straight to the fine tolerance
             res = optimize.minimize_scalar(
                 lambda u: prof(np.array([u])),
-                bounds=(fine[max(j - 1, 0)], fine[min(j + 1, GRID_FINE - 1)]),
+                bounds=brackets[0],
                 method="bounded",
-                options={"xatol": 1e-4 * (grid[1] - grid[0])},
+                options={"xatol": 1e-4 * step},
             )
-            u = res.x if res.fun < values[j] else fine[j]
-            found = self.profile(decode(np.array([u])))
-            if best is None or found[0] < best[0]:
-                best = found
+            i = lows[0]
+            u = grid[i] if scores[i] <= res.fun else res.x
+            return self.profile(decode(np.array([u])))[1]
+        coarse = []  # (mse, u) of each bracket at COARSE_XATOL, then the best one refined
+        for (lo, hi), start in zip(brackets, [*lows, None], strict=False):
+            res = optimize.minimize_scalar(
+                lambda u: prof(np.array([u])),
+                bounds=(lo, hi),
+                method="bounded",
+                options={"xatol": COARSE_XATOL * step},
+            )
+            at_grid = start is not None and scores[start] <= res.fun
+            coarse.append((scores[start], grid[start]) if at_grid else (res.fun, res.x))
+        _, u0 = min(coarse)
+        width = 3 * COARSE_XATOL * step
+        res = optimize.minimize_scalar(
+            lambda u: prof(np.array([u])),
+            bounds=(max(grid[0], u0 - width), min(grid[-1], u0 + width)),
+            method="bounded",
+            options={"xatol": 1e-4 * step},
+        )
+        u = res.x if res.fun < prof(np.array([u0])) else u0
+        best = self.profile(decode(np.array([u])))
         return best[1]
 
 
