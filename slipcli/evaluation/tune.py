@@ -7,9 +7,12 @@ so it is a V with a plateau on its right, and nothing here assumes it affine. Th
 global on the real estimator: for given other parameters, F_dr is scanned over 0 .. the
 largest drive force in the logs (above it nothing moves) and refined by Brent inside the
 best scan point's bracket (a profile); the other parameters are scanned on that profile
-(torque scale on a log grid, start / 10 .. start * 10) and refined the same way (Brent, or
-Nelder-Mead for two). The start is always evaluated, and a fit worse than it is never
-returned. Intervals: tune_interval.py.
+(torque scale on a log grid, start / 10 .. start * 10, plus an affine seed for it) and
+refined the same way (Brent, or Nelder-Mead for two): tune_search.py. The start is always
+evaluated, and a fit worse than it is never returned. Intervals: tune_interval.py; the
+turning parameters (track width factor from the heading, turning resistance as a fitted
+parameter): tune_turning.py. References are taken along the path: VO as the methods see
+it (`vo_along`), planar truth by its own path length (`truth_along`).
 
 Calibration fits the physical model: the estimator is evaluated with the traction bound off
 (`MotionProblem.traction_bound = False`: eq. (2) integrated by (16), (17), unconstrained by
