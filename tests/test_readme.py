@@ -38,7 +38,7 @@ def test_readme_command_table_lists_every_command_option_and_choice():
     for line in README.read_text().splitlines():
         found = re.match(r"\| `slipcli ([a-z-]+(?: show| check)?)\b([^`]*)` \|", line)
         if found:
-            rows[found.group(1)] = found.group(2).replace("\\|", "|")
+            rows.setdefault(found.group(1), found.group(2).replace("\\|", "|"))  # the table: first
     for name, cmd in _commands():
         assert name in rows, f"README command table has no row for `slipcli {name}`"
         for param in cmd.params:
