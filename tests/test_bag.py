@@ -301,7 +301,7 @@ def test_estimate_mcap_and_tum_outputs(tmp_path, cols):
     with open(tmp_path / "o.mcap", "rb") as f:
         reader = make_reader(f)
         topics = {c.topic: c for c in reader.get_summary().channels.values()}
-        assert set(topics) == {"/slipcli/pose", "/slipcli/state"}
+        assert set(topics) == {"/slipcli/pose", "/slipcli/state", "/slipcli/path"}
         times = [m.log_time for _, c, m in reader.iter_messages(topics=["/slipcli/pose"])]
     input_ns = set(np.round(cols["t"] * 1e9).astype(np.int64).tolist())
     assert len(times) > 100 and set(times) <= input_ns  # the input's own time stamps

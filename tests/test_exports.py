@@ -42,9 +42,43 @@ def planar(tmp_path_factory):
     tmp = tmp_path_factory.mktemp("planar")
     write_table(simulated(scenario="figure8", seed=6), tmp / "f8.csv")
     run = run_estimate(
-        tmp / "f8.csv", out_dir=tmp / "out", tum_all=tmp / "tum", tum_out=tmp / "est.tum"
+        tmp / "f8.csv",
+        out_dir=tmp / "out",
+        tum_all=tmp / "tum",
+        tum_out=tmp / "est.tum",
+        mcap_out=tmp / "est.mcap",
     )
     return run, tmp
+
+
+def test_mcap_out_path_is_the_planar_pose_track(planar):
+    """/slipcli/path: one foxglove.PosesInFrame at the first stamp holding the whole run's
+    planar path, poses taken in order from /slipcli/pose (first and last included), each the
+    trajectory's (x, y) at that time."""
+    import json
+
+    import pandas as pd
+
+    _, tmp = planar
+    messages = _messages(tmp / "est.mcap")
+    assert set(messages) == {"/slipcli/pose", "/slipcli/state", "/slipcli/path"}
+    (path_ns, path_bytes), *more = messages["/slipcli/path"]
+    assert not more
+    pose_ns = [t for t, _ in messages["/slipcli/pose"]]
+    assert path_ns == pose_ns[0]
+    path = json.loads(path_bytes)["poses"]
+    poses = [json.loads(b)["pose"] for _, b in messages["/slipcli/pose"]]
+    assert 100 < len(path) <= min(len(poses), 2000)
+    assert path[0] == poses[0] and path[-1] == poses[-1]
+    where = {json.dumps(p, sort_keys=True): i for i, p in enumerate(poses)}
+    index = [where[json.dumps(p, sort_keys=True)] for p in path]
+    assert index == sorted(index)
+    traj = pd.read_csv(tmp / "out" / "trajectory.csv")
+    t_s = traj["t"].to_numpy() - traj["t"].iloc[0]
+    at = np.searchsorted(t_s, (np.array(pose_ns)[index] - pose_ns[0]) * 1e-9 - 1e-7)
+    xy = np.array([[p["position"]["x"], p["position"]["y"]] for p in path])
+    np.testing.assert_allclose(xy, traj[["x", "y"]].to_numpy()[at], atol=2e-6)
+    assert np.ptp(xy[:, 1]) > 1.0  # a figure 8, not a line
 
 
 def test_tum_all_straight_scored_by_evo_equals_report(straight):
@@ -271,12 +305,12 @@ def test_mcap_out_with_input_copies_every_input_message(tmp_path):
     )
     assert log.read_bytes() == before  # the input is never touched
     source, result = _messages(log), _messages(tmp_path / "res.mcap")
-    assert set(result) == set(source) | {"/slipcli/pose", "/slipcli/state"}
+    assert set(result) == set(source) | {"/slipcli/pose", "/slipcli/state", "/slipcli/path"}
     for topic, messages in source.items():
         assert result[topic] == messages, topic  # same times, same bytes, same order
     plain = tmp_path / "plain.mcap"
     run_estimate(log, out_dir=tmp_path / "out2", mcap_out=plain)
-    assert set(_messages(plain)) == {"/slipcli/pose", "/slipcli/state"}
+    assert set(_messages(plain)) == {"/slipcli/pose", "/slipcli/state", "/slipcli/path"}
 
 
 def test_mcap_out_with_input_needs_mcap_out(tmp_path):

@@ -41,6 +41,16 @@ POSE_SCHEMA = {
         "pose": {"type": "object"},
     },
 }
+PATH_SCHEMA = {
+    "title": "foxglove.PosesInFrame",
+    "type": "object",
+    "properties": {
+        "timestamp": POSE_SCHEMA["properties"]["timestamp"],
+        "frame_id": {"type": "string"},
+        "poses": {"type": "array", "items": {"type": "object"}},
+    },
+}
+PATH_POSES = 2000  # /slipcli/path holds at most this many poses of the whole run
 STATE_FIELDS = ("x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo")
 DEFAULT_MCAP_RATE_HZ = 50.0
 
@@ -98,8 +108,10 @@ def write_mcap(
     copy_from: list[Path] = (),
 ) -> int:
     """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
-    every n-th sample for `rate_hz`; returns the number of samples written. `copy_from`:
-    MCAP files (the input's) whose topics are copied in first, beside /slipcli/*."""
+    every n-th sample for `rate_hz`; returns the number of samples written. /slipcli/path
+    (foxglove.PosesInFrame) is the whole estimated path, at most PATH_POSES poses, in one
+    message at the first time stamp, so a 3-D panel shows it during all of the playback.
+    `copy_from`: MCAP files (the input's) whose topics are copied in first, beside /slipcli/*."""
     from mcap.writer import CompressionType, Writer
 
     rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
@@ -135,16 +147,30 @@ def write_mcap(
         )
         pose_ch = writer.register_channel("/slipcli/pose", "json", pose_schema)
         state_ch = writer.register_channel("/slipcli/state", "json", state_schema)
-        for i, t_ns in enumerate(ns.tolist()):
-            stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
-            pose = {
-                "timestamp": stamp,
-                "frame_id": "slipcli",
-                "pose": {
-                    "position": {"x": px[i], "y": py[i], "z": 0.0},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": qz[i], "w": qw[i]},
-                },
+        path_schema = writer.register_schema(
+            "foxglove.PosesInFrame", "jsonschema", json.dumps(PATH_SCHEMA).encode()
+        )
+        path_ch = writer.register_channel("/slipcli/path", "json", path_schema)
+
+        def pose_at(i: int) -> dict:
+            return {
+                "position": {"x": px[i], "y": py[i], "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": qz[i], "w": qw[i]},
             }
+
+        def stamp_of(t_ns: int) -> dict:
+            return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+        first_ns = int(ns[0])
+        along = np.unique(np.linspace(0, rows.size - 1, min(rows.size, PATH_POSES)).round())
+        path = {
+            "timestamp": stamp_of(first_ns),
+            "frame_id": "slipcli",
+            "poses": [pose_at(int(i)) for i in along],
+        }
+        writer.add_message(path_ch, first_ns, json.dumps(path).encode(), first_ns)
+        for i, t_ns in enumerate(ns.tolist()):
+            pose = {"timestamp": stamp_of(t_ns), "frame_id": "slipcli", "pose": pose_at(i)}
             writer.add_message(pose_ch, t_ns, json.dumps(pose).encode(), t_ns)
             state = {k: values[k][i] for k in STATE_FIELDS}
             writer.add_message(state_ch, t_ns, json.dumps(state).encode(), t_ns)
