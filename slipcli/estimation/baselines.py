@@ -46,7 +46,11 @@ class Track:
 def vo_reset(
     time_s: np.ndarray, x_wo_m: np.ndarray, vo_time_s: np.ndarray, vo_x_m: np.ndarray
 ) -> np.ndarray:
-    """Wheel odometry reset to each VO pose (poses in any frame: the first anchors it)."""
+    """Wheel odometry reset to each VO pose (poses in any frame: the first anchors it).
+
+    time_s, x_wo_m: the estimator's time base and wheel odometry on it; vo_time_s, vo_x_m:
+    the poses' times and along-track positions. Returns x on time_s [m].
+    """
     keep = (vo_time_s >= time_s[0]) & (vo_time_s <= time_s[-1])
     vo_t, vo_x = vo_time_s[keep], vo_x_m[keep]
     if vo_t.size == 0:
@@ -72,8 +76,10 @@ def vo_baselines(
 ) -> list[Track]:
     """The baselines in the order of `ALL` (only wheel_odometry when there are fewer than
     two VO poses). Arrays on the uniform estimator grid (time_s, mean wheel speed v_wo_mps,
-    wheel odometry x_wo_m); VO at its own times, `vo_x_m` along-track, `vo_std_m` per pose
-    1-sigma from the message covariance or None; `settings` the robot's `noise` section."""
+    wheel odometry x_wo_m); VO at its own times `vo_time_s` (None: no VO), `vo_x_m`
+    along-track, `vo_std_m` per pose 1-sigma from the message covariance or None;
+    `settings` the robot's `noise` section.
+    """
     tracks = [Track("wheel_odometry", x_wo_m, v_wo_mps, None, True)]
     if vo_time_s is None or vo_x_m is None or vo_time_s.size < 2:
         return tracks

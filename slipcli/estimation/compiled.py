@@ -15,7 +15,8 @@ from numba import njit
 
 
 def compiled(func: Callable) -> Callable:
-    """`numba.njit(nogil=True)`, with the disk cache when numba has a writable place for it.
+    """`numba.njit(nogil=True)` of `func`, with the disk cache when numba has a writable place
+    for it.
 
     nogil: the two wheels' loops run on two threads at once.
     """

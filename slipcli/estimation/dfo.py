@@ -55,7 +55,9 @@ QUANTUM_FLOOR_RAD = 1e-6
 
 def encoder_quantum_rad(angles_rad: tuple[np.ndarray, ...], counts_quantum_rad: float) -> float:
     """The encoder's motor-side resolution: `counts_quantum_rad` when the log gave counts
-    (> 0), else the smallest step above QUANTUM_FLOOR_RAD in any of the angle arrays."""
+    (> 0), else the smallest step above QUANTUM_FLOOR_RAD in any of `angles_rad` (the
+    wheels' motor-side angles).
+    """
     if counts_quantum_rad > 0:
         return float(counts_quantum_rad)
     smallest = np.inf
@@ -68,7 +70,10 @@ def encoder_quantum_rad(angles_rad: tuple[np.ndarray, ...], counts_quantum_rad: 
 
 
 def still_speed_mps(quantum_rad: float, tau_s: float, r_over_g_m: float) -> float:
-    """Wheel surface speed at or below which a wheel counts as not turning: (r/G) q / tau."""
+    """Wheel surface speed at or below which a wheel counts as not turning: (r/G) q / tau,
+    with q = quantum_rad (one encoder count, motor side), tau = tau_s (the observer's filter
+    time constant) and r/G = r_over_g_m.
+    """
     return r_over_g_m * quantum_rad / tau_s
 
 
@@ -99,6 +104,10 @@ def driving_force(
 
     The residual torque LPF[T] - J omega_dot - B omega is computed as
     LPF[T] + (J/tau - B) omega - (J/tau) omega_raw (the Tustin identity above).
+
+    torque_nm, angle_rad: motor-side torque and angle on the time base of step dt_s; tau_s:
+    the filters' time constant; plant: J, B, T_fr and r/G (Table I); still_mps: the still
+    threshold (`still_speed_mps`); creep_mps: the top of the creep band (0: no band).
     """
     n = angle_rad.size
     speed_out, force_out = np.empty(n), np.empty(n)
@@ -170,7 +179,11 @@ def driving_force_reference(
     still_mps: float,
     creep_mps: float = 0.0,
 ) -> WheelSignals:
-    """Literal per-sample loop of Fig. 4 (slow; for tests and the reference estimate)."""
+    """Literal per-sample loop of Fig. 4 (slow; for tests and the reference estimate).
+
+    Parameters as `driving_force`: torque_nm, angle_rad motor side on steps of dt_s, tau_s,
+    plant, still_mps and creep_mps.
+    """
     n = angle_rad.size
     # 1 / (tau s + 1) by the trapezoid rule: y[k] = alpha y[k-1] + beta (u[k] + u[k-1])
     alpha, beta = (2 * tau_s - dt_s) / (2 * tau_s + dt_s), dt_s / (2 * tau_s + dt_s)

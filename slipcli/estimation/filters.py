@@ -11,5 +11,7 @@ from __future__ import annotations
 
 
 def tustin_lowpass(dt_s: float, tau_s: float) -> tuple[float, float]:
-    """(alpha, beta) of y[k] = alpha y[k-1] + beta (u[k] + u[k-1]), i.e. 1 / (tau s + 1)."""
+    """(alpha, beta) of y[k] = alpha y[k-1] + beta (u[k] + u[k-1]), i.e. 1 / (tau s + 1) for
+    the time constant tau_s, sampled at dt_s.
+    """
     return (2 * tau_s - dt_s) / (2 * tau_s + dt_s), dt_s / (2 * tau_s + dt_s)

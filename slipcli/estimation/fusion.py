@@ -77,7 +77,11 @@ def fit_levels(
     """Levels maximising the posterior of the VO innovations (`_objective`): a coordinate
     search over the log of each free level (steps of 10x, 3.2x, 1.8x, 1.3x), the others
     held, each within four decades of its start. The order matters (a greedy search): the
-    VO noise goes last, else a large VO noise is the first "explanation" of any drift."""
+    VO noise goes last, else a large VO noise is the first "explanation" of any drift.
+
+    seg: the tuning stretch's segments; model: the filter's fixed part; start: the levels
+    to start from; free: the names of the Levels fields to fit, in search order.
+    """
     best = start
     best_nll = _objective(seg, model, best, start, free)
     if not free or int(np.sum(seg.vo_kind == 2)) < 3:
@@ -109,7 +113,11 @@ def _robust_std(values: np.ndarray) -> float:
 
 def vo_std_guess(vo_z: np.ndarray, wheel_x_at_vo: np.ndarray) -> float:
     """A start for the VO noise: the scatter of second differences of VO minus wheel
-    odometry at the VO times (a white error e gives std(second difference) = sqrt(6) e)."""
+    odometry at the VO times (a white error e gives std(second difference) = sqrt(6) e).
+
+    vo_z: VO along-track positions [m]; wheel_x_at_vo: wheel odometry at the same times [m].
+    Returns metres.
+    """
     r = vo_z - wheel_x_at_vo
     if r.size < 5:
         return 0.01
@@ -117,7 +125,8 @@ def vo_std_guess(vo_z: np.ndarray, wheel_x_at_vo: np.ndarray) -> float:
 
 
 def resolve(setting: float | str, guess: float) -> tuple[float, bool]:
-    """(value, free): a robot-file number, or the guess to be fitted for "auto"."""
+    """(value, free): a robot-file number `setting` [the level's unit], or for "auto" the
+    `guess` [the level's unit] to be fitted."""
     if setting == "auto":
         return float(guess), True
     return float(setting), False
@@ -170,8 +179,12 @@ def fuse(
     """Filter (or smooth) one log: levels resolved or fitted, then the whole log run.
 
     `force_n` is sum F_x_hat (ignored without the force model), `wheel_mps` the mean wheel
-    speed, `still` where both wheels are still; `vo_x_m` along-track, any frame (the first
-    pose used is the anchor). Arrays on the uniform fine grid; VO at its own times."""
+    speed, `still` where both wheels are still [bool]; `vo_x_m` along-track, any frame (the
+    first pose used is the anchor). Arrays on the uniform fine grid `time_s` of step `dt_s`,
+    from sample `start` on; VO at its own times `vo_time_s`, `vo_std_m` per pose 1-sigma or
+    None. `model`: the filter's fixed part; `settings`: the robot's `noise` section;
+    `smoothed`: run the RTS smoother; `filtered_too`: also return the filter's trajectory.
+    """
     n = time_s.size
     keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
     tune_s = TUNE_MIN_S

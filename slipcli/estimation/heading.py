@@ -37,12 +37,16 @@ class HeadingResult:
 def wheel_yaw_rate(
     v_l_mps: np.ndarray, v_r_mps: np.ndarray, track_width_m: float, factor: float
 ) -> np.ndarray:
-    """Omega_w = (V_w,r - V_w,l) / (chi W): yaw rate of wheels that roll without slip."""
+    """Omega_w = (V_w,r - V_w,l) / (chi W): yaw rate of wheels that roll without slip.
+
+    v_l_mps, v_r_mps: the wheels' surface speeds; track_width_m: W;
+    factor: chi, the effective track width over W [-].
+    """
     return (v_r_mps - v_l_mps) / (factor * track_width_m)
 
 
 def wrap(angle: np.ndarray | float) -> np.ndarray | float:
-    """An angle in [-pi, pi)."""
+    """An angle in [-pi, pi): `angle` [rad], a number or an array."""
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -156,6 +160,11 @@ def estimate_heading(
 
     Frame: with VO poses the first one sets the yaw (a diffuse prior, 10 rad^2); without, the
     start is yaw 0 (the start pose's frame).
+
+    dt_s: the time base's step; wheel_rate_rad_s: `wheel_yaw_rate` on it; settings: the
+    robot's `heading` section; gyro_rad_s: the gyro's yaw rate or None;
+    vo_index: the pose samples [index] and vo_yaw_rad their yaw, or None; smooth: add the
+    RTS backward pass.
     """
     rate = np.ascontiguousarray(wheel_rate_rad_s, dtype=float)
     a, ratio = settings.wheel_yaw_rate_noise_rad_per_sqrt_s, settings.wheel_yaw_rate_error_ratio

@@ -97,6 +97,9 @@ def error_map(
 
     Built by applying `iso_update` to unit errors in an ideal interval (true force balance,
     so only e_V and e_F drive dx); tests compare it with matrix (25) entry by entry.
+
+    interval_s: T1; mass_kg: M; gamma_1, gamma_2: the gains of eqs. (18)/(19) [-];
+    direction: s, +1 forward or -1 reversing; gain_interval_s: the F_dr gain's bound.
     """
     cols = []
     for e_v, e_f in ((1.0, 0.0), (0.0, 1.0)):

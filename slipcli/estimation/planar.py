@@ -51,7 +51,7 @@ class Planar:
 
 
 def gyro_on_grid(aligned: Aligned) -> np.ndarray | None:
-    """The IMU's yaw rate interpolated on the time base, or None without one."""
+    """The IMU's yaw rate interpolated on `aligned`'s time base [rad/s], or None without one."""
     imu = aligned.imu
     if imu is None:
         return None
@@ -62,7 +62,9 @@ def gyro_on_grid(aligned: Aligned) -> np.ndarray | None:
 
 
 def vo_in_span(vo: VoTrack | None, time_s: np.ndarray, k0: int) -> VoTrack | None:
-    """The VO poses inside the estimated span, or None with fewer than one."""
+    """The VO poses `vo` inside the estimated span time_s[k0:] (k0 the start sample), or None
+    with fewer than one.
+    """
     if vo is None:
         return None
     keep = (vo.time_s >= time_s[k0]) & (vo.time_s <= time_s[-1])
@@ -72,14 +74,18 @@ def vo_in_span(vo: VoTrack | None, time_s: np.ndarray, k0: int) -> VoTrack | Non
 
 
 def vo_index(vo: VoTrack, time_s: np.ndarray) -> np.ndarray:
-    """The first sample at or after each pose (the filters' update sample)."""
+    """The first sample of `time_s` at or after each pose of `vo` (the filters' update sample)."""
     return np.minimum(np.searchsorted(time_s, vo.time_s), time_s.size - 1).astype(np.int64)
 
 
 def dead_reckon(
     along_m: np.ndarray, yaw_rad: np.ndarray, x0_m: float = 0.0, y0_m: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
-    """x, y from the increments of a distance along the path and the heading (midpoint)."""
+    """x, y [m] from the increments of a distance along the path and the heading (midpoint).
+
+    along_m: the distance along the path; yaw_rad: the heading, on the same samples;
+    x0_m, y0_m: the start position.
+    """
     return _reckon(
         np.ascontiguousarray(along_m, dtype=float),
         np.ascontiguousarray(yaw_rad, dtype=float),
@@ -113,6 +119,9 @@ def vo_along_track(
     heading) and its path length s; VO's displacement D counts as s (D . d) / |d|^2, the
     projection on d scaled from chord to arc. Where |d| < MIN_CHORD_M (standing, turning in
     place) D is projected on the heading at the interval's middle.
+
+    vo: the poses; time_s: the time base; x_wo_m: wheel odometry and yaw_rad the heading on
+    it. Returns one along-track position per pose [m].
     """
     x, y = dead_reckon(x_wo_m, yaw_rad)
     px, py = np.interp(vo.time_s, time_s, x), np.interp(vo.time_s, time_s, y)
@@ -207,7 +216,12 @@ def correct_to_vo(
     smooth: bool,
 ) -> tuple[np.ndarray, np.ndarray]:
     """x, y corrected to the VO poses: causal, the latest pose's offset from that pose on
-    (the first pose's before it); smoothed, offsets interpolated in distance travelled."""
+    (the first pose's before it); smoothed, offsets interpolated in distance travelled.
+
+    vo: the poses; time_s: the time base; x, y: the dead-reckoned track on it [m]; yaw: its
+    heading [rad]; path_m: the distance travelled; robot: its `heading` section sets the
+    offsets' noise; smooth: smoothed (offline) rather than causal.
+    """
     h = robot.heading
     ox, oy = _offsets(vo, time_s, x, y, yaw, path_m, h.vo_position_noise_m, h.drift_ratio, smooth)
     if smooth:
@@ -233,7 +247,11 @@ def _hold_offsets(time_s, vo_time, ox, oy, x, y):
 def anchor_to(
     x: np.ndarray, y: np.ndarray, yaw: np.ndarray, k: float, pose: tuple[float, float, float]
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """A track moved rigidly so that its pose at (fractional) sample k is `pose`."""
+    """A track moved rigidly so that its pose at (fractional) sample k is `pose`.
+
+    x, y: the track [m]; yaw: its heading [rad]; k: the sample [index, fractional];
+    pose: (x [m], y [m], yaw [rad]).
+    """
     idx = np.arange(x.size)
     x0, y0, a0 = (float(np.interp(k, idx, v)) for v in (x, y, yaw))
     rot = pose[2] - a0
@@ -252,7 +270,11 @@ def heading_of(
     smooth: bool,
 ) -> HeadingResult:
     """The heading on the time base from the wheels' speeds, the gyro and (`fused_vo`) the
-    VO poses' yaw: causal, or smoothed (estimation.heading)."""
+    VO poses' yaw: causal, or smoothed (`smooth`, estimation.heading).
+
+    aligned: the log (gyro and VO); robot: track width and the `heading` section;
+    v_l_mps, v_r_mps: the wheels' surface speeds on aligned's time base.
+    """
     p = robot.plant
     rate = wheel_yaw_rate(v_l_mps, v_r_mps, p.track_width_m, p.track_width_factor)
     vo = vo_in_span(aligned.vo, aligned.time_s, 0) if fused_vo else None
@@ -282,6 +304,7 @@ def planar_layer(
     `fused_vo`: the method fuses VO (B, kalman, smoothed): heading and position corrected to
     the poses; A uses VO for nothing, so its pose is wheels (and gyro) only, in the start frame.
     `smooth`: the offline method (smoothed): the 2-D residuals are smoothed, not filtered.
+    aligned: the log; robot: its `heading` section; start_index: the estimator's first sample.
     """
     t = aligned.time_s
     yaw = heading.yaw_rad
@@ -294,7 +317,9 @@ def planar_layer(
 
 
 def wheel_yaw(aligned: Aligned, robot: Robot) -> np.ndarray:
-    """Wheel odometry's yaw: (r/G)(d theta_r - d theta_l) / (chi W) since the first sample."""
+    """Wheel odometry's yaw [rad]: (r/G)(d theta_r - d theta_l) / (chi W) since the first
+    sample of `aligned`, with r/G, chi and W from `robot`.
+    """
     p = robot.plant
     d = (aligned.angle_r_rad - aligned.angle_r_rad[0]) - (
         aligned.angle_l_rad - aligned.angle_l_rad[0]
@@ -306,7 +331,11 @@ def wheel_odometry_planar(
     aligned: Aligned, robot: Robot, x_wo_m: np.ndarray, anchor: VoTrack | None
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baseline: wheel odometry in 2-D (x_wo increments along the wheels' yaw), in the start
-    frame, or moved rigidly onto the first pose of `anchor` (VO frame)."""
+    frame, or moved rigidly onto the first pose of `anchor` (VO frame).
+
+    aligned: the log; robot: r/G and the track width; x_wo_m: wheel odometry on aligned's
+    time base. Returns x [m], y [m], yaw [rad].
+    """
     yaw = wheel_yaw(aligned, robot)
     x, y = dead_reckon(x_wo_m, yaw)
     if anchor is None or anchor.time_s.size == 0:
@@ -320,7 +349,11 @@ def vo_reset_planar(
     vo: VoTrack, time_s: np.ndarray, x_wo_m: np.ndarray, yaw_wo_rad: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baseline: wheel odometry (x_wo increments along the wheels' yaw) reset to the full VO
-    pose (x, y, yaw) at each pose; before the first pose, anchored to it."""
+    pose (x, y, yaw) at each pose; before the first pose, anchored to it.
+
+    vo: the poses; time_s: the time base; x_wo_m: wheel odometry on it; yaw_wo_rad: the
+    wheels' yaw (`wheel_yaw`). Returns x [m], y [m], yaw [rad].
+    """
     yaw_wo = yaw_wo_rad
     x_dr, y_dr = dead_reckon(x_wo_m, yaw_wo)
     idx = np.arange(time_s.size)

@@ -42,7 +42,11 @@ ACCELERATION, DECELERATION, UNSET = 1, -1, 0
 
 def slip_at(v_w: float, v: float, epsilon: float) -> float:
     """Eq. (4) for one sample, sign-symmetric: positive when the wheel outruns the body;
-    the direction is that of V, else of V_w when the body is still."""
+    the direction is that of V, else of V_w when the body is still.
+
+    v_w: the wheel's surface speed V_w [m/s]; v: the body speed V [m/s]; epsilon: the
+    smallest denominator [m/s]. Returns lambda [-].
+    """
     if v > 0:
         direction = 1.0
     elif v < 0:
@@ -100,7 +104,9 @@ def _observer_update(
 
 
 def integrate_reference(p: MotionProblem) -> MotionResult:
-    """Literal per-sample loop over the paper's discrete equations (slow; for tests)."""
+    """Literal per-sample loop over the paper's discrete equations (slow; for tests), on the
+    problem `p` (sre.MotionProblem).
+    """
     inputs = (p.omega_l_rad_s, p.omega_r_rad_s, p.omega_dot_l_rad_s2, p.omega_dot_r_rad_s2)
     if any(a is None for a in inputs):
         raise ValueError("integrate_reference needs the reference observer's omega, omega_dot")

@@ -76,7 +76,7 @@ class Estimate:
 
 
 def default_method(aligned: Aligned) -> Method:
-    """B when the log has VO poses, else A."""
+    """B when the log `aligned` has VO poses, else A."""
     return Method.B if aligned.vo is not None and aligned.vo.time_s.size >= 2 else Method.A
 
 
@@ -103,10 +103,11 @@ def _start(v_wo0: float, v_wo: np.ndarray, robot: Robot, source: str) -> tuple[i
 def observe(
     aligned: Aligned, robot: Robot, *, reference: bool = False
 ) -> tuple[WheelSignals, WheelSignals]:
-    """The driving force observer (Fig. 4) on both wheels, on two threads.
+    """The driving force observer (Fig. 4) on both wheels of `aligned`, on two threads.
 
     The still threshold comes from the encoder's resolution (dfo.still_speed_mps), the
-    creep band from the robot file's plant.coulomb_creep_rad_s.
+    creep band from the robot file's plant.coulomb_creep_rad_s. `reference` runs the
+    literal per-sample loop instead of the compiled one.
     """
     observer = driving_force_reference if reference else driving_force
     dt, tau = aligned.dt_s, aligned.filter_tau_s
@@ -133,7 +134,9 @@ def observe(
 def wheel_odometry(
     aligned: Aligned, left: WheelSignals, right: WheelSignals
 ) -> tuple[np.ndarray, np.ndarray]:
-    """(v_wo, x_wo): the mean wheel speed and (r/G) times the mean angle change, eq. (3)."""
+    """(v_wo, x_wo): the mean wheel speed [m/s] and (r/G) times the mean angle change [m],
+    eq. (3), on `aligned`'s time base from the observer's `left` and `right` wheels.
+    """
     v_wo = left.wheel_speed_mps + right.wheel_speed_mps
     v_wo *= 0.5
     x_wo = aligned.angle_l_rad + aligned.angle_r_rad
@@ -159,7 +162,11 @@ def build_problem(
 ) -> MotionProblem:
     """Set up the integration from the observer's outputs (run here unless given); B's VO
     along the path uses `heading` (the causal one of estimation.planar, made here unless
-    given)."""
+    given).
+
+    aligned: the log; robot: plant and estimator settings; method: A or B (B adds the VO
+    poses); wheels: the observer's (left, right) outputs, or None to run it here.
+    """
     plant, est = robot.plant, robot.estimator
     left, right = observe(aligned, robot) if wheels is None else wheels
     c = plant.r_over_g_m
@@ -234,7 +241,8 @@ def build_problem(
 def estimate(
     aligned: Aligned, robot: Robot, method: Method | None = None, *, reference: bool = False
 ) -> Estimate:
-    """Run Estimation A or B (default: B when the log has VO).
+    """Run Estimation A, B, kalman or smoothed on the log `aligned` with `robot`'s settings
+    (`method` None: B when the log has VO, else A).
 
     `reference` runs the literal per-sample loops of the observer and the integrator (slow).
     """

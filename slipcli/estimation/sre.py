@@ -113,7 +113,11 @@ class MotionResult:
 
 def slip_ratio(v_w: np.ndarray, v: np.ndarray, epsilon: float) -> np.ndarray:
     """Eq. (4) per sample (compiled), sign-symmetric for reversing: positive when the wheel
-    outruns the body. The direction is that of V, else of V_w when the body is still."""
+    outruns the body. The direction is that of V, else of V_w when the body is still.
+
+    v_w: the wheel's surface speed V_w [m/s]; v: the body speed V [m/s]; epsilon: the
+    smallest denominator [m/s]. Returns lambda [-].
+    """
     out = np.empty(v.size)
     _slip_ratio(
         np.ascontiguousarray(v_w, dtype=float),
@@ -137,7 +141,7 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
 
     Eqs. (6)/(7) and (11)/(12) are eq. (2) rewritten through (4) (NOTES.md), so the kernel
     steps the velocity form by the implicit trapezoid (16) for V_hat, (17) for x_hat, with
-    the rest rules and VO updates of the module docstring.
+    the rest rules and VO updates of the module docstring; `p` holds the problem.
     """
     n, n_vo = p.n, p.vo_index.size
     v_out, x_out, fdr_out = np.empty(n), np.empty(n), np.empty(n)
