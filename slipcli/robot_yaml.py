@@ -35,6 +35,9 @@ class RobotLoader(yaml.SafeLoader):
     depth = 0
 
     def compose_node(self, parent: Any, index: Any) -> Any:
+        """yaml's compose_node (`parent`, `index` as there), refusing anchors, aliases and
+        nesting deeper than MAX_DEPTH.
+        """
         event = self.peek_event()
         if isinstance(event, yaml.AliasEvent) or getattr(event, "anchor", None) is not None:
             problem = "anchors and aliases (& and *) are not allowed in a robot file"
@@ -61,7 +64,7 @@ Repeats = list[tuple[KeyPath, int]]
 
 
 def load_text(text: str) -> tuple[Any, Lines, Repeats]:
-    """Parse once: the document, each key path's 1-based line, and repeated keys."""
+    """Parse `text` once: the document, each key path's 1-based line, and repeated keys."""
     loader = RobotLoader(text)
     try:
         root = loader.get_single_node()
@@ -87,12 +90,12 @@ def load_text(text: str) -> tuple[Any, Lines, Repeats]:
 
 
 def key_lines(text: str) -> tuple[Lines, Repeats]:
-    """Each key path's 1-based line, and the repeats of a key within one mapping."""
+    """Each key path's 1-based line in `text`, and the repeats of a key within one mapping."""
     return load_text(text)[1:]
 
 
 def by_line(problems: list[str], source: str) -> list[str]:
-    """Problems in file order (`source:LINE: ...`); those without a line first."""
+    """`problems` in file order (`source:LINE: ...`); those without a line first."""
 
     def line(problem: str) -> int:
         number = problem[len(source) + 1 :].split(":", 1)[0]
@@ -102,7 +105,7 @@ def by_line(problems: list[str], source: str) -> list[str]:
 
 
 def read_robot_yaml(path: Path) -> tuple[Any, dict[KeyPath, int], list[str]]:
-    """A robot file's data, its key lines, and one problem per key given twice.
+    """The robot file at `path`: its data, its key lines, and one problem per key given twice.
 
     Every failure to read or parse is a ConfigError naming the file (and line).
     """

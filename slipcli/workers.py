@@ -66,12 +66,15 @@ def run_local(
     failed: Failed,
     progress: Callable[[int], None] = lambda _: None,
 ) -> list[Result]:
-    """`fn(task)` for every task in at most `workers` processes at once; results in order.
+    """`fn(task)` for every task of `tasks` in at most `workers` processes at once; results in
+    order.
 
     A worker runs one task at a time and keeps its warm caches for the next (a fresh
     process per run made a batch about 30 % slower: matplotlib and numba first calls); one
     that dies or overruns `timeout_s` is killed, its task becomes `failed(task, why)`, and a
-    fresh worker takes its place. `fn` must not raise (a raise is reported like a death)."""
+    fresh worker takes its place. `fn` must not raise (a raise is reported like a death).
+    `progress(done)` is called as results come in.
+    """
     context = multiprocessing.get_context("fork")
     results: list[Result | None] = [None] * len(tasks)
     waiting = deque(range(len(tasks)))
@@ -170,8 +173,11 @@ def run_dask(
     failed: Failed,
     progress: Callable[[int], None] = lambda _: None,
 ) -> list[Result]:
-    """The same on a Dask cluster. Its time limit counts from when the batch starts
-    waiting for that task (Dask does not say when a task started)."""
+    """The same as `run_local` on the Dask cluster of `client`: `fn(task)` for every task of
+    `tasks`, `failed(task, why)` for one that fails or overruns `timeout_s`, `progress(done)`
+    as results come in. Its time limit counts from when the batch starts waiting for that
+    task (Dask does not say when a task started).
+    """
     futures = client.map(fn, list(tasks), pure=False)
     results = []
     try:

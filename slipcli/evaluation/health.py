@@ -61,6 +61,7 @@ class Health:
         return "ok" if not bad else "implausible: " + ", ".join(bad)
 
     def to_dict(self) -> dict[str, Any]:
+        """The check as report.json's `health` block: ok, flags, figures."""
         return {"ok": self.ok, "flags": dict(self.flags), "figures": dict(self.figures)}
 
 
@@ -76,7 +77,9 @@ def _share(condition: np.ndarray, within: np.ndarray) -> float:
 
 
 def check_health(estimate: Estimate, aligned: Aligned, robot: Robot) -> Health:
-    """Check `estimate` against the wheels, friction, F_dr's range, VO and truth."""
+    """Check `estimate` against the wheels, friction, F_dr's range, VO and truth of the log
+    `aligned`, with `robot`'s plant (mass, r/G, Coulomb friction).
+    """
     source = aligned.source
     mass_kg = robot.plant.mass_kg
     weight_n = mass_kg * STANDARD_GRAVITY

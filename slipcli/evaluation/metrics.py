@@ -47,7 +47,10 @@ class Scored:
 def baseline_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[Scored]:
     """The VO baselines (vo_reset, wheel_kf, wheel_rts) on the estimate's time base, from the
     same wheel speeds and the same fused VO poses (those inside the estimated span), with the
-    robot's `noise` settings; none without VO. Plain wheel odometry comes with the estimate."""
+    robot's `noise` settings; none without VO. Plain wheel odometry comes with the estimate.
+
+    est: the estimate; aligned: its log (the fused VO poses); robot: the `noise` section.
+    """
     vo, t = aligned.vo, est.time_s
     if vo is None:
         return []
@@ -63,7 +66,10 @@ def baseline_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[Score
 
 
 def error_stats(error: np.ndarray, unit: str = "m") -> dict[str, float]:
-    """evo's statistics of |error| (rmse, mean, median, std, min, max), in `unit`."""
+    """evo's statistics of |error| (rmse, mean, median, std, min, max), in `unit`.
+
+    error: the signed errors [unit, m by default].
+    """
     if error.size == 0:
         return {
             f"{k}_{unit}": float("nan") for k in ("rmse", "mean", "median", "std", "min", "max")
@@ -80,7 +86,9 @@ def error_stats(error: np.ndarray, unit: str = "m") -> dict[str, float]:
 
 
 def position_stats(error_m: np.ndarray, distance_m: float) -> dict[str, float]:
-    """`error_stats` plus the signed final error and the final drift in % of distance."""
+    """`error_stats` of the position errors error_m, plus the signed final error and the final
+    drift in % of distance_m, the distance travelled.
+    """
     out = error_stats(error_m, "m")
     final = float(error_m[-1]) if error_m.size else float("nan")
     out["final_error_m"] = final
@@ -91,7 +99,7 @@ def position_stats(error_m: np.ndarray, distance_m: float) -> dict[str, float]:
 def split_vo(vo: VoTrack | None, every: int | None) -> tuple[VoTrack | None, VoTrack | None]:
     """(fused, withheld): every `every`-th pose (the 1st pose is never withheld) is withheld.
 
-    With `every` None or the log without VO, all poses are fused and none withheld.
+    With `every` None or the log without VO (`vo` None), all poses are fused and none withheld.
     """
     if vo is None or not every:
         return vo, None
@@ -106,7 +114,8 @@ def split_vo(vo: VoTrack | None, every: int | None) -> tuple[VoTrack | None, VoT
 
 
 def truth_on_grid(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]:
-    """Truth signals interpolated onto the estimate's time base (only those present).
+    """Truth signals of the log `aligned` interpolated onto the estimate `est`'s time base
+    (only those present).
 
     Truth position is shifted to start where wheel odometry starts (the estimate's frame).
     """
@@ -144,7 +153,8 @@ def _distance_m(est: Estimate, truth: dict[str, np.ndarray], dt_s: float) -> flo
 
 
 def vo_interval_errors(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray]:
-    """Drift between consecutive (fused) VO poses, for the estimate and for wheel odometry.
+    """Drift between consecutive (fused) VO poses of the log `aligned`, for the estimate `est`
+    and for wheel odometry.
 
     For Estimation B that is the observer's innovation (x_hat - x_VO before each reset);
     for A and wheel odometry, the change in position over each interval minus VO's. Only
@@ -181,6 +191,9 @@ def holdout_errors(
     along the path the way the longitudinal methods see VO (`Estimate.vo_along_m`: projected
     on the first pose's direction for a straight log, along the estimated heading when the
     estimate is planar); without `est`, on the first pose's direction.
+
+    track_x_m: the track on the time base time_s; fused, withheld: the VO poses (split_vo).
+    Returns one error per withheld pose [m].
     """
     poses = VoTrack(
         *(np.concatenate([a[:1], b]) for a, b in (
@@ -215,7 +228,8 @@ def compute_metrics(
 ) -> dict[str, Any]:
     """The report's numbers for every track: position, velocity and slip errors; F_dr; VO.
 
-    `aligned` carries the VO poses that were fused; `withheld` the ones kept for scoring.
+    `aligned` carries the VO poses that were fused; `withheld` the ones kept for scoring;
+    est: the estimate; baselines: the VO baselines to score beside it (`baseline_tracks`).
     """
     truth = truth_on_grid(est, aligned)
     t = est.time_s

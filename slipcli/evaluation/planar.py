@@ -37,7 +37,9 @@ class PlanarScored:
 
 
 def planar_truth(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray] | None:
-    """Truth x, y, yaw on the time base in the estimate's frame; None without planar truth."""
+    """Truth x, y, yaw of the log `aligned` on the time base in the estimate `est`'s frame;
+    None without planar truth.
+    """
     truth = aligned.truth
     if truth is None or truth.x_m is None or truth.y_m is None or truth.yaw_rad is None:
         return None
@@ -57,7 +59,9 @@ def planar_truth(est: Estimate, aligned: Aligned) -> dict[str, np.ndarray] | Non
 
 
 def planar_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[PlanarScored]:
-    """The estimate, plain wheel odometry and (with VO) wheel odometry reset at each pose."""
+    """The estimate `est`, plain wheel odometry and (with VO) wheel odometry reset at each
+    pose, from the log `aligned` and `robot`'s plant (track width, r/G).
+    """
     pl = est.planar
     vo = vo_in_span(aligned.vo, est.time_s, est.start_index)
     anchor = vo if est.method.value != "A" else None
@@ -73,7 +77,9 @@ def planar_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> list[PlanarS
 
 
 def planar_errors(track: PlanarScored, truth: dict[str, np.ndarray]) -> dict[str, Any]:
-    """Position (|p - p_true|, evo APE translation), heading, along- and cross-track stats."""
+    """Position (|p - p_true|, evo APE translation), heading, along- and cross-track stats
+    of `track` against `truth` (`planar_truth`: x, y [m], yaw [rad]).
+    """
     ex, ey = track.x_m - truth["x_m"], track.y_m - truth["y_m"]
     c, s = np.cos(truth["yaw_rad"]), np.sin(truth["yaw_rad"])
     return {
@@ -85,7 +91,9 @@ def planar_errors(track: PlanarScored, truth: dict[str, np.ndarray]) -> dict[str
 
 
 def planar_metrics(est: Estimate, aligned: Aligned, robot: Robot) -> dict[str, Any] | None:
-    """The report's `planar` block, or None without a planar track or a planar truth."""
+    """The report's `planar` block for the estimate `est` of the log `aligned` with `robot`,
+    or None without a planar track or a planar truth.
+    """
     if est.planar is None:
         return None
     truth = planar_truth(est, aligned)

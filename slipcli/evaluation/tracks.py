@@ -26,7 +26,11 @@ def continuous(values: np.ndarray, time_s: np.ndarray, est: Estimate) -> np.ndar
     long as the one before it), so it reaches B's corrected track just before the next
     reset. It uses no VO pose before its time (only when the next one comes), so it is never
     better informed than B; the reset is a correction event, not motion. Other methods:
-    unchanged."""
+    unchanged.
+
+    values: the track [m] on the time base time_s; est: the estimate (its method and VO
+    updates).
+    """
     if est.method.value != "B" or est.update_time_s.size == 0:
         return values
     index = np.searchsorted(time_s, est.update_time_s)
@@ -53,7 +57,10 @@ Track = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # time_s, x_m, y_
 def along_tracks(est: Estimate, aligned: Aligned, baselines: list[Scored]) -> dict[str, Track]:
     """Every track the report's `position` block scores, as distance along the path on the
     x axis: estimate (`continuous`), wheel odometry, `baselines` (metrics.baseline_tracks),
-    the VO poses (along the path as the methods see them) and the truth."""
+    the VO poses (along the path as the methods see them) and the truth.
+
+    est: the estimate; aligned: its log (VO and truth).
+    """
     t = est.time_s
     zeros = np.zeros(t.size)
     tracks: dict[str, Track] = {
@@ -74,7 +81,10 @@ def along_tracks(est: Estimate, aligned: Aligned, baselines: list[Scored]) -> di
 
 def planar_tum_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> dict[str, Track]:
     """The tracks the report's `planar` block scores, as 2-D poses in its frame: estimate
-    (`continuous`), wheel odometry, vo_reset; the VO poses; the planar truth (if any)."""
+    (`continuous`), wheel odometry, vo_reset; the VO poses; the planar truth (if any).
+
+    est: the estimate; aligned: its log; robot: the plant (track width, r/G).
+    """
     t = est.time_s
     tracks: dict[str, Track] = {}
     for tr in planar_tracks(est, aligned, robot):
@@ -92,7 +102,9 @@ def planar_tum_tracks(est: Estimate, aligned: Aligned, robot: Robot) -> dict[str
 
 
 def tum_position_rmse(tracks: dict[str, Track], name: str = "estimate") -> float | None:
-    """The rmse of |p - p_truth| of one track (what `evo_ape tum truth.tum NAME.tum` gives)."""
+    """The rmse of |p - p_truth| [m] of the track `name` of `tracks` (what
+    `evo_ape tum truth.tum NAME.tum` gives); None without a truth track.
+    """
     if "truth" not in tracks or name not in tracks:
         return None
     _, x, y, _ = tracks[name]
@@ -112,7 +124,10 @@ def tum_block(
     planar: dict[str, Track] | None,
 ) -> dict[str, Any]:
     """report.json `tum`: which track --tum / --tum-all hold for the estimate, in which space,
-    and that track's position rmse against truth (what evo_ape gives on the files)."""
+    and that track's position rmse against truth (what evo_ape gives on the files).
+
+    est: the estimate; along: `along_tracks`; planar: `planar_tum_tracks`, or None.
+    """
     jumps = est.method.value == "B" and est.update_time_s.size > 0
     block: dict[str, Any] = {
         "estimate_track": CONTINUOUS_NOTE if jumps else "the estimate as reported",

@@ -58,7 +58,9 @@ UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
 
 
 def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
-    """`robot` with the values of `params` (fdr_n, speed_coeff_ns_per_m, torque_scale)."""
+    """`robot` with the values of `params` (fdr_n [N], speed_coeff_ns_per_m [N s/m],
+    torque_scale [-]).
+    """
     plant = robot.plant
     plant = dataclasses.replace(
         plant,
@@ -135,7 +137,11 @@ class RunProblem:
         return float(np.percentile(speed, 99)) if speed.size else 0.0
 
     def residual(self, params: dict[str, float], outcome=None) -> np.ndarray:
-        """Estimate minus reference at each point (drift: x_hat - x_VO before each update)."""
+        """Estimate minus reference at each point (drift: x_hat - x_VO before each update) [m].
+
+        params: the parameters to estimate with [their units, `robot_with`]; outcome: an
+        estimate already made with them, or None to make it.
+        """
         out = self.run(params) if outcome is None else outcome
         if self.kind == "drift":
             return np.asarray(out.update_dx_m, dtype=float)
@@ -155,7 +161,9 @@ def prepare(
     """Observer once, and the reference points (truth if present, else VO; or as asked).
 
     Against VO, a method that fuses VO (B) is judged by its drift over each VO interval, the
-    others by their displacement from the first pose (VO's frame is its own)."""
+    others by their displacement from the first pose (VO's frame is its own).
+    name: the run's name in the report; aligned: its log; robot: the starting robot.
+    """
     method = Method(method)
     if method not in ESTIMATORS:
         raise ConfigError(
@@ -322,7 +330,8 @@ def _label(name: str, value: float) -> str:
 
 def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fit:
     """Fit `names` (fdr_n first; then speed_coeff_ns_per_m and/or torque_scale) to all
-    runs together, from `start` (the robot file's values)."""
+    runs together, from `start` (the robot file's values [N, N s/m, -] in `names`' order).
+    """
     start = np.asarray(start, dtype=float)
     search = _Search(runs, names, start)
     start_value = search.objective(start)
@@ -451,7 +460,9 @@ def error_surface(runs: list[RunProblem], result: Fit, points: int = 11):
     """RMSE (all runs) around the optimum, for the plot: over F_dr (a) alone, or over F_dr
     and the second fitted parameter (torque_scale if fitted), the others at the fit.
 
-    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x]."""
+    result: the fit; points: grid points per axis.
+    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x].
+    """
     search = _Search(runs, result.names, result.params)
     p = result.params
 

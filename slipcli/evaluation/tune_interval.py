@@ -22,12 +22,17 @@ FLOORS = {"fdr_n": 0.05, "speed_coeff_ns_per_m": 0.2, "torque_scale": 1e-3}
 
 
 def steps_for(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:
-    """Finite-difference steps: 2 % of each value (at least 0.05 N, 0.2 N s/m)."""
+    """Finite-difference steps: 2 % of each value of `p` [N, N s/m, -] (at least 0.05 N,
+    0.2 N s/m) for the parameters `names`.
+    """
     return np.array([max(0.02 * abs(v), FLOORS[n]) for n, v in zip(names, p, strict=True)])
 
 
 def jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """d residual / d parameter by central differences (one side at a zero bound)."""
+    """d residual / d parameter of `run` by central differences (one side at a zero bound),
+    at the values `p` [N, N s/m, -] of the parameters `names`, with the steps `steps`
+    [same units] (`steps_for`).
+    """
     cols = []
     for i, h in enumerate(steps):
         up, down = p.copy(), p.copy()
@@ -68,7 +73,8 @@ def _innovations(run: RunProblem, r: np.ndarray, jac: np.ndarray) -> tuple[np.nd
 
 
 def covariance(runs: list[RunProblem], names, p: np.ndarray):
-    """(covariance, its degrees of freedom, correlation, each run's Jacobian).
+    """(covariance, its degrees of freedom, correlation, each run's Jacobian) of the
+    parameters `names` at the fit `p` [N, N s/m, -].
 
     The innovations d of all runs are regressed on those of the Jacobian, d = D J beta + e:
     beta is what the local force balance says is left to correct, and its OLS covariance

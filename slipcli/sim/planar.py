@@ -38,10 +38,12 @@ class PlanarScenario:
     skid: bool = False  # skid-steer: lateral skid moment and turning resistance
 
     def refs(self) -> tuple[Callable, Callable]:
+        """(speed reference [m/s], yaw rate reference [rad/s]) as functions of time [s]."""
         k = np.array(self.knots)
         return (lambda t: np.interp(t, k[:, 0], k[:, 1]), lambda t: np.interp(t, k[:, 0], k[:, 2]))
 
     def speed_ref(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The speed reference [m/s] as a function of time [s]."""
         return self.refs()[0]
 
 
@@ -107,6 +109,7 @@ def _skid_turns(seed: int) -> PlanarScenario:
 
 
 def planar_scenario(name: str, seed: int = 0) -> PlanarScenario:
+    """The planar scenario `name` (figure8, square, skid_turns); `seed` varies the random ones."""
     if name == "figure8":
         return _figure8(seed)
     if name == "square":
@@ -186,10 +189,12 @@ def _run(p, torque_limit, kp, ki, omega_ref, fdr_base, normal, log_dt, substeps)
 
 
 def simulate_planar(cfg: SimConfig, sc: PlanarScenario, body: Body | None = None) -> dict:
-    """Run the planar plant on a scenario; log columns (canonical names) with truth.
+    """Run the planar plant on the scenario `sc`; log columns (canonical names) with truth.
 
     `cfg` gives the plant, terrain, F_dr, VO and encoder settings as for the straight plant
-    (its speed reference is not used: the scenario's speed and yaw rate are).
+    (its speed reference is not used: the scenario's speed and yaw rate are); `body` the
+    yaw inertia, track width and skidding (None: SKID_STEER for a skid scenario, else
+    DIFF_DRIVE).
     """
     body = body or (SKID_STEER if sc.skid else DIFF_DRIVE)
     pl, terr = cfg.plant, cfg.terrain

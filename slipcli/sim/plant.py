@@ -68,7 +68,8 @@ PROGRESS_EVERY = 5000  # samples between progress calls
 def simulate(
     cfg: SimConfig, progress: Callable[[int, int], None] | None = None
 ) -> dict[str, np.ndarray]:
-    """Run the plant; returns log columns (canonical names) including truth columns.
+    """Run the plant configured by `cfg`; returns log columns (canonical names) including
+    truth columns.
 
     `progress(done, total)`, if given, is called every PROGRESS_EVERY samples and at the end.
     """

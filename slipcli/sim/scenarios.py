@@ -21,6 +21,7 @@ class Scenario:
     knots: tuple[tuple[float, float], ...]  # (time s, wheel speed m/s), piecewise linear
 
     def speed_ref(self) -> Callable[[np.ndarray], np.ndarray]:
+        """The speed reference [m/s] as a function of time [s]: the knots, linearly interpolated."""
         times = np.array([k[0] for k in self.knots])
         speeds = np.array([k[1] for k in self.knots])
         return lambda t: np.interp(t, times, speeds)
@@ -73,7 +74,9 @@ def _long(seed: int, duration_s: float) -> Scenario:
 def scenario(
     name: str, seed: int = 0, duration_s: float | None = None
 ) -> Scenario | PlanarScenario:
-    """The scenario called `name`; `duration_s` applies to `long` (default 300 s)."""
+    """The scenario called `name`; `duration_s` applies to `long` (default 300 s), `seed` to
+    the random profiles.
+    """
     if name == "paper":
         return _paper()
     if name == "stop_and_go":
