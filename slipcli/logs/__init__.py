@@ -17,12 +17,13 @@ SUPPORTED = (*TABLE_SUFFIXES, ".mcap", ".db3", ".bag")
 
 
 def is_bag_dir(path: Path) -> bool:
-    """A ROS 2 bag: a folder with metadata.yaml."""
+    """Whether `path` is a ROS 2 bag: a folder with metadata.yaml."""
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
 def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> Log:
-    """Read any supported log; every failure is a LogFormatError naming the file.
+    """Read any supported log at `path`, mapped onto slipcli's inputs by `robot`; every
+    failure is a LogFormatError naming the file.
 
     `options.skip_damaged`: read past damaged MCAP chunks (with a warning) instead of failing.
     ROS 1 `.bag` files and ROS 2 sqlite3 bags (`.db3`, or a folder) are read with rosbags.

@@ -93,6 +93,9 @@ class Rates:
     auto: tuple[str, ...]  # the keys that were `auto`
 
     def note(self, source: str, median_step_s: float) -> str:
+        """The warning line naming the auto settings picked for the log `source`, whose median
+        sample period is median_step_s.
+        """
         picked = ", ".join(f"{k} = {getattr(self, k):.3g} s" for k in self.auto)
         return (
             f"{source}: log at {1 / median_step_s:.3g} Hz (median): auto estimator settings"
@@ -101,8 +104,10 @@ class Rates:
 
 
 def choose_rates(median_step_s: float, robot: Robot) -> Rates:
-    """Resolve `auto` in estimator.sample_time_s / filter_tau_s / max_gap_s from the log's
-    median sample period. A 1 kHz log gets the paper's tau = 10 ms and T_2 = 1 ms."""
+    """Resolve `auto` in estimator.sample_time_s / filter_tau_s / max_gap_s of `robot` from
+    the log's median sample period median_step_s. A 1 kHz log gets the paper's tau = 10 ms
+    and T_2 = 1 ms.
+    """
     est = robot.estimator
     auto = tuple(
         k for k in ("sample_time_s", "filter_tau_s", "max_gap_s") if getattr(est, k) == "auto"
@@ -120,7 +125,9 @@ def choose_rates(median_step_s: float, robot: Robot) -> Rates:
 
 
 def align(log: Log, robot: Robot) -> Aligned:
-    """Resample `log` onto a uniform grid of `estimator.sample_time_s` (auto: see choose_rates)."""
+    """Resample `log` onto a uniform grid of `estimator.sample_time_s` (auto: see choose_rates),
+    with `robot`'s estimator settings (rates, max_gap_s).
+    """
     t = log.time_s
     steps = np.diff(t)
     median_step = float(np.median(steps))

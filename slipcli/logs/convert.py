@@ -23,6 +23,7 @@ def relative_time(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int]:
 
     The difference is taken before converting, in integers when the column is integer, so
     epoch stamps in ns keep their full precision.
+    raw: the time column as logged [unit]; unit: its unit (s, ms, us or ns).
     """
     if raw.size == 0:
         return raw.astype(float), 0
@@ -36,7 +37,9 @@ def relative_time(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int]:
 
 
 def check_time(time_s: np.ndarray, source: str, what: str = "time") -> None:
-    """Refuse decreasing or repeated time stamps, naming the first offending sample."""
+    """Refuse decreasing or repeated time stamps in `time_s`, naming the first offending
+    sample of the log `source` and the column (`what`).
+    """
     if time_s.size < 2:
         raise LogFormatError(f"{source}: only {time_s.size} sample(s); need at least 2")
     steps = np.diff(time_s)
@@ -82,7 +85,7 @@ def update_rows(raw: np.ndarray) -> tuple[np.ndarray, int]:
     put at times (at rest, or quantized like the Husky's wheel speeds) also changes on
     consecutive rows, and is not held. A run longer than L is a value that really stayed, so
     the row L before the run's end is an update too (the change seen at the run's end
-    happened within the last L rows).
+    happened within the last L rows). raw: the signal as logged [its own unit].
     """
     n = raw.size
     if n < 3:
@@ -109,7 +112,11 @@ def _at_updates(values: np.ndarray, rows: np.ndarray, time_s: np.ndarray) -> np.
 
 
 def motor_angle_rad(raw: np.ndarray, time_s: np.ndarray, robot: Robot) -> np.ndarray:
-    """Encoder reading -> cumulative motor-side angle, unwrapped, between its real updates."""
+    """Encoder reading -> cumulative motor-side angle, unwrapped, between its real updates.
+
+    raw: the encoder column [robot.log.encoder_input's unit]; time_s: its stamps; robot:
+    the log mapping (input, side, counts per turn) and the gear ratio.
+    """
     m = robot.log
     rows, _ = update_rows(raw)
     if m.encoder_input in ("velocity_rad_s", "velocity_mps"):
@@ -133,8 +140,9 @@ POWER_MIN_SPEED_MPS = 0.05
 
 
 def direction(omega_rad_s: np.ndarray) -> np.ndarray:
-    """+1 / -1 by the sign of the motor speed; at rest, the direction of the next motion
-    (current flows before a wheel moves), else of the last one; +1 if it never moves."""
+    """+1 / -1 by the sign of the motor speed omega_rad_s; at rest, the direction of the next
+    motion (current flows before a wheel moves), else of the last one; +1 if it never moves.
+    """
     sign = np.sign(omega_rad_s)
     moving = np.flatnonzero(sign != 0)
     if moving.size == 0:
@@ -151,8 +159,10 @@ def motor_torque_nm(
 ) -> np.ndarray:
     """Torque, current or power reading -> motor-side torque.
 
-    `omega_rad_s` (the motor speed of the wheel it drives) signs unsigned current and the
-    no-load current, and divides power; `voltage_v` multiplies the current for power.
+    raw: the reading [robot.log.torque_input's unit]; robot: the log mapping (input, side,
+    k_t) and the gear ratio. `omega_rad_s` (the motor speed of the wheel it drives) signs
+    unsigned current and the no-load current, and divides power; `voltage_v` multiplies the
+    current for power.
     """
     m = robot.log
     if m.torque_input == "torque":
@@ -184,7 +194,9 @@ def _names(columns: str | tuple[str, ...]) -> tuple[str, ...]:
 
 
 def signal_columns(robot: Robot) -> dict[str, tuple[str, ...]]:
-    """Torque and encoder columns per input: per side, or the one motor's (drive: single)."""
+    """Torque and encoder columns per input of `robot`'s log mapping: per side, or the one
+    motor's (drive: single).
+    """
     m = robot.log
     if m.drive == "single":
         return {"torque": (m.motor_torque,), "encoder": (m.motor_encoder,)}
@@ -197,7 +209,9 @@ def signal_columns(robot: Robot) -> dict[str, tuple[str, ...]]:
 
 
 def required_columns(robot: Robot) -> list[str]:
-    """The time column first, then every torque/encoder column (and voltage for power)."""
+    """The time column first, then every torque/encoder column (and voltage for power) of
+    `robot`'s log mapping.
+    """
     m = robot.log
     out = [m.time]
     for names in signal_columns(robot).values():
@@ -208,6 +222,7 @@ def required_columns(robot: Robot) -> list[str]:
 
 
 def optional_columns(robot: Robot) -> list[str]:
+    """The columns of `robot`'s log mapping a log may lack: VO, truth, IMU."""
     m = robot.log
     return [
         m.vo_x,
@@ -245,7 +260,10 @@ def signal_rates(
     time_s: np.ndarray, named: dict[str, np.ndarray]
 ) -> dict[str, dict[str, float | bool]]:
     """Each signal's row rate, effective update rate (rows per real update, see update_rows)
-    and how often its value changes (a quantized or steady signal changes rarely, not held)."""
+    and how often its value changes (a quantized or steady signal changes rarely, not held).
+
+    time_s: the rows' stamps; named: each signal's values by its column name [own units].
+    """
     span_s = float(time_s[-1] - time_s[0])
     rows_hz = 1.0 / float(np.median(np.diff(time_s)))
     out: dict[str, dict[str, float | bool]] = {}
@@ -291,6 +309,9 @@ def log_from_arrays(
     None means one motor driving every wheel (drive: single): its torque is split evenly over
     the two sides, both of which see its encoder, so that eq. (2)'s sum of F_x is the motor's
     whole force. `time_s` counts from the first sample (`start_ns`).
+    source: the log's name in messages; vo, truth, imu: the optional tracks (None: absent);
+    warnings: the reader's warnings so far; voltage_v: the supply voltage (power input);
+    signals: `signal_rates` of the inputs, or None.
     """
     _check_magnitude(time_s, _LIMITS["time"], source, "time [s]")
     check_time(time_s, source)
@@ -342,6 +363,9 @@ def imu_track(
 
     A standing robot's forward specific force is bias plus g sin(pitch): both go into the bias,
     so on level ground what is left is dV/dt; on a slope that changes, it is not (no attitude).
+    time_s: the rows' stamps; accel: forward specific force [m/s^2] or None; gyro: yaw rate
+    [rad/s] or None; wheel_speed_mps: the mean wheel speed on the same rows; source: the
+    log's name in messages; warnings: appended to.
     """
     if accel is None and gyro is None:
         return None
@@ -367,6 +391,7 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     """Assemble a Log from float columns named as in `robot.log` (optional ones may be absent).
 
     Required columns must be present and finite (readers check and say where they are not).
+    source: the log's name in messages; columns: by name [the units robot.log names].
     """
     m = robot.log
     required = {c: np.asarray(columns[c], dtype=float) for c in required_columns(robot)[1:]}

@@ -122,6 +122,9 @@ def _joint_names(files: list[Path], summaries: list[_Summary], topic: str) -> tu
 
 
 def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
+    """`log_info` of an MCAP file or ROS 2 bag folder at `path`, mapped by `robot.mcap`: from
+    the files' summaries, or by a scan (`options`) where a file has none.
+    """
     files = mcap_files(path)
     read = [_mcap_summary(f) for f in files]
     summaries = [s for s, _ in read if s is not None]
@@ -185,7 +188,11 @@ def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
 def bag_inputs(
     topics: dict[str, dict[str, Any]], names: tuple[str, ...], robot: Robot
 ) -> dict[str, dict[str, Any]]:
-    """Which topic (and joint) feeds each slipcli input, and whether it is there."""
+    """Which topic (and joint) feeds each slipcli input, and whether it is there.
+
+    topics: the bag's topics (type, count) by name; names: the joint names of the joint
+    topic; robot: its `mcap` section names the topics and joints.
+    """
     mm = robot.mcap
     inputs = {}
 
@@ -218,7 +225,9 @@ def bag_inputs(
 
 
 def rosbag_info(path: Path, robot: Robot) -> dict[str, Any]:
-    """`bag_info` for ROS 1 bags and ROS 2 sqlite3 bags (counts from the bag's index)."""
+    """`bag_info` for ROS 1 bags and ROS 2 sqlite3 bags at `path` (counts from the bag's
+    index), mapped by `robot.mcap`.
+    """
     from slipcli.logs.rosbags_reader import kind_of, rosbag_summary
 
     s = rosbag_summary(path, robot.mcap.joint_topic)
@@ -243,7 +252,9 @@ def rosbag_info(path: Path, robot: Robot) -> dict[str, Any]:
 
 def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     """Columns, rows, time span (in the unit `log.time_unit` names) and each input's column
-    with its effective update rate (held values, see convert.update_rows)."""
+    with its effective update rate (held values, see convert.update_rows), of the table at
+    `path` mapped by `robot.log`.
+    """
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
@@ -311,7 +322,9 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
 
 
 def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
-    """A description of the log and of how the robot file maps it onto slipcli's inputs."""
+    """A description of the log at `path` and of how the robot file (`robot`) maps it onto
+    slipcli's inputs; `options` as for reading.
+    """
     from slipcli.logs import SUPPORTED, is_bag_dir
 
     path = Path(path)
@@ -337,7 +350,7 @@ EPOCH_FROM_S = 1e8  # stamps from 1973 on are dates (epoch seconds); smaller: ti
 
 
 def iso_utc(seconds: float) -> str | None:
-    """Epoch seconds as an ISO 8601 UTC date to the microsecond; None for a relative time."""
+    """Epoch seconds [s] as an ISO 8601 UTC date to the microsecond; None for a relative time."""
     import datetime
 
     if not np.isfinite(seconds) or seconds < EPOCH_FROM_S:
@@ -347,13 +360,18 @@ def iso_utc(seconds: float) -> str | None:
 
 
 def with_dates(info: dict[str, Any]) -> dict[str, Any]:
-    """`start_utc` and `end_utc` beside `start_s` and `end_s` (None for relative times)."""
+    """`info` with `start_utc` and `end_utc` beside `start_s` and `end_s` (None for relative
+    times).
+    """
     if "start_s" in info:
         info["start_utc"], info["end_utc"] = iso_utc(info["start_s"]), iso_utc(info["end_s"])
     return info
 
 
 def format_info(info: dict[str, Any]) -> str:
+    """`slipcli info`'s text for `info` (`log_info`): span, inputs with their sources and
+    rates, topics or columns.
+    """
     lines = [f"{info['log']} ({info['kind']})"]
     if "duration_s" in info:
         if info.get("start_utc"):

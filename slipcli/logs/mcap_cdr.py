@@ -38,7 +38,9 @@ class JointLayout:
     effort: tuple[int, int]
 
     def matches(self, buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """Which messages (payloads at `offsets` in `buf`) have exactly this layout."""
+        """Which messages (payloads at `offsets` [bytes] in `buf` [uint8], `lengths` bytes long)
+        have exactly this layout.
+        """
         ok = lengths == self.length
         cand = offsets[ok]
         if cand.size:
@@ -48,7 +50,9 @@ class JointLayout:
 
 
 def joint_layout(data: bytes) -> JointLayout | None:
-    """Parse a JointState CDR message's layout, or None if it is not plain little-endian CDR."""
+    """Parse a JointState CDR message's layout from its bytes `data`, or None if it is not
+    plain little-endian CDR.
+    """
     if len(data) < 24 or data[:4] != CDR_LE:
         return None
     try:
@@ -87,12 +91,14 @@ def joint_layout(data: bytes) -> JointLayout | None:
 
 
 def gather_f64(buf: np.ndarray, offsets: np.ndarray, at: int) -> np.ndarray:
-    """The float64 at byte `at` of every payload starting at `offsets` in `buf`."""
+    """The float64 at byte `at` of every payload starting at `offsets` [bytes] in `buf` [uint8]."""
     return buf[offsets[:, None] + (at + np.arange(8))].view("<f8")[:, 0]
 
 
 def stamp_ns(buf: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """header.stamp (sec, nanosec) of every payload at `offsets`, in nanoseconds."""
+    """header.stamp (sec, nanosec) of every payload at `offsets` [bytes] in `buf` [uint8], in
+    nanoseconds.
+    """
     sec = buf[offsets[:, None] + np.arange(4, 8)].view("<i4")[:, 0].astype(np.int64)
     nsec = buf[offsets[:, None] + np.arange(8, 12)].view("<u4")[:, 0].astype(np.int64)
     return sec * 1_000_000_000 + nsec

@@ -42,6 +42,9 @@ class Skipped:
     first: str = ""
 
     def add(self, file: Path, index: int, log_ns: int, reason: str) -> None:
+        """Count one undecodable message: message `index` of `file` at log time `log_ns`, and why
+        (`reason`); the first one is kept for the warning.
+        """
         if not self.count:
             self.first = (
                 f"{file}: topic '{self.channel.topic}', message {index} (log time"
@@ -50,7 +53,7 @@ class Skipped:
         self.count += 1
 
     def warnings(self, total: int) -> tuple[str, ...]:
-        """The warning, or the error if no message of the topic decoded."""
+        """The warning, or the error if no message of the topic decoded (of `total` messages)."""
         if not self.count:
             return ()
         if self.count == total:
@@ -63,6 +66,7 @@ class Skipped:
 
 
 def check_encoding(channel: Channel) -> None:
+    """Refuse a `channel` whose message encoding is neither cdr nor json (LogFormatError)."""
     if channel.message_encoding not in ("cdr", "json"):
         raise LogFormatError(
             f"topic '{channel.topic}' uses message encoding '{channel.message_encoding}'"
@@ -269,7 +273,11 @@ def _json_joints(obj: dict, log_ns: int) -> tuple[int, list[str], list[float], l
 def decode_joint_states(
     channel: Channel, msgs: Messages, joints: list[str], fast: bool = True
 ) -> JointSeries:
-    """Position and effort of the named joints; CDR via the fast path where the layout holds."""
+    """Position and effort of the named joints; CDR via the fast path where the layout holds.
+
+    channel: the JointState topic; msgs: its messages; joints: the joint names wanted;
+    fast: use the CDR fast path.
+    """
     check_encoding(channel)
     rows = _JointRows(joints)
     skipped = Skipped(channel)
@@ -411,7 +419,10 @@ def _decode_each(
 
 def decode_poses(channel: Channel, msgs: Messages, flat_keys: tuple[str, str, str]) -> Series:
     """x, y, yaw and speed v (NaN if absent) from Odometry, PoseStamped,
-    PoseWithCovarianceStamped, foxglove.PoseInFrame (JSON) or flat JSON {vo_x, vo_y, vo_yaw}."""
+    PoseWithCovarianceStamped, foxglove.PoseInFrame (JSON) or flat JSON {vo_x, vo_y, vo_yaw}.
+
+    channel: the topic; msgs: its messages; flat_keys: the x, y, yaw keys of flat JSON.
+    """
     if channel.message_encoding == "json":
         rows, warnings = _decode_each(channel, msgs, lambda o, lg: _json_pose(o, lg, flat_keys))
     else:
@@ -422,7 +433,9 @@ def decode_poses(channel: Channel, msgs: Messages, flat_keys: tuple[str, str, st
 
 
 def decode_float_arrays(channel: Channel, msgs: Messages) -> Series:
-    """[left, right] from std_msgs/Float64MultiArray (CDR) or JSON {data: [...]}, at log time."""
+    """[left, right] from std_msgs/Float64MultiArray (CDR) or JSON {data: [...]}, at log time,
+    of the messages `msgs` of `channel`.
+    """
 
     def one(msg: Any, log_ns: int) -> tuple | None:
         if isinstance(msg, dict):

@@ -35,7 +35,7 @@ def _listed_names(meta: Path) -> list[str]:
 
 
 def mcap_files(path: Path) -> list[Path]:
-    """The .mcap files of a bare file or a ROS 2 bag folder (metadata.yaml order)."""
+    """The .mcap files at `path`: a bare file, or a ROS 2 bag folder's (metadata.yaml order)."""
     if not path.is_dir():
         return [path]
     meta = path / "metadata.yaml"
@@ -65,7 +65,9 @@ def mcap_files(path: Path) -> list[Path]:
 
 
 def mcap_sources(log_path: Path, with_input: bool, mcap_out: str | Path | None) -> list[Path]:
-    """--mcap-out-with-input: the input's MCAP files to copy (none without the flag)."""
+    """--mcap-out-with-input: the input's MCAP files to copy (none unless `with_input`), for
+    the log at `log_path`; refused when `mcap_out` is not given.
+    """
     if not with_input:
         return []
     if mcap_out is None:

@@ -54,8 +54,10 @@ def read_bag(
     options: ReadOptions = DEFAULT_OPTIONS,
     scanned: Scan | None = None,
 ) -> Log:
-    """Read an MCAP file or ROS 2 bag folder into a Log, mapped by `robot.mcap`; `scanned`:
-    the bag's messages already gathered (ROS 1 / sqlite3 bags, see rosbags_reader)."""
+    """Read the MCAP file or ROS 2 bag folder at `path` into a Log, mapped by `robot.mcap`;
+    `options` as for reading; `scanned`: the bag's messages already gathered (ROS 1 /
+    sqlite3 bags, see rosbags_reader).
+    """
     mm = robot.mcap
     source = str(path)
     sc = scanned or scan(path, bag_topics(robot), options)

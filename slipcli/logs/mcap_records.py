@@ -114,15 +114,21 @@ def _fields(data: bytes, layout: str) -> list[Any]:
 
 
 def parse_schema(data: bytes) -> _SchemaRecord:
+    """A Schema record from its content bytes `data` (id, name, encoding, data)."""
     return _SchemaRecord(*_fields(data, "Hssb"))
 
 
 def parse_channel(data: bytes) -> _ChannelRecord:
+    """A Channel record from its content bytes `data` (id, schema id, topic, encoding)."""
     return _ChannelRecord(*_fields(data, "HHss"))
 
 
 def decompress(compression: str, data: bytes, size: int, where: str) -> bytes:
-    """A chunk's records, never more than the `size` it declares (a bomb stops there)."""
+    """A chunk's records, never more than the `size` it declares (a bomb stops there).
+
+    compression: the chunk's ("", zstd or lz4); data: its compressed bytes; where: the
+    chunk's place, for the error message.
+    """
     if compression == "":
         out = bytes(data)
     elif compression == "zstd":
@@ -385,8 +391,9 @@ def _check_data_crc(data: Any, at: int, length: int, file: Path) -> None:
 
 
 def scan(path: Path, topics: set[str] | None, options: ReadOptions = DEFAULT_OPTIONS) -> Scan:
-    """Every message record of the wanted topics (all topics if None) in an MCAP file or the
-    files of a ROS 2 bag folder.
+    """Every message record of the wanted topics (all topics if None) in the MCAP file or the
+    files of the ROS 2 bag folder at `path`; `options.skip_damaged` reads past damaged
+    chunks.
 
     Walks the records itself (the message indexes after each chunk are skipped, not parsed),
     so that reading costs little more than decompressing the chunks.

@@ -23,7 +23,9 @@ class Channel:
 
     @classmethod
     def from_records(cls, channel: Any, schema: Any | None) -> Channel:
-        """From Channel and Schema records (schema None for schemaless channels)."""
+        """From the Channel record `channel` and its Schema record `schema` (None for schemaless
+        channels).
+        """
         return cls(
             channel.id,
             channel.topic,
@@ -54,6 +56,7 @@ class Messages:
     groups: list[Group] = field(default_factory=list)
 
     def log_times_ns(self) -> np.ndarray:
+        """Every message's log time in integer nanoseconds, in file order."""
         if not self.groups:
             return np.zeros(0, np.int64)
         return np.concatenate([g.log_time_ns for g in self.groups])
@@ -76,12 +79,14 @@ class Scan:
     warnings: list[str]
 
     def by_topic(self, topic: str) -> Channel | None:
+        """The channel of `topic`, or None when the file has no such topic."""
         for channel in self.channels.values():
             if channel.topic == topic:
                 return channel
         return None
 
     def topic_list(self) -> str:
+        """The topics with their schema, encoding and message count, one per line (for messages)."""
         rows = [
             f"{c.topic} ({c.schema_name or '?'}, {c.message_encoding},"
             f" {self.counts.get(c.id, 0)} msgs)"

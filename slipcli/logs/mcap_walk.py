@@ -40,8 +40,9 @@ def _walk(buf: np.ndarray, starts: np.ndarray, ops: np.ndarray, lens: np.ndarray
 
 
 def walk_records(buf: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    """(start, op, content length) of the records that tile `buf` (uint8) from its start, and
-    the byte where the walk stopped (`buf.size` if the records fill it exactly)."""
+    """(start, op, content length) of the records that tile `buf` [uint8] from its start, and
+    the byte where the walk stopped (`buf.size` if the records fill it exactly).
+    """
     empty = np.zeros(0, np.int64)
     count, end = _walk(buf, empty, np.zeros(0, np.uint8), empty)
     starts, lens = np.empty(count, np.int64), np.empty(count, np.int64)

@@ -44,7 +44,9 @@ def _storage_identifier(meta: Path) -> str:
 
 
 def is_rosbags_input(path: Path) -> bool:
-    """A ROS 1 `.bag`, a `.db3` file, or a ROS 2 bag folder with sqlite3 storage."""
+    """Whether `path` is a ROS 1 `.bag`, a `.db3` file, or a ROS 2 bag folder with sqlite3
+    storage.
+    """
     if path.is_dir():
         meta = path / "metadata.yaml"
         return meta.is_file() and _storage_identifier(meta) == "sqlite3"
@@ -52,6 +54,7 @@ def is_rosbags_input(path: Path) -> bool:
 
 
 def kind_of(path: Path) -> str:
+    """The kind of the bag at `path`, for messages: "ROS 1 bag" or "ROS 2 bag (sqlite3)"."""
     return "ROS 1 bag" if path.name.lower().endswith(".bag") else "ROS 2 bag (sqlite3)"
 
 
@@ -181,7 +184,11 @@ def to_cdr(
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """ROS 1 payloads as CDR: JointState messages laid out like the first one (checked byte
     for byte, as the CDR fast path does) by moving their bytes with numpy, every other one
-    by rosbags' converter."""
+    by rosbags' converter.
+
+    buf: the payloads' bytes; offsets, lengths: each payload's place in it [bytes];
+    msgtype: the ROS message type; store: rosbags' type store.
+    """
     cdr = np.zeros(offsets.size, dtype=object)
     done = np.zeros(offsets.size, dtype=bool)
     if msgtype == "sensor_msgs/msg/JointState":
@@ -254,7 +261,9 @@ def _joint_states_to_cdr(
 
 
 def read_rosbag(path: Path, robot: Robot) -> Any:
-    """A ROS 1 / ROS 2 sqlite3 bag as a `Log`, mapped by `robot.mcap` like an MCAP file."""
+    """The ROS 1 / ROS 2 sqlite3 bag at `path` as a `Log`, mapped by `robot.mcap` like an
+    MCAP file.
+    """
     from slipcli.logs.mcap_log import bag_topics, read_bag
 
     return read_bag(path, robot, scanned=rosbags_scan(path, bag_topics(robot)))
@@ -262,7 +271,9 @@ def read_rosbag(path: Path, robot: Robot) -> Any:
 
 def rosbag_summary(path: Path, joint_topic: str) -> dict[str, Any]:
     """For `slipcli info`: time span, topics with types and counts, and the joint names of
-    the joint topic's first message (read from the bag's index; one message decoded)."""
+    the joint topic's first message (read from the bag's index; one message decoded).
+    path: the bag; joint_topic: the topic whose joint names are wanted.
+    """
     try:
         reader = _open(path)
     except _errors() as exc:

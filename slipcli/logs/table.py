@@ -139,7 +139,7 @@ def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.nda
 
 
 def read_table(path: str | Path, robot: Robot) -> Log:
-    """Read a CSV/CSV.gz/Parquet log, mapping columns by `robot.log`."""
+    """Read the CSV/CSV.gz/Parquet log at `path`, mapping columns by `robot.log`."""
     path = Path(path)
     required = required_columns(robot)
     optional = optional_columns(robot)

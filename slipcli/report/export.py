@@ -97,9 +97,11 @@ def write_mcap(
     rate_hz: float = DEFAULT_MCAP_RATE_HZ,
     copy_from: list[Path] = (),
 ) -> int:
-    """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
-    every n-th sample for `rate_hz`; returns the number of samples written. `copy_from`:
-    MCAP files (the input's) whose topics are copied in first, beside /slipcli/*."""
+    """Pose (foxglove.PoseInFrame) and state time series (JSON) of the estimate `est` at the
+    input's time stamps, every n-th sample for `rate_hz`, into the MCAP file `path`; returns
+    the number of samples written. `start_ns`: the log's first stamp. `copy_from`: MCAP
+    files (the input's) whose topics are copied in first, beside /slipcli/*.
+    """
     from mcap.writer import CompressionType, Writer
 
     rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
@@ -157,7 +159,9 @@ def write_tum_track(
     start_ns: int = 0,
 ) -> None:  # fmt: skip
     """`t x y z qx qy qz qw` per sample (space separated, no header), yaw about z; `t` is
-    the log's own time (its first stamp plus `time_s`), rounded to 1 us, positions to 1 um."""
+    the log's own time (its first stamp `start_ns` plus `time_s`), rounded to 1 us,
+    positions to 1 um. path: the file; x_m, y_m, yaw_rad: the pose per sample.
+    """
     zeros = np.zeros(time_s.size)
     half = 0.5 * yaw_rad
     table = pa.table(
@@ -182,8 +186,10 @@ Track = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # time_s, x_m, y_
 def write_tum_all(
     folder: Path, planar: dict[str, Track] | None, along: dict[str, Track], start_ns: int = 0
 ) -> None:
-    """`--tum-all`: NAME.tum per track; the 2-D poses at the top with the along-path tracks
-    in along/ when `planar` is given, else the along-path tracks at the top."""
+    """`--tum-all`: NAME.tum per track into `folder`; the 2-D poses at the top with the
+    along-path tracks in along/ when `planar` is given, else the along-path tracks at the
+    top. `start_ns`: the log's first stamp.
+    """
     top = planar if planar is not None else along
     for name, track in top.items():
         write_tum_track(folder / f"{name}.tum", *track, start_ns)
@@ -196,7 +202,10 @@ def write_tum_all(
 def check_tum_all(
     out: Path, folder: Path, extras: list[Path], force: bool, inputs: list[Path]
 ) -> None:
-    """--tum-all's folder: refused as an output folder is, and apart from the other outputs."""
+    """--tum-all's `folder`: refused as an output folder is (`force`, `inputs` as for
+    check_target), and apart from the other outputs (`out`, the output folder, and
+    `extras`, the other output files).
+    """
     check_target(folder, force, inputs, folder=True)
     real = folder.resolve()
     for other in [out, *extras]:
@@ -211,12 +220,14 @@ TRUTH_STRIDE = 10  # truth odometry at a tenth of the log rate
 
 
 def ros_stamp(ns: int) -> dict:
-    """builtin_interfaces/Time from integer nanoseconds."""
+    """builtin_interfaces/Time from integer nanoseconds `ns`."""
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
 def odometry_msg(ns: int, x: float, y: float, yaw: float, v: float) -> dict:
-    """nav_msgs/Odometry as a dict for mcap_ros2: pose (x, y, yaw) and forward speed v."""
+    """nav_msgs/Odometry as a dict for mcap_ros2 at time `ns` (integer nanoseconds): pose
+    x, y [m] and yaw [rad], forward speed v [m/s].
+    """
     return {
         "header": {"stamp": ros_stamp(ns), "frame_id": "odom"},
         "child_frame_id": "base_link",
@@ -250,7 +261,11 @@ def write_log_mcap(
 ) -> None:
     """A simulated log as a ROS 2 MCAP, the way a robot would record it: JointState on
     /joint_states (wheel side: position = motor angle / G, effort = motor torque * G),
-    Odometry VO on /vo/odom and truth Odometry (pose and twist) on /ground_truth/odom."""
+    Odometry VO on /vo/odom and truth Odometry (pose and twist) on /ground_truth/odom.
+
+    cols: the simulator's columns; path: the file; gear_ratio: G [-]; joints: the
+    (left, right) joint names.
+    """
     from mcap_ros2.writer import Writer
 
     from slipcli.sim.rosmsg import JOINT_STATE, ODOMETRY

@@ -35,6 +35,7 @@ TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
 
 
 def table_format(path: Path) -> str:
+    """The table type of `path` by its name: .csv.gz, .csv or .parquet (else OutputError)."""
     name = path.name.lower()
     for suffix in (".csv.gz", ".csv", ".parquet"):
         if name.endswith(suffix):
@@ -68,7 +69,10 @@ def _write_csv_parallel(table: pa.Table, path: Path) -> None:
 
 
 def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
-    """Write named columns to `path` (type from its name); NaN becomes an empty CSV cell."""
+    """Write named columns to `path` (type from its name); NaN becomes an empty CSV cell.
+
+    columns: by name [units in the names].
+    """
     kind = table_format(path)
     table = pa.table({k: pa.array(v, from_pandas=True) for k, v in columns.items()})
     if kind == ".parquet":
@@ -94,6 +98,7 @@ def _clean(value: Any) -> Any:
 
 
 def to_json(report: dict[str, Any]) -> str:
+    """`report` as indented JSON text (NaN and infinities as null, numpy values as numbers)."""
     return json.dumps(_clean(report), indent=2) + "\n"
 
 
@@ -149,6 +154,7 @@ def write_marker(folder: Path) -> None:
 
 
 def is_slipcli_output(folder: Path) -> bool:
+    """Whether `folder` carries slipcli's output marker (it wrote the folder)."""
     return (folder / MARKER).is_file()
 
 
@@ -170,9 +176,11 @@ def _same_file(a: Path, b: Path) -> bool:
 def check_target(
     target: Path, force: bool, inputs: Iterable[Path] = (), *, folder: bool = False
 ) -> None:
-    """Refuse an output that is, holds or lies above an input (whatever `force`), an
-    existing one without `force`, with `force` a folder slipcli did not write (or one
-    holding files it did not write), and places that cannot be written."""
+    """Refuse an output `target` that is, holds or lies above one of `inputs` (whatever
+    `force`), an existing one without `force`, with `force` a folder slipcli did not write
+    (or one holding files it did not write), and places that cannot be written. `folder`:
+    the target is an output folder (else a file).
+    """
     target = Path(target)
     kind = "folder" if folder else "file"
     if target.name in ("", ".", ".."):
@@ -289,8 +297,10 @@ def _discard(tmp: Path) -> None:
 @contextlib.contextmanager
 def atomic_dir(target: Path, force: bool = False, inputs: Iterable[Path] = ()) -> Iterator[Path]:
     """Yield a temporary folder that becomes `target` (with its marker) only if the block
-    completes; refused as `check_target` says. Missing parent folders are created (and
-    removed again if the block fails). Two runs on one target: only one can succeed."""
+    completes; refused as `check_target` says (`force`, `inputs`). Missing parent folders
+    are created (and removed again if the block fails). Two runs on one target: only one
+    can succeed.
+    """
     target = Path(target)
     inputs = list(inputs)
     check_target(target, force, inputs, folder=True)
@@ -338,7 +348,9 @@ def _link_in_file(tmp: Path, target: Path, force: bool) -> None:
 
 @contextlib.contextmanager
 def atomic_file(target: Path, force: bool = False, inputs: Iterable[Path] = ()) -> Iterator[Path]:
-    """Yield a temporary path (same suffix) that becomes `target` if the block completes."""
+    """Yield a temporary path (same suffix) that becomes `target` if the block completes;
+    refused as `check_target` says (`force`, `inputs`).
+    """
     target = Path(target)
     check_target(target, force, inputs)
     made = _make_parents(target.parent)

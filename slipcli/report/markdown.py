@@ -32,6 +32,9 @@ BLOCKS = (
 
 
 def fmt(value: Any, digits: int = 4) -> str:
+    """`value` for a report line: a float to `digits` significant digits, None and
+    non-finite numbers as n/a.
+    """
     if value is None or (isinstance(value, float) and not math.isfinite(value)):
         return "n/a"
     if isinstance(value, float):
@@ -44,7 +47,9 @@ def _label(name: str, method: str) -> str:
 
 
 def comparison_line(block: dict[str, Any], method: str) -> str:
-    """'improvement 1.8x over wheel_kf, the best fair baseline (...)' or why there is none."""
+    """'improvement 1.8x over wheel_kf, the best fair baseline (...)' or why there is none,
+    for `method` from the report's comparison `block`.
+    """
     best = block.get("best_baseline")
     if best is None:
         return "no fair baseline to compare with"
@@ -118,7 +123,9 @@ def report_markdown(report: dict[str, Any]) -> str:
 
 
 def health_lines(report: dict[str, Any]) -> list[str]:
-    """## Health: which plausibility checks (evaluation.health) found something, with figures."""
+    """## Health: which plausibility checks (evaluation.health) found something, with figures,
+    from `report` (report.json's content).
+    """
     health = report.get("health")
     if not health:
         return []
@@ -131,7 +138,9 @@ def health_lines(report: dict[str, Any]) -> list[str]:
 
 
 def rates_lines(report: dict[str, Any]) -> list[str]:
-    """## Time base: the rates chosen for this log, and each signal's real update rate."""
+    """## Time base: the rates chosen for this log, and each signal's real update rate, from
+    `report` (report.json's content).
+    """
     rates = report.get("rates")
     if not rates:
         return []
@@ -153,6 +162,9 @@ def rates_lines(report: dict[str, Any]) -> list[str]:
 
 
 def fdr_line(fdr: dict[str, Any]) -> str:
+    """F_dr's initial and final values (and the mean after VO updates) from the report's
+    `fdr` block.
+    """
     text = f"initial {fmt(fdr['initial_n'])} N, final {fmt(fdr['final_n'])} N"
     if "vo_updates" in fdr:
         text += (
@@ -163,7 +175,9 @@ def fdr_line(fdr: dict[str, Any]) -> str:
 
 
 def summary_text(report: dict[str, Any]) -> str:
-    """The one-screen summary `slipcli estimate` prints: rmse per track, per reference."""
+    """The one-screen summary `slipcli estimate` prints for `report` (report.json's content):
+    rmse per track, per reference.
+    """
     method = report["method"]
     lines = [
         f"{report['log']}: {METHOD_INFO.get(method, method)}, {report['duration_s']:.1f} s,"

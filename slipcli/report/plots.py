@@ -22,6 +22,9 @@ def _stride(n: int) -> int:
 
 
 def plot_velocity(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
+    """Velocity panel on `ax`: the estimate `est`, wheel odometry and the `truth` (if any,
+    on est's time base).
+    """
     s = slice(None, None, _stride(est.time_s.size))
     t = est.time_s[s]
     ax.plot(t, est.v_wo_mps[s], color="tab:red", lw=0.8, label="wheel odometry V_w")
@@ -32,6 +35,9 @@ def plot_velocity(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
 
 
 def plot_slip(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
+    """Slip ratio panel on `ax`: both wheels of the estimate `est`, and the `truth` (if any,
+    on est's time base).
+    """
     s = slice(None, None, _stride(est.time_s.size))
     t = est.time_s[s]
     ax.plot(t, est.slip_l[s], color="tab:blue", lw=0.8, label="estimate left")
@@ -43,6 +49,9 @@ def plot_slip(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
 
 
 def plot_position(ax, est: Estimate, truth: dict[str, np.ndarray], aligned: Aligned) -> None:
+    """Position panel on `ax`: the estimate `est`, wheel odometry, the VO poses of `aligned`
+    and the `truth` (if any, on est's time base).
+    """
     s = slice(None, None, _stride(est.time_s.size))
     t = est.time_s[s]
     ax.plot(t, est.x_wo_m[s], color="tab:red", lw=0.8, label="wheel odometry")
@@ -88,7 +97,11 @@ def _scale_to(ax, main: np.ndarray, other: np.ndarray, other_name: str, unit: st
 
 
 def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict) -> None:
-    """Position error vs truth (else drift per VO interval), scaled to the estimate's."""
+    """Position error vs truth (else drift per VO interval), scaled to the estimate's, on `ax`.
+
+    est: the estimate; truth: truth signals on its time base (x [m]); intervals: the drift
+    per VO interval (metrics.vo_interval_errors).
+    """
     if "x_m" in truth:
         s = slice(None, None, _stride(est.time_s.size))
         t = est.time_s[s]
@@ -109,6 +122,9 @@ def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict)
 
 
 def plot_fdr(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
+    """F_dr panel on `ax`: the estimate `est`'s F_dr_hat and the `truth` (if any, on est's
+    time base).
+    """
     s = slice(None, None, _stride(est.time_s.size))
     ax.plot(est.time_s[s], est.fdr_n[s], color="tab:blue", lw=1.0, label="F_dr_hat")
     if "fdr_n" in truth:
@@ -125,9 +141,12 @@ def overview_figure(
     path: Path,
     health_note: str | None = None,
 ) -> None:
-    """Five stacked panels (velocity, slip, position, error, F_dr), saved as PNG.
+    """Five stacked panels (velocity, slip, position, error, F_dr) of the estimate `est` of
+    the log `aligned`, with `truth` (on est's time base) and `intervals`
+    (metrics.vo_interval_errors), saved as the PNG `path`.
 
-    `health_note` (a failed health check) is printed in red over the figure."""
+    `health_note` (a failed health check) is printed in red over the figure.
+    """
     fig, axes = plt.subplots(5, 1, figsize=(9, 12), sharex=True)
     try:
         plot_velocity(axes[0], est, truth)
@@ -151,7 +170,11 @@ def overview_figure(
 
 def tune_figure(surface, fitted, errors, path: Path) -> None:
     """The error surface around the optimum (a curve over F_dr, or a map over F_dr and the
-    second fitted parameter), and each run's position error with the fitted values."""
+    second fitted parameter), and each run's position error with the fitted values.
+
+    surface: `tune.error_surface`; fitted: the fitted values; errors: each run's position
+    error; path: the PNG written.
+    """
     names, axes, rmse = surface
     fig, (top, bottom) = plt.subplots(2, 1, figsize=(9, 8))
     try:
@@ -205,8 +228,9 @@ def plot_path(
     truth: dict[str, np.ndarray] | None,
     wheels: tuple[np.ndarray, np.ndarray],
 ) -> None:
-    """Top-down path (y over x, equal axes): estimate, wheel odometry (`wheels`: x, y), VO
-    poses, truth."""
+    """Top-down path (y over x, equal axes) on `ax`: the estimate `est`, wheel odometry
+    (`wheels`: x, y [m]), the VO poses of `aligned`, the truth (x, y [m], or None).
+    """
     pl = est.planar
     s = slice(None, None, _stride(est.time_s.size))
     ax.plot(wheels[0][s], wheels[1][s], color="tab:red", lw=0.8, label="wheel odometry")
@@ -229,7 +253,9 @@ def path_figure(
     wheels: tuple[np.ndarray, np.ndarray],
     path: Path,
 ) -> None:
-    """The top-down path alone, saved as PNG (path.png)."""
+    """The top-down path alone (`plot_path` of `est`, `aligned`, `truth`, and
+    `wheels`: x, y [m]), saved as the PNG `path` (path.png).
+    """
     fig, ax = plt.subplots(figsize=(7, 7))
     try:
         plot_path(ax, est, aligned, truth, wheels)
@@ -249,7 +275,9 @@ def summary_figure(rows: list[dict], path: Path) -> None:
     """`batch`'s summary.png, like evo_res: per run, each method's position rmse (bars) beside
     its best fair baseline's (black diamond) and plain wheel odometry's (grey cross), on a
     log axis so that wheel odometry does not flatten the rest. Reference: the truth, or the
-    withheld VO poses (`--holdout-vo`); runs without either are listed as not scored."""
+    withheld VO poses (`--holdout-vo`); runs without either are listed as not scored.
+    rows: the summary's rows; path: the PNG written.
+    """
     scored = [r for r in rows if r.get("rmse_m") is not None and np.isfinite(r["rmse_m"])]
     runs = list(dict.fromkeys(r["run"] for r in rows))
     methods = list(dict.fromkeys(r["method"] for r in scored)) or ["-"]
