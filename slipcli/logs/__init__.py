@@ -5,12 +5,13 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from slipcli.choices import TABLE_SUFFIXES
 from slipcli.data import Log
 from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.mcap_log import read_bag
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.logs.rosbags_reader import is_rosbags_input, read_rosbag
-from slipcli.logs.table import TABLE_SUFFIXES, read_table
+from slipcli.logs.table import read_table
 from slipcli.robot import Robot
 
 SUPPORTED = (*TABLE_SUFFIXES, ".mcap", ".db3", ".bag")

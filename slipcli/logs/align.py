@@ -11,6 +11,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from slipcli.choices import table_suffix
 from slipcli.data import Aligned, Log
 from slipcli.errors import LogFormatError
 from slipcli.robot import Robot
@@ -59,9 +60,7 @@ def _time_unit_hint(log_source: str, median_step_s: float, robot: Robot, tau_s: 
 
     Only for tables: MCAP files and bags carry their own time unit.
     """
-    from slipcli.logs.table import TABLE_SUFFIXES  # the reader that read the log
-
-    if not log_source.lower().endswith(TABLE_SUFFIXES):
+    if table_suffix(log_source) is None:  # read by logs.table
         return ""
     declared = robot.log.time_unit
     for unit, scale in _TIME_SCALE.items():

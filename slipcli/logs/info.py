@@ -15,6 +15,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import pyarrow as pa
 
+from slipcli.choices import is_parquet
 from slipcli.errors import LogFormatError
 from slipcli.logs.convert import (
     optional_columns,
@@ -259,7 +260,7 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     import pyarrow.parquet as pq
 
     m = robot.log
-    if path.name.lower().endswith((".parquet", ".pq")):
+    if is_parquet(path.name):
         columns = pq.read_metadata(path).schema.names
         wanted = [c for c in required_columns(robot) if c in columns]
         table = pq.read_table(path, columns=wanted)

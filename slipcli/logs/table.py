@@ -17,12 +17,12 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+from slipcli.choices import is_parquet
 from slipcli.data import Log
 from slipcli.errors import LogFormatError
 from slipcli.logs.convert import log_from_columns, optional_columns, required_columns
 from slipcli.robot import Robot
 
-TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq")
 # A .csv.gz may expand to this many times its size (logs compress about 4x), and to at least
 # GZIP_MIN_LIMIT_BYTES; beyond that it is refused, so a small file cannot take gigabytes.
 GZIP_MAX_RATIO = 64
@@ -69,10 +69,6 @@ def csv_source(path: Path) -> contextlib.AbstractContextManager[Path | _BoundedG
     return _BoundedGzip(path, limit)
 
 
-def _is_parquet(path: Path) -> bool:
-    return path.name.lower().endswith((".parquet", ".pq"))
-
-
 def _first_line(exc: Exception) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
@@ -80,9 +76,9 @@ def _first_line(exc: Exception) -> str:
 
 def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str]]:
     """The columns of `wanted` that the file has (all of its columns are listed on error)."""
-    kind = "Parquet" if _is_parquet(path) else "CSV"
+    kind = "Parquet" if is_parquet(path.name) else "CSV"
     try:
-        if _is_parquet(path):
+        if is_parquet(path.name):
             names = pq.read_schema(path).names
             return pq.read_table(path, columns=[c for c in wanted if c in names]), names
         with csv_source(path) as source, pacsv.open_csv(source) as reader:

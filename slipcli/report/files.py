@@ -28,18 +28,18 @@ import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
 from slipcli import __version__
+from slipcli.choices import PARQUET_SUFFIXES, TABLE_SUFFIXES, table_suffix
 from slipcli.errors import OutputError, SlipError
 from slipcli.report.ledger import COMPLETED, LEFT_BEHIND
 
-TABLE_FORMATS = (".csv", ".csv.gz", ".parquet")
+TABLE_FORMATS = TABLE_SUFFIXES  # what logs.table reads (slipcli.choices)
 
 
 def table_format(path: Path) -> str:
-    """The table type of `path` by its name: .csv.gz, .csv or .parquet (else OutputError)."""
-    name = path.name.lower()
-    for suffix in (".csv.gz", ".csv", ".parquet"):
-        if name.endswith(suffix):
-            return suffix
+    """The table type of `path` by its name, one of TABLE_FORMATS (else OutputError)."""
+    suffix = table_suffix(path.name)
+    if suffix is not None:
+        return suffix
     raise OutputError(f"{path}: unknown table type; use one of {', '.join(TABLE_FORMATS)}")
 
 
@@ -75,7 +75,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     """
     kind = table_format(path)
     table = pa.table({k: pa.array(v, from_pandas=True) for k, v in columns.items()})
-    if kind == ".parquet":
+    if kind in PARQUET_SUFFIXES:
         pq.write_table(table, path, compression="zstd")
     elif kind == ".csv.gz":
         with pa.CompressedOutputStream(str(path), "gzip") as stream:
