@@ -102,13 +102,9 @@ def make_segments(
     vo_std_m: np.ndarray | None,
     segment_s: float,
 ) -> Segments:
-    """Cut the fine grid from `start` into segments of about `segment_s`, also at each VO
-    pose (the first fine sample at or after it); several poses on one sample keep the first.
-
-    time_s: the fine grid (step dt_s); force_n: sum F_x_hat; wheel_mps: the mean wheel
-    speed; still: where both wheels are still [bool]; vo_time_s, vo_x_m: the poses' times
-    and along-track positions; vo_std_m: their 1-sigma or None.
-    """
+    """Cut time_s (step dt_s) from `start` into segments of about `segment_s`, also at each VO
+    pose (its first sample at or after it; of poses on one sample the first); force_n: sum
+    F_x_hat; wheel_mps: mean V_w; still: both wheels still [bool]; vo_time_s, vo_x_m, vo_std_m."""
     n = time_s.size
     step = max(1, int(round(segment_s / dt_s)))
     regular = np.arange(start, n, step, dtype=np.int64)
@@ -437,20 +433,14 @@ def _args(seg: Segments, model: Model, lv: Levels) -> tuple:
 
 
 def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
-    """-2 log-likelihood (up to a constant) of the VO innovations: no storage, fast.
-
-    seg: the segments (`make_segments`); model: the filter's fixed part; lv: the noise levels.
-    """
+    """-2 log-likelihood (constant aside) of the VO innovations for seg, model, lv; no storage."""
     e1, e3 = np.zeros((1, N)), np.zeros((1, N, N))
     z1, zb = np.zeros(1), np.zeros(1, dtype=np.bool_)
     return float(_filter(*_args(seg, model, lv), False, e1, e3, e1, e3, z1, zb, z1, z1))
 
 
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
-    """The filter over all segments, storing what the smoother and the rebuild need.
-
-    seg: the segments (`make_segments`); model: the filter's fixed part; lv: the noise levels.
-    """
+    """The filter over seg with model and lv, storing what the smoother and the rebuild need."""
     nb = seg.bounds.size
     m_f, m_p = np.zeros((nb, N)), np.zeros((nb, N))
     p_f, p_p = np.zeros((nb, N, N)), np.zeros((nb, N, N))
@@ -462,9 +452,7 @@ def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
 
 
 def smooth(fp: Pass, model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """(means, covariances) of the RTS smoother at the segment boundaries, from the forward
-    pass `fp` of `model`.
-    """
+    """(means, covariances) of the RTS smoother at the boundaries, from fp (forward) and model."""
     m_s, p_s = np.empty_like(fp.m_f), np.empty_like(fp.p_f)
     _smooth(fp.seg.length_s, fp.sgn, float(model.mass_kg), bool(model.force_model),
             fp.m_f, fp.p_f, fp.m_p, fp.p_p, m_s, p_s)  # fmt: skip
@@ -485,13 +473,9 @@ class Trajectory:
 
 def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: bool,
             n: int) -> Trajectory:  # fmt: skip
-    """The fine trajectory of the filter (causal: each segment predicted from its start)
-    or of the smoother (blended to the smoothed states at both ends).
-
-    fp: the forward pass; force_n: sum F_x_hat on the fine grid of step dt_s; model: the
-    filter's fixed part; smoothed: the smoother's trajectory, else the filter's; n: the
-    fine grid's length [samples].
-    """
+    """The fine trajectory (n samples of step dt_s, input force_n) of the filter fp (causal:
+    each segment predicted from its start) or, `smoothed`, of the smoother (blended to the
+    smoothed states at both ends); model: the filter's fixed part."""
     if smoothed:
         m_s, p_s = smooth(fp, model)
         m_b, m_end, p_a, p_b = m_s, m_s, p_s, p_s
