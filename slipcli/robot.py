@@ -172,9 +172,10 @@ def _did_you_mean(word: str, choices: tuple[str, ...] | list[str]) -> str:
 
 
 def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]) -> Robot:
-    """Validate a parsed robot file against the schema and build a Robot.
+    """Validate a parsed robot file (`data`) against the schema and build a Robot.
 
     Every problem is collected; a RobotFileError lists them all (its message: the first).
+    source: the file's name in messages; lines: each key path's line in it.
     """
 
     def where(*path: str) -> str:
@@ -231,7 +232,8 @@ def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]
 
 
 def load_robot(path: str | Path | None) -> Robot:
-    """Load and validate a robot file; None gives the built-in robot (paper Table I).
+    """Load and validate the robot file at `path`; None gives the built-in robot (paper
+    Table I).
 
     Raises RobotFileError listing every problem (`file:line: key: problem`).
     """
@@ -278,7 +280,9 @@ def render_robot(robot: Robot) -> str:
 
 
 def with_overrides(robot: Robot, *, driving_resistance_n: float | None = None) -> Robot:
-    """A copy of `robot` with command-line overrides applied."""
+    """A copy of `robot` with command-line overrides applied: driving_resistance_n (--fdr),
+    None to keep the file's.
+    """
     if driving_resistance_n is None:
         return robot
     if not driving_resistance_n >= 0:
@@ -295,7 +299,8 @@ def set_plant_values(text: str, values: dict[str, float], source: str = "<robot 
 
     Edits only the value on each key's line, so the user's comments and layout survive;
     a missing key is added under the `robot:` section (added too if missing) with its
-    documentation as a comment. Values are rounded to SIGNIFICANT_DIGITS.
+    documentation as a comment. Values are rounded to SIGNIFICANT_DIGITS. `source` names
+    the file in the check that the result is still valid.
     """
     docs = _SCHEMA["robot"][1]
     rendered = {

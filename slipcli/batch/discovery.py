@@ -54,7 +54,9 @@ def discover(folder: Path, exclude: Path | None = None) -> list[Path]:
 
 
 def robot_for(log: Path, default: Path | None) -> Path | None:
-    """`run.yaml` beside `run.mcap`, else `robot.yaml` in its folder, else the global one."""
+    """The robot file for `log`: `run.yaml` beside `run.mcap`, else `robot.yaml` in its
+    folder, else `default` (the global one, or None for the built-in robot).
+    """
     beside = log.parent / f"{log_stem(log)}.yaml"
     if beside.is_file():
         return beside
@@ -77,6 +79,10 @@ def _run_folders(folder: Path, logs: list[Path]) -> list[Path]:
 def make_jobs(
     folder: Path, logs: Iterable[Path], robot: Path | None, method: str, out: Path
 ) -> list[Job]:
+    """One job per log of `logs` (found under `folder`) and method of `method` (a method, or
+    a set: both, all), each with its robot file (`robot_for`, `robot` the global one) and its
+    own output folder under `out`.
+    """
     logs = list(logs)
     jobs = []
     for log, run_folder in zip(logs, _run_folders(folder, logs), strict=True):

@@ -31,7 +31,9 @@ class Gate:
     method: str | None = None  # 'kalman:rmse_m > 0.01' applies to kalman rows only
 
     def failed(self, row: dict) -> bool:
-        """`--fail-if 'rmse_m > 0.05'` fails a run whose rmse_m is above 0.05, or missing."""
+        """`--fail-if 'rmse_m > 0.05'` fails a run whose rmse_m is above 0.05, or missing; `row`
+        is the run's summary row.
+        """
         if self.method is not None and row["method"] != self.method:
             return False
         got = row.get(self.metric)
@@ -40,6 +42,9 @@ class Gate:
 
 
 def parse_gate(text: str) -> Gate:
+    """A `--fail-if` gate from its `text`, `[METHOD:]METRIC OP NUMBER`; ConfigError naming the
+    text otherwise.
+    """
     match = re.fullmatch(
         r"\s*(?:([A-Za-z]+)\s*:)?\s*([a-z_]+)\s*(>=|<=|==|!=|>|<)\s*([-+0-9.eE]+)\s*", text
     )
@@ -66,6 +71,9 @@ def parse_gate(text: str) -> Gate:
 
 
 def load_baseline(path: Path) -> dict[tuple[str, str], dict]:
+    """The rows of the earlier summary.json at `path` by (run, method); ConfigError when it is
+    missing, unreadable or not a slipcli summary.
+    """
     import json
 
     try:
@@ -92,7 +100,9 @@ def load_baseline(path: Path) -> dict[tuple[str, str], dict]:
 def apply_checks(
     rows: list[dict], gates: list[Gate], baseline: dict | None, tolerance: float
 ) -> None:
-    """Mark rows that fail a gate or regress against the baseline (status 'fail')."""
+    """Mark `rows` that fail one of `gates` or regress against the `baseline` rows by more
+    than `tolerance` [-, relative] in rmse_m or vo_drift_rmse_m (status 'fail').
+    """
     for row in rows:
         if row["status"] != "ok":
             continue

@@ -26,7 +26,9 @@ from slipcli.report.files import MARKER, atomic_dir, atomic_file, check_target, 
 
 
 def run_job(job: Job) -> dict[str, Any]:
-    """One run through the estimate pipeline; never raises (errors become rows)."""
+    """One run (`job`: log, robot file, method, output folder) through the estimate pipeline;
+    never raises (errors become rows).
+    """
     try:
         run = run_estimate(
             job.log,
@@ -57,7 +59,10 @@ def execute(
 ) -> list[dict]:
     """Run every job, each in its own worker process (or Dask task); rows in the jobs' order.
 
-    `scheduler` is a connected Dask client (`workers.connect`), or None for local processes."""
+    `scheduler` is a connected Dask client (`workers.connect`), or None for at most
+    `jobs_n` local processes; `progress(done)` is called as runs finish; `timeout_s` stops a
+    run that takes longer (None: no limit).
+    """
     if scheduler is not None:
         return workers.run_dask(scheduler, run_job, jobs, timeout_s, _failed, progress)
     load_kernels()  # compiled once here; the forked workers inherit them
@@ -107,7 +112,14 @@ def run_batch(
     """`slipcli batch`: estimate every run under `folder`, write the summary, apply gates.
 
     The whole output folder is built aside and replaces an earlier one (`force`) only once
-    the new summary is written; `timeout_s` limits each run."""
+    the new summary is written; `timeout_s` limits each run.
+    robot: the global robot file (None: built-in); method: a method, both or all; out_dir:
+    the output folder (None: FOLDER/slipcli-batch); jobs: parallel processes (None: all
+    cores); gates: `--fail-if` texts; baseline: an earlier summary.json;
+    tolerance: the regression allowed against it [-, relative]; junit: a JUnit XML file
+    to write; scheduler: a Dask scheduler address; progress(total) returns the callback
+    of finished runs; read_options: as for reading a log (`--skip-damaged`).
+    """
     import pandas as pd
 
     from slipcli.report.plots import summary_figure

@@ -119,6 +119,9 @@ def xml_text(text: str) -> str:
 
 
 def junit_xml(rows: list[dict]) -> str:
+    """JUnit XML of the summary `rows`: one testcase per run, failed or in error as its status
+    says.
+    """
     suite = ElementTree.Element(
         "testsuite",
         name="slipcli batch",
@@ -156,6 +159,9 @@ def junit_xml(rows: list[dict]) -> str:
 
 
 def summary_markdown(rows: list[dict], aggs: list[dict]) -> str:
+    """summary.md: the table of `rows` (one per run and method) and the aggregates `aggs` per
+    method.
+    """
     cols = (
         "run",
         "method",

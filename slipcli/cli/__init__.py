@@ -24,6 +24,9 @@ for _command in (estimate, simulate, info, batch, tune_fdr, robot):
 
 
 def main() -> None:
+    """The `slipcli` console script: the click group, exiting at once (no interpreter
+    teardown) after an interrupt.
+    """
     try:
         cli(prog_name="slipcli")
     except SystemExit as exc:

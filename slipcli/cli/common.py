@@ -67,6 +67,9 @@ class SlipGroup(click.Group):
     """Turns library errors into one-line messages with the documented exit codes."""
 
     def invoke(self, ctx: click.Context) -> Any:
+        """Run the command of `ctx` with the signal handlers; a SlipError becomes `Error: ...` and
+        its exit code (a traceback with --debug), any other exception one line too.
+        """
         debug = bool(ctx.params.get("debug"))
         files.COMPLETED.clear()
         files.LEFT_BEHIND.clear()
@@ -110,10 +113,12 @@ def _read_options(skip_damaged: bool) -> Any:
 
 
 def json_option(what: str) -> Callable:
+    """The `--json` flag: print `what` (e.g. "the report") as JSON."""
     return click.option("--json", "as_json", is_flag=True, help=f"Print {what} as JSON.")
 
 
 def out_option(default_help: str) -> Callable:
+    """The `--out` folder option, its default described by `default_help`."""
     return click.option(
         "--out",
         "out_dir",

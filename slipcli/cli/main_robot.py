@@ -31,7 +31,7 @@ def robot_show(robot_path) -> None:
 @robot.command("check")
 @click.argument("file", type=click.Path(path_type=Path))
 def robot_check(file: Path) -> None:
-    """Validate a robot file; prints OK or every problem, each with its line.
+    """Validate the robot file FILE; prints OK or every problem, each with its line.
 
     Example:
 

@@ -51,7 +51,11 @@ def _sim_progress():
     help="Random seed (VO noise, profile), 0 to 2^32-1.",
 )
 @click.option(
-    "--terrain", type=click.Choice(sorted(TERRAINS)), default="alumina", show_default=True
+    "--terrain",
+    type=click.Choice(sorted(TERRAINS)),
+    default="alumina",
+    show_default=True,
+    help="Ground: alumina (the paper's loose balls, large slip) or concrete (firm).",
 )
 @click.option(
     "--fdr",

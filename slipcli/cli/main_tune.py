@@ -67,7 +67,7 @@ def tune_fdr(
     as_json,
     read_options,
 ) -> None:
-    """Fit the driving resistance F_dr for Estimation A from logs with a position reference.
+    """Fit the driving resistance F_dr for Estimation A from LOGS with a position reference.
 
     Several logs are fitted together (one terrain, one robot) and one by one.
 

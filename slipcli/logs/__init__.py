@@ -23,7 +23,8 @@ def is_bag_dir(path: Path) -> bool:
 
 
 def log_stem(path: Path) -> str:
-    """A log's name without its log suffix: `run.csv.gz` -> `run` (outputs are named after it)."""
+    """The name of the log at `path` without its log suffix: `run.csv.gz` -> `run` (outputs
+    are named after it)."""
     name = path.name
     for suffix in sorted(SUPPORTED, key=len, reverse=True):
         if name.lower().endswith(suffix):

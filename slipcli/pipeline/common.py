@@ -24,7 +24,9 @@ def _quiet(_: str) -> None:
 
 
 def input_sha256(path: Path) -> str:
-    """SHA-256 of a log file, or of a bag folder's files (names and contents, sorted)."""
+    """SHA-256 of the log file at `path`, or of a bag folder's files (names and contents,
+    sorted).
+    """
     digest = hashlib.sha256()
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     for file in files:
@@ -37,7 +39,9 @@ def input_sha256(path: Path) -> str:
 
 
 def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
-    """What made a report: slipcli's version, when, from which input and robot file."""
+    """What made a report: slipcli's version, when, from which input (`log_path`) and robot
+    file (`robot.source`).
+    """
     return {
         "slipcli_version": __version__,
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -47,7 +51,7 @@ def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
 
 
 def default_out_dir(log_path: Path) -> Path:
-    """Results go next to the log, named after it: run.csv -> run.slipcli/."""
+    """Results go next to the log at `log_path`, named after it: run.csv -> run.slipcli/."""
     return log_path.parent / f"{log_stem(log_path)}.slipcli"
 
 

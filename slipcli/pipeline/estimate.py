@@ -51,8 +51,9 @@ def trajectory_columns(
 ) -> dict[str, np.ndarray]:
     """trajectory.csv: estimate, wheel odometry, truth and errors; rounded to 1 us, 1 um, 1e-6.
 
-    `t` is the log's own time (its first stamp plus the estimator's time). Rounding happens
-    here, once, so CSV and Parquet hold the same numbers.
+    `t` is the log's own time (its first stamp `start_ns` plus the estimator's time).
+    Rounding happens here, once, so CSV and Parquet hold the same numbers. est: the
+    estimate; truth: truth signals on its time base.
     """
     cols = {
         "t": est.time_s + start_ns * 1e-9,
@@ -108,6 +109,10 @@ def run_estimate(
 ) -> EstimateRun:
     """`slipcli estimate`: estimate a log and write trajectory, reports and plots into a folder.
 
+    log_path: the log; robot_path: its robot file (None: built-in); method: the method
+    (None: B with VO, else A); fdr_n: F_dr_hat overriding the robot file; out_dir: the
+    output folder (None: next to the log), replaced only with `force`; progress(stage) is
+    called as stages start; read_options: as for reading (`--skip-damaged`).
     `mcap_out` and `tum_out` also write the result as MCAP (for Foxglove; `mcap_with_input`:
     beside a copy of the input MCAP's or bag's topics) and TUM (for evo);
     `tum_all` a folder of TUM files, one per track the report scores; --tum is its

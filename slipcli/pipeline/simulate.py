@@ -89,7 +89,8 @@ def simulate_columns(
     plant: Plant | None = None,
     progress: Callable[[int, int], None] | None = None,
 ) -> dict[str, np.ndarray]:
-    """Simulate a scenario; returns the log's columns (canonical names, with truth).
+    """Simulate the scenario `opts` describes; returns the log's columns (canonical names,
+    with truth). `plant`: the robot's plant (None: the paper's).
 
     `progress(done, total)` is called every few thousand samples.
     """
@@ -120,9 +121,12 @@ def run_simulate(
     progress: Callable[[int, int], None] | None = None,
     inputs: Sequence[str | Path] = (),
 ) -> dict[str, np.ndarray]:
-    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP).
+    """`slipcli simulate`: write a simulated log with truth (CSV, CSV.gz, Parquet or MCAP) to
+    `out_path`, as `opts` describes, replacing an existing file only with `force`.
 
-    `inputs` (the robot file) are never written over."""
+    `inputs` (the robot file) are never written over; `progress(done, total)` as for
+    `simulate_columns`.
+    """
     out_path = Path(out_path)
     as_mcap = out_path.name.lower().endswith(".mcap")
     if not as_mcap and not out_path.name.lower().endswith(TABLE_FORMATS):

@@ -42,7 +42,13 @@ def run_tune(
     read_options: ReadOptions = DEFAULT_OPTIONS,
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|), and with `torque_scale` the torque gain,
-    for the estimator `method`, to logs with a position reference."""
+    for the estimator `method`, to logs with a position reference.
+
+    log_paths: the logs; robot_path: their robot file (None: built-in); model: constant or
+    linear (a + b|V|); write: a robot file to write with the fitted values; out_dir: the
+    output folder (None: FIRST_LOG.tune.slipcli/), replaced only with `force`;
+    progress(stage) is called as stages start; read_options: as for reading.
+    """
     from slipcli.evaluation import tune
     from slipcli.report.plots import tune_figure
 
