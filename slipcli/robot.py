@@ -16,19 +16,22 @@ from typing import Any, Literal
 
 import yaml
 
+from slipcli.choices import (
+    Drive,
+    EncoderInput,
+    Side,
+    StartMode,
+    TimeSource,
+    TimeUnit,
+    TorqueInput,
+)
 from slipcli.errors import ConfigError
 from slipcli.robot_checks import _check_consistency, _coerce
 from slipcli.robot_schema import _SCHEMA, _TOP_KEYS, _Key
 from slipcli.robot_yaml import by_line, load_text, printable, read_robot_yaml, set_section_values
 
-StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
-Side = Literal["motor", "wheel"]
-TorqueInput = Literal["torque", "current", "current_unsigned", "power"]
-EncoderInput = Literal["angle_rad", "counts", "velocity_rad_s", "velocity_mps"]
-Drive = Literal["sides", "single"]
 Auto = Literal["auto"]
 Columns = str | tuple[str, ...]
-TimeUnit = Literal["s", "ms", "us", "ns"]
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,7 @@ class McapMapping:
     truth_topic: str = "/ground_truth/odom"
     truth_joint: str = ""
     truth_wheel_radius_m: float = 0.0
-    time_source: Literal["header", "log"] = "header"
+    time_source: TimeSource = "header"
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,16 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
+from slipcli.choices import (
+    DRIVES,
+    ENCODER_INPUTS,
+    SIDES,
+    START_MODES,
+    TIME_SOURCES,
+    TIME_UNITS,
+    TORQUE_INPUTS,
+)
+
 
 @dataclass(frozen=True)
 class _Key:
@@ -109,7 +119,7 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "start": _Key(
                 "auto: from rest if the log starts at rest, else moving with no slip;"
                 " rest; moving; wheel_speed: start once V_w reaches start_wheel_speed_mps",
-                choices=("auto", "rest", "moving", "wheel_speed"),
+                choices=START_MODES,
             ),
             "start_wheel_speed_mps": _Key(
                 "wheel speed that starts the estimator [m/s]", "pos", low=1e-4, high=10.0
@@ -133,20 +143,18 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
         "log",
         {
             "time": _Key("time column"),
-            "time_unit": _Key("unit of the time column", choices=("s", "ms", "us", "ns")),
+            "time_unit": _Key("unit of the time column", choices=TIME_UNITS),
             "torque_left": _Key(
                 "left torque (or current) column, or a list of columns (summed: one per motor)",
                 "columns",
             ),
             "torque_right": _Key("right torque (or current) column(s)", "columns"),
-            "torque_side": _Key(
-                "torque given at the motor or at the wheel", choices=("motor", "wheel")
-            ),
+            "torque_side": _Key("torque given at the motor or at the wheel", choices=SIDES),
             "torque_input": _Key(
                 "torque [N m]; current [A] times torque_constant_nm_per_a; current_unsigned:"
                 " |current| [A] signed by the wheel's direction; power: current [A] times the"
                 " voltage column [V] times efficiency over the motor speed",
-                choices=("torque", "current", "current_unsigned", "power"),
+                choices=TORQUE_INPUTS,
             ),
             "torque_constant_nm_per_a": _Key(
                 "motor torque constant, for current input [N m/A]", "nonneg", low=0.0, high=100.0
@@ -155,13 +163,11 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 "left encoder column, or a list of columns (averaged: one per wheel)", "columns"
             ),
             "encoder_right": _Key("right encoder column(s)", "columns"),
-            "encoder_side": _Key(
-                "encoder at the motor or at the wheel", choices=("motor", "wheel")
-            ),
+            "encoder_side": _Key("encoder at the motor or at the wheel", choices=SIDES),
             "encoder_input": _Key(
                 "cumulative angle [rad], counts (with counts_per_rev), angular velocity [rad/s],"
                 " or wheel surface speed [m/s] (velocity_mps: wheel side by definition)",
-                choices=("angle_rad", "counts", "velocity_rad_s", "velocity_mps"),
+                choices=ENCODER_INPUTS,
             ),
             "counts_per_rev": _Key(
                 "encoder counts per revolution, for counts input",
@@ -177,7 +183,7 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "drive": _Key(
                 "sides: a motor (or motors) per side, columns per side; single: one motor drives"
                 " all wheels (motor_torque, motor_encoder; plant values per half of it)",
-                choices=("sides", "single"),
+                choices=DRIVES,
             ),
             "motor_torque": _Key("the one motor's torque (or current) column, drive: single"),
             "motor_encoder": _Key("the one motor's encoder column, drive: single"),
@@ -204,15 +210,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             "right_joint": _Key("joint name of the right driven wheel"),
             "joint_side": _Key(
                 "JointState position/effort at the wheel (ROS convention) or at the motor",
-                choices=("motor", "wheel"),
+                choices=SIDES,
             ),
             "torque_topic": _Key(
                 "optional commanded torque topic, Float64MultiArray [left, right];"
                 " empty: JointState effort"
             ),
-            "torque_side": _Key(
-                "torque_topic values at the wheel or motor", choices=("motor", "wheel")
-            ),
+            "torque_side": _Key("torque_topic values at the wheel or motor", choices=SIDES),
             "vo_topic": _Key("VO topic: Odometry, PoseStamped or PoseWithCovarianceStamped"),
             "truth_topic": _Key(
                 "optional truth topic: Odometry, or JointState of an undriven wheel"
@@ -223,7 +227,7 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
             ),
             "time_source": _Key(
                 "header: message header.stamp (default); log: the recorder's log time",
-                choices=("header", "log"),
+                choices=TIME_SOURCES,
             ),
         },
     ),

@@ -56,14 +56,21 @@ def _strings(node: ast.expr) -> list[str] | None:
 
 
 def _annotated(func: ast.FunctionDef | ast.AsyncFunctionDef) -> dict[str, tuple[str, ...]]:
-    """Parameters of `func` annotated with a choice type (`model: TuneModel`)."""
+    """Parameters and local names of `func` annotated with a choice type (`model: TuneModel`,
+    `mode: StartMode = est.start`)."""
+    named = [(a.arg, a.annotation) for a in (*func.args.posonlyargs, *func.args.args,
+                                            *func.args.kwonlyargs)]  # fmt: skip
+    named += [
+        (node.target.id, node.annotation)
+        for node in ast.walk(func)
+        if isinstance(node, ast.AnnAssign) and isinstance(node.target, ast.Name)
+    ]
     out = {}
-    args = func.args
-    for arg in (*args.posonlyargs, *args.args, *args.kwonlyargs):
-        text = ast.unparse(arg.annotation) if arg.annotation is not None else ""
-        for name, values in CHOICE_TYPES.items():
-            if text.strip("'\"") == name or text.strip("'\"").split(" | ")[0] == name:
-                out[arg.arg] = values
+    for arg, annotation in named:
+        text = ast.unparse(annotation).strip("'\"") if annotation is not None else ""
+        values = CHOICE_TYPES.get(text.split(" | ")[0])
+        if values is not None:
+            out[arg] = values
     return out
 
 
@@ -141,11 +148,12 @@ def test_the_scan_catches_a_typo():
         "        pass\n"
         "    if model in ('constant', 'linaer'):\n"
         "        pass\n"
-        "    return robot.estimator.start != 'rest'\n"
+        "    mode: StartMode = robot.estimator.start\n"
+        "    return robot.estimator.start != 'rest' and mode == 'moveing'\n"
     )
     found = wrong_comparisons(source, "x.py")
-    assert [f.split(":")[1] for f in found] == ["2", "4"]
-    assert "'wheels'" in found[0] and "'linaer'" in found[1]
+    assert [f.split(":")[1] for f in found] == ["2", "4", "7"]
+    assert "'wheels'" in found[0] and "'linaer'" in found[1] and "'moveing'" in found[2]
 
 
 def test_tune_model_choices_are_the_commands():

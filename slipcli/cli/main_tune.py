@@ -6,6 +6,7 @@ from pathlib import Path
 
 import click
 
+from slipcli.choices import TUNE_MODELS
 from slipcli.cli.common import (
     force_option,
     json_option,
@@ -27,7 +28,7 @@ from slipcli.estimation.methods import Method
 )
 @click.option(
     "--model",
-    type=click.Choice(["constant", "linear"]),
+    type=click.Choice(TUNE_MODELS),
     default="constant",
     show_default=True,
     help="linear: F_dr = a + b |V|.",

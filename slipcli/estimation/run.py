@@ -19,6 +19,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from slipcli.choices import StartMode
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
 from slipcli.estimation.dfo import (
@@ -83,7 +84,7 @@ def default_method(aligned: Aligned) -> Method:
 def _start(v_wo0: float, v_wo: np.ndarray, robot: Robot, source: str) -> tuple[int, float]:
     """(start index, V_hat there) by `estimator.start`; v_wo0 is the wheel speed at sample 0."""
     est = robot.estimator
-    mode = est.start
+    mode: StartMode = est.start
     if mode == "auto":
         mode = "rest" if abs(v_wo0) < est.epsilon_mps else "moving"
     if mode == "rest":

@@ -10,6 +10,7 @@ from typing import Any
 
 import numpy as np
 
+from slipcli.choices import TUNE_MODELS, TuneModel
 from slipcli.errors import ConfigError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
@@ -32,7 +33,7 @@ def run_tune(
     robot_path: str | Path | None = None,
     *,
     reference: str | None = None,
-    model: str = "constant",
+    model: TuneModel = "constant",
     method: Method | str = Method.A,
     torque_scale: bool = False,
     write: str | Path | None = None,
@@ -54,8 +55,8 @@ def run_tune(
 
     if not log_paths:
         raise ConfigError("tune-fdr needs at least one log")
-    if model not in ("constant", "linear"):
-        raise ConfigError(f"--model must be constant or linear, got '{model}'")
+    if model not in TUNE_MODELS:
+        raise ConfigError(f"--model must be one of {', '.join(TUNE_MODELS)}, got '{model}'")
     try:
         method = Method(method)
     except ValueError:
