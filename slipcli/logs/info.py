@@ -112,13 +112,19 @@ def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
 
 def _joint_names(files: list[Path], summaries: list[_Summary], topic: str) -> tuple[str, ...]:
     """Joint names of the joint topic, from the first chunk that holds it (checked like any
-    chunk, so a damaged one is an error)."""
+    chunk, so a damaged one is an error), or from the records of a file without chunks."""
     for file, summary in zip(files, summaries, strict=True):
         for cid, ch in summary.channels.items():
-            if ch.topic == topic and cid in summary.first_chunk:
+            if ch.topic != topic:
+                continue
+            if cid in summary.first_chunk:
                 msgs = scan_chunk(file, summary.first_chunk[cid], summary.channels, {topic})
-                if cid in msgs:
-                    return decode_joint_states(ch, msgs[cid], []).names_seen
+            elif not summary.first_chunk and summary.topics[topic]["count"]:
+                msgs = scan(file, {topic}).messages  # no chunks: messages are plain records
+            else:
+                continue
+            if cid in msgs:
+                return decode_joint_states(ch, msgs[cid], []).names_seen
     return ()
 
 
