@@ -9,10 +9,16 @@ they expect are written out, so a changed constant shows as a failure.
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
+from conftest import aligned_from, simulated
 
+from slipcli.data import Aligned
 from slipcli.estimation.dfo import encoder_quantum_rad
+from slipcli.estimation.run import Method, estimate
+from slipcli.robot import Robot
 
 
 def test_a_fine_encoder_is_an_encoder_and_float_rounding_is_not():
@@ -76,3 +82,54 @@ def test_the_filter_steps_in_10_ms_segments_cut_at_each_pose(monkeypatch):
     seen = _fuse_spied(monkeypatch, 5.0, 2.0, dt_s=1e-3)
     poses = {1 + 500 * j for j in range(10)}  # the first sample after each pose
     assert set(seen["bounds"].tolist()) == set(range(0, 5001, 10)) | poses  # 10 ms at 1 kHz
+
+
+def test_kalman_learns_vo_s_frame_from_every_pose_not_the_first_alone():
+    """VO's frame offset o has a diffuse prior (10 m) around the first pose: a first pose
+    5 cm off is outvoted by the others. Measured on this run: rmse 3.5 mm clean, 8.7 mm
+    with the bad first pose; a frame held to the first pose (1 cm prior) gives 19.7 mm."""
+    cols = simulated(scenario="paper", seed=5)
+    aligned = aligned_from(cols)
+    x = aligned.vo.x_m.copy()
+    x[0] += 0.05
+    bad_first = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, x_m=x))
+    clean = _rmse_vs_truth(estimate(aligned, Robot(), Method.KALMAN), aligned)
+    shifted = _rmse_vs_truth(estimate(bad_first, Robot(), Method.KALMAN), aligned)
+    assert clean < 0.005
+    assert shifted < 0.012
+
+
+def _rmse_vs_truth(est, aligned) -> float:
+    truth = aligned.truth
+    gt = np.interp(est.time_s, truth.time_s, truth.x_m)
+    return float(np.sqrt(np.mean((est.x_m - est.x_m[0] - (gt - gt[0])) ** 2)))
+
+
+def test_kalman_holds_a_standing_robot_still():
+    """Zero-velocity updates where both wheels are slower than max(still threshold, 1 mm/s):
+    where the simulated robot stands (|V| < 1 mm/s), kalman's speed stays below 2 mm/s rms
+    (measured 1.1 mm/s; with a 0.1 mm/s floor, 8.5 mm/s)."""
+    cols = simulated(scenario="paper", seed=5)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, Robot(), Method.KALMAN)
+    truth_v = np.interp(est.time_s, aligned.truth.time_s, aligned.truth.v_mps)
+    standing = np.abs(truth_v) < 1e-3
+    assert standing.mean() > 0.2
+    assert np.sqrt(np.mean(est.v_mps[standing] ** 2)) < 2e-3
+
+
+def test_kalman_does_not_hold_a_robot_crawling_at_3_mm_s():
+    """Wheels turning at 3 mm/s (above the 1 mm/s floor) against exactly F_dr, no VO: the
+    estimate moves (measured 15 mm in 10 s, the slip state takes the rest of the wheels'
+    30 mm); a floor above 3 mm/s would hold it at rest (0.06 mm)."""
+    robot = Robot()
+    p = robot.plant
+    c, q14 = p.r_over_g_m, 2 * np.pi / 16384
+    t = np.arange(10001) * 1e-3
+    angle = np.floor(3e-3 * t / c / q14) * q14
+    torque = np.full(t.size, p.driving_resistance_n / 2 * c + p.coulomb_nm
+                     + p.viscous_nms_per_rad * 3e-3 / c)  # fmt: skip
+    aligned = Aligned("crawl", t, 1e-3, torque, torque.copy(), angle, angle.copy())
+    est = estimate(aligned, robot, Method.KALMAN)
+    assert est.x_wo_m[-1] == pytest.approx(0.030, abs=1e-4)
+    assert est.x_m[-1] - est.x_m[0] > 0.010
