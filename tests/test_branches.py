@@ -75,3 +75,51 @@ def test_info_columns_are_read_without_loading_the_table(tmp_path, cols):
     path = tmp_path / "run.parquet"
     write_table({**cols, "extra_col": np.zeros(2001)}, path)
     assert "extra_col" in log_info(path, Robot())["columns"]
+
+
+# --- batch --fail-if and --baseline: one test per bad input ------------------------------
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        ("rmse_m > 1.2.3", r"--fail-if 'rmse_m > 1.2.3': '1.2.3' is not a number"),
+        ("rmse_m >> 1", r"--fail-if 'rmse_m >> 1': expected \[METHOD:\]METRIC OP NUMBER"),
+        ("C:rmse_m > 1", r"--fail-if 'C:rmse_m > 1': unknown method 'C'"),
+    ],
+)
+def test_bad_gate_is_refused_with_its_text(text, message):
+    from slipcli.batch.gates import parse_gate
+    from slipcli.errors import ConfigError
+
+    with pytest.raises(ConfigError, match=message):
+        parse_gate(text)
+
+
+def test_gate_compares_the_number_of_its_method_only():
+    from slipcli.batch.gates import parse_gate
+
+    gate = parse_gate(" kalman:improvement < 2 ")
+    assert gate.failed({"method": "kalman", "improvement": 1.5})
+    assert not gate.failed({"method": "kalman", "improvement": 2.5})
+    assert not gate.failed({"method": "A", "improvement": 1.5})
+    assert gate.failed({"method": "kalman", "improvement": None})  # missing: fails
+
+
+@pytest.mark.parametrize(
+    ("content", "message"),
+    [
+        (None, r"--baseline .*missing.json: no such file$"),
+        ("{not json", r"--baseline .*summary.json: not a slipcli summary.json$"),
+        ('{"runs": [{"run": "a"}]}', r"--baseline .*summary.json: not a slipcli summary.json$"),
+    ],
+)
+def test_bad_baseline_is_refused_with_its_path(tmp_path, content, message):
+    from slipcli.batch.gates import load_baseline
+    from slipcli.errors import ConfigError
+
+    path = tmp_path / ("missing.json" if content is None else "summary.json")
+    if content is not None:
+        path.write_text(content)
+    with pytest.raises(ConfigError, match=message):
+        load_baseline(path)
