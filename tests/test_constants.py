@@ -133,3 +133,14 @@ def test_kalman_does_not_hold_a_robot_crawling_at_3_mm_s():
     est = estimate(aligned, robot, Method.KALMAN)
     assert est.x_wo_m[-1] == pytest.approx(0.030, abs=1e-4)
     assert est.x_m[-1] - est.x_m[0] > 0.010
+
+
+def test_kalman_fits_the_vo_noise_of_a_log_without_covariances():
+    """noise.vo_std_m auto, and no per-pose covariance: the level is fitted around its guess
+    (a prior of 0.3 decades). The simulated VO noise is 3 mm; measured fit 2.6 mm (a prior
+    of 0.03 decades holds the guess, 4.6 mm). A looser prior (3 decades) fits the same 2.6
+    mm on every simulated run tried: that direction no test here can tell."""
+    aligned = aligned_from(simulated(scenario="paper", seed=7))
+    no_cov = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, std_m=None))
+    est = estimate(no_cov, Robot(), Method.KALMAN)
+    assert 0.002 < est.noise["vo_std_m"] < 0.00375
