@@ -134,7 +134,11 @@ def test_internal_error_is_one_line_unless_debug(paper_log, monkeypatch):
         ),
         (["estimate", "{log}", "--fdr", "-1"], 2, r"--fdr must be >= 0 N"),
         (["estimate", "{novo}", "--method", "B"], 2, r"method B needs VO poses"),
-        (["simulate", "x.txt"], 2, r"unknown log type; use one of .csv, .csv.gz, .parquet, .mcap"),
+        (
+            ["simulate", "x.txt"],
+            2,
+            r"unknown log type; use one of .csv, .csv.gz, .parquet, .pq, .mcap",
+        ),
         (["simulate", "x.csv", "--vo-dropout", "1.5"], 2, r"--vo-dropout must be in \[0, 1\)"),
         (["robot", "check", "bad.yaml"], 2, r"must be > 0, got 0"),
     ],
