@@ -34,14 +34,16 @@ def _sim_progress():
             bar.__exit__(None, None, None)
 
 
-@click.command()
+@click.command(short_help="Simulate a log with known truth (eqs. (1)-(5) of the paper).")
 @click.argument("out", type=click.Path(dir_okay=False, path_type=Path))
 @click.option(
     "--scenario",
     type=click.Choice(SCENARIOS),
     default="paper",
     show_default=True,
-    help="paper: Sec. V run; stop_and_go: five drive-stop cycles; long: random drive.",
+    help="Straight: paper (Sec. V run), stop_and_go (five drive-stop cycles), long (random"
+    " drive). With turns (planar truth gt_y, gt_yaw): figure8 (two circles), square (four"
+    " sides, turns in place), skid_turns (skid-steer arcs and turns).",
 )
 @click.option(
     "--seed",
@@ -118,8 +120,18 @@ def simulate(out: Path, robot_path, force, **options) -> None:
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
+    from slipcli.errors import ConfigError
     from slipcli.pipeline import SimulateOptions, run_simulate
     from slipcli.robot import load_robot
+    from slipcli.sim.names import PLANAR_SCENARIOS
+
+    if options["scenario"] in PLANAR_SCENARIOS and out.name.lower().endswith(".mcap"):
+        # its /ground_truth/odom would carry x only, which estimate scores as the distance
+        # along the path: every track metres off (7 m on a figure 8)
+        raise ConfigError(
+            f"{out}: --scenario {options['scenario']} turns, and the .mcap writer has no planar"
+            " truth yet; simulate it to .csv, .csv.gz or .parquet"
+        )
 
     robot = load_robot(robot_path) if robot_path else None
     inputs = [robot_path] if robot_path else []

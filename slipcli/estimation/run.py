@@ -29,7 +29,7 @@ from slipcli.estimation.dfo import (
     encoder_quantum_rad,
     still_speed_mps,
 )
-from slipcli.estimation.fusion import fuse
+from slipcli.estimation.fusion import NO_SLIP_PRIOR_STD, fuse
 from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
 from slipcli.estimation.kalman import Model
 from slipcli.estimation.methods import Method
@@ -314,7 +314,8 @@ def _fused_estimate(
     vo = aligned.vo
     vo_t, vo_x, vo_std = np.zeros(0), np.zeros(0), None
     if vo is not None and vo.time_s.size >= 2:
-        vo_t, vo_x, vo_std = vo.time_s, _vo_along(aligned, robot, left, right, heading), vo.std_m
+        vo_t, vo_std = vo.time_s, vo.std_m
+        vo_x = vo_along_track(vo, aligned.time_s, x_wo, heading.yaw_rad)  # as _vo_along
     fdr0 = problem.fdr0_n
     model = Model(
         mass_kg=plant.mass_kg,
@@ -323,7 +324,7 @@ def _fused_estimate(
         fdr0_n=fdr0,
         v0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
         fdr0_std_n=max(0.3 * fdr0, 0.01 * plant.mass_kg * 9.81),
-        slip0_std_mps=1e-3 if problem.v0_mps == 0 else 0.05 * abs(problem.v0_mps) + 0.01,
+        slip0_std=NO_SLIP_PRIOR_STD,  # fusion: from VO against the wheels where it can
         rest_speed_mps=est.epsilon_mps,
     )
     fused = fuse(aligned.time_s, aligned.dt_s, k0, problem.force_sum_n, v_wo, still, model,
@@ -332,8 +333,8 @@ def _fused_estimate(
     x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
     x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
     eps = est.epsilon_mps
-    with ThreadPoolExecutor(max_workers=2) as pool:
-        slip_l, slip_r = pool.map(lambda w: slip_ratio(w.wheel_speed_mps, v, eps), (left, right))
+    slip_l = slip_ratio(left.wheel_speed_mps, v, eps)  # no threads: 0.03 s of an hour's 11 s
+    slip_r = slip_ratio(right.wheel_speed_mps, v, eps)
     return Estimate(
         method=method,
         time_s=aligned.time_s,
