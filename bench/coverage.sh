@@ -28,9 +28,11 @@ patch = subprocess
 concurrency = thread,multiprocessing
 EOF
 rm -f .coverage .coverage.*
-python -m coverage run --rcfile="$rc" -m pytest -q -p no:cacheprovider
+# A failing test does not stop the measure (its lines still count); pytest's summary says so.
+python -m coverage run --rcfile="$rc" -m pytest -q -p no:cacheprovider || true
 NUMBA_DISABLE_JIT=1 python -m coverage run --rcfile="$rc" -m pytest -q -p no:cacheprovider \
   tests/test_constants.py tests/test_sre_rest.py tests/test_creep.py tests/test_kalman.py \
-  tests/test_baselines.py tests/test_planar.py tests/test_sim.py tests/test_mcap_integrity.py
+  tests/test_baselines.py tests/test_planar.py tests/test_sim.py tests/test_mcap_integrity.py \
+  || true
 python -m coverage combine --rcfile="$rc" -q
 python -m coverage report --rcfile="$rc" --show-missing --skip-covered
