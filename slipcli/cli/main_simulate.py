@@ -114,24 +114,15 @@ def simulate(out: Path, robot_path, force, **options) -> None:
     """Simulate a log with known truth (the plant of eqs. (1)-(5)) into OUT.
 
     OUT ends in .csv, .csv.gz or .parquet (truth columns gt_x, gt_v, gt_slip_l, gt_slip_r,
-    gt_fdr), or .mcap (ROS 2: /joint_states, /vo/odom, truth on /ground_truth/odom).
+    gt_fdr), or .mcap (ROS 2: /joint_states, /vo/odom, truth on /ground_truth/odom, and
+    the planar scenarios' gyro on /imu/data).
 
     Example:
 
         slipcli simulate run.csv --scenario paper --seed 1
     """
-    from slipcli.errors import ConfigError
     from slipcli.pipeline import SimulateOptions, run_simulate
     from slipcli.robot import load_robot
-    from slipcli.sim.names import PLANAR_SCENARIOS
-
-    if options["scenario"] in PLANAR_SCENARIOS and out.name.lower().endswith(".mcap"):
-        # its /ground_truth/odom would carry x only, which estimate scores as the distance
-        # along the path: every track metres off (7 m on a figure 8)
-        raise ConfigError(
-            f"{out}: --scenario {options['scenario']} turns, and the .mcap writer has no planar"
-            " truth yet; simulate it to .csv, .csv.gz or .parquet"
-        )
 
     robot = load_robot(robot_path) if robot_path else None
     inputs = [robot_path] if robot_path else []

@@ -7,9 +7,12 @@ so it is a V with a plateau on its right, and nothing here assumes it affine. Th
 global on the real estimator: for given other parameters, F_dr is scanned over 0 .. the
 largest drive force in the logs (above it nothing moves) and refined by Brent inside the
 best scan point's bracket (a profile); the other parameters are scanned on that profile
-(torque scale on a log grid, start / 10 .. start * 10) and refined the same way (Brent, or
-Nelder-Mead for two). The start is always evaluated, and a fit worse than it is never
-returned. Intervals: tune_interval.py.
+(torque scale on a log grid, start / 10 .. start * 10, plus an affine seed for it) and
+refined the same way (Brent, or Nelder-Mead for two): tune_search.py. The start is always
+evaluated, and a fit worse than it is never returned. Intervals: tune_interval.py; the
+turning parameters (track width factor from the heading, turning resistance as a fitted
+parameter): tune_turning.py. References are taken along the path: VO as the methods see
+it (`vo_along`), planar truth by its own path length (`Truth.along_path_m`).
 
 Calibration fits the physical model: the estimator is evaluated with the traction bound off
 (`MotionProblem.traction_bound = False`: eq. (2) integrated by (16), (17), unconstrained by
@@ -25,42 +28,42 @@ them every fit is within 3 % of the truth (tests/test_tune.py).
 from __future__ import annotations
 
 import dataclasses
-from collections.abc import Callable
 from dataclasses import dataclass
 from typing import Literal
 
 import numpy as np
-from scipy import optimize
 from scipy.special import stdtrit
 
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, LogFormatError
-from slipcli.estimation.run import Method, build_problem
+from slipcli.estimation.planar import heading_of, vo_along_track
+from slipcli.estimation.run import Method, build_problem, observe, wheel_odometry
 from slipcli.estimation.sre import integrate_fast
-from slipcli.evaluation.tune_interval import covariance
+from slipcli.evaluation.tune_interval import covariance, separability
+from slipcli.evaluation.tune_search import (  # noqa: F401 (re-exported)
+    FDR,
+    MAX_CORRELATION,
+    SCALE,
+    SPEED,
+    TURN,
+    UNITS,
+    _bound_notes,
+    _flat_notes,
+    _Search,
+    _valley_notes,
+    error_surface,
+)
+from slipcli.evaluation.tune_turning import turn_force_per_coeff
 from slipcli.robot import Robot
 
 Reference = Literal["truth", "vo"]
 TRUTH_STRIDE = 10  # truth points used: every 10th sample (100 Hz at 1 kHz)
 MIN_SENSITIVITY_M_PER_N = 1e-3
-SCALE_RANGE = 10.0  # torque scale searched over start / 10 .. start * 10
-# |correlation| above this: the logs cannot tell the parameters apart (measured: constant
-# speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985)
-MAX_CORRELATION = 0.9995
-FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surface is flat
-# Joint fits: the best RMSE (F_dr refitted) rising < 10x for a 10 % change of the other
-# parameter leaves F_dr and it along a valley; on simulated 30 s runs such fits were off by
-# 2-15 % in torque_scale and 10-50 % in F_dr, while those rising more were within 1.3 % / 4 %.
-WEAK_RISE = 10.0
-GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
-FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
-UNITS = {FDR: "N", SPEED: "N s/m", SCALE: ""}
 
 
 def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
-    """`robot` with the values of `params` (fdr_n [N], speed_coeff_ns_per_m [N s/m],
-    torque_scale [-]).
-    """
+    """`robot` with the values of `params` (fdr_n, speed_coeff_ns_per_m, torque_scale,
+    turning_resistance_ns_per_rad)."""
     plant = robot.plant
     plant = dataclasses.replace(
         plant,
@@ -69,6 +72,7 @@ def robot_with(robot: Robot, params: dict[str, float]) -> Robot:
             SPEED, plant.driving_resistance_speed_ns_per_m
         ),
         torque_scale=params.get(SCALE, plant.torque_scale),
+        turning_resistance_ns_per_rad=params.get(TURN, plant.turning_resistance_ns_per_rad),
     )
     return dataclasses.replace(robot, plant=plant)
 
@@ -81,6 +85,18 @@ class _Integrated:
         self.aligned, self.robot, self.method = aligned, robot, method
         self.cache: dict[float, object] = {}
         self.speed0 = robot.plant.driving_resistance_speed_ns_per_m
+        self.turn0 = robot.plant.turning_resistance_ns_per_rad
+        self._turn: np.ndarray | None = None
+
+    def turn_force(self) -> np.ndarray:
+        """d(force sum)/dc of the turning resistance (tune_turning.turn_force_per_coeff)."""
+        if self._turn is None:
+            self._turn = turn_force_per_coeff(self.aligned, self.robot)
+        return self._turn
+
+    def top_yaw_rate_rad_s(self) -> float:
+        """The wheels' top yaw rate (99th percentile of |Omega_w|)."""
+        return float(np.percentile(np.abs(self.turn_force()), 99))
 
     def problem(self, scale: float):
         if scale not in self.cache:
@@ -91,8 +107,13 @@ class _Integrated:
         return self.cache[scale]
 
     def __call__(self, params: dict[str, float]):
+        base = self.problem(params.get(SCALE, self.robot.plant.torque_scale))
+        force = base.force_sum_n
+        if TURN in params:  # build_problem took off turn0 |Omega| sgn V_w already
+            force = force + (params[TURN] - self.turn0) * self.turn_force()
         p = dataclasses.replace(
-            self.problem(params.get(SCALE, self.robot.plant.torque_scale)),
+            base,
+            force_sum_n=force,
             fdr0_n=params[FDR],
             fdr_speed_ns_per_m=params.get(SPEED, self.speed0),
             traction_bound=False,  # calibration fits the physical model (module docstring)
@@ -168,7 +189,11 @@ def prepare(
     if method not in ESTIMATORS:
         raise ConfigError(
             f"--method {method.value}: tune-fdr fits A or B only; {method.value} estimates F_dr"
-            " itself (the robot file's value is only its starting guess)"
+            " itself as a state from the VO poses, and the robot file's driving_resistance_n"
+            " is only its prior mean (it also scales the noise levels fitted per log), so its"
+            " error is not a function of that value with a minimum at the true F_dr"
+            " (measured on a 60 s 14 N run: not monotone, lowest at 24 N); tune with"
+            " --method B, whose F_dr_hat starts from the robot file's value"
         )
     factory, fuses_vo = ESTIMATORS[method]
     truth, vo = aligned.truth, aligned.vo
@@ -190,14 +215,15 @@ def prepare(
                 f"{name}: no truth position (gt_x) to fit against; use --reference vo"
             )
         index = np.arange(k0, t.size, TRUTH_STRIDE)
-        ok = np.isfinite(truth.x_m)
-        ref = np.interp(t[index], truth.time_s[ok], truth.x_m[ok])
-        ref = ref - np.interp(t[k0], truth.time_s[ok], truth.x_m[ok]) + problem.x0_m
+        along = truth.along_path_m()  # a planar truth's distance along its path
+        ok = np.isfinite(along)
+        ref = np.interp(t[index], truth.time_s[ok], along[ok])
+        ref = ref - np.interp(t[k0], truth.time_s[ok], along[ok]) + problem.x0_m
         times, kind = t[index], "absolute"
     else:
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         index = np.clip(np.searchsorted(t, vo.time_s[keep]), 0, t.size - 1)
-        ref = vo.along_track_m()[keep]
+        ref = vo_along(aligned, robot, method)[keep]
         ref = ref - ref[0]
         times, kind = vo.time_s[keep], "drift" if fuses_vo else "relative"
     distance = float(np.sum(np.abs(np.diff(ref)))) if ref.size > 1 else 0.0
@@ -209,6 +235,19 @@ def prepare(
     if kind == "drift" and ref.size < 4:
         raise LogFormatError(f"{name}: fewer than 4 VO poses in the estimated span")
     return RunProblem(name, run, index, ref, times, kind)
+
+
+def vo_along(aligned: Aligned, robot: Robot, method: Method) -> np.ndarray:
+    """VO along the path as `method`'s estimate sees it (`Estimate.vo_along_m`): each VO
+    increment on the wheels' dead-reckoned path over its interval, on the heading of that
+    method (VO yaw fused for B, wheels and gyro only for A); not the first pose's direction,
+    which is wrong as soon as the robot turns. aligned: the log; robot: its plant and heading.
+    """
+    left, right = observe(aligned, robot)
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    heading = heading_of(aligned, robot, *speeds, fused_vo=method is not Method.A, smooth=False)
+    _, x_wo = wheel_odometry(aligned, left, right)
+    return vo_along_track(aligned.vo, aligned.time_s, x_wo, heading.yaw_rad)
 
 
 @dataclass(frozen=True)
@@ -224,108 +263,6 @@ class Fit:
     rmse_fit_m: float
     evaluations: int
     warnings: tuple[str, ...]
-
-
-class _Search:
-    """Cached objective, the F_dr profile, and the outer scans."""
-
-    def __init__(self, runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray):
-        self.runs, self.names, self.start = runs, names, start
-        self.seen: dict[tuple[float, ...], float] = {}
-        self.base_scale = runs[0].run.robot.plant.torque_scale
-
-    def params(self, p: np.ndarray) -> dict[str, float]:
-        return {n: float(v) for n, v in zip(self.names, p, strict=True)}
-
-    def objective(self, p: np.ndarray) -> float:
-        """Mean over runs of the mean squared error (each run weighs the same)."""
-        key = tuple(float(v) for v in p)
-        if key not in self.seen:
-            q = self.params(p)
-            self.seen[key] = float(np.mean([np.mean(r.residual(q) ** 2) for r in self.runs]))
-        return self.seen[key]
-
-    def scale_of(self, p: np.ndarray) -> float:
-        return float(p[self.names.index(SCALE)]) if SCALE in self.names else self.base_scale
-
-    def fdr_high(self, scale: float) -> float:
-        """Above the largest drive force in the logs the estimator never moves: a plateau."""
-        return max(max(r.run.drive_force_n(scale) for r in self.runs), 1e-3)
-
-    def profile(self, rest: np.ndarray) -> tuple[float, np.ndarray]:
-        """min over F_dr with the other parameters at `rest`: a scan over 0 .. the largest
-        drive force, then Brent inside the best scan point's bracket."""
-
-        def full(f: float) -> np.ndarray:
-            return np.concatenate([[f], rest])
-
-        grid = np.linspace(0.0, self.fdr_high(self.scale_of(full(0.0))), GRID_F)
-        values = [self.objective(full(f)) for f in grid]
-        i = int(np.argmin(values))
-        lo, hi = grid[max(i - 1, 0)], grid[min(i + 1, GRID_F - 1)]
-        res = optimize.minimize_scalar(
-            lambda f: self.objective(full(f)),
-            bounds=(lo, hi),
-            method="bounded",
-            options={"xatol": 1e-4 * max(1.0, grid[i])},
-        )
-        best = full(float(res.x)) if res.fun < values[i] else full(float(grid[i]))
-        return self.objective(best), best
-
-    def axis(self, name: str) -> tuple[np.ndarray, Callable[[float], float]]:
-        """Scan grid of an outer parameter in search coordinates, and the map back."""
-        i = self.names.index(name)
-        if name == SCALE:  # a gain: a log grid around the start
-            c, span = float(np.log(self.start[i])), float(np.log(SCALE_RANGE))
-            return np.linspace(c - span, c + span, GRID_SCALE), lambda u: float(np.exp(u))
-        # b of F_dr = a + b|V|: 0 .. what alone would balance the largest drive force at
-        # the top speed of the references.
-        top = max(max(r.top_speed_mps for r in self.runs), 0.05)
-        high = self.fdr_high(self.scale_of(self.start)) / top
-        return np.linspace(0.0, high, GRID_SPEED), lambda u: max(float(u), 0.0)
-
-    def run(self) -> np.ndarray:
-        """The global optimum: profile in F_dr, scanned and refined over the rest."""
-        outer = self.names[1:]
-        if not outer:
-            return self.profile(np.zeros(0))[1]
-        axes = [self.axis(n) for n in outer]
-
-        def decode(u: np.ndarray) -> np.ndarray:
-            return np.array([to(v) for v, (_, to) in zip(u, axes, strict=True)])
-
-        def prof(u: np.ndarray) -> float:
-            return self.profile(decode(u))[0]
-
-        mesh = np.meshgrid(*[a[0] for a in axes], indexing="ij")
-        cells = np.stack([m.ravel() for m in mesh], axis=1)
-        scores = [prof(c) for c in cells]
-        cell = cells[int(np.argmin(scores))]
-        step = np.array([a[0][1] - a[0][0] for a in axes])
-        if len(outer) == 1:
-            grid = axes[0][0]
-            res = optimize.minimize_scalar(
-                lambda u: prof(np.array([u])),
-                bounds=(max(grid[0], cell[0] - step[0]), min(grid[-1], cell[0] + step[0])),
-                method="bounded",
-                options={"xatol": 1e-4 * step[0]},
-            )
-            u = np.array([res.x])
-        else:
-            simplex = np.vstack([cell, cell + np.diag(step / 2)])
-            res = optimize.minimize(
-                prof,
-                cell,
-                method="Nelder-Mead",
-                options={"initial_simplex": simplex, "xatol": 1e-4, "maxfev": 80},
-            )
-            u = res.x
-        candidates = [self.profile(decode(u)), self.profile(decode(cell))]
-        return min(candidates, key=lambda c: c[0])[1]
-
-
-def _label(name: str, value: float) -> str:
-    return f"{name} = {value:.4g}{(' ' + UNITS[name]) if UNITS[name] else ''}"
 
 
 def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fit:
@@ -355,7 +292,7 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
         )
     sd = np.sqrt(np.diag(cov))
     if best.size > 1:
-        _check_separable(runs, names, corr)
+        _check_separable(runs, names, separability(runs, jacs))
     half = stdtrit(dof, 0.975) * sd if dof >= 1 else np.full(best.size, np.nan)
     notes += _bound_notes(search, best)
     notes += _flat_notes(search, best)
@@ -391,98 +328,3 @@ def _check_separable(runs: list[RunProblem], names, corr: np.ndarray) -> None:
             f" {worst:.4f} > {MAX_CORRELATION}): the logs need acceleration and braking, not"
             f" only constant speed; fit {a} alone, or add logs that change speed"
         )
-
-
-def _bound_notes(search: _Search, best: np.ndarray) -> list[str]:
-    notes = []
-    names = search.names
-    high = search.fdr_high(search.scale_of(best))
-    if best[0] <= 1e-3 * high:
-        notes.append(f"{_label(FDR, best[0])} sits on its lower bound 0 N")
-    elif best[0] >= (1 - 1e-3) * high:
-        notes.append(
-            f"{_label(FDR, best[0])} sits on the largest drive force in the logs: the estimator"
-            " never moves there (a plateau of the error)"
-        )
-    for n in names[1:]:
-        grid, to = search.axis(n)
-        i = names.index(n)
-        lo, hi = to(grid[0]), to(grid[-1])
-        if best[i] <= lo * (1 + 1e-3) + 1e-9 or best[i] >= hi * (1 - 1e-3):
-            notes.append(
-                f"{_label(n, best[i])} sits on a bound of its search range {lo:.4g} .. {hi:.4g}"
-            )
-    return notes
-
-
-def _flat_notes(search: _Search, best: np.ndarray) -> list[str]:
-    """Say so when a 10 % change of a parameter changes the RMSE by less than 1 %."""
-    notes = []
-    floor = {FDR: 0.5, SPEED: 1.0, SCALE: 0.01}
-    rmse = np.sqrt(search.objective(best))
-    for i, n in enumerate(search.names):
-        h = max(0.1 * abs(best[i]), floor[n])
-        rises = []
-        for sign in (1, -1):
-            q = best.copy()
-            q[i] = max(q[i] + sign * h, 0.0)
-            rises.append(np.sqrt(search.objective(q)) - rmse)
-        if max(rises) < FLAT_CHANGE * max(rmse, 1e-9):
-            notes.append(
-                f"the error is flat in {n}: changing it by {h:.3g} changes the RMSE by less than"
-                f" {100 * FLAT_CHANGE:g} %; the logs do not determine it"
-            )
-    return notes
-
-
-def _valley_notes(search: _Search, best: np.ndarray) -> list[str]:
-    """Joint fits: how much the best RMSE (F_dr refitted) rises when the other parameter
-    moves by 10 %; say so when the valley along which they trade is nearly flat."""
-    notes = []
-    rmse = np.sqrt(search.objective(best))
-    for i, n in enumerate(search.names[1:], start=1):
-        h = 0.1 * best[i] if n == SCALE else max(0.1 * best[i], 1.0)
-        rises = []
-        for sign in (1, -1):
-            rest = best[1:].copy()
-            rest[i - 1] = max(best[i] + sign * h, 1e-9 if n == SCALE else 0.0)
-            rises.append(np.sqrt(search.profile(rest)[0]) / max(rmse, 1e-12) - 1.0)
-        if min(rises) < WEAK_RISE:
-            notes.append(
-                f"{n} is weakly determined: changing it by {h:.3g} (F_dr refitted) raises the"
-                f" RMSE only {100 * min(rises):.0f} %; expect errors of several % in {n} and"
-                " more in F_dr; use longer logs with more starts, stops and speed changes"
-            )
-    return notes
-
-
-def error_surface(runs: list[RunProblem], result: Fit, points: int = 11):
-    """RMSE (all runs) around the optimum, for the plot: over F_dr (a) alone, or over F_dr
-    and the second fitted parameter (torque_scale if fitted), the others at the fit.
-
-    result: the fit; points: grid points per axis.
-    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x].
-    """
-    search = _Search(runs, result.names, result.params)
-    p = result.params
-
-    def span(i: int) -> np.ndarray:
-        width = result.high[i] - result.low[i]
-        floor = {FDR: 0.3, SPEED: 1.0, SCALE: 0.02}[result.names[i]]
-        s = max(2 * width, floor, 0.05 * abs(p[i])) if np.isfinite(width) else 0.2 * abs(p[i])
-        s = max(s, floor)
-        return np.linspace(max(p[i] - s, 0.0), p[i] + s, points)
-
-    xs = span(0)
-    if p.size == 1:
-        curve = np.array([np.sqrt(search.objective(np.array([x]))) for x in xs])
-        return (FDR,), (xs,), curve
-    j = result.names.index(SCALE) if SCALE in result.names else 1
-    ys = span(j)
-    grid = np.empty((ys.size, xs.size))
-    for a, y in enumerate(ys):
-        for b, x in enumerate(xs):
-            q = p.copy()
-            q[0], q[j] = x, y
-            grid[a, b] = np.sqrt(search.objective(q))
-    return (FDR, result.names[j]), (xs, ys), grid

@@ -27,6 +27,7 @@ from slipcli.logs.convert import (
 )
 from slipcli.logs.mcap_decode import decode_joint_states
 from slipcli.logs.mcap_files import mcap_files
+from slipcli.logs.mcap_log import joint_names
 from slipcli.logs.mcap_records import (
     DEFAULT_OPTIONS,
     MAGIC,
@@ -36,7 +37,7 @@ from slipcli.logs.mcap_records import (
     scan_chunk,
 )
 from slipcli.logs.mcap_types import Channel
-from slipcli.logs.table import csv_source
+from slipcli.logs.table import column_values, csv_source
 from slipcli.robot import Robot
 
 
@@ -212,9 +213,10 @@ def bag_inputs(
         status = "ok" if present else ("MISSING" if required else "absent (optional)")
         inputs[name] = {"source": f"{topic} {detail}".strip(), "status": status}
 
-    for side, joint in (("left", mm.left_joint), ("right", mm.right_joint)):
+    for side, joints in zip(("left", "right"), joint_names(robot), strict=True):
+        joint = "', '".join(joints)  # several: positions averaged, efforts summed
         feed(f"encoder_{side}", mm.joint_topic, f"position['{joint}'] ({mm.joint_side} side)", True)
-        if mm.joint_topic in topics and names and joint not in names:
+        if mm.joint_topic in topics and names and not set(joints) <= set(names):
             inputs[f"encoder_{side}"]["status"] = f"MISSING joint; names are: {', '.join(names)}"
         if mm.torque_topic:
             feed(
@@ -227,8 +229,9 @@ def bag_inputs(
             feed(
                 f"torque_{side}", mm.joint_topic, f"effort['{joint}'] ({mm.joint_side} side)", True
             )
-    feed("vo", mm.vo_topic, "pose (projected on the direction of travel)", False)
+    feed("vo", mm.vo_topic, "pose (x, y, yaw)", False)
     feed("truth", mm.truth_topic, "", False)
+    feed("imu", mm.imu_topic, "linear_acceleration.x, angular_velocity.z", False)
     return inputs
 
 
@@ -268,9 +271,10 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
 
     m = robot.log
     if is_parquet(path.name):
-        columns = pq.read_metadata(path).schema.names
-        wanted = [c for c in required_columns(robot) if c in columns]
-        table = pq.read_table(path, columns=wanted)
+        with pq.ParquetFile(path) as file:  # not pq.read_table: that imports pandas
+            columns = file.metadata.schema.names
+            wanted = [c for c in required_columns(robot) if c in columns]
+            table = file.read(columns=wanted)
     else:
         with csv_source(path) as source, pacsv.open_csv(source) as reader:
             columns = reader.schema.names
@@ -285,7 +289,9 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
         kind = table.column(m.time).type
         if not (pa.types.is_integer(kind) or pa.types.is_floating(kind)):
             raise LogFormatError(f"{path}: column '{m.time}': not numbers ({kind})")
-        raw = table.column(m.time).to_numpy(zero_copy_only=False)
+        column = table.column(m.time)
+        integer = pa.types.is_integer(kind) and column.null_count == 0
+        raw = column_values(column, np.int64 if integer else np.float64)
         time_s, start_ns = relative_time(raw, m.time_unit)
         if np.all(np.isfinite(time_s)):
             info.update(
@@ -321,7 +327,7 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
         for c in wanted[1:] if wanted[0] == m.time else wanted:
             data = table.column(c)
             if pa.types.is_floating(data.type) or pa.types.is_integer(data.type):
-                named[c] = data.to_numpy(zero_copy_only=False).astype(float)
+                named[c] = column_values(data)
         info["signals"] = signal_rates(time_s, named)
     info["units"] = (
         f"torque: {m.torque_input}, {m.torque_side} side; encoder: {m.encoder_input},"

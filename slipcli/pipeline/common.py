@@ -38,14 +38,15 @@ def input_sha256(path: Path) -> str:
     return digest.hexdigest()
 
 
-def provenance(log_path: Path, robot: Robot) -> dict[str, Any]:
-    """What made a report: slipcli's version, when, from which input (`log_path`) and robot
-    file (`robot.source`).
+def provenance(log_path: Path, robot: Robot, sha256: str | None = None) -> dict[str, Any]:
+    """What made a report: slipcli's version, when, from which input (`log_path`, its
+    `sha256` if already taken while reading, else hashed here) and robot file
+    (`robot.source`).
     """
     return {
         "slipcli_version": __version__,
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
-        "input_sha256": input_sha256(log_path),
+        "input_sha256": input_sha256(log_path) if sha256 is None else sha256,
         "robot_file": robot.source,
     }
 

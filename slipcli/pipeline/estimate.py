@@ -139,7 +139,8 @@ def run_estimate(
         export.check_tum_all(out, Path(tum_all), extras, force, inputs)
     with atomic_dir(out, force, inputs) as tmp:
         progress("reading")
-        aligned = align(open_log(log_path, robot, read_options), robot)
+        log = open_log(log_path, robot, read_options)
+        aligned = align(log, robot)
         if holdout_vo is not None and (aligned.vo is None or aligned.vo.time_s.size < 2):
             raise ConfigError(f"{log_path}: --holdout-vo needs VO poses and the log has none")
         fused, withheld = split_vo(aligned.vo, holdout_vo)
@@ -159,7 +160,7 @@ def run_estimate(
         report = {
             "log": str(log_path),
             "start_time_s": aligned.start_ns * 1e-9,
-            **provenance(log_path, robot),
+            **provenance(log_path, robot, log.sha256),
             **report,
             "warnings": list(aligned.warnings) + list(health.warnings),
             "health": health.to_dict(),

@@ -41,6 +41,16 @@ POSE_SCHEMA = {
         "pose": {"type": "object"},
     },
 }
+PATH_SCHEMA = {
+    "title": "foxglove.PosesInFrame",
+    "type": "object",
+    "properties": {
+        "timestamp": POSE_SCHEMA["properties"]["timestamp"],
+        "frame_id": {"type": "string"},
+        "poses": {"type": "array", "items": {"type": "object"}},
+    },
+}
+PATH_POSES = 2000  # /slipcli/path holds at most this many poses of the whole run
 STATE_FIELDS = ("x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo")
 DEFAULT_MCAP_RATE_HZ = 50.0
 
@@ -98,9 +108,11 @@ def write_mcap(
     copy_from: list[Path] = (),
 ) -> int:
     """Pose (foxglove.PoseInFrame) and state time series (JSON) of the estimate `est` at the
-    input's time stamps, every n-th sample for `rate_hz`, into the MCAP file `path`; returns
-    the number of samples written. `start_ns`: the log's first stamp. `copy_from`: MCAP
-    files (the input's) whose topics are copied in first, beside /slipcli/*.
+    input's time stamps (the log's first stamp `start_ns` plus its time), every n-th sample
+    for `rate_hz`, into `path`; returns the number of samples written. /slipcli/path
+    (foxglove.PosesInFrame) is the whole estimated path, at most PATH_POSES poses, in one
+    message at the first time stamp, so a 3-D panel shows it during all of the playback.
+    `copy_from`: MCAP files (the input's) whose topics are copied in first, beside /slipcli/*.
     """
     from mcap.writer import CompressionType, Writer
 
@@ -137,16 +149,30 @@ def write_mcap(
         )
         pose_ch = writer.register_channel("/slipcli/pose", "json", pose_schema)
         state_ch = writer.register_channel("/slipcli/state", "json", state_schema)
-        for i, t_ns in enumerate(ns.tolist()):
-            stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
-            pose = {
-                "timestamp": stamp,
-                "frame_id": "slipcli",
-                "pose": {
-                    "position": {"x": px[i], "y": py[i], "z": 0.0},
-                    "orientation": {"x": 0.0, "y": 0.0, "z": qz[i], "w": qw[i]},
-                },
+        path_schema = writer.register_schema(
+            "foxglove.PosesInFrame", "jsonschema", json.dumps(PATH_SCHEMA).encode()
+        )
+        path_ch = writer.register_channel("/slipcli/path", "json", path_schema)
+
+        def pose_at(i: int) -> dict:
+            return {
+                "position": {"x": px[i], "y": py[i], "z": 0.0},
+                "orientation": {"x": 0.0, "y": 0.0, "z": qz[i], "w": qw[i]},
             }
+
+        def stamp_of(t_ns: int) -> dict:
+            return {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+
+        first_ns = int(ns[0])
+        along = np.unique(np.linspace(0, rows.size - 1, min(rows.size, PATH_POSES)).round())
+        path = {
+            "timestamp": stamp_of(first_ns),
+            "frame_id": "slipcli",
+            "poses": [pose_at(int(i)) for i in along],
+        }
+        writer.add_message(path_ch, first_ns, json.dumps(path).encode(), first_ns)
+        for i, t_ns in enumerate(ns.tolist()):
+            pose = {"timestamp": stamp_of(t_ns), "frame_id": "slipcli", "pose": pose_at(i)}
             writer.add_message(pose_ch, t_ns, json.dumps(pose).encode(), t_ns)
             state = {k: values[k][i] for k in STATE_FIELDS}
             writer.add_message(state_ch, t_ns, json.dumps(state).encode(), t_ns)
@@ -213,82 +239,3 @@ def check_tum_all(
             raise OutputError(f"{folder}: --tum-all must not be or lie inside {other}")
         if other.resolve().is_relative_to(real):
             raise OutputError(f"{folder}: --tum-all must not hold the output {other}")
-
-
-TRUTH_TOPIC = "/ground_truth/odom"
-TRUTH_STRIDE = 10  # truth odometry at a tenth of the log rate
-
-
-def ros_stamp(ns: int) -> dict:
-    """builtin_interfaces/Time from integer nanoseconds `ns`."""
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
-
-
-def odometry_msg(ns: int, x: float, y: float, yaw: float, v: float) -> dict:
-    """nav_msgs/Odometry as a dict for mcap_ros2 at time `ns` (integer nanoseconds): pose
-    x, y [m] and yaw [rad], forward speed v [m/s].
-    """
-    return {
-        "header": {"stamp": ros_stamp(ns), "frame_id": "odom"},
-        "child_frame_id": "base_link",
-        "pose": {
-            "pose": {
-                "position": {"x": x, "y": y, "z": 0.0},
-                "orientation": {
-                    "x": 0.0,
-                    "y": 0.0,
-                    "z": float(np.sin(yaw / 2)),
-                    "w": float(np.cos(yaw / 2)),
-                },
-            },
-            "covariance": [0.0] * 36,
-        },
-        "twist": {
-            "twist": {
-                "linear": {"x": v, "y": 0.0, "z": 0.0},
-                "angular": {"x": 0.0, "y": 0.0, "z": 0.0},
-            },
-            "covariance": [0.0] * 36,
-        },
-    }
-
-
-def write_log_mcap(
-    cols: dict[str, np.ndarray],
-    path: Path,
-    gear_ratio: float,
-    joints: tuple[str, str] = ("left_wheel_joint", "right_wheel_joint"),
-) -> None:
-    """A simulated log as a ROS 2 MCAP, the way a robot would record it: JointState on
-    /joint_states (wheel side: position = motor angle / G, effort = motor torque * G),
-    Odometry VO on /vo/odom and truth Odometry (pose and twist) on /ground_truth/odom.
-
-    cols: the simulator's columns; path: the file; gear_ratio: G [-]; joints: the
-    (left, right) joint names.
-    """
-    from mcap_ros2.writer import Writer
-
-    from slipcli.sim.rosmsg import JOINT_STATE, ODOMETRY
-
-    ns = np.round(cols["t"] * 1e9).astype(np.int64).tolist()
-    vo_rows = set(np.flatnonzero(np.isfinite(cols["vo_x"])).tolist())
-    with open(path, "wb") as f:
-        writer = Writer(f)
-        js = writer.register_msgdef("sensor_msgs/msg/JointState", JOINT_STATE)
-        od = writer.register_msgdef("nav_msgs/msg/Odometry", ODOMETRY)
-        for k, t_ns in enumerate(ns):
-            msg = {
-                "header": {"stamp": ros_stamp(t_ns), "frame_id": "base_link"},
-                "name": list(joints),
-                "position": [cols["enc_l"][k] / gear_ratio, cols["enc_r"][k] / gear_ratio],
-                "velocity": [],
-                "effort": [cols["torque_l"][k] * gear_ratio, cols["torque_r"][k] * gear_ratio],
-            }
-            writer.write_message("/joint_states", js, msg, log_time=t_ns, publish_time=t_ns)
-            if k in vo_rows:
-                vo = odometry_msg(t_ns, cols["vo_x"][k], cols["vo_y"][k], cols["vo_yaw"][k], 0.0)
-                writer.write_message("/vo/odom", od, vo, log_time=t_ns, publish_time=t_ns)
-            if k % TRUTH_STRIDE == 0:
-                truth = odometry_msg(t_ns, cols["gt_x"][k], 0.0, 0.0, cols["gt_v"][k])
-                writer.write_message(TRUTH_TOPIC, od, truth, log_time=t_ns, publish_time=t_ns)
-        writer.finish()

@@ -1,4 +1,10 @@
-"""Plots like the paper's Figs. 7-9: one function per panel, each drawing on a given `ax`."""
+"""Plots like the paper's Figs. 7-9: one function per panel, each drawing on a given `ax`.
+
+A long log is drawn as its min/max envelope (`_envelope`): per bucket of samples, the
+smallest and the largest value, in time order. With ENVELOPE_BUCKETS buckets (more than
+the panels' width in pixels) the drawn line covers the same pixels as all samples would,
+including short peaks that a plain stride would skip, at a fraction of the drawing time.
+"""
 
 from __future__ import annotations
 
@@ -12,9 +18,29 @@ from slipcli.data import Aligned
 from slipcli.errors import printable
 from slipcli.estimation.run import Estimate
 
-MAX_POINTS = 20_000  # a long log is decimated for drawing only
 DPI = 90  # every PNG is written at this resolution
 SMALL_PT = 8  # the smallest text (legends, notes): 10 px at DPI, readable at the written size
+ENVELOPE_BUCKETS = 1500  # per line; a panel is about 700 px wide at the saved size
+MAX_PATH_POINTS = 20_000
+
+
+def _envelope(t: np.ndarray, y: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """(t, y) reduced to each bucket's minimum and maximum, in time order (drawing only)."""
+    n = y.size
+    size = n // ENVELOPE_BUCKETS
+    if size < 3:
+        return t, y
+    whole = ENVELOPE_BUCKETS * size
+    blocks = y[:whole].reshape(ENVELOPE_BUCKETS, size)
+    base = np.arange(ENVELOPE_BUCKETS) * size
+    low, high = base + np.argmin(blocks, axis=1), base + np.argmax(blocks, axis=1)
+    index = np.concatenate([np.sort(np.stack([low, high], axis=1), axis=1).ravel(),
+                            np.arange(whole, n)])  # fmt: skip
+    return t[index], y[index]
+
+
+def _line(ax, t: np.ndarray, y: np.ndarray, *args, **kwargs) -> None:
+    ax.plot(*_envelope(t, y), *args, **kwargs)
 
 
 def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
@@ -28,19 +54,19 @@ def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
 
 
 def _stride(n: int) -> int:
-    return max(1, n // MAX_POINTS)
+    """Every k-th point of a top-down path (2-D: no envelope), at most MAX_PATH_POINTS."""
+    return max(1, n // MAX_PATH_POINTS)
 
 
 def plot_velocity(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
     """Velocity panel on `ax`: the estimate `est`, wheel odometry and the `truth` (if any,
     on est's time base).
     """
-    s = slice(None, None, _stride(est.time_s.size))
-    t = est.time_s[s]
-    ax.plot(t, est.v_wo_mps[s], color="tab:red", lw=0.8, label="wheel odometry V_w")
-    ax.plot(t, est.v_mps[s], color="tab:blue", lw=1.0, label=f"estimate ({est.method.value})")
+    t = est.time_s
+    _line(ax, t, est.v_wo_mps, color="tab:red", lw=0.8, label="wheel odometry V_w")
+    _line(ax, t, est.v_mps, color="tab:blue", lw=1.0, label=f"estimate ({est.method.value})")
     if "v_mps" in truth:
-        ax.plot(t, truth["v_mps"][s], color="k", lw=0.8, ls="--", label="truth")
+        _line(ax, t, truth["v_mps"], color="k", lw=0.8, ls="--", label="truth")
     ax.set_ylabel("velocity [m/s]")
 
 
@@ -48,12 +74,11 @@ def plot_slip(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
     """Slip ratio panel on `ax`: both wheels of the estimate `est`, and the `truth` (if any,
     on est's time base).
     """
-    s = slice(None, None, _stride(est.time_s.size))
-    t = est.time_s[s]
-    ax.plot(t, est.slip_l[s], color="tab:blue", lw=0.8, label="estimate left")
-    ax.plot(t, est.slip_r[s], color="tab:cyan", lw=0.8, label="estimate right")
+    t = est.time_s
+    _line(ax, t, est.slip_l, color="tab:blue", lw=0.8, label="estimate left")
+    _line(ax, t, est.slip_r, color="tab:cyan", lw=0.8, label="estimate right")
     if "slip_l" in truth:
-        ax.plot(t, truth["slip_l"][s], color="k", lw=0.8, ls="--", label="truth left")
+        _line(ax, t, truth["slip_l"], color="k", lw=0.8, ls="--", label="truth left")
     ax.set_ylim(-1.05, 1.05)
     ax.set_ylabel("slip ratio [-]")
 
@@ -62,12 +87,11 @@ def plot_position(ax, est: Estimate, truth: dict[str, np.ndarray], aligned: Alig
     """Position panel on `ax`: the estimate `est`, wheel odometry, the VO poses of `aligned`
     and the `truth` (if any, on est's time base).
     """
-    s = slice(None, None, _stride(est.time_s.size))
-    t = est.time_s[s]
-    ax.plot(t, est.x_wo_m[s], color="tab:red", lw=0.8, label="wheel odometry")
-    ax.plot(t, est.x_m[s], color="tab:blue", lw=1.0, label="estimate")
+    t = est.time_s
+    _line(ax, t, est.x_wo_m, color="tab:red", lw=0.8, label="wheel odometry")
+    _line(ax, t, est.x_m, color="tab:blue", lw=1.0, label="estimate")
     if "x_m" in truth:
-        ax.plot(t, truth["x_m"][s], color="k", lw=0.8, ls="--", label="truth")
+        _line(ax, t, truth["x_m"], color="k", lw=0.8, ls="--", label="truth")
     vo = aligned.vo
     if vo is not None and vo.time_s.size:
         k0 = est.start_index
@@ -115,11 +139,10 @@ def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict)
     per VO interval (metrics.vo_interval_errors).
     """
     if "x_m" in truth:
-        s = slice(None, None, _stride(est.time_s.size))
-        t = est.time_s[s]
-        wo, mine = (est.x_wo_m - truth["x_m"])[s], (est.x_m - truth["x_m"])[s]
-        ax.plot(t, wo, color="tab:red", lw=0.8, label="wheel odometry")
-        ax.plot(t, mine, color="tab:blue", lw=1.0, label="estimate")
+        t = est.time_s
+        wo, mine = est.x_wo_m - truth["x_m"], est.x_m - truth["x_m"]
+        _line(ax, t, wo, color="tab:red", lw=0.8, label="wheel odometry")
+        _line(ax, t, mine, color="tab:blue", lw=1.0, label="estimate")
         _scale_to(ax, mine, wo, "wheel odometry", "m")
         ax.set_ylabel("position error [m]")
     elif intervals:
@@ -134,13 +157,12 @@ def plot_error(ax, est: Estimate, truth: dict[str, np.ndarray], intervals: dict)
 
 
 def plot_fdr(ax, est: Estimate, truth: dict[str, np.ndarray]) -> None:
-    """F_dr panel on `ax`: the estimate `est`'s F_dr_hat and the `truth` (if any, on est's
-    time base).
+    """F_dr panel on `ax`: the estimate `est`'s F_dr_hat, its VO updates and the `truth`
+    (if any, on est's time base).
     """
-    s = slice(None, None, _stride(est.time_s.size))
-    ax.plot(est.time_s[s], est.fdr_n[s], color="tab:blue", lw=1.0, label="F_dr_hat")
+    _line(ax, est.time_s, est.fdr_n, color="tab:blue", lw=1.0, label="F_dr_hat")
     if "fdr_n" in truth:
-        ax.plot(est.time_s[s], truth["fdr_n"][s], color="k", lw=0.6, ls="--", label="truth")
+        _line(ax, est.time_s, truth["fdr_n"], color="k", lw=0.6, ls="--", label="truth")
     ax.set_ylabel("F_dr [N]")
     ax.set_xlabel("time [s]")
 
@@ -196,6 +218,7 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
             else "F_dr [N]",
             "speed_coeff_ns_per_m": "b of F_dr = a + b|V| [N s/m]",
             "torque_scale": "torque_scale [-]",
+            "turning_resistance_ns_per_rad": "c of F_dr + c |yaw rate| [N s/rad]",
         }
         if len(axes) == 1:
             top.plot(axes[0], rmse, "b.-", lw=1)
