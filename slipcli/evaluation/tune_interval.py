@@ -154,8 +154,8 @@ def separability(runs: list[RunProblem], jacs: list[np.ndarray]) -> np.ndarray:
     """Correlation of the parameters in the local force balance: the Jacobian's innovations
     (the change of its mean slope from one window of up to BLOCK_S to the next, at least
     ten windows a run; a drift residual is local already), (D^T D)^-1 normalised;
-    `jacs` [residual unit per parameter unit] holds each run's Jacobian. Measured: constant speed 0.99997+, the stop-and-go run
-    0.9986, 30-60 s random runs 0.79-0.985.
+    `jacs` [residual unit per parameter unit] holds each run's Jacobian. Measured:
+    constant speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985.
     """
     rows = []
     for run, jac in zip(runs, jacs, strict=True):
