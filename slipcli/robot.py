@@ -16,19 +16,22 @@ from typing import Any, Literal
 
 import yaml
 
+from slipcli.choices import (
+    Drive,
+    EncoderInput,
+    Side,
+    StartMode,
+    TimeSource,
+    TimeUnit,
+    TorqueInput,
+)
 from slipcli.errors import ConfigError
 from slipcli.robot_checks import _check_consistency, _coerce
 from slipcli.robot_schema import _SCHEMA, _TOP_KEYS, _Key
 from slipcli.robot_yaml import by_line, load_text, printable, read_robot_yaml, set_section_values
 
-StartMode = Literal["auto", "rest", "moving", "wheel_speed"]
-Side = Literal["motor", "wheel"]
-TorqueInput = Literal["torque", "current", "current_unsigned", "power"]
-EncoderInput = Literal["angle_rad", "counts", "velocity_rad_s", "velocity_mps"]
-Drive = Literal["sides", "single"]
 Auto = Literal["auto"]
 Columns = str | tuple[str, ...]
-TimeUnit = Literal["s", "ms", "us", "ns"]
 
 
 @dataclass(frozen=True)
@@ -111,7 +114,7 @@ class McapMapping:
     truth_topic: str = "/ground_truth/odom"
     truth_joint: str = ""
     truth_wheel_radius_m: float = 0.0
-    time_source: Literal["header", "log"] = "header"
+    time_source: TimeSource = "header"
     imu_topic: str = "/imu/data"
 
 
@@ -175,9 +178,10 @@ def _did_you_mean(word: str, choices: tuple[str, ...] | list[str]) -> str:
 
 
 def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]) -> Robot:
-    """Validate a parsed robot file against the schema and build a Robot.
+    """Validate a parsed robot file (`data`) against the schema and build a Robot.
 
     Every problem is collected; a RobotFileError lists them all (its message: the first).
+    source: the file's name in messages; lines: each key path's line in it.
     """
 
     def where(*path: str) -> str:
@@ -234,7 +238,8 @@ def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]
 
 
 def load_robot(path: str | Path | None) -> Robot:
-    """Load and validate a robot file; None gives the built-in robot (paper Table I).
+    """Load and validate the robot file at `path`; None gives the built-in robot (paper
+    Table I).
 
     Raises RobotFileError listing every problem (`file:line: key: problem`).
     """
@@ -281,7 +286,9 @@ def render_robot(robot: Robot) -> str:
 
 
 def with_overrides(robot: Robot, *, driving_resistance_n: float | None = None) -> Robot:
-    """A copy of `robot` with command-line overrides applied."""
+    """A copy of `robot` with command-line overrides applied: driving_resistance_n (--fdr),
+    None to keep the file's.
+    """
     if driving_resistance_n is None:
         return robot
     if not driving_resistance_n >= 0:
@@ -298,7 +305,8 @@ def set_plant_values(text: str, values: dict[str, float], source: str = "<robot 
 
     Edits only the value on each key's line, so the user's comments and layout survive;
     a missing key is added under the `robot:` section (added too if missing) with its
-    documentation as a comment. Values are rounded to SIGNIFICANT_DIGITS.
+    documentation as a comment. Values are rounded to SIGNIFICANT_DIGITS. `source` names
+    the file in the check that the result is still valid.
     """
     docs = _SCHEMA["robot"][1]
     rendered = {

@@ -84,19 +84,25 @@ class HeadingResult:
 def wheel_yaw_rate(
     v_l_mps: np.ndarray, v_r_mps: np.ndarray, track_width_m: float, factor: float
 ) -> np.ndarray:
-    """Omega_w = (V_w,r - V_w,l) / (chi W): yaw rate of wheels that roll without slip."""
+    """Omega_w = (V_w,r - V_w,l) / (chi W): yaw rate of wheels that roll without slip.
+
+    v_l_mps, v_r_mps: the wheels' surface speeds; track_width_m: W;
+    factor: chi, the effective track width over W [-].
+    """
     return (v_r_mps - v_l_mps) / (factor * track_width_m)
 
 
 def step_rate(angle_rad: np.ndarray, dt_s: float) -> np.ndarray:
-    """The rate over each step k -> k+1 of an angle on the time base (the last step's
-    repeated), so that integrating it step by step gives the angle back exactly."""
+    """The rate [rad/s] over each step k -> k+1 of `angle_rad` on the time base of step dt_s
+    (the last step's repeated), so that integrating it step by step gives the angle back
+    exactly.
+    """
     d = np.diff(np.asarray(angle_rad, dtype=float)) / dt_s
     return np.concatenate((d, d[-1:])) if d.size else np.zeros_like(angle_rad, dtype=float)
 
 
 def wrap(angle: np.ndarray | float) -> np.ndarray | float:
-    """An angle in [-pi, pi)."""
+    """An angle in [-pi, pi): `angle` [rad], a number or an array."""
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
@@ -322,7 +328,10 @@ def vo_yaw_noise_guess(
 ) -> float:
     """VO's yaw noise from the log: the robust scatter (1.4826 MAD) of VO's yaw increments
     against the wheels' over intervals that turned less than STRAIGHT_RAD (all intervals when
-    fewer than 3 did), over sqrt(2); within 1e-5 and 0.5 rad."""
+    fewer than 3 did), over sqrt(2); within 1e-5 and 0.5 rad.
+    dt_s: the time base's step; rate: the wheels' yaw rate on it [rad/s]; index: the pose
+    samples [index]; vo_yaw: the poses' yaw [rad].
+    """
     psi = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt_s))[index]
     wheel = np.diff(psi)
     d = wrap(np.diff(vo_yaw) - wheel)
@@ -343,7 +352,11 @@ def fit_levels(
     vo_yaw: np.ndarray,
     settings: HeadingSettings,
 ) -> dict[str, float]:
-    """The noise levels: the robot file's numbers, the auto ones fitted (module docstring)."""
+    """The noise levels: the robot file's numbers (`settings`), the auto ones fitted (module
+    docstring) on the first poses. dt_s: the time base's step; rate: the wheels' yaw rate
+    [rad/s]; turn: the rate that scales their noise [rad/s]; gyro: the gyro's rate [rad/s],
+    used when has_gyro; index: the pose samples [index]; vo_yaw: their yaw [rad].
+    """
     levels, free = _levels(settings, has_gyro)
     if not free or index.size < MIN_FIT_POSES:
         return levels
@@ -399,6 +412,11 @@ def estimate_heading(
 
     Frame: with VO poses the first one sets the yaw (a diffuse prior, 10 rad^2); without, the
     start is yaw 0 (the start pose's frame).
+
+    dt_s: the time base's step; wheel_rate_rad_s: `wheel_yaw_rate` on it; settings: the
+    robot's `heading` section; gyro_rad_s: the gyro's yaw rate or None;
+    vo_index: the pose samples [index] and vo_yaw_rad their yaw, or None; smooth: add the
+    RTS backward pass.
     """
     rate = np.ascontiguousarray(wheel_rate_rad_s, dtype=float)
     turn = rate if turn_rate_rad_s is None else np.asarray(turn_rate_rad_s, dtype=float)

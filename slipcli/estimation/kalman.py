@@ -112,8 +112,9 @@ def make_segments(
     vo_std_m: np.ndarray | None,
     segment_s: float,
 ) -> Segments:
-    """Cut the fine grid from `start` into segments of about `segment_s`, also at each VO
-    pose (the first fine sample at or after it); several poses on one sample keep the first."""
+    """Cut time_s (step dt_s) from `start` into segments of about `segment_s`, also at each VO
+    pose (its first sample at or after it; of poses on one sample the first); force_n: sum
+    F_x_hat; wheel_mps: mean V_w; still: both wheels still [bool]; vo_time_s, vo_x_m, vo_std_m."""
     n = time_s.size
     step = max(1, int(round(segment_s / dt_s)))
     regular = np.arange(start, n, step, dtype=np.int64)
@@ -390,14 +391,14 @@ def _params(model: Model, lv: Levels) -> FilterParams:
 
 
 def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
-    """-2 log-likelihood (up to a constant) of the VO innovations: no storage, fast."""
+    """-2 log-likelihood (constant aside) of the VO innovations for seg, model, lv; no storage."""
     e1, e3 = np.zeros((1, N)), np.zeros((1, N, N))
     z1, zb = np.zeros(1), np.zeros(1, dtype=np.bool_)
     return float(_filter(seg, _params(model, lv), False, Store(e1, e3, e1, e3, z1, zb, z1, z1)))
 
 
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
-    """The filter over all segments, storing what the smoother and the rebuild need."""
+    """The filter over seg with model and lv, storing what the smoother and the rebuild need."""
     nb = seg.bounds.size
     m_f, m_p = np.zeros((nb, N)), np.zeros((nb, N))
     p_f, p_p = np.zeros((nb, N, N)), np.zeros((nb, N, N))

@@ -120,7 +120,9 @@ def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, 
 
 
 def smooth(fp: Pass, model: Model) -> tuple[np.ndarray, np.ndarray]:
-    """(means, covariances) of the RTS smoother at the segment boundaries."""
+    """(means, covariances) of the RTS smoother at the segment boundaries, from the forward
+    pass `fp` of `model`.
+    """
     m_s, p_s = np.empty_like(fp.m_f), np.empty_like(fp.p_f)
     _smooth(fp.seg.length_s, fp.sgn, float(model.mass_kg), bool(model.force_model),
             fp.m_f, fp.p_f, fp.m_p, fp.p_p, m_s, p_s)  # fmt: skip
@@ -141,8 +143,10 @@ class Trajectory:
 
 def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: bool,
             n: int) -> Trajectory:  # fmt: skip
-    """The fine trajectory of the filter (causal: each segment predicted from its start)
-    or of the smoother (blended to the smoothed states at both ends)."""
+    """The fine trajectory (n samples of step dt_s, input force_n) of the filter fp (causal:
+    each segment predicted from its start) or, `smoothed`, of the smoother (blended to the
+    smoothed states at both ends); model: the filter's fixed part.
+    """
     if smoothed:
         m_s, p_s = smooth(fp, model)
         m_b, m_end, p_a, p_b = m_s, m_s, p_s, p_s

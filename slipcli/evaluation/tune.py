@@ -158,7 +158,11 @@ class RunProblem:
         return float(np.percentile(speed, 99)) if speed.size else 0.0
 
     def residual(self, params: dict[str, float], outcome=None) -> np.ndarray:
-        """Estimate minus reference at each point (drift: x_hat - x_VO before each update)."""
+        """Estimate minus reference at each point (drift: x_hat - x_VO before each update) [m].
+
+        params: the parameters to estimate with [their units, `robot_with`]; outcome: an
+        estimate already made with them, or None to make it.
+        """
         out = self.run(params) if outcome is None else outcome
         if self.kind == "drift":
             return np.asarray(out.update_dx_m, dtype=float)
@@ -178,7 +182,9 @@ def prepare(
     """Observer once, and the reference points (truth if present, else VO; or as asked).
 
     Against VO, a method that fuses VO (B) is judged by its drift over each VO interval, the
-    others by their displacement from the first pose (VO's frame is its own)."""
+    others by their displacement from the first pose (VO's frame is its own).
+    name: the run's name in the report; aligned: its log; robot: the starting robot.
+    """
     method = Method(method)
     if method not in ESTIMATORS:
         raise ConfigError(
@@ -235,7 +241,8 @@ def vo_along(aligned: Aligned, robot: Robot, method: Method) -> np.ndarray:
     """VO along the path as `method`'s estimate sees it (`Estimate.vo_along_m`): each VO
     increment on the wheels' dead-reckoned path over its interval, on the heading of that
     method (VO yaw fused for B, wheels and gyro only for A); not the first pose's direction,
-    which is wrong as soon as the robot turns."""
+    which is wrong as soon as the robot turns. aligned: the log; robot: its plant and heading.
+    """
     left, right = observe(aligned, robot)
     speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
     heading = heading_of(aligned, robot, *speeds, fused_vo=method is not Method.A, smooth=False)
@@ -260,7 +267,8 @@ class Fit:
 
 def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fit:
     """Fit `names` (fdr_n first; then speed_coeff_ns_per_m and/or torque_scale) to all
-    runs together, from `start` (the robot file's values)."""
+    runs together, from `start` (the robot file's values [N, N s/m, -] in `names`' order).
+    """
     start = np.asarray(start, dtype=float)
     search = _Search(runs, names, start)
     start_value = search.objective(start)

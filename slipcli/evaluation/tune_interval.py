@@ -50,12 +50,17 @@ FLOORS = {
 
 
 def steps_for(names: tuple[str, ...], p: np.ndarray) -> np.ndarray:
-    """Finite-difference steps: 2 % of each value (at least 0.05 N, 0.2 N s/m)."""
+    """Finite-difference steps: 2 % of each value of `p` [N, N s/m, -] (at least 0.05 N,
+    0.2 N s/m) for the parameters `names`.
+    """
     return np.array([max(0.02 * abs(v), FLOORS[n]) for n, v in zip(names, p, strict=True)])
 
 
 def jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.ndarray:
-    """d residual / d parameter by central differences (one side at a zero bound)."""
+    """d residual / d parameter of `run` by central differences (one side at a zero bound),
+    at the values `p` [N, N s/m, -] of the parameters `names`, with the steps `steps`
+    [same units] (`steps_for`).
+    """
     cols = []
     for i, h in enumerate(steps):
         up, down = p.copy(), p.copy()
@@ -68,8 +73,10 @@ def jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.nda
 
 
 def blocks(time_s: np.ndarray, moving: np.ndarray) -> np.ndarray:
-    """Block boundaries (point indices, first 0, last n - 1): the last point at rest before
-    each drive, and inside a drive every BLOCK_S."""
+    """Block boundaries (point indices, first 0, last n - 1) of the points at `time_s` [s]:
+    the last point at rest before each drive, and inside a drive every BLOCK_S;
+    moving: where the robot moves [bool].
+    """
     n = time_s.size
     edges = [0]
     for k in range(1, n):
@@ -119,7 +126,9 @@ def _block_scores(
 def contributions(
     time_s: np.ndarray, r: np.ndarray, moving: np.ndarray, edges: np.ndarray
 ) -> np.ndarray:
-    """u[k, i], block k's part of r at point i, in full (for tests: sum over k is r - r[0])."""
+    """u[k, i], block k's part of r at point i, in full (for tests: sum over k is r - r[0]);
+    time_s: the points' times; moving: where the robot moves [bool]; edges: `blocks`.
+    """
     n = time_s.size
     return np.stack(
         [_block_scores(time_s, r, np.eye(n)[:, [i]], moving, edges)[:, 0] for i in range(n)],
@@ -144,8 +153,10 @@ def _scores(
 def separability(runs: list[RunProblem], jacs: list[np.ndarray]) -> np.ndarray:
     """Correlation of the parameters in the local force balance: the Jacobian's innovations
     (the change of its mean slope from one window of up to BLOCK_S to the next, at least
-    ten windows a run; a drift residual is local already), (D^T D)^-1 normalised. Measured:
-    constant speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985."""
+    ten windows a run; a drift residual is local already), (D^T D)^-1 normalised;
+    `jacs` [residual unit per parameter unit] holds each run's Jacobian. Measured:
+    constant speed 0.99997+, the stop-and-go run 0.9986, 30-60 s random runs 0.79-0.985.
+    """
     rows = []
     for run, jac in zip(runs, jacs, strict=True):
         if run.kind == "drift":
@@ -173,7 +184,9 @@ def separability(runs: list[RunProblem], jacs: list[np.ndarray]) -> np.ndarray:
 
 
 def covariance(runs: list[RunProblem], names, p: np.ndarray):
-    """(covariance, its degrees of freedom, correlation, each run's Jacobian)."""
+    """(covariance, its degrees of freedom, correlation, each run's Jacobian) of the
+    parameters `names` of `runs` at the fit `p` [N, N s/m, -].
+    """
     q = dict(zip(names, p, strict=True))
     steps = steps_for(names, p)
     jacs, scores = [], []

@@ -183,7 +183,7 @@ def _integrate_moving(f: np.ndarray, moving: np.ndarray, dt: float) -> np.ndarra
 
 
 def gain_seed(runs: list[RunProblem], scale0: float) -> float | None:
-    """The affine model's gain (`affine_fit`), or None."""
+    """The affine model's gain (`affine_fit` of `runs` from the gain scale0 [-]), or None."""
     coef = affine_fit(runs, scale0)
     return None if coef is None else float(coef[0])
 
@@ -193,7 +193,9 @@ def affine_fit(runs: list[RunProblem], scale0: float) -> np.ndarray | None:
     M V' = s A + B - F_dr (A the force per unit gain, B the rest of sum F_x_hat, both from
     the observer at two gains), V = 0 at rest; positions are then linear in (s, F_dr), and
     least squares on the references gives s (no rest rules, no parking: a seed for the
-    search, not a fit). None for VO-fused drifts or a singular design."""
+    search, not a fit). None for VO-fused drifts or a singular design. runs: the runs;
+    scale0: the starting gain [-].
+    """
     rows, rhs = [], []
     for r in runs:
         if r.kind == "drift":
@@ -283,10 +285,12 @@ def _valley_notes(search: _Search, best: np.ndarray) -> list[str]:
 
 
 def error_surface(runs: list[RunProblem], result: Fit, points: int = 11):
-    """RMSE (all runs) around the optimum, for the plot: over F_dr (a) alone, or over F_dr
-    and the second fitted parameter (torque_scale if fitted), the others at the fit.
+    """RMSE (all runs) around the optimum `result`, for the plot: over F_dr (a) alone, or over
+    F_dr and the second fitted parameter (torque_scale if fitted), the others at the fit;
+    `points` per axis.
 
-    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x]."""
+    Returns (names, axes, rmse): one axis and a curve, or two axes and a grid [y, x].
+    """
     search = _Search(runs, result.names, result.params)
     p = result.params
 

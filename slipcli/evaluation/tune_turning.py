@@ -74,14 +74,16 @@ def _yaw_pairs(aligned: Aligned, robot: Robot, reference: str) -> tuple[np.ndarr
 
 
 def robot_with_chi(robot: Robot, chi: float) -> Robot:
-    """`robot` with track_width_factor `chi`."""
+    """`robot` with track_width_factor `chi` [-]."""
     return dataclasses.replace(
         robot, plant=dataclasses.replace(robot.plant, track_width_factor=chi)
     )
 
 
 def fit_track_width_factor(logs: list[tuple[str, Aligned]], robot: Robot, reference: str) -> ChiFit:
-    """chi from all logs together (module docstring); refused when they barely turn."""
+    """chi from all logs together (module docstring), with `robot`'s plant, against the
+    `reference` (truth or vo); refused when they barely turn.
+    """
     pairs = [_yaw_pairs(a, robot, reference) for _, a in logs]
     a = np.concatenate([p[0] for p in pairs])
     b = np.concatenate([p[1] for p in pairs])
@@ -102,8 +104,9 @@ def fit_track_width_factor(logs: list[tuple[str, Aligned]], robot: Robot, refere
 
 
 def turn_force_per_coeff(aligned: Aligned, robot: Robot) -> np.ndarray:
-    """d(force sum)/dc: -|Omega_w| sgn V_w on the time base, at the robot's chi (what
-    build_problem subtracts per N s/rad of turning resistance)."""
+    """d(force sum)/dc: -|Omega_w| sgn V_w on the time base of `aligned`, at the robot's chi
+    (what build_problem subtracts per N s/rad of turning resistance).
+    """
     left, right = observe(aligned, robot)
     p = robot.plant
     v_l, v_r = left.wheel_speed_mps, right.wheel_speed_mps

@@ -5,24 +5,26 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
+from slipcli.choices import TABLE_SUFFIXES
 from slipcli.data import Log
 from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.mcap_log import read_bag
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
 from slipcli.logs.rosbags_reader import is_rosbags_input, read_rosbag
-from slipcli.logs.table import TABLE_SUFFIXES, read_table
+from slipcli.logs.table import read_table
 from slipcli.robot import Robot
 
 SUPPORTED = (*TABLE_SUFFIXES, ".mcap", ".db3", ".bag")
 
 
 def is_bag_dir(path: Path) -> bool:
-    """A ROS 2 bag: a folder with metadata.yaml."""
+    """Whether `path` is a ROS 2 bag: a folder with metadata.yaml."""
     return path.is_dir() and (path / "metadata.yaml").is_file()
 
 
 def log_stem(path: Path) -> str:
-    """A log's name without its log suffix: `run.csv.gz` -> `run` (outputs are named after it)."""
+    """The name of the log at `path` without its log suffix: `run.csv.gz` -> `run` (outputs
+    are named after it)."""
     name = path.name
     for suffix in sorted(SUPPORTED, key=len, reverse=True):
         if name.lower().endswith(suffix):
@@ -31,7 +33,8 @@ def log_stem(path: Path) -> str:
 
 
 def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> Log:
-    """Read any supported log; every failure is a LogFormatError naming the file.
+    """Read any supported log at `path`, mapped onto slipcli's inputs by `robot`; every
+    failure is a LogFormatError naming the file.
 
     `options.skip_damaged`: read past damaged MCAP chunks (with a warning) instead of failing.
     ROS 1 `.bag` files and ROS 2 sqlite3 bags (`.db3`, or a folder) are read with rosbags.

@@ -15,6 +15,7 @@ from typing import Any, BinaryIO
 import numpy as np
 import pyarrow as pa
 
+from slipcli.choices import is_parquet
 from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.convert import (
     _TIME_SCALE,
@@ -113,17 +114,26 @@ def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
 
 def _joint_names(files: list[Path], summaries: list[_Summary], topic: str) -> tuple[str, ...]:
     """Joint names of the joint topic, from the first chunk that holds it (checked like any
-    chunk, so a damaged one is an error)."""
+    chunk, so a damaged one is an error), or from the records of a file without chunks."""
     for file, summary in zip(files, summaries, strict=True):
         for cid, ch in summary.channels.items():
-            if ch.topic == topic and cid in summary.first_chunk:
+            if ch.topic != topic:
+                continue
+            if cid in summary.first_chunk:
                 msgs = scan_chunk(file, summary.first_chunk[cid], summary.channels, {topic})
-                if cid in msgs:
-                    return decode_joint_states(ch, msgs[cid], []).names_seen
+            elif not summary.first_chunk and summary.topics[topic]["count"]:
+                msgs = scan(file, {topic}).messages  # no chunks: messages are plain records
+            else:
+                continue
+            if cid in msgs:
+                return decode_joint_states(ch, msgs[cid], []).names_seen
     return ()
 
 
 def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
+    """`log_info` of an MCAP file or ROS 2 bag folder at `path`, mapped by `robot.mcap`: from
+    the files' summaries, or by a scan (`options`) where a file has none.
+    """
     files = mcap_files(path)
     read = [_mcap_summary(f) for f in files]
     summaries = [s for s, _ in read if s is not None]
@@ -187,7 +197,11 @@ def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
 def bag_inputs(
     topics: dict[str, dict[str, Any]], names: tuple[str, ...], robot: Robot
 ) -> dict[str, dict[str, Any]]:
-    """Which topic (and joint) feeds each slipcli input, and whether it is there."""
+    """Which topic (and joint) feeds each slipcli input, and whether it is there.
+
+    topics: the bag's topics (type, count) by name; names: the joint names of the joint
+    topic; robot: its `mcap` section names the topics and joints.
+    """
     mm = robot.mcap
     inputs = {}
 
@@ -222,7 +236,9 @@ def bag_inputs(
 
 
 def rosbag_info(path: Path, robot: Robot) -> dict[str, Any]:
-    """`bag_info` for ROS 1 bags and ROS 2 sqlite3 bags (counts from the bag's index)."""
+    """`bag_info` for ROS 1 bags and ROS 2 sqlite3 bags at `path` (counts from the bag's
+    index), mapped by `robot.mcap`.
+    """
     from slipcli.logs.rosbags_reader import kind_of, rosbag_summary
 
     s = rosbag_summary(path, robot.mcap.joint_topic)
@@ -247,12 +263,14 @@ def rosbag_info(path: Path, robot: Robot) -> dict[str, Any]:
 
 def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     """Columns, rows, time span (in the unit `log.time_unit` names) and each input's column
-    with its effective update rate (held values, see convert.update_rows)."""
+    with its effective update rate (held values, see convert.update_rows), of the table at
+    `path` mapped by `robot.log`.
+    """
     import pyarrow.csv as pacsv
     import pyarrow.parquet as pq
 
     m = robot.log
-    if path.name.lower().endswith((".parquet", ".pq")):
+    if is_parquet(path.name):
         with pq.ParquetFile(path) as file:  # not pq.read_table: that imports pandas
             columns = file.metadata.schema.names
             wanted = [c for c in required_columns(robot) if c in columns]
@@ -320,7 +338,9 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
 
 
 def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
-    """A description of the log and of how the robot file maps it onto slipcli's inputs."""
+    """A description of the log at `path` and of how the robot file (`robot`) maps it onto
+    slipcli's inputs; `options` as for reading.
+    """
     from slipcli.logs import SUPPORTED, is_bag_dir
 
     path = Path(path)
@@ -348,8 +368,10 @@ _PLAUSIBLE_STEP_S = (1e-4, 0.5)
 
 
 def time_unit_note(median_step_s: float, declared: str) -> str | None:
-    """A hint to set log.time_unit when the median step is implausible in the declared unit
-    and plausible in another (the hint `estimate` gives when it refuses such a log)."""
+    """A hint to set log.time_unit when the median step median_step_s is implausible in the
+    `declared` unit and plausible in another (the hint `estimate` gives when it refuses such
+    a log).
+    """
     low, high = _PLAUSIBLE_STEP_S
     if low <= median_step_s <= high:
         return None
@@ -367,7 +389,7 @@ EPOCH_FROM_S = 1e8  # stamps from 1973 on are dates (epoch seconds); smaller: ti
 
 
 def iso_utc(seconds: float) -> str | None:
-    """Epoch seconds as an ISO 8601 UTC date to the microsecond; None for a relative time."""
+    """Epoch seconds [s] as an ISO 8601 UTC date to the microsecond; None for a relative time."""
     import datetime
 
     if not np.isfinite(seconds) or seconds < EPOCH_FROM_S:
@@ -380,13 +402,18 @@ def iso_utc(seconds: float) -> str | None:
 
 
 def with_dates(info: dict[str, Any]) -> dict[str, Any]:
-    """`start_utc` and `end_utc` beside `start_s` and `end_s` (None for relative times)."""
+    """`info` with `start_utc` and `end_utc` beside `start_s` and `end_s` (None for relative
+    times).
+    """
     if "start_s" in info:
         info["start_utc"], info["end_utc"] = iso_utc(info["start_s"]), iso_utc(info["end_s"])
     return info
 
 
 def format_info(info: dict[str, Any]) -> str:
+    """`slipcli info`'s text for `info` (`log_info`): span, inputs with their sources and
+    rates, topics or columns.
+    """
     lines = [f"{info['log']} ({info['kind']})"]
     if "duration_s" in info:
         if info.get("start_utc"):

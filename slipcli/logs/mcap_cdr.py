@@ -40,7 +40,9 @@ class JointLayout:
     effort: tuple[int, int]
 
     def matches(self, buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """Which messages (payloads at `offsets` in `buf`) have exactly this layout."""
+        """Which messages (payloads at `offsets` [bytes] in `buf` [uint8], `lengths` bytes long)
+        have exactly this layout.
+        """
         return _matching(self.length, self.fixed, self.reference, buf, offsets, lengths)
 
 
@@ -62,7 +64,9 @@ def _matching(
 
 
 def joint_layout(data: bytes) -> JointLayout | None:
-    """Parse a JointState CDR message's layout, or None if it is not plain little-endian CDR."""
+    """Parse a JointState CDR message's layout from its bytes `data`, or None if it is not
+    plain little-endian CDR.
+    """
     if len(data) < 24 or data[:4] != CDR_LE:
         return None
     try:
@@ -101,12 +105,14 @@ def joint_layout(data: bytes) -> JointLayout | None:
 
 
 def gather_f64(buf: np.ndarray, offsets: np.ndarray, at: int) -> np.ndarray:
-    """The float64 at byte `at` of every payload starting at `offsets` in `buf`."""
+    """The float64 at byte `at` of every payload starting at `offsets` [bytes] in `buf` [uint8]."""
     return buf[offsets[:, None] + (at + np.arange(8))].view("<f8")[:, 0]
 
 
 def stamp_ns(buf: np.ndarray, offsets: np.ndarray) -> np.ndarray:
-    """header.stamp (sec, nanosec) of every payload at `offsets`, in nanoseconds."""
+    """header.stamp (sec, nanosec) of every payload at `offsets` [bytes] in `buf` [uint8], in
+    nanoseconds.
+    """
     sec = buf[offsets[:, None] + np.arange(4, 8)].view("<i4")[:, 0].astype(np.int64)
     nsec = buf[offsets[:, None] + np.arange(8, 12)].view("<u4")[:, 0].astype(np.int64)
     return sec * 1_000_000_000 + nsec
@@ -131,11 +137,15 @@ class ImuLayout:
     body: int  # offset of orientation.x
 
     def matches(self, buf: np.ndarray, offsets: np.ndarray, lengths: np.ndarray) -> np.ndarray:
-        """Which messages (payloads at `offsets` in `buf`) have exactly this layout."""
+        """Which messages (payloads at `offsets` [bytes] in `buf` [uint8], `lengths` bytes long)
+        have exactly this layout.
+        """
         return _matching(self.length, self.fixed, self.reference, buf, offsets, lengths)
 
     def read(self, buf: np.ndarray, offsets: np.ndarray) -> dict[str, np.ndarray]:
-        """gyro_z [rad/s], accel_x [m/s^2] and their 3x3 covariances (n x 9) per payload."""
+        """gyro_z [rad/s], accel_x [m/s^2] and their 3x3 covariances (n x 9) per payload at
+        `offsets` [bytes] in `buf` [uint8].
+        """
 
         first, end = self.body + _GYRO_Z, self.body + IMU_BODY_BYTES  # the bytes read
         n = offsets.size
@@ -159,7 +169,9 @@ class ImuLayout:
 
 
 def imu_layout(data: bytes) -> ImuLayout | None:
-    """An Imu CDR message's layout, or None if it is not plain little-endian CDR of it."""
+    """An Imu CDR message's layout from its bytes `data`, or None if it is not plain
+    little-endian CDR of it.
+    """
     if len(data) < 20 or data[:4] != CDR_LE:
         return None
     flen = _u32(data, 12)

@@ -51,8 +51,9 @@ class ImuSeries:
 
 
 def check_imu_channel(channel: Channel, key: str) -> None:
-    """A CDR topic must carry sensor_msgs/Imu (JSON schema names are free: its fields
-    decide); `key` is the robot-file key that named the topic."""
+    """A CDR topic (`channel`) must carry sensor_msgs/Imu (JSON schema names are free: its
+    fields decide); `key` is the robot-file key that named the topic.
+    """
     check_encoding(channel)
     name = channel.schema_name
     if channel.message_encoding == "cdr" and name not in IMU_TYPES:
@@ -131,7 +132,9 @@ def _one(msg: Any) -> dict[str, np.ndarray]:
 
 
 def decode_imu(channel: Channel, msgs: Messages, fast: bool = True) -> ImuSeries:
-    """Forward acceleration and yaw rate of every usable Imu message (module docstring)."""
+    """Forward acceleration and yaw rate of every usable Imu message of `msgs` on `channel`
+    (module docstring); `fast`: the CDR fast path where the layout holds.
+    """
     check_encoding(channel)
     skipped = Skipped(channel)
     parts: dict[str, list[np.ndarray]] = {k: [] for k in ("stamp", "log", "order", "ax", "wz")}

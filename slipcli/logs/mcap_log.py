@@ -55,7 +55,7 @@ def bag_topics(robot: Robot) -> set[str]:
 
 
 def joint_names(robot: Robot) -> tuple[tuple[str, ...], tuple[str, ...]]:
-    """The left and right driven wheels' joint names (one or several per side)."""
+    """The left and right driven wheels' joint names (one or several per side) of `robot.mcap`."""
     mm = robot.mcap
     return tuple(_listed(mm.left_joint)), tuple(_listed(mm.right_joint))
 
@@ -70,8 +70,10 @@ def read_bag(
     options: ReadOptions = DEFAULT_OPTIONS,
     scanned: Scan | None = None,
 ) -> Log:
-    """Read an MCAP file or ROS 2 bag folder into a Log, mapped by `robot.mcap`; `scanned`:
-    the bag's messages already gathered (ROS 1 / sqlite3 bags, see rosbags_reader)."""
+    """Read the MCAP file or ROS 2 bag folder at `path` into a Log, mapped by `robot.mcap`;
+    `options` as for reading; `scanned`: the bag's messages already gathered (ROS 1 /
+    sqlite3 bags, see rosbags_reader).
+    """
     mm = robot.mcap
     source = str(path)
     sc = scanned or scan(path, bag_topics(robot), options)

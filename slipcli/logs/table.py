@@ -19,12 +19,12 @@ import pyarrow as pa
 import pyarrow.csv as pacsv
 import pyarrow.parquet as pq
 
+from slipcli.choices import is_parquet
 from slipcli.data import Log
 from slipcli.errors import LogFormatError
 from slipcli.logs.convert import log_from_columns, optional_columns, required_columns
 from slipcli.robot import Robot
 
-TABLE_SUFFIXES = (".csv", ".csv.gz", ".parquet", ".pq")
 # A .csv.gz may expand to this many times its size (logs compress about 4x), and to at least
 # GZIP_MIN_LIMIT_BYTES; beyond that it is refused, so a small file cannot take gigabytes.
 GZIP_MAX_RATIO = 64
@@ -110,10 +110,6 @@ def csv_source(
     return _BoundedGzip(path, limit, raw)
 
 
-def _is_parquet(path: Path) -> bool:
-    return path.name.lower().endswith((".parquet", ".pq"))
-
-
 def _first_line(exc: Exception) -> str:
     text = str(exc).strip()
     return text.splitlines()[0] if text else type(exc).__name__
@@ -122,9 +118,9 @@ def _first_line(exc: Exception) -> str:
 def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str], str | None]:
     """The columns of `wanted` that the file has (all of its columns are listed on error),
     and for CSV the file's SHA-256, taken while reading it."""
-    kind = "Parquet" if _is_parquet(path) else "CSV"
+    kind = "Parquet" if is_parquet(path.name) else "CSV"
     try:
-        if _is_parquet(path):  # ParquetFile, not read_table: that imports pandas (0.4 s)
+        if is_parquet(path.name):  # ParquetFile, not read_table: that imports pandas (0.4 s)
             with pq.ParquetFile(path) as file:
                 names = file.schema_arrow.names
                 return file.read(columns=[c for c in wanted if c in names]), names, None
@@ -145,9 +141,10 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str], str
 
 
 def column_values(data: pa.ChunkedArray, dtype: type = np.float64) -> np.ndarray:
-    """A numeric (integer or floating) arrow column as a new numpy array of `dtype`, nulls
-    NaN. Read from the column's buffers: pyarrow's own to_numpy imports pandas (0.4 s, most
-    of `slipcli info`'s time); a copy, so the arrow buffers can be released."""
+    """A numeric (integer or floating) arrow column `data` as a new numpy array of `dtype`,
+    nulls NaN. Read from the column's buffers: pyarrow's own to_numpy imports pandas (0.4 s,
+    most of `slipcli info`'s time); a copy, so the arrow buffers can be released.
+    """
     out = np.empty(len(data), dtype=dtype)
     pos = 0
     for chunk in data.chunks:
@@ -208,7 +205,7 @@ def _numeric(table: pa.Table, column: str, path: Path, required: bool) -> np.nda
 
 
 def read_table(path: str | Path, robot: Robot) -> Log:
-    """Read a CSV/CSV.gz/Parquet log, mapping columns by `robot.log`."""
+    """Read the CSV/CSV.gz/Parquet log at `path`, mapping columns by `robot.log`."""
     path = Path(path)
     required = required_columns(robot)
     optional = optional_columns(robot)

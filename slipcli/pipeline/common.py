@@ -24,7 +24,9 @@ def _quiet(_: str) -> None:
 
 
 def input_sha256(path: Path) -> str:
-    """SHA-256 of a log file, or of a bag folder's files (names and contents, sorted)."""
+    """SHA-256 of the log file at `path`, or of a bag folder's files (names and contents,
+    sorted).
+    """
     digest = hashlib.sha256()
     files = sorted(p for p in path.rglob("*") if p.is_file()) if path.is_dir() else [path]
     for file in files:
@@ -37,8 +39,10 @@ def input_sha256(path: Path) -> str:
 
 
 def provenance(log_path: Path, robot: Robot, sha256: str | None = None) -> dict[str, Any]:
-    """What made a report: slipcli's version, when, from which input (`sha256` if the
-    reader took it) and robot file."""
+    """What made a report: slipcli's version, when, from which input (`log_path`, its
+    `sha256` if already taken while reading, else hashed here) and robot file
+    (`robot.source`).
+    """
     return {
         "slipcli_version": __version__,
         "created_utc": datetime.datetime.now(datetime.timezone.utc).isoformat(timespec="seconds"),
@@ -48,7 +52,7 @@ def provenance(log_path: Path, robot: Robot, sha256: str | None = None) -> dict[
 
 
 def default_out_dir(log_path: Path) -> Path:
-    """Results go next to the log, named after it: run.csv -> run.slipcli/."""
+    """Results go next to the log at `log_path`, named after it: run.csv -> run.slipcli/."""
     return log_path.parent / f"{log_stem(log_path)}.slipcli"
 
 

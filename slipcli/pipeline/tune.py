@@ -10,6 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from slipcli.choices import TUNE_MODELS, TuneModel
 from slipcli.errors import ConfigError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
@@ -35,7 +36,7 @@ def run_tune(
     robot_path: str | Path | None = None,
     *,
     reference: str | None = None,
-    model: str = "constant",
+    model: TuneModel = "constant",
     method: Method | str = Method.A,
     torque_scale: bool = False,
     turning: bool = False,
@@ -47,15 +48,21 @@ def run_tune(
 ) -> TuneRun:
     """`slipcli tune-fdr`: fit F_dr (or a + b|V|), and with `torque_scale` the torque gain,
     for the estimator `method`, to logs with a position reference; with `turning` the
-    track width factor (from the heading) and the turning resistance too (tune_turning)."""
+    track width factor (from the heading) and the turning resistance too (tune_turning).
+
+    log_paths: the logs; robot_path: their robot file (None: built-in); model: constant or
+    linear (a + b|V|); write: a robot file to write with the fitted values; out_dir: the
+    output folder (None: FIRST_LOG.tune.slipcli/), replaced only with `force`;
+    progress(stage) is called as stages start; read_options: as for reading.
+    """
     from slipcli.evaluation import tune
     from slipcli.evaluation.tune_turning import robot_with_chi
     from slipcli.report.plots import tune_figure
 
     if not log_paths:
         raise ConfigError("tune-fdr needs at least one log")
-    if model not in ("constant", "linear"):
-        raise ConfigError(f"--model must be constant or linear, got '{model}'")
+    if model not in TUNE_MODELS:
+        raise ConfigError(f"--model must be one of {', '.join(TUNE_MODELS)}, got '{model}'")
     try:
         method = Method(method)
     except ValueError:

@@ -107,11 +107,13 @@ def write_mcap(
     rate_hz: float = DEFAULT_MCAP_RATE_HZ,
     copy_from: list[Path] = (),
 ) -> int:
-    """Pose (foxglove.PoseInFrame) and state time series (JSON) at the input's time stamps,
-    every n-th sample for `rate_hz`; returns the number of samples written. /slipcli/path
+    """Pose (foxglove.PoseInFrame) and state time series (JSON) of the estimate `est` at the
+    input's time stamps (the log's first stamp `start_ns` plus its time), every n-th sample
+    for `rate_hz`, into `path`; returns the number of samples written. /slipcli/path
     (foxglove.PosesInFrame) is the whole estimated path, at most PATH_POSES poses, in one
     message at the first time stamp, so a 3-D panel shows it during all of the playback.
-    `copy_from`: MCAP files (the input's) whose topics are copied in first, beside /slipcli/*."""
+    `copy_from`: MCAP files (the input's) whose topics are copied in first, beside /slipcli/*.
+    """
     from mcap.writer import CompressionType, Writer
 
     rows = np.arange(0, est.time_s.size, _stride(est, rate_hz))
@@ -183,7 +185,9 @@ def write_tum_track(
     start_ns: int = 0,
 ) -> None:  # fmt: skip
     """`t x y z qx qy qz qw` per sample (space separated, no header), yaw about z; `t` is
-    the log's own time (its first stamp plus `time_s`), rounded to 1 us, positions to 1 um."""
+    the log's own time (its first stamp `start_ns` plus `time_s`), rounded to 1 us,
+    positions to 1 um. path: the file; x_m, y_m, yaw_rad: the pose per sample.
+    """
     zeros = np.zeros(time_s.size)
     half = 0.5 * yaw_rad
     table = pa.table(
@@ -208,8 +212,10 @@ Track = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # time_s, x_m, y_
 def write_tum_all(
     folder: Path, planar: dict[str, Track] | None, along: dict[str, Track], start_ns: int = 0
 ) -> None:
-    """`--tum-all`: NAME.tum per track; the 2-D poses at the top with the along-path tracks
-    in along/ when `planar` is given, else the along-path tracks at the top."""
+    """`--tum-all`: NAME.tum per track into `folder`; the 2-D poses at the top with the
+    along-path tracks in along/ when `planar` is given, else the along-path tracks at the
+    top. `start_ns`: the log's first stamp.
+    """
     top = planar if planar is not None else along
     for name, track in top.items():
         write_tum_track(folder / f"{name}.tum", *track, start_ns)
@@ -222,7 +228,10 @@ def write_tum_all(
 def check_tum_all(
     out: Path, folder: Path, extras: list[Path], force: bool, inputs: list[Path]
 ) -> None:
-    """--tum-all's folder: refused as an output folder is, and apart from the other outputs."""
+    """--tum-all's `folder`: refused as an output folder is (`force`, `inputs` as for
+    check_target), and apart from the other outputs (`out`, the output folder, and
+    `extras`, the other output files).
+    """
     check_target(folder, force, inputs, folder=True)
     real = folder.resolve()
     for other in [out, *extras]:

@@ -29,7 +29,7 @@ NO_DATA = [-1.0] + [0.0] * 8  # covariance of a field the sensor does not give
 
 
 def ros_stamp(ns: int) -> dict:
-    """builtin_interfaces/Time from integer nanoseconds."""
+    """builtin_interfaces/Time from integer nanoseconds `ns`."""
     return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
 
 
@@ -62,9 +62,10 @@ def odometry_msg(ns: int, x: float, y: float, yaw: float, v: float) -> dict:
 
 
 def imu_msg(ns: int, accel_x_mps2: float | None, gyro_z_rad_s: float | None) -> dict:
-    """sensor_msgs/Imu as a dict for mcap_ros2: forward specific force [m/s^2] and yaw rate
-    [rad/s]; None marks a field the sensor does not give (covariance[0] = -1). No
-    orientation estimate (its covariance[0] = -1 too)."""
+    """sensor_msgs/Imu as a dict for mcap_ros2 at `ns` (integer nanoseconds): forward specific
+    force accel_x_mps2 and yaw rate gyro_z_rad_s; None marks a field the sensor does not give
+    (covariance[0] = -1). No orientation estimate (its covariance[0] = -1 too).
+    """
     zero = {"x": 0.0, "y": 0.0, "z": 0.0}
     return {
         "header": {"stamp": ros_stamp(ns), "frame_id": "imu_link"},

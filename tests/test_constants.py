@@ -1,0 +1,152 @@
+"""Shared estimator constants, each held by a behaviour it decides (issue 18: a mutation of
+any of them fails a test; bench/mutants.py lists them and which test catches each).
+
+The other constants are held elsewhere: MIN_UPDATE_STEPS, START_FORCE_SHARE,
+FDR_GAIN_INTERVAL_S and the still threshold in test_sre_rest.py, the creep band in
+test_creep.py. The tests here read no constant from the module they check: the values
+they expect are written out, so a changed constant shows as a failure.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+import pytest
+from conftest import aligned_from, simulated
+
+from slipcli.data import Aligned
+from slipcli.estimation.dfo import encoder_quantum_rad
+from slipcli.estimation.run import Method, estimate
+from slipcli.robot import Robot
+
+
+def test_a_fine_encoder_is_an_encoder_and_float_rounding_is_not():
+    """The quantum floor lies between logged-float rounding (0.2 urad here) and the finest
+    encoder slipcli takes as one (1.5 urad: 22 bits a motor turn): steps below 1 urad are
+    rounding, steps above it counts."""
+    counts = np.floor(np.linspace(0.0, 3e-3, 5000) / 1.5e-6)  # 0 or 1 count a step
+    fine = counts * 1.5e-6
+    assert encoder_quantum_rad((fine,), 0.0) == pytest.approx(1.5e-6, rel=1e-9)
+    coarse = np.floor(np.linspace(0.0, 0.05, 5000) / 1e-4) * 1e-4
+    rounding = 2e-7 * (np.arange(coarse.size) % 2)  # a logger's float rounding
+    assert encoder_quantum_rad((coarse + rounding,), 0.0) == pytest.approx(1e-4, rel=1e-2)
+
+
+# --- kalman / smoothed: where the noise levels are fitted, the filter's macro step --------
+
+
+def _fuse_spied(monkeypatch, seconds: float, vo_rate_hz: float, dt_s: float = 0.01):
+    """Run `fuse` on a constant-speed log with the level fit replaced by a spy; returns the
+    tuning stretch's last sample time and the full run's segment boundaries (samples)."""
+    from slipcli.estimation import fusion
+    from slipcli.estimation.kalman import Model
+    from slipcli.robot import NoiseSettings
+
+    seen = {}
+
+    def spy_fit(seg, model, start, free):
+        seen["tune_end_s"] = seg.bounds[-1] * dt_s
+        return start, 0.0
+
+    real_forward = fusion.forward
+
+    def spy_forward(seg, model, levels):
+        seen["bounds"] = seg.bounds.copy()
+        return real_forward(seg, model, levels)
+
+    monkeypatch.setattr(fusion, "fit_levels", spy_fit)
+    monkeypatch.setattr(fusion, "forward", spy_forward)
+    n = int(round(seconds / dt_s)) + 1
+    t = np.arange(n) * dt_s
+    speed = np.full(n, 0.3)
+    vo_t = np.arange(0.0, seconds, 1.0 / vo_rate_hz) + 0.5 * dt_s
+    model = Model(30.6, 0.0, 0.3, 16.0, 0.01, 3.0, 0.01, 0.01)
+    fusion.fuse(t, dt_s, 0, np.full(n, 16.0), speed, np.zeros(n, dtype=bool), model,
+                vo_t, 0.3 * vo_t, None, NoiseSettings(), smoothed=False)  # fmt: skip
+    return seen
+
+
+def test_noise_levels_are_fitted_on_the_first_120_s_or_120_poses(monkeypatch):
+    """kalman.py: the levels are fitted on the log's start up to its 120th VO pose, on at
+    least 120 s (or the whole log), then the whole log is filtered with them."""
+    fast_vo = _fuse_spied(monkeypatch, 200.0, 10.0)  # 120th pose at 12 s: 120 s
+    assert fast_vo["tune_end_s"] == pytest.approx(120.0, abs=0.011)
+    slow_vo = _fuse_spied(monkeypatch, 500.0, 0.5)  # 120th pose at 240 s
+    assert slow_vo["tune_end_s"] == pytest.approx(240.0, abs=0.011)
+    short = _fuse_spied(monkeypatch, 60.0, 10.0)  # shorter than 120 s: all of it
+    assert short["tune_end_s"] == pytest.approx(60.0, abs=0.011)
+
+
+def test_the_filter_steps_in_20_ms_segments_cut_at_each_pose(monkeypatch):
+    seen = _fuse_spied(monkeypatch, 5.0, 2.0, dt_s=1e-3)
+    poses = {1 + 500 * j for j in range(10)}  # the first sample after each pose
+    assert set(seen["bounds"].tolist()) == set(range(0, 5001, 20)) | poses  # 20 ms at 1 kHz
+
+
+@pytest.mark.xfail(
+    strict=True,
+    reason="since fuse's slip-ratio state (main 3b73f29) a first pose 5 cm off costs 47 mm"
+    " rmse whatever VO_FRAME_STD_M (10 m or 1 cm): the other poses no longer outvote it",
+)
+def test_kalman_learns_vo_s_frame_from_every_pose_not_the_first_alone():
+    """VO's frame offset o has a diffuse prior (10 m) around the first pose: a first pose
+    5 cm off should be outvoted by the others. Measured before main 3b73f29: rmse 3.5 mm
+    clean, 8.7 mm with the bad first pose, 19.7 mm with the frame held to the first pose
+    (1 cm prior); after it: 2.1 mm clean, 47 mm with the bad first pose (either prior)."""
+    cols = simulated(scenario="paper", seed=5)
+    aligned = aligned_from(cols)
+    x = aligned.vo.x_m.copy()
+    x[0] += 0.05
+    bad_first = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, x_m=x))
+    clean = _rmse_vs_truth(estimate(aligned, Robot(), Method.KALMAN), aligned)
+    shifted = _rmse_vs_truth(estimate(bad_first, Robot(), Method.KALMAN), aligned)
+    assert clean < 0.005
+    assert shifted < 0.012
+
+
+def _rmse_vs_truth(est, aligned) -> float:
+    truth = aligned.truth
+    gt = np.interp(est.time_s, truth.time_s, truth.x_m)
+    return float(np.sqrt(np.mean((est.x_m - est.x_m[0] - (gt - gt[0])) ** 2)))
+
+
+def test_kalman_holds_a_standing_robot_still():
+    """Zero-velocity updates where both wheels are slower than max(still threshold, 1 mm/s):
+    where the simulated robot stands (|V| < 1 mm/s), kalman's speed stays below 2 mm/s rms
+    (measured 1.1 mm/s; with a 0.1 mm/s floor, 8.5 mm/s)."""
+    cols = simulated(scenario="paper", seed=5)
+    aligned = aligned_from(cols)
+    est = estimate(aligned, Robot(), Method.KALMAN)
+    truth_v = np.interp(est.time_s, aligned.truth.time_s, aligned.truth.v_mps)
+    standing = np.abs(truth_v) < 1e-3
+    assert standing.mean() > 0.2
+    assert np.sqrt(np.mean(est.v_mps[standing] ** 2)) < 2e-3
+
+
+def test_kalman_does_not_hold_a_robot_crawling_at_3_mm_s():
+    """Wheels turning at 3 mm/s (above the 1 mm/s floor) against exactly F_dr, no VO: the
+    estimate moves (measured 15 mm in 10 s, the slip state takes the rest of the wheels'
+    30 mm); a floor above 3 mm/s would hold it at rest (0.06 mm)."""
+    robot = Robot()
+    p = robot.plant
+    c, q14 = p.r_over_g_m, 2 * np.pi / 16384
+    t = np.arange(10001) * 1e-3
+    angle = np.floor(3e-3 * t / c / q14) * q14
+    torque = np.full(t.size, p.driving_resistance_n / 2 * c + p.coulomb_nm
+                     + p.viscous_nms_per_rad * 3e-3 / c)  # fmt: skip
+    aligned = Aligned("crawl", t, 1e-3, torque, torque.copy(), angle, angle.copy())
+    est = estimate(aligned, robot, Method.KALMAN)
+    assert est.x_wo_m[-1] == pytest.approx(0.030, abs=1e-4)
+    assert est.x_m[-1] - est.x_m[0] > 0.010
+
+
+def test_kalman_fits_the_vo_noise_of_a_log_without_covariances():
+    """noise.vo_std_m auto, and no per-pose covariance: the level is fitted around its guess
+    (a prior of 0.3 decades). The simulated VO noise is 3 mm; measured fit 2.6 mm (a prior
+    of 0.03 decades holds the guess, 4.6 mm). A looser prior (3 decades) fits the same 2.6
+    mm on every simulated run tried: that direction no test here can tell."""
+    aligned = aligned_from(simulated(scenario="paper", seed=7))
+    no_cov = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, std_m=None))
+    est = estimate(no_cov, Robot(), Method.KALMAN)
+    assert 0.002 < est.noise["vo_std_m"] < 0.00375
