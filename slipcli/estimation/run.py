@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 
@@ -73,6 +74,44 @@ class Estimate:
         if self.planar is None:
             return vo.along_track_m()
         return vo_along_track(vo, self.time_s, self.x_wo_m, self.planar.yaw_rad)
+
+    def to_pandas(self) -> Any:
+        """The estimate as a pandas DataFrame, one row per estimator step, named as in
+        trajectory.csv: t [s], x [m], v [m/s], slip_l, slip_r [-], fdr [N], x_wo [m], v_wo
+        [m/s], moving [bool]; for a planar estimate x, y [m], yaw [rad] are the planar pose
+        and s [m] the distance along the path (x otherwise). Raw values; trajectory.csv
+        holds them rounded to 1e-6 (pandas is imported only here)."""
+        import pandas as pd
+
+        cols = {
+            "t": self.time_s,
+            "x": self.x_m,
+            "v": self.v_mps,
+            "slip_l": self.slip_l,
+            "slip_r": self.slip_r,
+            "fdr": self.fdr_n,
+            "x_wo": self.x_wo_m,
+            "v_wo": self.v_wo_mps,
+            "moving": self.moving,
+        }
+        if self.planar is not None:
+            cols.update(x=self.planar.x_m, y=self.planar.y_m, yaw=self.planar.yaw_rad, s=self.x_m)
+        return pd.DataFrame(cols)
+
+    def plot(self, ax: Any = None) -> Any:
+        """Distance along the path [m] over time [s], estimate and wheel odometry, on `ax`
+        (a matplotlib Axes; a new Agg figure's when None, pyplot is never imported); returns
+        the Axes. The report's figures are in slipcli.report.plots."""
+        if ax is None:
+            from matplotlib.figure import Figure
+
+            ax = Figure(figsize=(8, 3)).subplots()
+        ax.plot(self.time_s, self.x_m, label=f"estimate ({self.method.value})")
+        ax.plot(self.time_s, self.x_wo_m, label="wheel odometry", alpha=0.7)
+        ax.set_xlabel("t [s]")
+        ax.set_ylabel("x [m]")
+        ax.legend(loc="best")
+        return ax
 
 
 def default_method(aligned: Aligned) -> Method:
