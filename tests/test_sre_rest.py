@@ -139,6 +139,27 @@ def test_traction_sign_bounds_v_hat_by_the_wheels(reference_path):
     assert 0 < est.x_m[-1] - truth[-1] <= est.x_wo_m[-1] - truth[-1]
 
 
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def test_a_forward_force_cannot_drive_the_body_against_turning_wheels(integrate):
+    """Eq. (5): a force in the direction of motion needs V_w > V. Body at +0.5 m/s, wheels
+    turning backwards at 0.3 m/s, +20 N (a torque sign that disagrees with the wheels, as a
+    real log's current did while reversing): the bound stops V_hat at once and it stays at
+    rest (the force does not push in the wheels' direction). Without the bound (the paper's
+    model, tune-fdr) V_hat grows to about 0.63 m/s; before the bound covered wheels turning
+    against s, B on that real log reached +3.2 m/s while the wheels turned at -1 m/s."""
+    hand = _hand_problem(20.0, 0.5, [0])
+    back = dataclasses.replace(
+        hand,
+        omega_l_rad_s=-hand.omega_l_rad_s * 3,
+        omega_r_rad_s=-hand.omega_r_rad_s * 3,
+        wheel_speed_mps=-hand.wheel_speed_mps * 3,
+    )
+    bounded = integrate(back)
+    assert np.all(bounded.v_mps[1:] == 0.0) and not bounded.moving[1:].any()
+    free = integrate(dataclasses.replace(back, traction_bound=False))
+    assert free.v_mps[-1] == pytest.approx(0.5 + (20.0 - 16.0) * 0.999 / 30.6, rel=1e-3)
+
+
 # --- the still threshold ---------------------------------------------------------------------
 
 

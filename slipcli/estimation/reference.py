@@ -161,10 +161,11 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     else:
                         lam[i], v_i[i], mode[i] = step
                 v = (v_i[0] + v_i[1]) / 2
-                # eq. (5): while the wheels drive in s, V_hat may not outrun them (but by
-                # their resolution)
+                # eq. (5): while the force drives in s and the wheels turn, V_hat may not
+                # outrun them (but by their resolution); wheels turning against s then stop it
                 outruns = s * (v - wheel[k]) > p.still_mps
-                bounded = p.traction_bound and pushes and d == s
+                forward = s * drive >= START_FORCE_SHARE * fdr * dt
+                bounded = p.traction_bound and d != 0 and forward
                 if bounded and abs(wheel[k]) > p.epsilon_mps and outruns:
                     v = float(wheel[k] + s * p.still_mps)
                     v_i, mode = [v, v], [UNSET, UNSET]

@@ -24,9 +24,11 @@ drive in s (an F_dr_hat above the truth cannot park a driving robot, and VO then
 it), and otherwise stops the robot.
 
 The traction sign (eq. (5), F_x = mu(lambda) N with mu odd and increasing through 0):
-the driving force has the sign of V_w - V, so while the wheels drive the body in s (as
-above) it cannot outrun them: each such step bounds s V_hat by s V_w + still_mps (the
-wheel speed's resolution), where |V_w| > epsilon. The slip ratio estimator alone has no
+the driving force has the sign of V_w - V, so while the step's force drives the body in s
+(at least START_FORCE_SHARE F_dr_hat) and the wheels turn, it cannot outrun them: each such
+step bounds s V_hat by s V_w + still_mps (the wheel speed's resolution), where |V_w| >
+epsilon. Wheels turning against s then stop the body (a torque sign that disagrees with
+the wheels, as a real log's current did while reversing, cannot drive it on). The slip ratio estimator alone has no
 such bound; with F_dr_hat too low, V_hat overtook the wheels (negative slip under a
 pushing force) and the position ran away by dF t^2 / (2M). Only this side: the braking
 side (V >= V_w while the force brakes) lifted V_hat at the force's sign noise (coarse
@@ -255,7 +257,8 @@ def _integrate(force, wheel, p, vo, out):
             else:
                 # (16): M (V+ - V) = drive - s T_2 (F_dr_hat + b (|V+| + |V|) / 2)
                 v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
-                drives = p.traction_bound and pushes and d == s
+                # the force drives in s while the wheels turn (either way): V may not outrun V_w
+                drives = p.traction_bound and d != 0 and s * drive >= p.start_force_share * fdr * dt
                 if drives and abs(wheel[k]) > p.epsilon_mps and s * (v - wheel[k]) > still:
                     v = wheel[k] + s * still  # the traction sign, eq. (5), to V_w's resolution
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
