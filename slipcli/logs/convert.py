@@ -448,11 +448,11 @@ def log_from_columns(source: str, robot: Robot, columns: dict[str, np.ndarray]) 
     accel, gyro = optional.get(m.imu_accel_x), optional.get(m.imu_gyro_z)
     if accel is None and gyro is None:
         return log
-    imu = imu_track(time_s, accel, gyro, still_speed_mps(log, robot), source, warnings)
+    imu = imu_track(time_s, accel, gyro, row_wheel_speed_mps(log, robot), source, warnings)
     return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(warnings))
 
 
-def still_speed_mps(log: Log, robot: Robot) -> np.ndarray:
+def row_wheel_speed_mps(log: Log, robot: Robot) -> np.ndarray:
     """Per log row of `log`, the faster wheel's surface speed [m/s] over the intervals on either
     side of it (r/G from `robot`): a row is still (for the IMU bias) when neither wheel turns
     next to it.

@@ -13,7 +13,7 @@ import numpy as np
 
 from slipcli.data import Imu, Log, Truth, VoTrack
 from slipcli.errors import LogFormatError
-from slipcli.logs.convert import imu_track, log_from_arrays, still_speed_mps
+from slipcli.logs.convert import imu_track, log_from_arrays, row_wheel_speed_mps
 from slipcli.logs.mcap_decode import Series, decode_float_arrays, decode_joint_states, decode_poses
 from slipcli.logs.mcap_imu import check_imu_channel, decode_imu
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions, scan
@@ -268,7 +268,7 @@ def _imu(sc: Scan, robot: Robot, log: Log, warnings: list[str], origin: int) -> 
     t = _times(series.stamp_ns, series.log_ns, robot, origin)
     keep = _sorted_unique(t, mm.imu_topic, log.source, warnings)
     t = t[keep]
-    still = np.interp(t, log.time_s, still_speed_mps(log, robot))
+    still = np.interp(t, log.time_s, row_wheel_speed_mps(log, robot))
     accel, gyro = series.accel_x_mps2[keep], series.gyro_z_rad_s[keep]
     imu = imu_track(t, accel, gyro, still, log.source, warnings)
     if imu is None:
