@@ -48,7 +48,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     columns: by name [units in the names].
     """
     kind = table_format(path)
-    table = pa.table({k: pa.array(v, from_pandas=True) for k, v in columns.items()})
+    table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
     if kind in PARQUET_SUFFIXES:
         pq.write_table(table, path, compression="zstd")
     elif kind == ".csv.gz":
@@ -56,6 +56,17 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
             pacsv.write_csv(table, stream)
     else:
         pacsv.write_csv(table, str(path))
+
+
+def _arrow_column(values: np.ndarray) -> pa.Array:
+    """`values` as an Arrow column, NaN as null: what `pa.array(values, from_pandas=True)`
+    gives, without its import of pandas (0.25-0.3 s CPU, most of a short run's writing).
+    """
+    values = np.asarray(values)
+    if values.dtype.kind == "f":
+        nan = np.isnan(values)
+        return pa.array(values, mask=nan if nan.any() else None)
+    return pa.array(values)
 
 
 def _clean(value: Any) -> Any:

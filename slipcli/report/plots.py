@@ -53,6 +53,13 @@ def _subplots(*grid: int, figsize: tuple[float, float], **kwargs):
     return fig, fig.subplots(*grid, **kwargs)
 
 
+def _tight_layout(fig: Figure) -> None:
+    """`fig.tight_layout()`, then no layout engine: the placeholder engine it leaves makes
+    `savefig` draw the whole figure once more (without rendering) before drawing it."""
+    fig.tight_layout()
+    fig.set_layout_engine(None)
+
+
 def _stride(n: int) -> int:
     """Every k-th point of a top-down path (2-D: no envelope), at most MAX_PATH_POINTS."""
     return max(1, n // MAX_PATH_POINTS)
@@ -193,7 +200,7 @@ def overview_figure(
             if ax.get_legend_handles_labels()[0]:
                 ax.legend(loc="best", fontsize=SMALL_PT)
         axes[0].set_title(f"{Path(aligned.source).name}: Estimation {est.method.value}")
-        fig.tight_layout()
+        _tight_layout(fig)
         if health_note:
             fig.subplots_adjust(top=0.94)
             fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
@@ -250,7 +257,7 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
         bottom.legend(fontsize=SMALL_PT)
         for ax in (top, bottom):
             ax.grid(True, lw=0.3)
-        fig.tight_layout()
+        _tight_layout(fig)
         fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
@@ -297,7 +304,7 @@ def path_figure(
         ax.grid(True, lw=0.3)
         ax.legend(loc="best", fontsize=SMALL_PT)
         ax.set_title(f"{Path(aligned.source).name}: path, Estimation {est.method.value}")
-        fig.tight_layout()
+        _tight_layout(fig)
         fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
@@ -355,7 +362,7 @@ def summary_figure(rows: list[dict], path: Path) -> None:
         ax.set_xlabel("position rmse [m] (log scale): vs truth, else at withheld VO poses")
         ax.grid(True, axis="x", which="both", lw=0.3)
         ax.set_title("slipcli batch: position rmse per run, by method")
-        fig.tight_layout()
+        _tight_layout(fig)
         fig.savefig(path, dpi=DPI)
     finally:
         fig.clear()  # drop the drawing now: a long log's lines hold megabytes
