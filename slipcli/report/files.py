@@ -60,13 +60,20 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
 
 def _arrow_column(values: np.ndarray) -> pa.Array:
     """`values` as an Arrow column, NaN as null: what `pa.array(values, from_pandas=True)`
-    gives, without its import of pandas (0.25-0.3 s CPU, most of a short run's writing).
+    gives. Numbers go in through their buffers (no copy): `pa.array` imports pandas for its
+    type checks, 0.25-0.3 s CPU, most of a short run's writing.
     """
     values = np.asarray(values)
+    if values.dtype.kind not in "fiu" or not values.dtype.isnative:
+        return pa.array(values, from_pandas=True)
+    values = np.ascontiguousarray(values)
+    validity = None
     if values.dtype.kind == "f":
         nan = np.isnan(values)
-        return pa.array(values, mask=nan if nan.any() else None)
-    return pa.array(values)
+        if nan.any():  # Arrow's validity bitmap: bit i set where value i is valid
+            validity = pa.py_buffer(np.packbits(~nan, bitorder="little"))
+    dtype = pa.from_numpy_dtype(values.dtype)
+    return pa.Array.from_buffers(dtype, values.size, [validity, pa.py_buffer(values)])
 
 
 def _clean(value: Any) -> Any:
