@@ -45,3 +45,49 @@ def test_estimate_imports_neither_pandas_nor_pyplot(tmp_path) -> None:
         [sys.executable, "-c", code], capture_output=True, text=True, check=True
     ).stdout
     assert out.strip() == "[]"
+
+
+def test_in_background_raises_the_work_error_after_the_block() -> None:
+    from slipcli.errors import OutputError
+    from slipcli.pipeline.common import in_background
+
+    done = []
+
+    def fail() -> None:
+        raise OutputError("disk full")
+
+    with pytest.raises(OutputError, match="disk full"), in_background(fail):
+        done.append("block")
+    assert done == ["block"]  # the block ran to its end first
+
+
+def test_round_micro_is_numpy_round() -> None:
+    from slipcli.pipeline.estimate import _round_micro
+
+    values = np.array([-0.0, -4e-7, 5e-7, -5e-7, 1.5e-6, 2.5e-6, 1234.5678915, np.nan, np.inf])
+    values = np.concatenate([values, np.random.default_rng(3).normal(0, 1e3, 10_000)])
+    mine, plain = _round_micro(values), np.round(values, 6) + 0.0
+    np.testing.assert_array_equal(mine, plain)
+    assert not np.signbit(mine[np.isfinite(mine) & (mine == 0)]).any()  # no "-0.0" cells
+
+
+def test_vo_along_m_cached_per_track_and_not_shared_by_replace() -> None:
+    import dataclasses
+
+    from slipcli.estimation.run import estimate
+    from slipcli.logs import open_log
+    from slipcli.logs.align import align
+    from slipcli.robot import load_robot
+
+    robot = load_robot(None)
+    aligned = align(open_log("sample_logs/long.parquet", robot), robot)
+    est = estimate(aligned, robot, None)
+    assert est.planar is not None
+    first = est.vo_along_m(aligned.vo)
+    first[:] = -1.0  # a caller's change does not reach the cache
+    again = est.vo_along_m(aligned.vo)
+    assert np.all(again != -1.0)
+    shifted = dataclasses.replace(
+        est, planar=dataclasses.replace(est.planar, yaw_rad=est.planar.yaw_rad + 0.5)
+    )
+    assert not np.allclose(shifted.vo_along_m(aligned.vo), again)

@@ -66,6 +66,11 @@ class Estimate:
     v_std_mps: np.ndarray | None = None
     noise: dict[str, float] = field(default_factory=dict)  # noise levels used (kalman)
     planar: Planar | None = None  # x, y, yaw (estimation.planar)
+    # vo_along_m's results by VO track: a planar one dead-reckons the whole log (0.1 s on an
+    # hour) and the report asks for the same track five times; not copied by replace()
+    _vo_along: list[tuple[VoTrack, np.ndarray]] = field(
+        default_factory=list, init=False, repr=False, compare=False
+    )
 
     def vo_along_m(self, vo: VoTrack) -> np.ndarray:
         """`vo` along the path as the longitudinal methods see it, 0 at its first pose: on
@@ -73,7 +78,12 @@ class Estimate:
         else projected on the first pose's direction."""
         if self.planar is None:
             return vo.along_track_m()
-        return vo_along_track(vo, self.time_s, self.x_wo_m, self.planar.yaw_rad)
+        for seen, along in self._vo_along:
+            if seen is vo:
+                return along.copy()
+        along = vo_along_track(vo, self.time_s, self.x_wo_m, self.planar.yaw_rad)
+        self._vo_along.append((vo, along))
+        return along.copy()
 
     def to_pandas(self) -> Any:
         """The estimate as a pandas DataFrame, one row per estimator step, named as in

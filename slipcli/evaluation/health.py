@@ -76,9 +76,15 @@ def _share(condition: np.ndarray, within: np.ndarray) -> float:
     return float(np.count_nonzero(condition & within)) / count if count else 0.0
 
 
-def check_health(estimate: Estimate, aligned: Aligned, robot: Robot) -> Health:
+def check_health(
+    estimate: Estimate,
+    aligned: Aligned,
+    robot: Robot,
+    truth: dict[str, np.ndarray] | None = None,
+) -> Health:
     """Check `estimate` against the wheels, friction, F_dr's range, VO and truth of the log
-    `aligned`, with `robot`'s plant (mass, r/G, Coulomb friction).
+    `aligned`, with `robot`'s plant (mass, r/G, Coulomb friction). truth:
+    `truth_on_grid(estimate, aligned)` if the caller has it (None: computed here).
     """
     source = aligned.source
     mass_kg = robot.plant.mass_kg
@@ -166,7 +172,7 @@ def check_health(estimate: Estimate, aligned: Aligned, robot: Robot) -> Health:
             f" ({ratio:.3g}x)"
         )
 
-    truth = truth_on_grid(estimate, aligned)
+    truth = truth_on_grid(estimate, aligned) if truth is None else truth
     flags["truth"] = False
     figures.update(rmse_m=None, wheel_odometry_rmse_m=None)
     if "x_m" in truth:

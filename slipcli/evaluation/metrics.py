@@ -225,13 +225,15 @@ def compute_metrics(
     aligned: Aligned,
     baselines: list[Scored] = (),
     withheld: VoTrack | None = None,
+    truth: dict[str, np.ndarray] | None = None,
 ) -> dict[str, Any]:
     """The report's numbers for every track: position, velocity and slip errors; F_dr; VO.
 
     `aligned` carries the VO poses that were fused; `withheld` the ones kept for scoring;
-    est: the estimate; baselines: the VO baselines to score beside it (`baseline_tracks`).
+    est: the estimate; baselines: the VO baselines to score beside it (`baseline_tracks`);
+    truth: `truth_on_grid(est, aligned)` if the caller has it (None: computed here).
     """
-    truth = truth_on_grid(est, aligned)
+    truth = truth_on_grid(est, aligned) if truth is None else truth
     t = est.time_s
     method = est.method.value
     distance = _distance_m(est, truth, aligned.dt_s)

@@ -54,12 +54,18 @@ def continuous(values: np.ndarray, time_s: np.ndarray, est: Estimate) -> np.ndar
 Track = tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]  # time_s, x_m, y_m, yaw_rad
 
 
-def along_tracks(est: Estimate, aligned: Aligned, baselines: list[Scored]) -> dict[str, Track]:
+def along_tracks(
+    est: Estimate,
+    aligned: Aligned,
+    baselines: list[Scored],
+    truth: dict[str, np.ndarray] | None = None,
+) -> dict[str, Track]:
     """Every track the report's `position` block scores, as distance along the path on the
     x axis: estimate (`continuous`), wheel odometry, `baselines` (metrics.baseline_tracks),
     the VO poses (along the path as the methods see them) and the truth.
 
-    est: the estimate; aligned: its log (VO and truth).
+    est: the estimate; aligned: its log (VO and truth); truth: `truth_on_grid(est, aligned)`
+    if the caller has it (None: computed here).
     """
     t = est.time_s
     zeros = np.zeros(t.size)
@@ -73,7 +79,7 @@ def along_tracks(est: Estimate, aligned: Aligned, baselines: list[Scored]) -> di
     if vo is not None and vo.time_s.size:
         along = est.vo_along_m(vo)
         tracks["vo"] = (vo.time_s, along, np.zeros(along.size), np.zeros(along.size))
-    truth = truth_on_grid(est, aligned)
+    truth = truth_on_grid(est, aligned) if truth is None else truth
     if "x_m" in truth:
         tracks["truth"] = (t, truth["x_m"], zeros, zeros)
     return tracks

@@ -13,7 +13,7 @@ from slipcli.data import Aligned
 from slipcli.errors import ConfigError
 from slipcli.estimation.run import Estimate, Method, estimate
 from slipcli.evaluation import tracks
-from slipcli.evaluation.health import check_health
+from slipcli.evaluation.health import Health, check_health
 from slipcli.evaluation.metrics import (
     baseline_tracks,
     compute_metrics,
@@ -26,12 +26,19 @@ from slipcli.logs import open_log
 from slipcli.logs.align import align
 from slipcli.logs.mcap_files import mcap_sources
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
-from slipcli.pipeline.common import Progress, _check_extras, _quiet, default_out_dir, provenance
+from slipcli.pipeline.common import (
+    Progress,
+    _check_extras,
+    _quiet,
+    default_out_dir,
+    in_background,
+    provenance,
+)
 from slipcli.report import export
 from slipcli.report.files import atomic_dir, atomic_file, to_json, write_table
 from slipcli.report.markdown import report_markdown
 from slipcli.report.plots import overview_figure, path_figure
-from slipcli.robot import load_robot, render_robot, with_overrides
+from slipcli.robot import Robot, load_robot, render_robot, with_overrides
 
 
 @dataclass(frozen=True)
@@ -81,15 +88,52 @@ def trajectory_columns(
         cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
         if est.planar.y_std_m is not None:  # the Kalman methods' 1-sigma of y and yaw
             cols.update(y_std=est.planar.y_std_m, yaw_std=est.planar.yaw_std_rad)
-    out = {k: np.round(v, 6) + 0.0 for k, v in cols.items()}  # + 0.0: no "-0.0" cells
+    out = {k: _round_micro(v) for k, v in cols.items()}
     out["moving"] = est.moving.astype(np.int8)
     return _order(out)
+
+
+def _round_micro(values: np.ndarray) -> np.ndarray:
+    """`np.round(values, 6) + 0.0` (+ 0.0: no "-0.0" cells) in one new array: numpy's round
+    is this multiply, rint and divide, each into a new array of the one-hour log's 29 MB."""
+    out = np.multiply(values, 1e6)
+    np.rint(out, out=out)
+    out /= 1e6
+    out += 0.0
+    return out
 
 
 def _order(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """The README's column order: t, x, v, slip_l, slip_r, fdr, x_wo, v_wo, moving, the rest."""
     head = ("t", "x", "v", "slip_l", "slip_r", "fdr", "x_wo", "v_wo", "moving")
     return {**{k: cols[k] for k in head}, **{k: v for k, v in cols.items() if k not in head}}
+
+
+def _write_trajectory(
+    est: Estimate, truth: dict[str, np.ndarray], start_ns: int, path: Path
+) -> None:
+    """trajectory.csv or .parquet at `path` (trajectory_columns of est, truth, start_ns)."""
+    write_table(trajectory_columns(est, truth, start_ns), path)
+
+
+def _plots(
+    est: Estimate,
+    aligned: Aligned,
+    robot: Robot,
+    truth: dict[str, np.ndarray],
+    health: Health,
+    folder: Path,
+) -> None:
+    """overview.png, and path.png for a run that turns, into `folder`: the estimate `est` of
+    the log `aligned` (`robot`'s) with `truth` on est's time base and the `health` check."""
+    intervals = vo_interval_errors(est, aligned)
+    note = None if health.ok else f"Health check failed: {health.summary()}"
+    overview_figure(est, aligned, truth, intervals, folder / "overview.png", note)
+    if est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD:
+        wheels = planar_tracks(est, aligned, robot)[1]
+        path_figure(
+            est, aligned, planar_truth(est, aligned), (wheels.x_m, wheels.y_m), folder / "path.png"
+        )
 
 
 def run_estimate(
@@ -148,12 +192,13 @@ def run_estimate(
         progress("estimating")
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
+        truth = truth_on_grid(est, aligned)  # once: 0.3 s of interpolation on an hour's log
         baselines = baseline_tracks(est, aligned, robot)
-        report = compute_metrics(est, aligned, baselines, withheld)
+        report = compute_metrics(est, aligned, baselines, withheld, truth)
         if "holdout" in report:
             report["holdout"]["every"] = holdout_vo
             report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
-        health = check_health(est, aligned, robot)
+        health = check_health(est, aligned, robot, truth)
         planar = planar_metrics(est, aligned, robot)
         if planar is not None:
             report["planar"] = planar
@@ -166,30 +211,22 @@ def run_estimate(
             "health": health.to_dict(),
             "rates": aligned.rates,
         }
-        along = tracks.along_tracks(est, aligned, baselines)
+        along = tracks.along_tracks(est, aligned, baselines, truth)
         turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
         two_d = planar is not None or turning  # --tum-all writes 2-D poses
         planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
         report["tum"] = tracks.tum_block(est, along, planar_files)
         report["robot_yaml"] = render_robot(robot)
-        truth = truth_on_grid(est, aligned)
         progress("writing")
-        write_table(
-            trajectory_columns(est, truth, aligned.start_ns),
-            tmp / f"trajectory.{trajectory_format}",
-        )
-        (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
-        markdown = report_markdown(report)  # a log name that is not UTF-8: backslash escapes
-        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
-        progress("plotting")
-        intervals = vo_interval_errors(est, aligned)
-        note = None if health.ok else f"Health check failed: {health.summary()}"
-        overview_figure(est, aligned, truth, intervals, tmp / "overview.png", note)
-        if est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD:
-            wheels = planar_tracks(est, aligned, robot)[1]
-            path_figure(
-                est, aligned, planar_truth(est, aligned), (wheels.x_m, wheels.y_m), tmp / "path.png"
-            )
+        # trajectory.csv (pyarrow and numpy, mostly without the GIL: 4-6 s CPU on the
+        # one-hour log) is written on a thread while the reports and plots are made
+        trajectory = tmp / f"trajectory.{trajectory_format}"
+        with in_background(_write_trajectory, est, truth, aligned.start_ns, trajectory):
+            (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
+            markdown = report_markdown(report)  # a log name not in UTF-8: backslash escapes
+            (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
+            progress("plotting")
+            _plots(est, aligned, robot, truth, health, tmp)
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force, inputs) as part:
                 export.write_mcap(est, part, aligned.start_ns, copy_from=sources)
