@@ -8,9 +8,7 @@ from pathlib import Path
 from slipcli.choices import TABLE_SUFFIXES
 from slipcli.data import Log
 from slipcli.errors import LogFormatError, MissingInputError
-from slipcli.logs.mcap_log import read_bag
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
-from slipcli.logs.rosbags_reader import is_rosbags_input, read_rosbag
 from slipcli.logs.table import read_table
 from slipcli.robot import Robot
 
@@ -43,9 +41,7 @@ def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTI
     if not path.exists():
         raise MissingInputError(f"{path}: no such file")
     if is_bag_dir(path):
-        if is_rosbags_input(path):
-            return read_rosbag(path, robot)
-        return read_bag(path, robot, options)
+        return _read_bag(path, robot, options)
     if path.is_dir():
         raise LogFormatError(
             f"{path}: is a directory without metadata.yaml, expected a log file"
@@ -60,8 +56,18 @@ def open_log(path: str | Path, robot: Robot, options: ReadOptions = DEFAULT_OPTI
             f"{path}: unknown log type '{''.join(path.suffixes) or path.name}';"
             f" supported: {', '.join(SUPPORTED)}"
         )
-    if path.name.lower().endswith(".mcap"):
-        return read_bag(path, robot, options)
+    if path.name.lower().endswith(TABLE_SUFFIXES):
+        return read_table(path, robot)
+    return _read_bag(path, robot, options)
+
+
+def _read_bag(path: Path, robot: Robot, options: ReadOptions) -> Log:
+    """An MCAP file or a ROS 2 bag (mcap_log), or what rosbags reads. The bag readers are
+    imported here: a table log's run does not load them (30-50 ms of its start-up)."""
+    from slipcli.logs.rosbags_reader import is_rosbags_input, read_rosbag
+
     if is_rosbags_input(path):
         return read_rosbag(path, robot)
-    return read_table(path, robot)
+    from slipcli.logs.mcap_log import read_bag
+
+    return read_bag(path, robot, options)
