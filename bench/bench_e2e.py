@@ -8,6 +8,11 @@
 Every command runs in a fresh process; wall time and the children's CPU time (user + system)
 are printed as medians. Run: python bench/bench_e2e.py [--repeat 3] [--csv PATH]
 (--csv keeps the 449 MB log between runs; it is written there once).
+
+`--stages` prints where one end-to-end run of the one-hour CSV spends its time instead: each
+step of `run_estimate` timed in a fresh process (CPU of all threads while the step ran, and
+wall); trajectory.csv is written on a thread during "report.json/.md" and "plots", so its
+row gives its own wall time and the CPU rows of those steps include it.
 """
 
 from __future__ import annotations
@@ -77,14 +82,59 @@ def hour_ratio(csv: Path, repeat: int, out: Path) -> None:
     )
 
 
+STAGES = """
+import sys, time
+start_cpu, start_wall = time.process_time(), time.perf_counter()
+import slipcli.cli, slipcli.pipeline.estimate as pe
+rows = [("start-up and imports (numba, matplotlib, pyarrow, slipcli)", time.process_time(),
+         time.perf_counter() - start_wall)]
+def timed(module, name, label):
+    inner = getattr(module, name)
+    def wrapper(*args, **kwargs):
+        cpu, wall = time.process_time(), time.perf_counter()
+        try:
+            return inner(*args, **kwargs)
+        finally:
+            rows.append((label, time.process_time() - cpu, time.perf_counter() - wall))
+    setattr(module, name, wrapper)
+for name, label in [("open_log", "read CSV (pyarrow, SHA-256, column copies, convert)"),
+        ("align", "align"), ("estimate", "estimate (method default: B)"),
+        ("truth_on_grid", "truth on the grid"),
+        ("baseline_tracks", "baselines (vo_reset, wheel_kf, wheel_rts)"),
+        ("compute_metrics", "metrics"), ("check_health", "health"),
+        ("_write_trajectory", "trajectory.csv: round + pyarrow CSV (thread)"),
+        ("to_json", "report.json"), ("report_markdown", "report.md"), ("_plots", "plots")]:
+    timed(pe, name, label)
+timed(pe.tracks, "along_tracks", "tracks for TUM")
+cpu, wall = time.process_time(), time.perf_counter()
+pe.run_estimate(sys.argv[1], out_dir=sys.argv[2])
+rows.append(("whole run_estimate", time.process_time() - cpu, time.perf_counter() - wall))
+for label, c, w in rows:
+    print(f"| {label} | {c:.2f} | {w:.2f} |")
+print(f"| process total | {time.process_time():.2f} | {time.perf_counter() - start_wall:.2f} |")
+"""
+
+
+def stages(csv: Path, out: Path) -> None:
+    """The stage table of one end-to-end run (fresh process, numba's cache warm)."""
+    run([*SLIPCLI, "estimate", "sample_logs/paper.csv", "--out", str(out / "warm")])  # cache
+    print("| step | CPU s (all threads) | wall s |\n|---|---|---|", flush=True)
+    subprocess.run([sys.executable, "-c", STAGES, str(csv), str(out / "stages")], check=True,
+                   cwd=ROOT)  # fmt: skip
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--csv", type=Path, default=None)
     parser.add_argument("--skip-hour", action="store_true")
+    parser.add_argument("--stages", action="store_true")
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
+        if args.stages:
+            stages(hour_csv(args.csv or out / "hour.csv"), out)
+            return
         short_commands(max(args.repeat, 3), out)
         if args.skip_hour:
             return

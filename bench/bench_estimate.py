@@ -2,7 +2,8 @@
 baselines), ratio to the literal reference, the compiled loops' load time in a fresh
 process, and `slipcli estimate` end to end on a one-hour 1 kHz CSV (time, peak memory).
 
-Run: python bench/bench_estimate.py [--repeat 5] [--skip-e2e]
+Run: python bench/bench_estimate.py [--repeat 5] [--skip-e2e] [--split]
+(--split: only where B, kalman and smoothed spend estimate()'s CPU, callee by callee)
 Prints medians; the machine is shared and noisy.
 """
 
@@ -58,11 +59,74 @@ def _load_times(repeat: int) -> tuple[float, float]:
     return statistics.median(r[0] for r in runs), statistics.median(r[1] for r in runs)
 
 
+PARTS = [  # (module, function, label): estimate()'s callees, for the kalman/smoothed split
+    ("run", "observe", "observer (dfo kernel, both wheels)"),
+    ("run", "heading_of", "heading layer (estimation.heading: level fit + filter)"),
+    ("heading", "fit_levels", "  of it: the heading level fit"),
+    ("run", "build_problem", "segmenting the force sum (build_problem)"),
+    ("run", "wheel_odometry", "wheel odometry"),
+    ("run", "vo_along_track", "VO along the track"),
+    ("run", "fuse", "fuse: level fit + Kalman filter [+ RTS] + rebuild (the filter kernels)"),
+    ("run", "slip_ratio", "slip ratios"),
+    ("run", "planar_layer", "planar layer (x, y, yaw and y_std)"),
+]
+
+
+def split(aligned, robot, method: Method, repeat: int) -> None:
+    """Where estimate(aligned, robot, method) spends its CPU: thread time per callee, the
+    median run of `repeat`."""
+    import collections
+
+    import slipcli.estimation.heading as heading
+    import slipcli.estimation.run as run
+
+    modules = {"run": run, "heading": heading}
+    spent: dict[str, float] = collections.defaultdict(float)
+    saved = []
+    for module, name, label in PARTS:
+        inner = getattr(modules[module], name)
+        saved.append((modules[module], name, inner))
+
+        def wrapper(*args, _inner=inner, _label=label, **kwargs):
+            cpu = time.thread_time()
+            try:
+                return _inner(*args, **kwargs)
+            finally:
+                spent[_label] += time.thread_time() - cpu
+
+        setattr(modules[module], name, wrapper)
+    try:
+        runs = []
+        for _ in range(repeat):
+            spent.clear()
+            cpu = time.thread_time()
+            run.estimate(aligned, robot, method)
+            runs.append((time.thread_time() - cpu, dict(spent)))
+    finally:
+        for module, name, inner in saved:
+            setattr(module, name, inner)
+    total, parts = sorted(runs, key=lambda r: r[0])[len(runs) // 2]
+    n = aligned.n
+    rate = n / total / 1e6
+    print(f"{method.value}: estimate() {total:.3f} s CPU, {rate:.1f} M samples/s; split:")
+    for _, _, label in PARTS:
+        if label in parts:
+            print(f"  {label}: {parts[label]:.3f} s ({100 * parts[label] / total:.0f} %)")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=5)
     parser.add_argument("--skip-e2e", action="store_true")
+    parser.add_argument("--split", action="store_true", help="only the kalman/smoothed split")
     args = parser.parse_args()
+    if args.split:
+        robot = Robot()
+        aligned = align(log_from_columns("hour", robot, hour_columns()), robot)
+        for method in (Method.B, Method.KALMAN, Method.SMOOTHED):
+            estimate(aligned, robot, method)  # warm
+            split(aligned, robot, method, args.repeat)
+        return
     imported, loaded = _load_times(args.repeat)
     print(
         f"fresh process: import slipcli.estimation {imported:.2f} s,"
