@@ -344,3 +344,19 @@ def test_float_epoch_seconds(tmp_path, paper):
     assert abs(log.start_ns - 1_765_000_000 * 10**9) < 1000
     x = estimate(align(log, Robot()), Robot(), Method.A).x_m
     assert np.max(np.abs(x - _estimate_x(paper))) < 1e-3
+
+
+@pytest.mark.parametrize(("unit", "per_s"), [("ms", 10**3), ("us", 10**6), ("ns", 10**9)])
+def test_integer_stamps_convert_to_the_nearest_double(unit, per_s):
+    """Integer stamps in ms/us/ns become the correctly rounded seconds (a division by the
+    exact per-second count); multiplying by 1e-3 or 1e-9 lands one ulp off for many stamps
+    (11000033 ns * 1e-9 = 0.011000033000000001)."""
+    from fractions import Fraction
+
+    from slipcli.logs.convert import relative_time
+
+    raw = 1_700_000_000 * per_s + np.arange(0, 20_000, dtype=np.int64) * 1_000_003
+    time_s, start_ns = relative_time(raw, unit)
+    assert start_ns == 1_700_000_000 * 10**9
+    nearest = np.array([float(Fraction(int(d), per_s)) for d in raw - raw[0]])
+    assert np.array_equal(time_s, nearest)

@@ -16,6 +16,9 @@ from slipcli.robot import Robot
 
 _TIME_SCALE = {"s": 1.0, "ms": 1e-3, "us": 1e-6, "ns": 1e-9}
 _UNIT_NS = {"s": 10**9, "ms": 10**6, "us": 10**3, "ns": 1}
+# Units per second: dividing by these exact integers rounds correctly, where multiplying by
+# 1e-9 (not exact in binary) can land one ulp off (1_000_000_001 ns * 1e-9 != 1.000000001).
+_PER_S = {"s": 1, "ms": 10**3, "us": 10**6, "ns": 10**9}
 
 
 def relative_time(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int]:
@@ -29,11 +32,11 @@ def relative_time(raw: np.ndarray, unit: str) -> tuple[np.ndarray, int]:
         return raw.astype(float), 0
     if np.issubdtype(raw.dtype, np.integer):
         origin = int(raw[0])
-        return (raw - origin).astype(np.float64) * _TIME_SCALE[unit], origin * _UNIT_NS[unit]
+        return (raw - origin).astype(np.float64) / _PER_S[unit], origin * _UNIT_NS[unit]
     origin = float(raw[0])
     if not np.isfinite(origin):
         return raw.astype(float), 0
-    return (raw - origin) * _TIME_SCALE[unit], int(round(origin * _UNIT_NS[unit]))
+    return (raw - origin) / _PER_S[unit], int(round(origin * _UNIT_NS[unit]))
 
 
 def check_time(time_s: np.ndarray, source: str, what: str = "time") -> None:
