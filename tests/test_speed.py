@@ -91,22 +91,3 @@ def test_vo_along_m_cached_per_track_and_not_shared_by_replace() -> None:
         est, planar=dataclasses.replace(est.planar, yaw_rad=est.planar.yaw_rad + 0.5)
     )
     assert not np.allclose(shifted.vo_along_m(aligned.vo), again)
-
-
-def test_csv_in_pieces_is_pyarrow_csv_byte_for_byte(tmp_path, monkeypatch) -> None:
-    import pyarrow.csv as pacsv
-
-    from slipcli.report import files
-
-    rng = np.random.default_rng(5)
-    n = 1001
-    cols = {
-        "t": np.round(np.arange(n) * 1e-3, 6),
-        "x": np.where(rng.random(n) < 0.05, np.nan, rng.normal(0, 3, n)),  # empty cells
-        "moving": (rng.random(n) < 0.5).astype(np.int8),
-    }
-    monkeypatch.setattr(files, "CSV_PIECE_ROWS", 100)  # 11 pieces, the last one short
-    files.write_table(cols, tmp_path / "pieces.csv")
-    whole = pa.table({k: pa.array(v, from_pandas=True) for k, v in cols.items()})
-    pacsv.write_csv(whole, str(tmp_path / "whole.csv"))
-    assert (tmp_path / "pieces.csv").read_bytes() == (tmp_path / "whole.csv").read_bytes()

@@ -8,7 +8,6 @@ wrote: a folder carrying the `.slipcli-output` marker that lists its files.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import errno
 import json
@@ -19,7 +18,6 @@ import signal
 import tempfile
 import threading
 from collections.abc import Iterable, Iterator
-from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 from typing import Any
 
@@ -57,36 +55,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
         with pa.CompressedOutputStream(str(path), "gzip") as stream:
             pacsv.write_csv(table, stream)
     else:
-        _write_csv(table, path)
-
-
-CSV_PIECE_ROWS = 1 << 18  # a long table's CSV is formatted in pieces of this many rows
-CSV_THREADS = 2  # pieces formatted at once (pyarrow formats without the GIL)
-
-
-def _write_csv(table: pa.Table, path: Path) -> None:
-    """pyarrow's CSV of `table` at `path`, byte for byte: a long table is cut into row pieces
-    that CSV_THREADS threads format at once (the header with the first), written in order;
-    at most CSV_THREADS + 1 pieces are held in memory.
-    """
-    if table.num_rows <= CSV_PIECE_ROWS:
         pacsv.write_csv(table, str(path))
-        return
-
-    def piece(start: int) -> pa.Buffer:
-        sink = pa.BufferOutputStream()
-        options = pacsv.WriteOptions(include_header=start == 0)
-        pacsv.write_csv(table.slice(start, CSV_PIECE_ROWS), sink, options)
-        return sink.getvalue()
-
-    with open(path, "wb") as out, ThreadPoolExecutor(CSV_THREADS) as pool:
-        pending: collections.deque = collections.deque()
-        for start in range(0, table.num_rows, CSV_PIECE_ROWS):
-            pending.append(pool.submit(piece, start))
-            if len(pending) > CSV_THREADS:
-                out.write(pending.popleft().result())
-        while pending:
-            out.write(pending.popleft().result())
 
 
 def _arrow_column(values: np.ndarray) -> pa.Array:
