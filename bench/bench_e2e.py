@@ -89,7 +89,9 @@ import slipcli.cli, slipcli.pipeline.estimate as pe
 rows = [("start-up and imports (numba, matplotlib, pyarrow, slipcli)", time.process_time(),
          time.perf_counter() - start_wall)]
 def timed(module, name, label):
-    inner = getattr(module, name)
+    inner = getattr(module, name, None)
+    if inner is None:  # an older tree (before/after comparisons)
+        return
     def wrapper(*args, **kwargs):
         cpu, wall = time.process_time(), time.perf_counter()
         try:
@@ -103,7 +105,9 @@ for name, label in [("open_log", "read CSV (pyarrow, SHA-256, column copies, con
         ("baseline_tracks", "baselines (vo_reset, wheel_kf, wheel_rts)"),
         ("compute_metrics", "metrics"), ("check_health", "health"),
         ("_write_trajectory", "trajectory.csv: round + pyarrow CSV (thread)"),
-        ("to_json", "report.json"), ("report_markdown", "report.md"), ("_plots", "plots")]:
+        ("trajectory_columns", "trajectory columns, rounded"), ("write_table", "trajectory.csv"),
+        ("to_json", "report.json"), ("report_markdown", "report.md"), ("_plots", "plots"),
+        ("overview_figure", "overview.png")]:
     timed(pe, name, label)
 timed(pe.tracks, "along_tracks", "tracks for TUM")
 cpu, wall = time.process_time(), time.perf_counter()
