@@ -11,8 +11,7 @@ are printed as medians. Run: python bench/bench_e2e.py [--repeat 3] [--csv PATH]
 
 `--stages` prints where one end-to-end run of the one-hour CSV spends its time instead: each
 step of `run_estimate` timed in a fresh process (CPU of all threads while the step ran, and
-wall); trajectory.csv is written on a thread during "report.json/.md" and "plots", so its
-row gives its own wall time and the CPU rows of those steps include it.
+wall; indented rows are inside the row above them).
 """
 
 from __future__ import annotations
@@ -104,10 +103,11 @@ for name, label in [("open_log", "read CSV (pyarrow, SHA-256, column copies, con
         ("truth_on_grid", "truth on the grid"),
         ("baseline_tracks", "baselines (vo_reset, wheel_kf, wheel_rts)"),
         ("compute_metrics", "metrics"), ("check_health", "health"),
-        ("_write_trajectory", "trajectory.csv: round + pyarrow CSV (thread)"),
-        ("trajectory_columns", "trajectory columns, rounded"), ("write_table", "trajectory.csv"),
+        ("_write_trajectory", "trajectory.csv: columns rounded, then pyarrow's CSV writer"),
+        ("trajectory_columns", "  trajectory columns, rounded"),
+        ("write_table", "  trajectory.csv (pyarrow)"),
         ("to_json", "report.json"), ("report_markdown", "report.md"), ("_plots", "plots"),
-        ("overview_figure", "overview.png")]:
+        ("overview_figure", "  overview.png")]:
     timed(pe, name, label)
 timed(pe.tracks, "along_tracks", "tracks for TUM")
 cpu, wall = time.process_time(), time.perf_counter()

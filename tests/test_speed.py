@@ -47,20 +47,6 @@ def test_estimate_imports_neither_pandas_nor_pyplot(tmp_path) -> None:
     assert out.strip() == "[]"
 
 
-def test_in_background_raises_the_work_error_after_the_block() -> None:
-    from slipcli.errors import OutputError
-    from slipcli.pipeline.common import in_background
-
-    done = []
-
-    def fail() -> None:
-        raise OutputError("disk full")
-
-    with pytest.raises(OutputError, match="disk full"), in_background(fail):
-        done.append("block")
-    assert done == ["block"]  # the block ran to its end first
-
-
 def test_round_micro_is_numpy_round() -> None:
     from slipcli.pipeline.estimate import _round_micro
 

@@ -4,11 +4,9 @@ checks of single-file outputs beside a result folder.
 
 from __future__ import annotations
 
-import contextlib
 import datetime
 import hashlib
-import threading
-from collections.abc import Callable, Iterator
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -70,27 +68,3 @@ def _check_extras(out: Path, extras: list[Path], force: bool, inputs: list[Path]
         if real in seen:
             raise OutputError(f"{extra}: named for two outputs; give each its own file")
         seen.append(real)
-
-
-@contextlib.contextmanager
-def in_background(work: Callable[..., None], *args: Any) -> Iterator[None]:
-    """Run `work(*args)` on a thread while the `with` block runs; the block's end waits for it
-    and raises what it raised. For work that spends its time outside the GIL (pyarrow's
-    writers, numpy on whole arrays), so that it overlaps with the block's.
-    """
-    failed: list[BaseException] = []
-
-    def run() -> None:
-        try:
-            work(*args)
-        except BaseException as exc:  # noqa: BLE001 (raised again in the caller's thread)
-            failed.append(exc)
-
-    thread = threading.Thread(target=run, name="slipcli-background", daemon=True)
-    thread.start()
-    try:
-        yield
-    finally:
-        thread.join()
-    if failed:
-        raise failed[0]

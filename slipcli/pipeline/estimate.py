@@ -31,7 +31,6 @@ from slipcli.pipeline.common import (
     _check_extras,
     _quiet,
     default_out_dir,
-    in_background,
     provenance,
 )
 from slipcli.report import export
@@ -193,40 +192,39 @@ def run_estimate(
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
         truth = truth_on_grid(est, aligned)  # once: 0.3 s of interpolation on an hour's log
-        # trajectory.csv (pyarrow and numpy, mostly without the GIL: 5-6 s CPU on the
-        # one-hour log) is written on a thread while the run is scored and plotted
-        trajectory = tmp / f"trajectory.{trajectory_format}"
-        with in_background(_write_trajectory, est, truth, aligned.start_ns, trajectory):
-            baselines = baseline_tracks(est, aligned, robot)
-            report = compute_metrics(est, aligned, baselines, withheld, truth)
-            if "holdout" in report:
-                report["holdout"]["every"] = holdout_vo
-                report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
-            health = check_health(est, aligned, robot, truth)
-            planar = planar_metrics(est, aligned, robot)
-            if planar is not None:
-                report["planar"] = planar
-            report = {
-                "log": str(log_path),
-                "start_time_s": aligned.start_ns * 1e-9,
-                **provenance(log_path, robot, log.sha256),
-                **report,
-                "warnings": list(aligned.warnings) + list(health.warnings),
-                "health": health.to_dict(),
-                "rates": aligned.rates,
-            }
-            along = tracks.along_tracks(est, aligned, baselines, truth)
-            turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
-            two_d = planar is not None or turning  # --tum-all writes 2-D poses
-            planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
-            report["tum"] = tracks.tum_block(est, along, planar_files)
-            report["robot_yaml"] = render_robot(robot)
-            progress("writing")
-            (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
-            markdown = report_markdown(report)  # a log name not in UTF-8: backslash escapes
-            (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
-            progress("plotting")
-            _plots(est, aligned, robot, truth, health, tmp)
+        baselines = baseline_tracks(est, aligned, robot)
+        report = compute_metrics(est, aligned, baselines, withheld, truth)
+        if "holdout" in report:
+            report["holdout"]["every"] = holdout_vo
+            report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
+        health = check_health(est, aligned, robot, truth)
+        planar = planar_metrics(est, aligned, robot)
+        if planar is not None:
+            report["planar"] = planar
+        report = {
+            "log": str(log_path),
+            "start_time_s": aligned.start_ns * 1e-9,
+            **provenance(log_path, robot, log.sha256),
+            **report,
+            "warnings": list(aligned.warnings) + list(health.warnings),
+            "health": health.to_dict(),
+            "rates": aligned.rates,
+        }
+        along = tracks.along_tracks(est, aligned, baselines, truth)
+        turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
+        two_d = planar is not None or turning  # --tum-all writes 2-D poses
+        planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
+        report["tum"] = tracks.tum_block(est, along, planar_files)
+        report["robot_yaml"] = render_robot(robot)
+        progress("writing")
+        # trajectory.csv on a thread beside the scoring and plots was measured: no wall time
+        # saved on the shared 2-core machine and 1-2 s more system CPU (page faults), so not
+        _write_trajectory(est, truth, aligned.start_ns, tmp / f"trajectory.{trajectory_format}")
+        (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
+        markdown = report_markdown(report)  # a log name not in UTF-8: backslash escapes
+        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
+        progress("plotting")
+        _plots(est, aligned, robot, truth, health, tmp)
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force, inputs) as part:
                 export.write_mcap(est, part, aligned.start_ns, copy_from=sources)
