@@ -73,6 +73,7 @@ noise:
   baseline_accel_mps2_per_rthz: auto  # wheel_kf/wheel_rts: white acceleration density [m/s^2/sqrt(Hz)]; range 1e-06 .. 100
   baseline_wheel_speed_std_mps: auto  # wheel_kf/wheel_rts: wheel-speed measurement noise, 1-sigma [m/s]; range 1e-06 .. 10
   slip_walk_per_rts: auto  # kalman: random-walk density of the slip ratio (V_w - V) / V_w [1/sqrt(s)]; range 1e-07 .. 1
+  imu_accel_mps2_per_rthz: auto  # kalman: noise density of the IMU's forward acceleration, used only where the log has one [m/s^2/sqrt(Hz)]; auto: from its scatter at rest, fitted per log; range 1e-06 .. 100
 heading:
   wheel_yaw_rate_noise_rad_per_sqrt_s: auto  # wheel yaw rate noise density, floor [rad/sqrt(s)]; auto: fitted per log; range 1e-06 .. 10
   wheel_yaw_rate_error_ratio: auto  # wheel yaw rate error per unit of yaw rate (slip, ICR) [-]; auto: fitted per log; range 0 .. 10

@@ -147,6 +147,7 @@ class NoiseSettings:
     baseline_accel_mps2_per_rthz: float | str = "auto"
     baseline_wheel_speed_std_mps: float | str = "auto"
     slip_walk_per_rts: float | str = "auto"
+    imu_accel_mps2_per_rthz: float | str = "auto"
 
 
 @dataclass(frozen=True)

@@ -297,6 +297,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 low=1e-07,
                 high=1.0,
             ),
+            "imu_accel_mps2_per_rthz": _Key(
+                "kalman: noise density of the IMU's forward acceleration, used only where the log"
+                " has one [m/s^2/sqrt(Hz)]; auto: from its scatter at rest, fitted per log",
+                "auto_pos",
+                low=1e-06,
+                high=100.0,
+            ),
         },
     ),
     "heading": (

@@ -172,6 +172,7 @@ KALMAN_KEYS = {
     "slip_gain": "slip_gain",
     "zupt_std_mps": "zupt_std_mps",
     "slip_walk_per_rts": "slip_walk_per_rts",
+    "imu_accel_mps2_per_rthz": "imu_accel_mps2_per_rthz",
 }
 BASELINE_KEYS = {
     "vo_std_m": "vo_std_m",
@@ -194,6 +195,8 @@ def fuse(
     settings: NoiseSettings,
     smoothed: bool,
     filtered_too: bool = False,
+    imu_mps2: np.ndarray | None = None,
+    imu_noise_guess: float = np.inf,
 ) -> Fused:
     """Filter (or smooth) one log: levels resolved or fitted, then the whole log run.
 
@@ -202,8 +205,12 @@ def fuse(
     first pose used is the anchor). Arrays on the uniform fine grid `time_s` of step `dt_s`,
     from sample `start` on; VO at its own times `vo_time_s`, `vo_std_m` per pose 1-sigma or
     None. `model`: the filter's fixed part; `settings`: the robot's `noise` section;
-    `smoothed`: run the RTS smoother; `filtered_too`: also return the filter's trajectory.
+    `smoothed`: run the RTS smoother; `filtered_too`: also return the filter's trajectory;
+    `imu_mps2`: the IMU's dV/dt on the grid [m/s^2] (NaN where none; kalman_imu.imu_on_grid)
+    or None, `imu_noise_guess` its noise density's start [m/s^2/sqrt(Hz)] (force model only).
     """
+    if imu_mps2 is None or not model.force_model:
+        imu_mps2, imu_noise_guess = None, np.inf
     n = time_s.size
     keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
     tune_s = TUNE_MIN_S
@@ -211,15 +218,19 @@ def fuse(
         tune_s = max(tune_s, float(vo_time_s[TUNE_POSES] - time_s[0]))
     n_tune = min(n, int(round(tune_s / dt_s)) + 1)
     cut = (lambda a: a[:n_tune]) if n_tune < n else (lambda a: a)
+    imu_cut = None if imu_mps2 is None else cut(imu_mps2)
     tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
-                             cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
+                             cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S,
+                             imu_cut)  # fmt: skip
     guess = _guesses(tune_seg, model, time_s, wheel_mps, start, dt_s)
+    if imu_mps2 is not None:
+        guess["imu_accel_mps2_per_rthz"] = float(imu_noise_guess)
     if model.force_model:
         slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
         model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
     values, free = {}, []
     for field, default in guess.items():
-        key = keys.get(field)
+        key = keys.get(field) if np.isfinite(default) else None  # inf: no IMU
         if key is None:
             values[field] = default
             continue
@@ -232,13 +243,18 @@ def fuse(
     free.sort(key=lambda name: name == "vo_std_m")  # VO noise last: see fit_levels
     levels, _ = fit_levels(tune_seg, model, Levels(**values), tuple(free))
     seg = tune_seg if n_tune == n else make_segments(
-        time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S
+        time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S,
+        imu_mps2,
     )  # fmt: skip
     fp = forward(seg, model, levels)
-    traj = rebuild(fp, force_n, dt_s, model, smoothed, n)
-    filtered = rebuild(fp, force_n, dt_s, model, False, n) if smoothed and filtered_too else None
+    traj = rebuild(fp, force_n, dt_s, model, smoothed, n, imu_mps2)
+    filtered = None
+    if smoothed and filtered_too:
+        filtered = rebuild(fp, force_n, dt_s, model, False, n, imu_mps2)
     used = np.flatnonzero(seg.vo_kind > 0)
     noise = {key: getattr(levels, field) for field, key in keys.items()}
+    if imu_mps2 is None:
+        noise.pop("imu_accel_mps2_per_rthz", None)  # no IMU: no level to show
     return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
                  -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip
 

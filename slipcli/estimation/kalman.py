@@ -62,6 +62,7 @@ from typing import NamedTuple
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
+from slipcli.estimation.kalman_imu import imu_update
 
 SEGMENT_S = 0.02  # macro step of the filter (10 ms: same accuracy on `--set own`, 2x time)
 TUNE_POSES = 120  # noise levels are fitted on the log's start up to this many VO poses,
@@ -81,6 +82,7 @@ class Levels:
     slip_gain: float
     zupt_std_mps: float
     slip_walk_per_rts: float
+    imu_accel_mps2_per_rthz: float = np.inf  # the IMU's noise density; inf: no IMU
 
 
 class Segments(NamedTuple):
@@ -98,6 +100,18 @@ class Segments(NamedTuple):
     vo_z: np.ndarray  # per boundary: VO x relative to the anchor pose
     vo_back_s: np.ndarray  # per boundary: t_boundary - t_vo
     vo_var: np.ndarray  # per boundary: VO variance if known (message), else NaN
+    # The IMU (kalman_imu), per segment; None: no IMU (filled in by _with_imu)
+    imu_mean: np.ndarray | None = None  # mean IMU dV/dt [m/s^2], NaN where not all covered
+    imu_sum: np.ndarray | None = None  # dt * sum a_k (as sum_u, of the IMU's acceleration)
+    imu_sum_w: np.ndarray | None = None  # dt^2 * sum (L - 1 - k + 1/2) a_k
+
+
+def _with_imu(seg: Segments) -> Segments:
+    """seg with its IMU fields filled (NaN means, zero sums: no IMU) where they are None."""
+    if seg.imu_mean is not None:
+        return seg
+    k = seg.length_s.size
+    return seg._replace(imu_mean=np.full(k, np.nan), imu_sum=np.zeros(k), imu_sum_w=np.zeros(k))
 
 
 def make_segments(
@@ -111,10 +125,12 @@ def make_segments(
     vo_x_m: np.ndarray,
     vo_std_m: np.ndarray | None,
     segment_s: float,
+    imu_mps2: np.ndarray | None = None,
 ) -> Segments:
     """Cut time_s (step dt_s) from `start` into segments of about `segment_s`, also at each VO
     pose (its first sample at or after it; of poses on one sample the first); force_n: sum
-    F_x_hat; wheel_mps: mean V_w; still: both wheels still [bool]; vo_time_s, vo_x_m, vo_std_m."""
+    F_x_hat; wheel_mps: mean V_w; still: both wheels still [bool]; vo_time_s, vo_x_m, vo_std_m;
+    imu_mps2: the IMU's dV/dt on the same grid [m/s^2] (NaN where none), or None."""
     n = time_s.size
     step = max(1, int(round(segment_s / dt_s)))
     regular = np.arange(start, n, step, dtype=np.int64)
@@ -144,9 +160,15 @@ def make_segments(
         vo_back[at] = time_s[vo_idx] - vo_t
         if vo_s is not None:
             vo_var[at] = vo_s[first] ** 2
+    imu_mean, imu_sum, imu_sum_w = np.full(nb - 1, np.nan), np.zeros(nb - 1), np.zeros(nb - 1)
+    if imu_mps2 is not None:  # a NaN sample leaves its segment's mean NaN: no IMU there
+        covered = np.empty(nb - 1, dtype=np.bool_)
+        _segment_sums(np.ascontiguousarray(imu_mps2, dtype=float), np.ones(n, dtype=np.bool_),
+                      bounds, float(dt_s), imu_sum, imu_sum_w, imu_mean, covered)  # fmt: skip
+        imu_sum[~np.isfinite(imu_mean)], imu_sum_w[~np.isfinite(imu_mean)] = 0.0, 0.0
     return Segments(bounds, seg_len, sum_u, sum_wu, mean_u, still_seg,
                     np.ascontiguousarray(wheel_mps[bounds[1:]], dtype=float),
-                    vo_kind, vo_z, vo_back, vo_var)  # fmt: skip
+                    vo_kind, vo_z, vo_back, vo_var, imu_mean, imu_sum, imu_sum_w)  # fmt: skip
 
 
 @compiled
@@ -254,13 +276,22 @@ def _filter(seg, par, store, out):
             if store:
                 m_f[j] = m
                 p_f[j] = P
-        transition(phi, q, length[j], sgn, mass, par.qa, par.qf, par.qb)  # Phi, Q
+        # --- IMU (kalman_imu.py): dV/dt measured observes F_dr, then shares the input ---
+        w_imu = 0.0
+        if force_model and not rest and sgn != 0.0:
+            w_imu = imu_update(m, P, h, ph, length[j], sgn, mass, mean_u[j],
+                               seg.imu_mean[j], par.qa, par.qi)  # fmt: skip
+            if store and w_imu > 0.0:
+                m_f[j] = m
+                p_f[j] = P
+        transition(phi, q, length[j], sgn * (1.0 - w_imu), mass, par.qa * (1.0 - w_imu),
+                   par.qf, par.qb)  # Phi, Q  # fmt: skip
         t01, t02, t12 = phi[0, 1], phi[0, 2], phi[1, 2]  # F: identity but for these three
         m[0] += t01 * m[1] + t02 * m[2]  # x = F x + B u
         m[1] += t12 * m[2]
         if force_model and not rest:  # B u: eq. (2) integrated over the segment's input
-            m[0] += seg.sum_wu[j] / mass
-            m[1] += seg.sum_u[j] / mass
+            m[0] += (1.0 - w_imu) * seg.sum_wu[j] / mass + w_imu * seg.imu_sum_w[j]
+            m[1] += (1.0 - w_imu) * seg.sum_u[j] / mass + w_imu * seg.imu_sum[j]
         for b in range(N):  # P = F P F' + Q: rows (F P), then columns ((F P) F'), then Q
             P[0, b] += t01 * P[1, b] + t02 * P[2, b]
             P[1, b] += t12 * P[2, b]
@@ -275,6 +306,7 @@ def _filter(seg, par, store, out):
             p_p[j + 1] = P
             out.sgn[j] = sgn
             out.rest[j] = rest
+            out.imu_w[j] = w_imu
         h[:] = 0.0
         if rest:
             h[1] = 1.0
@@ -336,6 +368,7 @@ class Pass:
     nu: np.ndarray
     s: np.ndarray
     nll: float
+    imu_w: np.ndarray  # per segment: the IMU's share of the input (kalman_imu.imu_update)
 
 
 class FilterParams(NamedTuple):
@@ -353,6 +386,7 @@ class FilterParams(NamedTuple):
     force_model: bool
     m0: np.ndarray  # start mean
     p0: np.ndarray  # start covariance
+    qi: float = np.inf  # IMU acceleration noise density^2 [m^2/s^3]; inf: no IMU
 
 
 class Store(NamedTuple):
@@ -366,6 +400,7 @@ class Store(NamedTuple):
     rest: np.ndarray
     nu: np.ndarray
     s: np.ndarray
+    imu_w: np.ndarray
 
 
 def _params(model: Model, lv: Levels) -> FilterParams:
@@ -387,6 +422,7 @@ def _params(model: Model, lv: Levels) -> FilterParams:
         force_model=bool(model.force_model),
         m0=m0,
         p0=p0,
+        qi=float(lv.imu_accel_mps2_per_rthz) ** 2,
     )
 
 
@@ -394,7 +430,8 @@ def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
     """-2 log-likelihood (constant aside) of the VO innovations for seg, model, lv; no storage."""
     e1, e3 = np.zeros((1, N)), np.zeros((1, N, N))
     z1, zb = np.zeros(1), np.zeros(1, dtype=np.bool_)
-    return float(_filter(seg, _params(model, lv), False, Store(e1, e3, e1, e3, z1, zb, z1, z1)))
+    store = Store(e1, e3, e1, e3, z1, zb, z1, z1, z1)
+    return float(_filter(_with_imu(seg), _params(model, lv), False, store))
 
 
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
@@ -405,5 +442,7 @@ def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
     m_p[0], p_p[0] = np.nan, np.nan
     sgn, rest = np.zeros(nb - 1), np.zeros(nb - 1, dtype=np.bool_)
     nu, s = np.full(nb, np.nan), np.full(nb, np.nan)
-    nll = _filter(seg, _params(model, lv), True, Store(m_f, p_f, m_p, p_p, sgn, rest, nu, s))
-    return Pass(seg, m_f, p_f, m_p, p_p, sgn, rest, nu, s, float(nll))
+    imu_w = np.zeros(nb - 1)
+    store = Store(m_f, p_f, m_p, p_p, sgn, rest, nu, s, imu_w)
+    nll = _filter(_with_imu(seg), _params(model, lv), True, store)
+    return Pass(seg, m_f, p_f, m_p, p_p, sgn, rest, nu, s, float(nll), imu_w)

@@ -46,8 +46,9 @@ def _cholesky_solve(a, b, low, out):
 
 
 @compiled
-def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
-    """Rauch-Tung-Striebel backward pass over the stored segment states."""
+def _smooth(length, sgn, imu_w, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
+    """Rauch-Tung-Striebel backward pass over the stored segment states (F_dr's part of the
+    transition scaled by the force model's share 1 - imu_w, as in the filter: kalman_imu)."""
     nb = m_f.shape[0]
     m_s[nb - 1] = m_f[nb - 1]
     p_s[nb - 1] = p_f[nb - 1]
@@ -55,7 +56,7 @@ def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
     fp, gain_t, low, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
     dm = np.zeros(N)
     for j in range(nb - 2, -1, -1):
-        transition(phi, q, length[j], sgn[j], mass, 0.0, 0.0, 0.0)
+        transition(phi, q, length[j], sgn[j] * (1.0 - imu_w[j]), mass, 0.0, 0.0, 0.0)
         for a in range(N):  # F P
             for b in range(N):
                 acc = 0.0
@@ -87,20 +88,24 @@ def _smooth(length, sgn, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
 
 
 @compiled
-def _rebuild(u, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b, blend,
-             x_out, v_out, f_out, xs_out, vs_out, j0, j1):  # fmt: skip
+def _rebuild(u, imu, imu_w, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b,
+             blend, x_out, v_out, f_out, xs_out, vs_out, j0, j1):  # fmt: skip
     """The fine trajectory: each segment propagated from its start state m_b[j] with the
-    fine input (eqs. (2), (17)); with `blend`, the mismatch with m_end[j + 1] at the
+    fine input (eqs. (2), (17); shared with the IMU's acceleration `imu` in the ratio imu_w[j],
+    kalman_imu); with `blend`, the mismatch with m_end[j + 1] at the
     segment's end is spread linearly over it. Standard deviations are interpolated
     linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1."""
     for j in range(j0, j1):
         b, e = bounds[j], bounds[j + 1]
         x, v, f = m_b[j, 0], m_b[j, 1], m_b[j, 2]
+        w_imu = imu_w[j]
         for k in range(b, e):
             x_out[k], v_out[k], f_out[k] = x, v, f
             a = 0.0
             if force_model and not rest[j]:
-                a = (u[k] - sgn[j] * f) / mass
+                a = (1.0 - w_imu) * (u[k] - sgn[j] * f) / mass
+                if w_imu > 0.0:
+                    a += w_imu * imu[k]
             x += dt * v + 0.5 * dt * dt * a  # eq. (17)
             v += dt * a  # eq. (2)
         dx, dv = m_end[j + 1, 0] - x, m_end[j + 1, 1] - v
@@ -124,7 +129,7 @@ def smooth(fp: Pass, model: Model) -> tuple[np.ndarray, np.ndarray]:
     pass `fp` of `model`.
     """
     m_s, p_s = np.empty_like(fp.m_f), np.empty_like(fp.p_f)
-    _smooth(fp.seg.length_s, fp.sgn, float(model.mass_kg), bool(model.force_model),
+    _smooth(fp.seg.length_s, fp.sgn, fp.imu_w, float(model.mass_kg), bool(model.force_model),
             fp.m_f, fp.p_f, fp.m_p, fp.p_p, m_s, p_s)  # fmt: skip
     return m_s, p_s
 
@@ -142,10 +147,11 @@ class Trajectory:
 
 
 def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: bool,
-            n: int) -> Trajectory:  # fmt: skip
+            n: int, imu_mps2: np.ndarray | None = None) -> Trajectory:  # fmt: skip
     """The fine trajectory (n samples of step dt_s, input force_n) of the filter fp (causal:
     each segment predicted from its start) or, `smoothed`, of the smoother (blended to the
-    smoothed states at both ends); model: the filter's fixed part.
+    smoothed states at both ends); model: the filter's fixed part; imu_mps2: the IMU's
+    dV/dt on the grid [m/s^2] the filter was given (kalman.make_segments), or None.
     """
     if smoothed:
         m_s, p_s = smooth(fp, model)
@@ -157,7 +163,8 @@ def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: 
     x, v, f = np.zeros(n), np.zeros(n), np.zeros(n)
     xs, vs = np.zeros(n), np.zeros(n)
     bounds = fp.seg.bounds
-    args = (np.ascontiguousarray(force_n, dtype=float), bounds, float(dt_s),
+    imu = np.zeros(n) if imu_mps2 is None else np.nan_to_num(imu_mps2, nan=0.0)
+    args = (np.ascontiguousarray(force_n, dtype=float), imu, fp.imu_w, bounds, float(dt_s),
             float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
             p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
     _rebuild(*args, 0, bounds.size - 1)

@@ -32,6 +32,7 @@ from slipcli.estimation.dfo import (
 from slipcli.estimation.fusion import NO_SLIP_PRIOR_STD, fuse
 from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
 from slipcli.estimation.kalman import Model
+from slipcli.estimation.kalman_imu import imu_noise_guess, imu_on_grid
 from slipcli.estimation.methods import Method
 from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.reference import integrate_reference
@@ -360,8 +361,11 @@ def _fused_estimate(
         slip0_std=NO_SLIP_PRIOR_STD,  # fusion: from VO against the wheels where it can
         rest_speed_mps=est.epsilon_mps,
     )
+    imu = imu_on_grid(aligned.time_s, aligned.imu)  # the IMU's dV/dt (kalman_imu), or None
+    imu_start = np.inf if imu is None else imu_noise_guess(aligned.imu, aligned.time_s, still)
     fused = fuse(aligned.time_s, aligned.dt_s, k0, problem.force_sum_n, v_wo, still, model,
-                 vo_t, vo_x, vo_std, robot.noise, smoothed=method is Method.SMOOTHED)  # fmt: skip
+                 vo_t, vo_x, vo_std, robot.noise, smoothed=method is Method.SMOOTHED,
+                 imu_mps2=imu, imu_noise_guess=imu_start)  # fmt: skip
     tr = fused.traj
     x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
     x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0

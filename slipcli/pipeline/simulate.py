@@ -44,6 +44,9 @@ class SimulateOptions:
     vo_rate_hz: float = 1.0
     vo_noise_m: float = 0.003
     vo_dropout: float = 0.0
+    imu_rate_hz: float = 0.0  # straight scenarios: forward accelerometer (sim.plant; 0: none)
+    imu_noise_mps2: float = 0.0
+    imu_bias_mps2: float = 0.0
 
     def check(self) -> None:
         """Refuse options the simulator cannot honour (named as on the command line).
@@ -107,6 +110,9 @@ def simulate_columns(
         vo_noise_m=opts.vo_noise_m,
         vo_dropout=opts.vo_dropout,
         seed=opts.seed,
+        imu_rate_hz=opts.imu_rate_hz,
+        imu_noise_mps2=opts.imu_noise_mps2,
+        imu_bias_mps2=opts.imu_bias_mps2,
     )
     if isinstance(sc, PlanarScenario):
         return simulate_planar(cfg, sc)

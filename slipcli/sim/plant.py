@@ -60,6 +60,9 @@ class SimConfig:
     vo_dropout: float = 0.0
     epsilon_mps: float = 0.01
     seed: int = 0
+    imu_rate_hz: float = 0.0  # forward accelerometer `imu_ax` at this rate (0: none)
+    imu_noise_mps2: float = 0.0  # its white noise, 1-sigma per reading [m/s^2]
+    imu_bias_mps2: float = 0.0  # its constant bias [m/s^2]
 
 
 PROGRESS_EVERY = 5000  # samples between progress calls
@@ -169,6 +172,8 @@ def simulate(
     out.update(_vo(t, cols["gt_x"], cfg, rng))
     for key in ("gt_x", "gt_v", "gt_slip_l", "gt_slip_r", "gt_fdr"):
         out[key] = cols[key]
+    if cfg.imu_rate_hz > 0:
+        out["imu_ax"] = _accelerometer(t, cols["gt_v"], cfg, rng)
     # Written with the precision a logger would use: 1 us, 1 uN m, 1 nrad, 10 um, 1e-6.
     decimals = {
         "t": 6,
@@ -179,8 +184,24 @@ def simulate(
         "vo_x": 5,
         "vo_y": 5,
         "vo_yaw": 5,
+        "imu_ax": 5,
     }
     return {k: np.round(v, decimals.get(k, 6)) for k, v in out.items()}
+
+
+def _accelerometer(
+    t: np.ndarray, v: np.ndarray, cfg: SimConfig, rng: np.random.Generator
+) -> np.ndarray:
+    """Forward specific force on level ground, as an IMU that averages over its period: the
+    true speed `v`'s change over each 1/cfg.imu_rate_hz s (at times `t`, a reading at the
+    period's end), plus cfg.imu_bias_mps2 and white noise of cfg.imu_noise_mps2; NaN on the
+    rows between readings."""
+    out = np.full(t.size, np.nan)
+    every = max(1, int(round(1.0 / (cfg.imu_rate_hz * cfg.log_dt_s))))
+    rows = np.arange(every, t.size, every)
+    accel = (v[rows] - v[rows - every]) / (t[rows] - t[rows - every])
+    out[rows] = accel + cfg.imu_bias_mps2 + cfg.imu_noise_mps2 * rng.standard_normal(rows.size)
+    return out
 
 
 def _vo(
