@@ -41,13 +41,29 @@ def test_the_imu_helps_with_dense_vo(method, bound):
     assert "imu_accel_mps2_per_rthz" in est.noise  # the level used is reported
 
 
-@pytest.mark.parametrize("method", [Method.KALMAN, Method.SMOOTHED])
-def test_the_imu_helps_on_firm_ground_with_vo_every_5_s(method):
-    """VO every 5 s on concrete: measured kalman 2.7 -> 2.4 mm, smoothed 2.6 -> 2.1 mm."""
+@pytest.mark.parametrize(("method", "bound"), [(Method.KALMAN, 0.95), (Method.SMOOTHED, 0.65)])
+def test_the_imu_helps_on_firm_ground_with_vo_every_5_s(method, bound):
+    """VO every 5 s on concrete: measured kalman 2.7 -> 2.4 mm, smoothed 2.6 -> 1.4 mm."""
     without, with_imu, _ = _with_and_without(
         method, scenario="stop_and_go", seed=3, vo_rate_hz=0.2, terrain="concrete"
     )
-    assert with_imu < 0.95 * without, (without, with_imu)
+    assert with_imu < bound * without, (without, with_imu)
+
+
+@pytest.mark.parametrize(("method", "bound"), [(Method.KALMAN, 0.7), (Method.SMOOTHED, 0.5)])
+def test_the_imu_carries_a_poor_force_model_between_sparse_vo(method, bound):
+    """The robot file's torque 0.7x the truth, VO every 5 s, concrete: the force model is
+    poor and the IMU carries V; measured kalman 3.7 -> 2.2 mm, smoothed 5.7 -> 2.4 mm."""
+    plant = dataclasses.replace(Robot().plant, torque_scale=0.7)
+    without, with_imu, _ = _with_and_without(
+        method,
+        dataclasses.replace(Robot(), plant=plant),
+        scenario="stop_and_go",
+        seed=3,
+        vo_rate_hz=0.2,
+        terrain="concrete",
+    )
+    assert with_imu < bound * without, (without, with_imu)
 
 
 @pytest.mark.parametrize("factor", [-1.0, 2.0])

@@ -82,7 +82,8 @@ def imu_on_grid(time_s: np.ndarray, imu: Imu | None) -> np.ndarray | None:
     t_imu = imu.time_s[ok]
     accel = imu.accel_x_mps2[ok] - imu.accel_bias_mps2
     period = float(np.median(np.diff(t_imu)))
-    at = np.searchsorted(t_imu, time_s, side="left")  # the first reading at or after t
+    at = np.searchsorted(t_imu, time_s, side="right")  # the first reading after t: the
+    # step from t on (the grid's sample k drives k -> k + 1) lies in its interval
     inside = (at > 0) & (at < t_imu.size)
     at = np.clip(at, 1, t_imu.size - 1)
     out = accel[at]
