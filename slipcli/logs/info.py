@@ -337,6 +337,28 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     return info
 
 
+def _with_signals(
+    info: dict[str, Any], path: Path, robot: Robot, options: ReadOptions
+) -> dict[str, Any]:
+    """A bag's `info` with each wheel input's effective update rate (`signals`, as for a
+    table: held values, convert.update_rows), from reading the log at `path` with `robot`
+    and `options`; where it cannot be read as mapped, `info` unchanged but a note saying why
+    (the inputs above show what is missing)."""
+    from slipcli.errors import SlipError
+    from slipcli.logs import open_log
+
+    if any(
+        feed["status"] != "ok" for key, feed in info["inputs"].items() if key[:3] in ("enc", "tor")
+    ):
+        return info
+    try:
+        info["signals"] = open_log(path, robot, options).signals
+    except SlipError as exc:
+        why = f"update rates unknown: {str(exc).splitlines()[0]}"
+        info["note"] = f"{info['note']}; {why}" if info.get("note") else why
+    return info
+
+
 def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
     """A description of the log at `path` and of how the robot file (`robot`) maps it onto
     slipcli's inputs; `options` as for reading.
@@ -349,9 +371,9 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
     from slipcli.logs.rosbags_reader import is_rosbags_input
 
     if (path.is_file() or is_bag_dir(path)) and is_rosbags_input(path):
-        return with_dates(rosbag_info(path, robot))
+        return with_dates(_with_signals(rosbag_info(path, robot), path, robot, options))
     if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
-        return with_dates(bag_info(path, robot, options))
+        return with_dates(_with_signals(bag_info(path, robot, options), path, robot, options))
     if path.is_dir() or not path.name.lower().endswith(SUPPORTED):
         raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
     try:
@@ -436,12 +458,14 @@ def format_info(info: dict[str, Any]) -> str:
         lines.append(f"  {info['rows']} rows; columns: {', '.join(info['columns'])}")
         if "rate_hz" in info:
             lines.append(f"  sample rate {info['rate_hz']:.4g} Hz (median)")
-        for name, r in info.get("signals", {}).items():
-            held = "held between updates" if r["held"] else "updated every row"
-            lines.append(
-                f"  {name:<14} updated at {r['update_hz']:.4g} Hz ({held}); value changes"
-                f" {r['changes_hz']:.3g} times/s"
-            )
+    row = "message" if "topics" in info else "row"
+    for name, r in info.get("signals", {}).items():
+        held = "held between updates" if r["held"] else f"updated every {row}"
+        lines.append(
+            f"  {name:<14} updated at {r['update_hz']:.4g} Hz ({held}); value changes"
+            f" {r['changes_hz']:.3g} times/s"
+        )
+    if "units" in info:
         lines.append(f"  units: {info['units']}")
     lines.append("  slipcli inputs:")
     for name, feed in info["inputs"].items():

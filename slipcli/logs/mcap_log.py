@@ -13,7 +13,7 @@ import numpy as np
 
 from slipcli.data import Imu, Log, Truth, VoTrack
 from slipcli.errors import LogFormatError
-from slipcli.logs.convert import imu_track, log_from_arrays, row_wheel_speed_mps
+from slipcli.logs.convert import imu_track, log_from_arrays, row_wheel_speed_mps, signal_rates
 from slipcli.logs.mcap_decode import Series, decode_float_arrays, decode_joint_states, decode_poses
 from slipcli.logs.mcap_imu import check_imu_channel, decode_imu
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions, scan
@@ -156,11 +156,37 @@ def read_bag(
     log = log_from_arrays(
         source, conv, time_s, torque, angles, vo, truth, tuple(warnings), start_ns=origin
     )
+    log = dataclasses.replace(log, signals=_signals(robot, time_s, angles, torque))
     more: list[str] = []
     imu = _imu(sc, robot, log, more, origin)
     if imu is None and not more:
         return log
     return dataclasses.replace(log, imu=imu, warnings=log.warnings + tuple(more))
+
+
+def _signals(
+    robot: Robot,
+    time_s: np.ndarray,
+    angles: tuple[list[np.ndarray], list[np.ndarray]],
+    torque: tuple[list[np.ndarray], list[np.ndarray]],
+) -> dict[str, dict[str, float | bool]]:
+    """Each wheel input's row rate and effective update rate (held values: a JointState
+    publisher faster than its encoders repeats the last position; a torque topic slower than
+    the joint states is held on their rows), as the table readers give them
+    (convert.signal_rates): joints by name ("wheel_l position", "wheel_l effort"), the
+    torque topic by element ("/cmd data[0]"). time_s: the joint messages' times [s]; angles,
+    torque: the (left, right) lists of per-joint (or per-element) values on them."""
+    mm = robot.mcap
+    left, right = joint_names(robot)
+    named = {}
+    for joints, values in zip((left, right), angles, strict=True):
+        named.update({f"{j} position": v for j, v in zip(joints, values, strict=True)})
+    for k, (joints, values) in enumerate(zip((left, right), torque, strict=True)):
+        if mm.torque_topic:
+            named[f"{mm.torque_topic} data[{k}]"] = values[0]
+        else:
+            named.update({f"{j} effort": v for j, v in zip(joints, values, strict=True)})
+    return signal_rates(time_s, named)
 
 
 def _pose_series(sc: Scan, topic: str, robot: Robot, warnings: list[str]) -> Series | None:
