@@ -11,6 +11,7 @@ import pytest
 from bagtools import write_ros2_mcap
 
 from slipcli.logs import open_log
+from slipcli.logs.align import align
 from slipcli.logs.convert import log_from_columns
 from slipcli.logs.info import format_info, log_info
 from slipcli.robot import Robot
@@ -34,6 +35,8 @@ def test_mcap_held_joint_values_are_found_and_their_rate_reported(tmp_path):
     assert left["held"] and left["update_hz"] == pytest.approx(1.0)
     assert left["rows_hz"] == pytest.approx(20.0)
     assert log.signals["right_wheel_joint effort"]["held"]
+    notes = align(log, Robot()).warnings  # said on screen and in the report, as for a table
+    assert any("'left_wheel_joint position' holds its value" in w for w in notes)
     # the angles between the real updates, as the table reader makes them
     table = log_from_columns("held", Robot(), {k: cols[k] for k in cols if k[:2] != "vo"})
     np.testing.assert_allclose(log.angle_l_rad, table.angle_l_rad, atol=1e-9)

@@ -214,9 +214,10 @@ def _round_up(value: float) -> str:
 
 def _held_notes(log: Log) -> list[str]:
     """One line per held signal: its real update rate against the rows'."""
-    return [
-        f"{log.source}: column '{name}' holds its value between updates: updated at"
-        f" {s['update_hz']:.3g} Hz in {s['rows_hz']:.3g} Hz rows; its real update times are used"
+    return [  # a table's column, or a bag's joint or torque element (logs.mcap_log._signals)
+        f"{log.source}: input '{name}' holds its value between updates: updated at"
+        f" {s['update_hz']:.3g} Hz in {s['rows_hz']:.3g} Hz samples; its real update times are"
+        " used"
         for name, s in log.signals.items()
         if s["held"]
     ]
