@@ -51,8 +51,8 @@ def _ds5_imu(raw: Path) -> tuple[np.ndarray, np.ndarray]:
 
     core = pd.read_csv(raw / "coreData.csv", index_col=0)
     imu = pd.read_csv(raw / "imuData.csv", index_col=0)
-    t0 = core.s.iloc[0] + core.ns.iloc[0] * 1e-9
-    t = (imu.s - core.s.iloc[0]).to_numpy() + (imu.ns.to_numpy() * 1e-9 - (t0 - core.s.iloc[0]))
+    seconds = (imu.s - core.s.iloc[0]).to_numpy(dtype=float)
+    t = seconds + (imu.ns - core.ns.iloc[0]).to_numpy(dtype=float) * 1e-9
     return t, -imu.ay.to_numpy() * G_MPS2
 
 
