@@ -10,8 +10,10 @@ import pytest
 from conftest import aligned_from, simulated
 
 from slipcli.data import Imu
+from slipcli.estimation.kalman import Levels, Model, Segments, forward
 from slipcli.estimation.kalman_imu import imu_on_grid
 from slipcli.estimation.methods import Method
+from slipcli.estimation.rts import smooth
 from slipcli.estimation.run import estimate
 from slipcli.robot import Robot
 
@@ -101,3 +103,66 @@ def test_imu_on_grid_leaves_gaps_empty():
     assert np.isfinite(got[(t > 0.61) & (t < 0.98)]).all()
     assert imu_on_grid(t, None) is None
     assert imu_on_grid(t, Imu(stamps, np.full(stamps.size, np.nan), np.ones(stamps.size))) is None
+
+
+def _imu_model_runs(n_runs: int, n_seg: int, qa: float, qi: float, seed: int):
+    """Runs of exactly the filter's model (eq. (2) with white acceleration of density qa, an
+    IMU of density qi, noisy wheel speeds, no slip, no VO): per run the true final V, the
+    filter's estimate and variance of it, the same for F_dr, and the true V at the middle
+    boundary with the smoother's estimate and variance there."""
+    rng = np.random.default_rng(seed)
+    mass, t, f_true_mean, var_w = 30.0, 0.02, 10.0, 0.02**2
+    levels = Levels(0.01, np.sqrt(qa), 1e-6, np.sqrt(var_w), 0.0, 0.001, 1e-9, np.sqrt(qi))
+    model = Model(mass, 0.0, 1.0, f_true_mean, 0.01, 1.0, 1e-9, 0.01)
+    out = []
+    for _ in range(n_runs):
+        f_true = f_true_mean + rng.standard_normal()
+        u = f_true + 3.0 * np.sin(np.arange(n_seg) / 7.0)
+        a = (u - f_true) / mass + rng.standard_normal(n_seg) * np.sqrt(qa / t)
+        v = 1.0 + 0.01 * rng.standard_normal() + t * np.cumsum(a)
+        seg = Segments(
+            bounds=np.arange(n_seg + 1, dtype=np.int64) * 20,
+            length_s=np.full(n_seg, t),
+            sum_u=u * t,
+            sum_wu=u * t**2 / 2,
+            mean_u=u,
+            still=np.zeros(n_seg, dtype=bool),
+            wheel_end=v + np.sqrt(var_w) * rng.standard_normal(n_seg),
+            vo_kind=np.zeros(n_seg + 1, dtype=np.int64),
+            vo_z=np.zeros(n_seg + 1),
+            vo_back_s=np.zeros(n_seg + 1),
+            vo_var=np.full(n_seg + 1, np.nan),
+            imu_mean=a + rng.standard_normal(n_seg) * np.sqrt(qi / t),
+            imu_sum=np.zeros(n_seg),
+            imu_sum_w=np.zeros(n_seg),
+        )
+        if np.isfinite(qi):
+            seg = seg._replace(imu_sum=seg.imu_mean * t, imu_sum_w=seg.imu_mean * t**2 / 2)
+        else:  # no IMU: as kalman.make_segments leaves it
+            seg = seg._replace(imu_mean=np.full(n_seg, np.nan))
+        fp = forward(seg, model, levels)
+        m_s, p_s = smooth(fp, model)
+        mid = n_seg // 2  # boundary mid: V after segment mid - 1
+        out.append((v[-1], fp.m_f[-1, 1], fp.p_f[-1, 1, 1], f_true, fp.m_f[-1, 2],
+                    fp.p_f[-1, 2, 2], v[mid - 1], m_s[mid, 1], p_s[mid, 1, 1]))  # fmt: skip
+    return np.array(out)
+
+
+@pytest.mark.parametrize(("qa", "qi"), [(0.05**2, 0.01**2), (0.05**2, 0.05**2)])
+def test_the_imu_filter_is_consistent_on_its_own_model(qa, qi):
+    """On 1000 runs of exactly its model the filter with the IMU is unbiased and its variance
+    is the error's: the mean normalised squared error of V and of F_dr is 1 within 0.12
+    (measured 0.98-1.02 on two seeds; its 2-sigma sampling spread is 0.09); and the IMU
+    lowers V's error below the filter's without it (measured 2.5e-5 and 8.4e-5 against
+    1.3e-4 m^2/s^2); the smoother's V mid-run is as consistent (measured 0.95, 1.00). Fails
+    if the split of the shared noise is wrong: keeping the full q_a gave a V ratio of 0.61
+    and 0.77, dropping the IMU's share of the input 2.3-305."""
+    runs = _imu_model_runs(1000, 150, qa, qi, seed=11)
+    v_err, f_err = runs[:, 1] - runs[:, 0], runs[:, 4] - runs[:, 3]
+    assert np.mean(v_err**2 / runs[:, 2]) == pytest.approx(1.0, abs=0.12)
+    assert np.mean(f_err**2 / runs[:, 5]) == pytest.approx(1.0, abs=0.12)
+    assert abs(np.mean(v_err)) < 3 * np.sqrt(np.mean(runs[:, 2]) / runs.shape[0])
+    mid_err = runs[:, 7] - runs[:, 6]  # the smoother, mid-run: as consistent (rts.py)
+    assert np.mean(mid_err**2 / runs[:, 8]) == pytest.approx(1.0, abs=0.12)
+    without = _imu_model_runs(300, 150, qa, np.inf, seed=11)
+    assert np.mean((without[:, 1] - without[:, 0]) ** 2) > 1.4 * np.mean(v_err**2)
