@@ -152,7 +152,7 @@ def _imu_model_runs(n_runs: int, n_seg: int, qa: float, qi: float, seed: int):
 def test_the_imu_filter_is_consistent_on_its_own_model(qa, qi):
     """On 1000 runs of exactly its model the filter with the IMU is unbiased and its variance
     is the error's: the mean normalised squared error of V and of F_dr is 1 within 0.12
-    (measured 0.98-1.02 on two seeds; its 2-sigma sampling spread is 0.09); and the IMU
+    (measured 0.94-1.09 on three seeds; its 2-sigma sampling spread is 0.09); and the IMU
     lowers V's error below the filter's without it (measured 2.5e-5 and 8.4e-5 against
     1.3e-4 m^2/s^2); the smoother's V mid-run is as consistent (measured 0.95, 1.00). Fails
     if the split of the shared noise is wrong: keeping the full q_a gave a V ratio of 0.61
