@@ -6,6 +6,7 @@ from __future__ import annotations
 import dataclasses
 
 import numpy as np
+import pandas as pd
 import pytest
 from conftest import aligned_from, simulated
 
@@ -15,6 +16,7 @@ from slipcli.estimation.kalman_imu import imu_on_grid
 from slipcli.estimation.methods import Method
 from slipcli.estimation.rts import smooth
 from slipcli.estimation.run import estimate
+from slipcli.pipeline import run_estimate
 from slipcli.robot import Robot
 
 IMU = {"imu_rate_hz": 100.0, "imu_noise_mps2": 0.05, "imu_bias_mps2": 0.2}
@@ -166,3 +168,19 @@ def test_the_imu_filter_is_consistent_on_its_own_model(qa, qi):
     assert np.mean(mid_err**2 / runs[:, 8]) == pytest.approx(1.0, abs=0.12)
     without = _imu_model_runs(300, 150, qa, np.inf, seed=11)
     assert np.mean((without[:, 1] - without[:, 0]) ** 2) > 1.4 * np.mean(v_err**2)
+
+
+def test_the_report_shows_the_noise_levels_used_with_the_imu(tmp_path):
+    cols = simulated(scenario="paper", seed=1, vo_rate_hz=2.0, **IMU)
+    path = tmp_path / "imu.csv"
+    pd.DataFrame(cols).to_csv(path, index=False)
+    report = run_estimate(path, method="smoothed", out_dir=tmp_path / "s").report
+    levels = report["noise_levels"]
+    assert levels["imu_accel_mps2_per_rthz"] > 0 and levels["vo_std_m"] > 0
+    text = (tmp_path / "s" / "report.md").read_text()
+    assert "## Noise levels" in text and "| imu_accel_mps2_per_rthz |" in text
+    no_imu = tmp_path / "plain.csv"
+    pd.DataFrame({k: v for k, v in cols.items() if k != "imu_ax"}).to_csv(no_imu, index=False)
+    plain = run_estimate(no_imu, method="kalman", out_dir=tmp_path / "k").report
+    assert "imu_accel_mps2_per_rthz" not in plain["noise_levels"]
+    assert "noise_levels" not in run_estimate(no_imu, method="B", out_dir=tmp_path / "b").report

@@ -166,6 +166,8 @@ def run_estimate(
             "health": health.to_dict(),
             "rates": aligned.rates,
         }
+        if est.noise:  # kalman / smoothed: the levels used (the IMU's where the log has one)
+            report["noise_levels"] = {k: float(v) for k, v in est.noise.items()}
         along = tracks.along_tracks(est, aligned, baselines)
         turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
         two_d = planar is not None or turning  # --tum-all writes 2-D poses

@@ -120,7 +120,7 @@ def report_markdown(report: dict[str, Any]) -> str:
         lines += [f"- estimate track: {tum.get('estimate_track', 'the estimate as reported')}"]
         lines += [f"- space: {tum.get('tum_all_space', 'n/a')}"]
         lines += [f"- its position rmse vs truth: {fmt(tum.get('position_rmse_m'))} m", ""]
-    lines += health_lines(report) + rates_lines(report)
+    lines += health_lines(report) + rates_lines(report) + noise_lines(report)
     if report.get("warnings"):
         lines += ["## Warnings", ""] + [f"- {w}" for w in report["warnings"]] + [""]
     lines += ["## Parameters", "", "```yaml", report["robot_yaml"].rstrip(), "```", ""]
@@ -227,6 +227,23 @@ def rates_lines(report: dict[str, Any]) -> list[str]:
             lines.append(
                 f"| {name} | {fmt(sig.get('rows_hz'))} | {fmt(sig.get('update_hz'))} | {held} |"
             )
+    return [*lines, ""]
+
+
+def noise_lines(report: dict[str, Any]) -> list[str]:
+    """## Noise levels: the kalman / smoothed levels used on this log (robot-file numbers or
+    fitted, estimation.fusion), each under its robot-file key, from `report`'s noise_levels."""
+    levels = report.get("noise_levels")
+    if not levels:
+        return []
+    lines = [
+        "## Noise levels",
+        "",
+        "Used by the filter (noise.* in the robot file; auto: fitted).",
+        "",
+    ]
+    lines += ["| noise key | value |", "|---|---|"]
+    lines += [f"| {k} | {fmt(v)} |" for k, v in levels.items()]
     return [*lines, ""]
 
 
