@@ -79,3 +79,17 @@ def test_info_on_an_unreadable_mapping_says_why_rates_are_unknown(tmp_path):
     info = log_info(write_ros2_mcap(tmp_path / "nan.mcap", cols), Robot())
     assert "signals" not in info
     assert "update rates unknown:" in info["note"] and "NaN/inf position" in info["note"]
+
+
+def test_info_leaves_a_large_bags_update_rates_to_the_report(tmp_path, monkeypatch):
+    """info reads a bag's index, not its messages: above INFO_DECODE_MAX_MESSAGES it does not
+    decode them for the rates and says where they are (a 10-minute 1 kHz bag took 4 s CPU)."""
+    import slipcli.logs.info as info_module
+
+    path = write_ros2_mcap(tmp_path / "held.mcap", _held_cols())
+    messages = sum(t["count"] for t in log_info(path, Robot())["topics"].values())
+    monkeypatch.setattr(info_module, "INFO_DECODE_MAX_MESSAGES", messages - 1)
+    info = log_info(path, Robot())
+    assert "signals" not in info
+    assert f"update rates not decoded ({messages} messages;" in info["note"]
+    assert "report.md lists them" in format_info(info)

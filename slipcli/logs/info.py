@@ -337,6 +337,12 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     return info
 
 
+# `info` reads a bag's index, not its messages; decoding them for the update rates (held
+# values) costs about 7 us per message (4 s for a 10-minute 1 kHz bag), so larger bags leave
+# the rates to the estimate's report.
+INFO_DECODE_MAX_MESSAGES = 200_000
+
+
 def _with_signals(
     info: dict[str, Any], path: Path, robot: Robot, options: ReadOptions
 ) -> dict[str, Any]:
@@ -350,6 +356,14 @@ def _with_signals(
     if any(
         feed["status"] != "ok" for key, feed in info["inputs"].items() if key[:3] in ("enc", "tor")
     ):
+        return info
+    messages = sum(int(topic.get("count", 0)) for topic in info.get("topics", {}).values())
+    if messages > INFO_DECODE_MAX_MESSAGES:
+        why = (
+            f"update rates not decoded ({messages} messages; info decodes up to"
+            f" {INFO_DECODE_MAX_MESSAGES}): estimate's report.md lists them"
+        )
+        info["note"] = f"{info['note']}; {why}" if info.get("note") else why
         return info
     try:
         info["signals"] = open_log(path, robot, options).signals
