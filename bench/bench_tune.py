@@ -6,7 +6,10 @@ Run: python bench/bench_tune.py [--repeat 3]
 
 `--coverage N`: instead, how often the 95 % intervals cover the truth on N simulated 40 s
 `long` runs (seeds 800 .. 800 + N - 1, used by no test but the seed-818 basin test): F_dr
-alone (F_dr 8-24 N), and F_dr jointly with the torque gain (the torque column 0.6-1.5x).
+alone (F_dr 8-24 N), and F_dr jointly with the torque gain (the torque column 0.6-1.5x);
+and on how many of them the joint fit's position error is below the truth's (the fit found
+the optimum, the optimum is not the truth). `--fdr-amplitude A`: F_dr drifts +-A N (the
+simulator's default 0.5; 0: constant).
 """
 
 from __future__ import annotations
@@ -37,7 +40,7 @@ def _children_cpu_s() -> float:
     return usage.ru_utime + usage.ru_stime
 
 
-def coverage(n: int) -> None:
+def coverage(n: int, amplitude_n: float) -> None:
     import numpy as np
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -48,11 +51,14 @@ def coverage(n: int) -> None:
     from slipcli.robot import Robot
 
     hits = {"fdr_n alone": [], "fdr_n joint": [], "torque_scale joint": []}
+    below_truth = []
     for seed in range(800, 800 + n):
         rng = np.random.default_rng(seed)
         fdr = float(rng.uniform(8, 24))
         gain = float(np.exp(rng.uniform(np.log(0.6), np.log(1.5))))
-        cols = simulated(scenario="long", seed=seed, duration_s=40.0, fdr_n=fdr)
+        cols = simulated(
+            scenario="long", seed=seed, duration_s=40.0, fdr_n=fdr, fdr_amplitude_n=amplitude_n
+        )
         moving = np.abs(cols["gt_v"]) > 0.01
         truth = float(np.mean(cols["gt_fdr"][moving]))
         alone = tune.fit([tune.prepare("sim", aligned_from(cols), Robot(), "truth")],
@@ -68,26 +74,34 @@ def coverage(n: int) -> None:
             continue
         truths = (truth, 1.0 / gain)
         ok = [f.low[i] <= truths[i] <= f.high[i] for i in range(2)]
+        rms = [
+            float(np.sqrt(np.mean(run.residual({tune.FDR: a, tune.SCALE: b}) ** 2)))
+            for a, b in (truths, f.params)
+        ]
+        below_truth.append(rms[1] < rms[0])
         hits["fdr_n joint"].append(ok[0])
         hits["torque_scale joint"].append(ok[1])
         print(
             f"seed {seed}: F_dr {truth:.3f} alone {alone.params[0]:.3f}"
             f" [{alone.low[0]:.3f}, {alone.high[0]:.3f}]; joint {f.params[0]:.3f}"
             f" [{f.low[0]:.3f}, {f.high[0]:.3f}], gain {truths[1]:.4f} fit {f.params[1]:.4f}"
-            f" [{f.low[1]:.4f}, {f.high[1]:.4f}]",
+            f" [{f.low[1]:.4f}, {f.high[1]:.4f}]; rms at truth {rms[0] * 1e3:.1f} mm,"
+            f" at fit {rms[1] * 1e3:.1f} mm",
             flush=True,
         )
     for name, h in hits.items():
         print(f"{name}: {sum(h)} of {len(h)} intervals cover the truth")
+    print(f"joint fit's error below the truth's on {sum(below_truth)} of {len(below_truth)}")
 
 
 def main() -> None:
     parser = argparse.ArgumentParser()
     parser.add_argument("--repeat", type=int, default=3)
     parser.add_argument("--coverage", type=int, default=0, metavar="N")
+    parser.add_argument("--fdr-amplitude", type=float, default=0.5, metavar="A")
     args = parser.parse_args()
     if args.coverage:
-        coverage(args.coverage)
+        coverage(args.coverage, args.fdr_amplitude)
         return
     with tempfile.TemporaryDirectory() as tmp:
         cols = hour_columns(600.0)
