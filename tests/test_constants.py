@@ -84,16 +84,14 @@ def test_the_filter_steps_in_20_ms_segments_cut_at_each_pose(monkeypatch):
     assert set(seen["bounds"].tolist()) == set(range(0, 5001, 20)) | poses  # 20 ms at 1 kHz
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="since fuse's slip-ratio state (main 3b73f29) a first pose 5 cm off costs 47 mm"
-    " rmse whatever VO_FRAME_STD_M (10 m or 1 cm): the other poses no longer outvote it",
-)
 def test_kalman_learns_vo_s_frame_from_every_pose_not_the_first_alone():
-    """VO's frame offset o has a diffuse prior (10 m) around the first pose: a first pose
-    5 cm off should be outvoted by the others. Measured before main 3b73f29: rmse 3.5 mm
-    clean, 8.7 mm with the bad first pose, 19.7 mm with the frame held to the first pose
-    (1 cm prior); after it: 2.1 mm clean, 47 mm with the bad first pose (either prior)."""
+    """VO's frame offset o: a first pose 5 cm off should be outvoted by the others.
+    Measured before main 3b73f29: rmse 3.5 mm clean, 8.7 mm with the bad first pose; after
+    it (slip-ratio state): 2.1 mm clean, 47 mm bad: o anchored on the first pose alone, and
+    process noise while standing let x take the second pose's -50 mm (and the level fit
+    explain it by a 130x white acceleration). Now (no process noise at rest, o's prior the
+    median of the first poses near the start, fusion.frame_prior): 2.1 mm clean, 5.6 mm
+    bad; with the median prior alone 5.2 mm, with the rest fix alone 14.8 mm."""
     cols = simulated(scenario="paper", seed=5)
     aligned = aligned_from(cols)
     x = aligned.vo.x_m.copy()

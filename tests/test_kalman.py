@@ -81,9 +81,11 @@ def _van_loan(t: float, sgn: float, lv: Levels) -> tuple[np.ndarray, np.ndarray]
 
 def _textbook(seg: Segments, model: Model, lv: Levels):
     """A plain Kalman filter with numpy matrices, one step per segment (same model)."""
-    x = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0, 0.0])
+    framed = model.frame0_std_m > 0  # o's prior given, else from the first pose
+    x = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0,
+                  model.frame0_m if framed else 0.0])  # fmt: skip
     p = np.diag([1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std**2,
-                 kalman.VO_FRAME_STD_M**2])  # fmt: skip
+                 model.frame0_std_m**2 if framed else kalman.VO_FRAME_STD_M**2])  # fmt: skip
     eye = np.eye(5)
 
     def update(x, p, h, z, r):
@@ -101,7 +103,8 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
         if rest:  # ZUPT at the segment's start too: the wheels are still all through it
             x, p, _, _ = update(x, p, [0, 1, 0, 0, 0], 0.0, lv.zupt_std_mps**2)
             ms[-1], ps[-1] = x, p
-        phi, q = _van_loan(seg.length_s[j], sgn, lv)
+        still_lv = dataclasses.replace(lv, accel_mps2_per_rthz=0.0)  # at rest x stays put
+        phi, q = _van_loan(seg.length_s[j], sgn, still_lv if rest else lv)
         bu = np.zeros(5)
         if not rest:
             bu[0], bu[1] = seg.sum_wu[j] / MASS, seg.sum_u[j] / MASS
@@ -117,10 +120,10 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
         kind = seg.vo_kind[j + 1]
         if kind:
             back = seg.vo_back_s[j + 1]
-            if kind == 1:
+            if kind == 1 and not framed:
                 x[4] = x[0] - back * x[1] - seg.vo_z[j + 1]
             x, p, y, s = update(x, p, [1, -back, 0, 0, -1], seg.vo_z[j + 1], lv.vo_std_m**2)
-            nll += (np.log(s) + y * y / s) if kind == 2 else 0.0
+            nll += (np.log(s) + y * y / s) if kind == 2 or framed else 0.0
         x[2] = max(x[2], 0.0)
         ms.append(x)
         ps.append(p)
@@ -128,11 +131,13 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
     return np.array(ms), np.array(ps), np.array(rests), nll
 
 
+@pytest.mark.parametrize("framed", [False, True])
 @pytest.mark.parametrize("rest_from", [None, 40])
-def test_filter_matches_textbook_kalman_filter(rest_from):
+def test_filter_matches_textbook_kalman_filter(rest_from, framed):
     seg = _segments(rest_from=rest_from)
-    fp = forward(seg, MODEL, LEVELS)
-    m, p, rest, nll = _textbook(seg, MODEL, LEVELS)
+    model = dataclasses.replace(MODEL, frame0_m=0.01, frame0_std_m=0.003) if framed else MODEL
+    fp = forward(seg, model, LEVELS)
+    m, p, rest, nll = _textbook(seg, model, LEVELS)
     # Means to 2e-9 of their standard deviation (measured: 1.3e-9, V held at rest by the
     # ZUPT, where its sigma is 1e-3 m/s and sequential and matrix updates part at 1e-12).
     sigma = np.sqrt(np.einsum("kii->ki", p))

@@ -123,6 +123,32 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     return lam, 0.5 * abs(lam) + vo_std_m / spread + 0.002
 
 
+FRAME_POSES = 5  # VO's frame offset is taken from the median over this many first poses
+
+
+def frame_prior(
+    seg: Segments, slip0: float, slip0_std: float, vo_std_m: float
+) -> tuple[float, float]:
+    """(mean, std) [m] of VO's frame offset o relative to the start position, so that no
+    single pose sets it: the median, over the first FRAME_POSES poses taken while the
+    wheels' slip uncertainty (slip0_std x distance) is within VO noise (vo_std_m), of wheel
+    odometry scaled by (1 - slip0) minus the pose (o = x - z); std 1.25 x their robust
+    scatter (at least vo_std_m) over sqrt(count). (0, 0) with fewer than 3 such poses:
+    o is then anchored by the first pose (a diffuse prior)."""
+    at = np.flatnonzero(seg.vo_kind > 0)[:FRAME_POSES]
+    wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))
+    speed = np.concatenate([[0.0], seg.wheel_end])
+    wheel_at = wheel_x[at] - seg.vo_back_s[at] * speed[at]
+    far = np.abs(wheel_at) * slip0_std > vo_std_m
+    count = int(np.argmax(far)) if far.any() else at.size  # the leading poses near the start
+    if count < 3:
+        return 0.0, 0.0
+    d = (1.0 - slip0) * wheel_at[:count] - seg.vo_z[at[:count]]
+    med = float(np.median(d))
+    spread = max(1.4826 * float(np.median(np.abs(d - med))), vo_std_m)
+    return med, 1.25 * spread / np.sqrt(count)
+
+
 def _robust_std(values: np.ndarray) -> float:
     values = values[np.isfinite(values)]
     if values.size < 3:
@@ -217,6 +243,10 @@ def fuse(
     if model.force_model:
         slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
         model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
+        offset, offset_std = frame_prior(tune_seg, slip0, slip0_std, guess["vo_std_m"])
+        if offset_std > 0.0:
+            model = dataclasses.replace(model, frame0_m=model.x0_m + offset,
+                                        frame0_std_m=offset_std)  # fmt: skip
     values, free = {}, []
     for field, default in guess.items():
         key = keys.get(field)

@@ -40,13 +40,18 @@ Measurements (sequential scalar updates, in this order at a segment's end):
 - at rest, instead, a zero-velocity update V = 0 at the segment's start and again at its end
   (rest: both wheels still for the whole segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a
   locked wheel sliding keeps |V_hat| up, so it is not taken for rest). At rest the body does
-  not move: no input, no resistance. (At the start too, because the wheels are known to be
-  still all through the segment: with only the end's update, a V_hat of a few mm/s left by
-  the braking force model crept on through the first rest segment);
+  not move: no input, no resistance, no white acceleration (else x's variance grew while
+  standing and x, not o, took a VO pose's disagreement with the others). (At the start too,
+  because the wheels are known to be still all through the segment: with only the end's
+  update, a V_hat of a few mm/s left by the braking force model crept on through the first
+  rest segment);
 - a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x - (t - t_vo) V - o.
-  The first pose sets o's prior mean (VO's frame anchored to the estimate, as B does) with
-  a prior std of VO_FRAME_STD_M, then is a measurement like the others; only poses after
-  the first enter the likelihood.
+  o's prior (Model.frame0_m, frame0_std_m) is the median over the first poses taken near
+  the start (fusion.frame_prior), so that no single pose sets VO's frame; every pose is
+  then a measurement and enters the likelihood. Where fewer than 3 poses are near the
+  start, the first pose sets o's prior mean (VO's frame anchored to the estimate, as B
+  does) with a prior std of VO_FRAME_STD_M, and only the poses after it enter the
+  likelihood.
 F_dr_hat is kept >= 0 (projected after each step).
 
 Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input, no
@@ -186,6 +191,21 @@ def _scalar_update(m, P, h, z, r, ph):
 
 
 @compiled
+def _vo_update(m, P, h, ph, kind, z, back, r, par):
+    """A VO pose z = x(t_vo) - o = x - back V - o (back = t - t_vo); kind 1: the first
+    pose, 2: the others. Returns (innovation, its variance, its -2 log-likelihood term)."""
+    anchored = par.frame_std_m > 0.0
+    if kind == 1 and not anchored:  # o's prior mean from the first pose (VO's frame anchored)
+        m[4] = m[0] - back * m[1] - z
+    h[:] = 0.0
+    h[0], h[1], h[4] = 1.0, -back, -1.0
+    nu, s = _scalar_update(m, P, h, z, r, ph)
+    if kind == 1 and not anchored:  # its innovation is 0 by construction
+        return nu, s, 0.0
+    return nu, s, np.log(s) + nu * nu / s  # -2 log L term: log S + y^2 / S
+
+
+@compiled
 def transition(phi, q, t, sgn, mass, qa, qf, qb):
     """Phi and Q of one segment of length t (continuous white noise, discretised exactly)."""
     c = -sgn / mass
@@ -222,12 +242,10 @@ def _filter(seg, par, store, out):
     phi, q = np.zeros((N, N)), np.zeros((N, N))
     h, ph = np.zeros(N), np.zeros(N)
     nll = 0.0
-    if vo_kind[0] == 1:  # a pose at the start: o from it (its prior), then measured
-        m[4] = m[0] - vo_back[0] * m[1] - vo_z[0]
-        h[:] = 0.0
-        h[0], h[1], h[4] = 1.0, -vo_back[0], -1.0
+    if vo_kind[0] == 1:  # a pose at the start
         r = vo_var[0] if vo_var[0] == vo_var[0] else var_vo
-        nu, s = _scalar_update(m, P, h, vo_z[0], r, ph)
+        nu, s, term = _vo_update(m, P, h, ph, 1, vo_z[0], vo_back[0], r, par)
+        nll += term
         if store:
             out.nu[0] = nu
             out.s[0] = s
@@ -254,7 +272,8 @@ def _filter(seg, par, store, out):
             if store:
                 m_f[j] = m
                 p_f[j] = P
-        transition(phi, q, length[j], sgn, mass, par.qa, par.qf, par.qb)  # Phi, Q
+        qa = 0.0 if rest else par.qa  # at rest the body does not move: no white acceleration
+        transition(phi, q, length[j], sgn, mass, qa, par.qf, par.qb)  # Phi, Q
         t01, t02, t12 = phi[0, 1], phi[0, 2], phi[1, 2]  # F: identity but for these three
         m[0] += t01 * m[1] + t02 * m[2]  # x = F x + B u
         m[1] += t12 * m[2]
@@ -287,14 +306,9 @@ def _filter(seg, par, store, out):
             _scalar_update(m, P, h, wheel_end[j], par.var_w + par.slip2 * d * d, ph)
         kind = vo_kind[j + 1]
         if kind > 0:
-            if kind == 1:  # the first pose: o's prior mean from it (VO's frame anchored)
-                m[4] = m[0] - vo_back[j + 1] * m[1] - vo_z[j + 1]
             r = vo_var[j + 1] if vo_var[j + 1] == vo_var[j + 1] else var_vo  # NaN: not given
-            h[:] = 0.0
-            h[0], h[1], h[4] = 1.0, -vo_back[j + 1], -1.0  # z = x(t_vo) - o = x - (t - t_vo) V - o
-            nu, s = _scalar_update(m, P, h, vo_z[j + 1], r, ph)
-            if kind == 2:  # -2 log L += log S + y^2 / S
-                nll += np.log(s) + nu * nu / s
+            nu, s, term = _vo_update(m, P, h, ph, kind, vo_z[j + 1], vo_back[j + 1], r, par)
+            nll += term
             if store:
                 out.nu[j + 1] = nu
                 out.s[j + 1] = s
@@ -320,6 +334,8 @@ class Model:
     rest_speed_mps: float  # |V_hat| at or below this can be rest (ZUPT)
     force_model: bool = True
     slip0: float = 0.0  # the slip ratio's prior mean
+    frame0_m: float = 0.0  # o's prior mean (VO's frame offset), used where frame0_std_m > 0
+    frame0_std_m: float = 0.0  # o's prior std; 0: o from the first pose (diffuse prior)
 
 
 @dataclass(frozen=True)
@@ -351,6 +367,7 @@ class FilterParams(NamedTuple):
     var_vo: float  # VO variance where a pose has none [m^2]
     v_rest_mps: float  # |V_hat| at or below this can be rest
     force_model: bool
+    frame_std_m: float  # o's prior std from the first poses (m0[4] its mean); 0: anchored
     m0: np.ndarray  # start mean
     p0: np.ndarray  # start covariance
 
@@ -369,10 +386,12 @@ class Store(NamedTuple):
 
 
 def _params(model: Model, lv: Levels) -> FilterParams:
-    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0, 0.0])
+    framed = model.frame0_std_m > 0.0
+    m0 = np.array([model.x0_m, model.v0_mps, model.fdr0_n, model.slip0,
+                   model.frame0_m if framed else 0.0])  # fmt: skip
     p0 = np.diag(
         [1e-12, model.v0_std_mps**2, model.fdr0_std_n**2, model.slip0_std**2,
-         VO_FRAME_STD_M**2]
+         model.frame0_std_m**2 if framed else VO_FRAME_STD_M**2]
     )  # fmt: skip
     return FilterParams(
         mass_kg=float(model.mass_kg),
@@ -385,6 +404,7 @@ def _params(model: Model, lv: Levels) -> FilterParams:
         var_vo=float(lv.vo_std_m) ** 2,
         v_rest_mps=float(model.rest_speed_mps),
         force_model=bool(model.force_model),
+        frame_std_m=float(model.frame0_std_m),
         m0=m0,
         p0=p0,
     )

@@ -1,0 +1,64 @@
+"""fusion.py's priors from the log: VO's frame offset (frame_prior)."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from slipcli.estimation.fusion import FRAME_POSES, frame_prior
+from slipcli.estimation.kalman import Segments
+
+
+def _segments(wheel_mps: float, vo_z: np.ndarray) -> Segments:
+    """1 s segments at a constant wheel speed, a VO pose at every boundary (z = vo_z)."""
+    n = vo_z.size - 1
+    kind = np.full(n + 1, 2, dtype=np.int64)
+    kind[0] = 1
+    return Segments(
+        bounds=np.arange(n + 1, dtype=np.int64) * 1000,
+        length_s=np.ones(n),
+        sum_u=np.zeros(n),
+        sum_wu=np.zeros(n),
+        mean_u=np.zeros(n),
+        still=np.zeros(n, dtype=bool),
+        wheel_end=np.full(n, wheel_mps),
+        vo_kind=kind,
+        vo_z=vo_z,
+        vo_back_s=np.zeros(n + 1),
+        vo_var=np.full(n + 1, np.nan),
+    )
+
+
+def test_frame_prior_is_not_set_by_one_bad_first_pose():
+    """Standing, 2 mm VO noise n, poses relative to the first, which reads 5 cm too far:
+    z = x - o + n with o = 0.05 + n_0. o = x - z, their median, finds it within the noise
+    (the first pose alone says 0)."""
+    noise = 0.002 * np.random.default_rng(1).standard_normal(8)
+    vo_x = noise.copy()
+    vo_x[0] += 0.05
+    z = vo_x - vo_x[0]
+    offset, std = frame_prior(_segments(0.0, z), 0.0, 0.01, 0.002)
+    d = -z[:FRAME_POSES]
+    spread = max(1.4826 * np.median(np.abs(d - np.median(d))), 0.002)
+    assert offset == pytest.approx(np.median(d), abs=1e-15)
+    assert offset == pytest.approx(0.05 + noise[0], abs=0.004)
+    assert abs(offset - 0.05 - noise[0]) < 2 * std
+    assert std == pytest.approx(1.25 * spread / np.sqrt(FRAME_POSES), rel=1e-12)
+
+
+def test_frame_prior_scales_the_wheels_by_the_slip_prior():
+    """Moving at 0.1 m/s with slip 0.1, VO true: o = (1 - slip0) x_wheels - z = 0."""
+    z = 0.9 * 0.1 * np.arange(6.0)
+    offset, _ = frame_prior(_segments(0.1, z), 0.1, 0.001, 0.002)
+    assert offset == pytest.approx(0.0, abs=1e-12)
+    offset, _ = frame_prior(_segments(0.1, z), 0.0, 0.001, 0.002)  # slip ignored: biased
+    assert offset == pytest.approx(np.median(0.01 * np.arange(FRAME_POSES)), abs=1e-12)
+
+
+def test_frame_prior_falls_back_to_the_first_pose_when_the_wheels_cannot_tell():
+    """Only poses whose wheel distance times slip0_std is within VO noise count: at 0.1
+    m/s, slip0_std 0.01 and 2 mm noise that is the poses within 0.2 m (t <= 2 s): 3 of
+    them pass, at slip0_std 0.02 only 2 (t <= 1 s): (0, 0), o then from the first pose."""
+    z = 0.1 * np.arange(6.0)
+    assert frame_prior(_segments(0.1, z), 0.0, 0.01, 0.002)[1] > 0.0
+    assert frame_prior(_segments(0.1, z), 0.0, 0.02, 0.002) == (0.0, 0.0)
