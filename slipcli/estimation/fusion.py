@@ -40,6 +40,7 @@ from slipcli.robot import NoiseSettings
 PRIOR_DECADES = {"vo_std_m": 0.3}
 PRIOR_DEFAULT_DECADES = 1.0
 NO_SLIP_PRIOR_STD = 0.01  # the slip ratio's prior std where VO cannot tell it: lean on the wheels
+SLIP_START_SHARE = 0.2  # the share of the log's slip ratio by which the start's may differ
 SLIP_TIME_S = 10.0  # the time over which the slip ratio is taken to change by its size
 
 
@@ -108,9 +109,14 @@ def fit_levels(
 
 def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     """(mean, std) of the slip ratio's prior from the log: VO against wheel odometry at
-    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares; the std is half the
-    mean's size plus twice what VO noise (vo_std_m) leaves over the distance driven, at least
-    0.002. seg: the segments (kalman.make_segments).
+    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares, with the slope's
+    standard error se (the residual scatter, at least vo_std_m, over the distance's
+    spread). Shrunk towards no slip by what VO can show (empirical Bayes: a slip of spread
+    tau^2 = max(lambda^2 - se^2, 0) seen through noise se, weight w = tau^2 / (tau^2 +
+    se^2)): mean w lambda, std SLIP_START_SHARE |w lambda| (the start's slip may differ
+    from the log's) + sqrt(w) se + 0.002. So where VO cannot show slip above its noise the
+    wheels are trusted (on concrete with 20 mm VO a fitted 0.005 +- 0.009 had taken 8 mm
+    from VO noise against a true 0.0015). seg: the segments (kalman.make_segments).
     """
     at = seg.vo_kind > 0
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[at]
@@ -120,7 +126,12 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
         return 0.0, NO_SLIP_PRIOR_STD
     gain = float(np.sum((wheel_x - wheel_x.mean()) * (vo_z - vo_z.mean()))) / spread**2
     lam = float(np.clip(1.0 - gain, -0.5, 0.5))
-    return lam, 0.5 * abs(lam) + vo_std_m / spread + 0.002
+    resid = vo_z - vo_z.mean() - gain * (wheel_x - wheel_x.mean())
+    scatter = max(float(np.sqrt(np.sum(resid**2) / (wheel_x.size - 2))), vo_std_m)
+    se = scatter / spread
+    tau2 = max(lam * lam - se * se, 0.0)
+    w = tau2 / (tau2 + se * se)
+    return w * lam, SLIP_START_SHARE * abs(w * lam) + np.sqrt(w) * se + 0.002
 
 
 FRAME_POSES = 5  # VO's frame offset is taken from the median over this many first poses
