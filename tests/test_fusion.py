@@ -1,11 +1,18 @@
-"""fusion.py's priors from the log: VO's frame offset (frame_prior)."""
+"""fusion.py's priors from the log: VO's frame offset (frame_prior) and the slip ratio
+(slip_prior)."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from slipcli.estimation.fusion import FRAME_POSES, frame_prior
+from slipcli.estimation.fusion import (
+    FRAME_POSES,
+    SLIP_PRIOR_FLOOR,
+    SLIP_START_SHARE,
+    frame_prior,
+    slip_prior,
+)
 from slipcli.estimation.kalman import Segments
 
 
@@ -62,3 +69,28 @@ def test_frame_prior_falls_back_to_the_first_pose_when_the_wheels_cannot_tell():
     z = 0.1 * np.arange(6.0)
     assert frame_prior(_segments(0.1, z), 0.0, 0.01, 0.002)[1] > 0.0
     assert frame_prior(_segments(0.1, z), 0.0, 0.02, 0.002) == (0.0, 0.0)
+
+
+def _driving(slip: float, vo_noise_m: float, seed: int) -> Segments:
+    """0.3 m/s for 10 s, VO at 2 Hz seeing (1 - slip) of the wheels' distance plus noise."""
+    t = np.arange(21) * 0.5
+    z = (1.0 - slip) * 0.3 * t + vo_noise_m * np.random.default_rng(seed).standard_normal(21)
+    seg = _segments(0.3, z - z[0])
+    return seg._replace(length_s=np.full(20, 0.5), bounds=np.arange(21, dtype=np.int64) * 500)
+
+
+def test_slip_prior_trusts_the_wheels_where_vo_cannot_show_slip():
+    """Slip 0.0015 under 20 mm VO noise over 3 m: the line fit's slope has a standard
+    error of 0.006 (seed 3 fits -0.0007); shrunk, the prior is no slip, std the floor (the
+    unshrunk prior was -0.0007 +- 0.007: 2 cm of freedom over 3 m)."""
+    lam, std = slip_prior(_driving(0.0015, 0.02, 3), 0.02)
+    assert abs(lam) < 1e-4
+    assert std == pytest.approx(SLIP_PRIOR_FLOOR, abs=1e-4)
+
+
+def test_slip_prior_keeps_a_slip_vo_shows():
+    """Slip 0.1 under 2 mm VO noise: the prior is the fit (w = 1 - 3e-5), std the start's
+    share of it plus the floor and the fit's standard error (measured 5.6e-4)."""
+    lam, std = slip_prior(_driving(0.1, 0.002, 4), 0.002)
+    assert lam == pytest.approx(0.1, abs=0.001)
+    assert std == pytest.approx(SLIP_START_SHARE * lam + SLIP_PRIOR_FLOOR + 5.6e-4, abs=2e-5)
