@@ -148,7 +148,11 @@ def frame_prior(
     wheels' slip uncertainty (slip0_std x distance) is within VO noise (vo_std_m), of wheel
     odometry scaled by (1 - slip0) minus the pose (o = x - z); std 1.25 x their robust
     scatter (at least vo_std_m) over sqrt(count). (0, 0) with fewer than 3 such poses:
-    o is then anchored by the first pose (a diffuse prior)."""
+    o is then anchored by the first pose (a diffuse prior).
+
+    seg: the segments (kalman.make_segments); slip0, slip0_std: the slip ratio's prior
+    mean and std [-] (slip_prior); vo_std_m: VO noise [m].
+    """
     at = np.flatnonzero(seg.vo_kind > 0)[:FRAME_POSES]
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))
     speed = np.concatenate([[0.0], seg.wheel_end])
