@@ -150,8 +150,8 @@ def frame_prior(
     scatter (at least vo_std_m) over sqrt(count). (0, 0) with fewer than 3 such poses:
     o is then anchored by the first pose (a diffuse prior).
 
-    seg: the segments (kalman.make_segments); slip0, slip0_std: the slip ratio's prior
-    mean and std [-] (slip_prior); vo_std_m: VO noise [m].
+    seg: the segments (kalman.make_segments); slip0 [-], slip0_std [-]: the slip ratio's
+    prior mean and std (slip_prior); vo_std_m: VO noise [m].
     """
     at = np.flatnonzero(seg.vo_kind > 0)[:FRAME_POSES]
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))
