@@ -19,6 +19,7 @@ Drive = Literal["sides", "single"]
 TimeUnit = Literal["s", "ms", "us", "ns"]
 TimeSource = Literal["header", "log"]
 TuneModel = Literal["constant", "linear"]
+TuneReference = Literal["truth", "vo"]  # tune-fdr --reference: truth columns or VO poses
 # Tables slipcli reads and writes, by file name; .pq is Parquet too.
 TableSuffix = Literal[".csv", ".csv.gz", ".parquet", ".pq"]
 
@@ -30,6 +31,7 @@ DRIVES: tuple[str, ...] = get_args(Drive)
 TIME_UNITS: tuple[str, ...] = get_args(TimeUnit)
 TIME_SOURCES: tuple[str, ...] = get_args(TimeSource)
 TUNE_MODELS: tuple[str, ...] = get_args(TuneModel)
+TUNE_REFERENCES: tuple[str, ...] = get_args(TuneReference)
 TABLE_SUFFIXES: tuple[str, ...] = get_args(TableSuffix)
 PARQUET_SUFFIXES: tuple[str, ...] = (".parquet", ".pq")
 

@@ -165,6 +165,18 @@ def test_tune_model_choices_are_the_commands():
     model = next(p for p in command.params if p.name == "model")
     assert isinstance(model.type, click.Choice)
     assert tuple(model.type.choices) == choices.TUNE_MODELS
+    reference = next(p for p in command.params if p.name == "reference")
+    assert tuple(reference.type.choices) == choices.TUNE_REFERENCES == ("truth", "vo")
+
+
+def test_tune_from_python_refuses_an_unknown_reference(tmp_path):
+    """run_tune, the Python face of tune-fdr, checks --reference as click does (a value
+    outside the choice would silently fit against VO)."""
+    from slipcli.errors import ConfigError
+    from slipcli.pipeline.tune import run_tune
+
+    with pytest.raises(ConfigError, match=r"--reference must be one of truth, vo, got 'gt'"):
+        run_tune([tmp_path / "run.csv"], reference="gt")
 
 
 @pytest.mark.parametrize(

@@ -6,7 +6,7 @@ from pathlib import Path
 
 import click
 
-from slipcli.choices import TUNE_MODELS
+from slipcli.choices import TUNE_MODELS, TUNE_REFERENCES
 from slipcli.cli.common import (
     force_option,
     json_option,
@@ -22,7 +22,7 @@ from slipcli.estimation.methods import Method
 @robot_option
 @click.option(
     "--reference",
-    type=click.Choice(["truth", "vo"]),
+    type=click.Choice(TUNE_REFERENCES),
     default=None,
     help="Position reference. Default: truth columns if present, else VO poses.",
 )

@@ -34,6 +34,7 @@ from typing import Literal
 import numpy as np
 from scipy.special import stdtrit
 
+from slipcli.choices import TuneReference
 from slipcli.data import Aligned
 from slipcli.errors import ConfigError, LogFormatError
 from slipcli.estimation.planar import heading_of, vo_along_track
@@ -56,7 +57,6 @@ from slipcli.evaluation.tune_search import (  # noqa: F401 (re-exported)
 from slipcli.evaluation.tune_turning import turn_force_per_coeff
 from slipcli.robot import Robot
 
-Reference = Literal["truth", "vo"]
 TRUTH_STRIDE = 10  # truth points used: every 10th sample (100 Hz at 1 kHz)
 MIN_SENSITIVITY_M_PER_N = 1e-3
 
@@ -176,7 +176,7 @@ def prepare(
     name: str,
     aligned: Aligned,
     robot: Robot,
-    reference: Reference | None,
+    reference: TuneReference | None,
     method: Method | str = Method.A,
 ) -> RunProblem:
     """Observer once, and the reference points (truth if present, else VO; or as asked).

@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.special import stdtrit
 
+from slipcli.choices import TuneReference
 from slipcli.data import Aligned
 from slipcli.errors import LogFormatError
 from slipcli.estimation.heading import wheel_yaw_rate
@@ -42,7 +43,9 @@ class ChiFit:
     turned_rad: float  # sum of |yaw change| of the wheels (at chi = 1)
 
 
-def _yaw_pairs(aligned: Aligned, robot: Robot, reference: str) -> tuple[np.ndarray, np.ndarray]:
+def _yaw_pairs(
+    aligned: Aligned, robot: Robot, reference: TuneReference
+) -> tuple[np.ndarray, np.ndarray]:
     """(a, b): the wheels' yaw change at chi = 1 and the reference's, per interval."""
     t = aligned.time_s
     if reference == "truth":
@@ -80,7 +83,9 @@ def robot_with_chi(robot: Robot, chi: float) -> Robot:
     )
 
 
-def fit_track_width_factor(logs: list[tuple[str, Aligned]], robot: Robot, reference: str) -> ChiFit:
+def fit_track_width_factor(
+    logs: list[tuple[str, Aligned]], robot: Robot, reference: TuneReference
+) -> ChiFit:
     """chi from all logs together (module docstring), with `robot`'s plant, against the
     `reference` (truth or vo); refused when they barely turn.
     """

@@ -10,7 +10,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from slipcli.choices import TUNE_MODELS, TuneModel
+from slipcli.choices import TUNE_MODELS, TUNE_REFERENCES, TuneModel, TuneReference
 from slipcli.errors import ConfigError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
@@ -35,7 +35,7 @@ def run_tune(
     log_paths: list[str | Path],
     robot_path: str | Path | None = None,
     *,
-    reference: str | None = None,
+    reference: TuneReference | None = None,
     model: TuneModel = "constant",
     method: Method | str = Method.A,
     torque_scale: bool = False,
@@ -63,6 +63,9 @@ def run_tune(
         raise ConfigError("tune-fdr needs at least one log")
     if model not in TUNE_MODELS:
         raise ConfigError(f"--model must be one of {', '.join(TUNE_MODELS)}, got '{model}'")
+    if reference is not None and reference not in TUNE_REFERENCES:
+        refs = ", ".join(TUNE_REFERENCES)
+        raise ConfigError(f"--reference must be one of {refs}, got '{reference}'")
     try:
         method = Method(method)
     except ValueError:
@@ -172,7 +175,7 @@ def run_tune(
     return TuneRun(report, out, written)
 
 
-def _fit_chi(paths: list[Path], aligned, robot, reference: str | None) -> ChiFit:
+def _fit_chi(paths: list[Path], aligned, robot, reference: TuneReference | None) -> ChiFit:
     """track_width_factor from the heading: against truth yaw when every log has it (or
     --reference truth), else VO yaw."""
     from slipcli.evaluation.tune_turning import fit_track_width_factor
