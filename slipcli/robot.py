@@ -229,7 +229,7 @@ def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]
         fields[attr] = dataclasses.replace(current, **updates)
     robot = dataclasses.replace(base, **fields)
     try:
-        problems += _check_consistency(robot, where)
+        problems += _check_consistency(robot, where, lines)
     except ConfigError as exc:  # a check written as `raise` still reports
         problems.append(str(exc))
     if problems:

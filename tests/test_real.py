@@ -238,8 +238,8 @@ def test_missing_column_of_a_list_is_named(tmp_path):
         ("log:\n  torque_left: [a, 3]\n", r"log.torque_left: expected a column name or a list"),
         ("log:\n  encoder_right: []\n", r"log.encoder_right: expected a column name or a list"),
         ("log:\n  drive: tank\n", r"log.drive: 'tank' is not one of: sides, single"),
-        ("log:\n  torque_input: power\n", r"log.voltage: name the voltage column"),
-        ("log:\n  torque_input: current_unsigned\n", r"torque_constant_nm_per_a: must be > 0"),
+        ("log:\n  torque_input: power\n", r":2: log.torque_input: log.voltage must name a column"),
+        ("log:\n  torque_input: current_unsigned\n", r"torque_constant_nm_per_a must be > 0"),
         (
             "log:\n  efficiency: 1.2\n",
             r"log.efficiency: 1.2 is outside the physical range 0.01 .. 1",

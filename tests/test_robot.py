@@ -86,8 +86,14 @@ def test_partial_file_fills_defaults(tmp_path):
             "estimator:\n  sample_time_s: 0.01\n  filter_tau_s: 0.01\n",
             r"too coarse for filter_tau_s",
         ),
-        ("log:\n  torque_input: current\n", r"log.torque_constant_nm_per_a: must be > 0 when"),
-        ("log:\n  encoder_input: counts\n", r"log.counts_per_rev: must be > 0 when"),
+        (
+            "log:\n  torque_input: current\n",
+            r"robot.yaml:2: log.torque_input: torque_constant_nm_per_a must be > 0 when",
+        ),
+        (
+            "log:\n  encoder_input: counts\n",
+            r"robot.yaml:2: log.encoder_input: counts_per_rev must be > 0 when",
+        ),
         ("log:\n  time: 3\n", r"log.time: expected text, got int"),
         ("robot: [1, 2]\n", r"robot: expected a mapping of keys"),
         ("- 1\n- 2\n", r"expected a mapping of sections"),
@@ -310,6 +316,38 @@ def test_unreadable_file(tmp_path):
     ],
 )
 def test_mapping_conflicts(tmp_path, text, message):
+    with pytest.raises(ConfigError, match=message):
+        load_robot(_write(tmp_path, text))
+
+
+@pytest.mark.parametrize(
+    ("text", "message"),
+    [
+        (
+            "estimator:\n  gamma_1: 0.6\n",
+            r"robot.yaml:2: estimator.gamma_1: gamma_1 \+ gamma_2 must be 1",
+        ),
+        (
+            "estimator:\n  gamma_1: 0.6\n  gamma_2: 0.6\n",
+            r"robot.yaml:3: estimator.gamma_2: gamma_1 \+ gamma_2 must be 1",
+        ),
+        (
+            "estimator:\n  sample_time_s: 0.01\n  filter_tau_s: 0.01\n",
+            r"robot.yaml:2: estimator.sample_time_s: sample_time_s = 0.01 s is too coarse",
+        ),
+        (
+            "log:\n  torque_left: vo_x\n",
+            r"robot.yaml:2: log.torque_left: column 'vo_x' is already mapped to log.vo_x;",
+        ),
+        (
+            "mcap:\n  left_joint: right_wheel_joint\n",
+            r"robot.yaml:2: mcap.left_joint: 'right_wheel_joint' is also mcap.right_joint;",
+        ),
+    ],
+)
+def test_a_problem_between_keys_names_the_line_of_the_key_the_file_sets(tmp_path, text, message):
+    """The other key of the pair is a default (no line): the message is placed at the one
+    the user wrote, as a one-key problem is."""
     with pytest.raises(ConfigError, match=message):
         load_robot(_write(tmp_path, text))
 
