@@ -72,6 +72,15 @@ def test_batch_summary_error_row_and_exit_code(runs, tmp_path):
         ("worst", "B"),
     ]
     assert (out / "summary.csv").exists() and "| paper.csv |" in (out / "summary.md").read_text()
+    # summary.csv: rounded to 6 decimals like trajectory.csv; summary.json keeps full values
+    csv_rows = {r["run"]: r for r in pd.read_csv(out / "summary.csv").to_dict("records")}
+    for name in ("paper.csv", "terrain_b/sg.csv.gz"):
+        for key in ("rmse_m", "duration_s", "improvement", "drift_pct", "fdr_final_n"):
+            assert csv_rows[name][key] == round(rows[name][key], 6), (name, key)
+    cells = (out / "summary.csv").read_text().replace("\n", ",").split(",")
+    decimals = [len(c.split(".")[1]) for c in cells if re.fullmatch(r"-?\d+\.\d+", c)]
+    assert decimals and max(decimals) <= 6
+    assert any(len(str(rows["paper.csv"][k]).split(".")[-1]) > 6 for k in ("rmse_m", "max_m"))
 
 
 def test_gates_pass_and_fail(runs, tmp_path):

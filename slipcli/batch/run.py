@@ -15,7 +15,14 @@ from typing import Any
 from slipcli import workers
 from slipcli.batch.discovery import Job, discover, make_jobs
 from slipcli.batch.gates import apply_checks, load_baseline, parse_gate
-from slipcli.batch.summary import COLUMNS, _row, aggregates, junit_xml, summary_markdown
+from slipcli.batch.summary import (
+    COLUMNS,
+    _row,
+    aggregates,
+    csv_rows,
+    junit_xml,
+    summary_markdown,
+)
 from slipcli.errors import ConfigError, NoVoError, SlipError
 from slipcli.estimation.methods import BATCH_METHODS
 from slipcli.estimation.run import load_kernels
@@ -158,7 +165,7 @@ def run_batch(
                     row[key] = row[key].encode("utf-8", "backslashreplace").decode("utf-8")
             apply_checks(rows, parsed, base, tolerance)
             aggs = aggregates(rows)
-            frame = pd.DataFrame([*rows, *aggs], columns=list(COLUMNS))
+            frame = pd.DataFrame(csv_rows([*rows, *aggs]), columns=list(COLUMNS))
             frame.to_csv(tmp / "summary.csv", index=False)
             summary = {"runs": rows, "aggregates": aggs, "gates": [g.text for g in parsed]}
             (tmp / "summary.json").write_text(to_json(summary), encoding="utf-8")

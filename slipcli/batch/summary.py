@@ -85,6 +85,19 @@ def _row(job: Job, report: dict[str, Any] | None, status: str, message: str = ""
     return row
 
 
+CSV_DECIMALS = 6  # summary.csv: 1 um, 1 us, 1e-6 of a ratio, as trajectory.csv
+
+
+def csv_rows(rows: list[dict]) -> list[dict]:
+    """`rows` (summary rows and aggregates) as summary.csv holds them: every float rounded to
+    CSV_DECIMALS decimals (no "-0.0"), the rest as they are. summary.json keeps the full
+    values, which the gates and --baseline compare."""
+    return [
+        {k: round(v, CSV_DECIMALS) + 0.0 if isinstance(v, float) else v for k, v in row.items()}
+        for row in rows
+    ]
+
+
 def _num(value: Any) -> str:
     return "n/a" if value is None else f"{value:.4g}"
 
