@@ -13,7 +13,6 @@ on threads saved under 1 % of an end-to-end run (README "Speed"), so they do not
 
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -289,22 +288,23 @@ def estimate(
     speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
     fused, smooth = method is not Method.A, method is Method.SMOOTHED
     heading = heading_of(aligned, robot, *speeds, fused_vo=fused, smooth=smooth)
-    if method in (Method.KALMAN, Method.SMOOTHED):
-        est = _fused_estimate(aligned, robot, method, left, right, heading)
-        planar = planar_layer(aligned, robot, heading, est.x_m, est.start_index, fused_vo=True,
-                              smooth=smooth, along_std_m=est.x_std_m)  # fmt: skip
-        return dataclasses.replace(est, planar=planar)
-    problem = build_problem(aligned, robot, method, (left, right), heading)
-    integrate = integrate_reference if reference else integrate_fast
-    eps = robot.estimator.epsilon_mps
-    result: MotionResult = integrate(problem)
+    kalman = method in (Method.KALMAN, Method.SMOOTHED)
+    # kalman / smoothed take the VO poses as measurements of their own, not B's updates
+    problem = build_problem(aligned, robot, Method.A if kalman else method, (left, right), heading)
     v_wo, x_wo = wheel_odometry(aligned, left, right)
-    k0 = problem.start_index
+    extra: dict[str, Any] = {}
+    if kalman:
+        result, extra = _fused(aligned, robot, method, problem, left, right, v_wo, x_wo, heading)
+    else:
+        result = (integrate_reference if reference else integrate_fast)(problem)
+    k0, eps = problem.start_index, robot.estimator.epsilon_mps
     v, x, fdr = result.v_mps, result.x_m, result.fdr_n  # fresh arrays: filled in place
     # Before the estimator starts (start = wheel_speed), report wheel odometry.
     v[:k0], x[:k0], fdr[:k0] = v_wo[:k0], x_wo[:k0], problem.fdr0_n
-    slip_l, slip_r = (slip_ratio(wheel.wheel_speed_mps, v, eps) for wheel in (left, right))
-    planar = planar_layer(aligned, robot, heading, x, k0, fused_vo=fused, smooth=smooth)
+    slip_l = slip_ratio(left.wheel_speed_mps, v, eps)  # no threads: 0.03 s of an hour's 11 s
+    slip_r = slip_ratio(right.wheel_speed_mps, v, eps)
+    planar = planar_layer(aligned, robot, heading, x, k0, fused_vo=fused, smooth=smooth,
+                          along_std_m=extra.get("x_std_m"))  # fmt: skip
     return Estimate(
         method=method,
         time_s=aligned.time_s,
@@ -324,22 +324,24 @@ def estimate(
         update_full=result.update_full,
         fdr0_n=problem.fdr0_n,
         planar=planar,
+        **extra,
     )
 
 
-def _fused_estimate(
+def _fused(
     aligned: Aligned,
     robot: Robot,
     method: Method,
+    problem: MotionProblem,
     left: WheelSignals,
     right: WheelSignals,
+    v_wo: np.ndarray,
+    x_wo: np.ndarray,
     heading: HeadingResult,
-) -> Estimate:
-    """kalman / smoothed: the filter of kalman.py driven by this observer's outputs."""
+) -> tuple[MotionResult, dict[str, Any]]:
+    """kalman / smoothed: the filter of kalman.py driven by this observer's outputs, as the
+    integrator's result plus the Estimate fields only they fill (x_std_m, v_std_mps, noise)."""
     plant, est = robot.plant, robot.estimator
-    problem = build_problem(aligned, robot, Method.A, (left, right))
-    v_wo, x_wo = wheel_odometry(aligned, left, right)
-    k0 = problem.start_index
     # Zero-velocity update where both wheels are still: the observer's encoder-resolution
     # threshold, but never below ZUPT_MIN_MPS (creep that slow moves the body < 1 mm/s).
     floor_l, floor_r = max(left.still_mps, ZUPT_MIN_MPS), max(right.still_mps, ZUPT_MIN_MPS)
@@ -360,36 +362,21 @@ def _fused_estimate(
         slip0_std=NO_SLIP_PRIOR_STD,  # fusion: from VO against the wheels where it can
         rest_speed_mps=est.epsilon_mps,
     )
+    k0 = problem.start_index
     fused = fuse(aligned.time_s, aligned.dt_s, k0, problem.force_sum_n, v_wo, still, model,
                  vo_t, vo_x, vo_std, robot.noise, smoothed=method is Method.SMOOTHED)  # fmt: skip
     tr = fused.traj
-    x, v, fdr = tr.x_m, tr.v_mps, tr.fdr_n
-    x[:k0], v[:k0], fdr[:k0] = x_wo[:k0], v_wo[:k0], fdr0
-    eps = est.epsilon_mps
-    slip_l = slip_ratio(left.wheel_speed_mps, v, eps)  # no threads: 0.03 s of an hour's 11 s
-    slip_r = slip_ratio(right.wheel_speed_mps, v, eps)
-    return Estimate(
-        method=method,
-        time_s=aligned.time_s,
-        x_m=x,
-        v_mps=v,
-        slip_l=slip_l,
-        slip_r=slip_r,
-        fdr_n=fdr,
+    result = MotionResult(
+        v_mps=tr.v_mps,
+        x_m=tr.x_m,
+        fdr_n=tr.fdr_n,
         moving=~tr.rest,
-        x_wo_m=x_wo,
-        v_wo_mps=v_wo,
-        force_sum_n=problem.force_sum_n,
-        start_index=k0,
         update_time_s=fused.update_time_s,
         update_dx_m=fused.update_dx_m,
         update_fdr_n=fused.update_fdr_n,
         update_full=np.ones(fused.update_time_s.size, dtype=bool),
-        fdr0_n=fdr0,
-        x_std_m=tr.x_std_m,
-        v_std_mps=tr.v_std_mps,
-        noise=fused.noise,
     )
+    return result, {"x_std_m": tr.x_std_m, "v_std_mps": tr.v_std_mps, "noise": fused.noise}
 
 
 def load_kernels() -> None:
