@@ -145,8 +145,36 @@ def test_kalman_fits_the_vo_noise_of_a_log_without_covariances():
     """noise.vo_std_m auto, and no per-pose covariance: the level is fitted around its guess
     (a prior of 0.3 decades). The simulated VO noise is 3 mm; measured fit 2.6 mm (a prior
     of 0.03 decades holds the guess, 4.6 mm). A looser prior (3 decades) fits the same 2.6
-    mm on every simulated run tried: that direction no test here can tell."""
+    mm here; the 1 mm runs below tell that direction."""
     aligned = aligned_from(simulated(scenario="paper", seed=7))
     no_cov = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, std_m=None))
     est = estimate(no_cov, Robot(), Method.KALMAN)
     assert 0.002 < est.noise["vo_std_m"] < 0.00375
+
+
+@pytest.mark.parametrize("seed", [1, 3, 7])
+def test_kalman_fits_a_1_mm_vo_noise_without_wandering_off(seed):
+    """The VO noise's prior is 0.3 decades (fusion.PRIOR_DECADES) because the innovation
+    likelihood is nearly flat in it: on 1 mm VO noise without per-pose covariances the fit
+    lands within 15 % of 1 mm (measured 0.98, 1.07, 1.05 mm for seeds 1, 3, 7); a prior of
+    3 decades lets it slide to 0.17, 0.80, 0.59 mm (and rmse 1.54 -> 1.90 mm on seed 1)."""
+    aligned = aligned_from(simulated(scenario="paper", seed=seed, vo_noise_m=0.001))
+    no_cov = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, std_m=None))
+    est = estimate(no_cov, Robot(), Method.KALMAN)
+    assert est.noise["vo_std_m"] == pytest.approx(0.001, rel=0.15)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_smoothed_recovers_fdr_when_the_robot_file_is_14_n_off(seed):
+    """F_dr's prior std is 0.3 F_dr_hat0 (at least 1 % of M g): a robot file saying 30 N
+    on a 16 N log is corrected by the VO poses. Measured (seeds 1, 2): rmse 1.05, 1.58 mm
+    and median F_dr_hat 16.13, 16.20 N; with a 0.03 share (the 3 N floor) 2.55, 2.50 mm
+    and 16.35, 20.80 N. (With the right 16 N in the file the tighter prior does better:
+    that direction only a wrong file shows.)"""
+    aligned = aligned_from(simulated(scenario="paper", seed=seed))
+    plant = dataclasses.replace(Robot().plant, driving_resistance_n=30.0)
+    robot = dataclasses.replace(Robot(), plant=plant)
+    est = estimate(aligned, robot, Method.SMOOTHED)
+    assert _rmse_vs_truth(est, aligned) < 0.002
+    truth_fdr = np.interp(est.time_s, aligned.truth.time_s, aligned.truth.fdr_n)
+    assert np.median(est.fdr_n) == pytest.approx(np.median(truth_fdr), abs=0.3)
