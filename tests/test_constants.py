@@ -178,3 +178,24 @@ def test_smoothed_recovers_fdr_when_the_robot_file_is_14_n_off(seed):
     assert _rmse_vs_truth(est, aligned) < 0.002
     truth_fdr = np.interp(est.time_s, aligned.truth.time_s, aligned.truth.fdr_n)
     assert np.median(est.fdr_n) == pytest.approx(np.median(truth_fdr), abs=0.3)
+
+
+def test_vo_along_the_path_where_the_wheels_stand_is_projected_on_the_heading():
+    """planar.vo_along_track: where the dead-reckoned chord between two poses is shorter
+    than MIN_CHORD_M (wheels standing: chord 0) VO's displacement is projected on the
+    heading, elsewhere on the chord and scaled to the path. With no floor (0) the standing
+    intervals divide 0 by 0. The floor's value does not matter between 1e-4 and 1e-2 m (or
+    always the heading): planar rmse within 0.1 mm on figure8, square and skid_turns."""
+    from slipcli.data import VoTrack
+    from slipcli.estimation.planar import vo_along_track
+
+    t = np.arange(201) * 0.01
+    x_wo = np.minimum(t, 1.0) * 0.1  # 0.1 m in the first second, then standing
+    yaw = np.full(t.size, 0.5)
+    along = np.array([0.0, 0.1, 0.102, 0.101])  # VO creeps 2 mm, then 1 mm back
+    vo = VoTrack(np.array([0.0, 1.0, 1.5, 2.0]), along * np.cos(0.5), along * np.sin(0.5),
+                 np.full(4, 0.5))  # fmt: skip
+    side = np.array([-np.sin(0.5), np.cos(0.5)]) * 0.003  # 3 mm across the heading: ignored
+    vo.x_m[2:] += side[0]
+    vo.y_m[2:] += side[1]
+    np.testing.assert_allclose(vo_along_track(vo, t, x_wo, yaw), along, rtol=0, atol=1e-12)
