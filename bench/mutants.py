@@ -161,7 +161,7 @@ MUTANTS: tuple[tuple[str, str, str, str], ...] = (
 # against truth on simulated runs; house branch report, issue 18). A survivor listed here
 # is reported as "survives (argued)"; one not listed is a gap.
 ARGUED = {
-    "kalman v0 prior std at rest x10": "bit-identical on 10 runs that start at rest (ZUPTs"
+    "kalman v0 prior std at rest x10": "x within 1e-8 m on 10 runs that start at rest (ZUPTs"
     " and wheel speed fix V at once); with start: rest forced on a moving log x10 is better",
     "kalman rest speed = 10 epsilon": "10 eps: rmse 8 of 14 runs better, 6 worse (-54 %"
     " .. +25 %); 0.1 eps and no bound as mixed; only no rest at all loses on all 10",
