@@ -380,9 +380,14 @@ def _fused(
 
 
 def load_kernels() -> None:
-    """Compile the estimator's loops (the first run after install, a few seconds) or load
-    them from numba's cache, in this process. `slipcli batch` does it before starting its
-    worker processes, so that they inherit them rather than all compiling at once."""
+    """Compile the estimator's loops (the first run after install, about 15 s of CPU) or load
+    them from numba's cache (about 0.5 s), in this process, by estimating B and smoothed on
+    a 20-sample input (numba needs arguments of the real types to compile for).
+
+    `slipcli batch` does it before starting its worker processes, so that they inherit them
+    rather than all compiling at once: on a cold cache a 2-job batch of the sample logs took
+    43 s (20 s CPU) with it and 95 s (40 s CPU) without; on a warm cache the same either way.
+    """
     t = np.arange(20) * 1e-3
     ramp = np.linspace(0.0, 1.0, t.size)
     vo = VoTrack(t[[5, 15]], ramp[[5, 15]], np.zeros(2), np.zeros(2))
