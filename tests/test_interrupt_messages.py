@@ -1,0 +1,83 @@
+"""What the command line says when a command is interrupted (SIGINT, SIGTERM) or fails
+inside, run in this process: the subprocess tests that send real signals end with
+os._exit, so coverage never sees these lines (house, issue 18)."""
+
+from __future__ import annotations
+
+import os
+import signal
+
+import pytest
+from click.testing import CliRunner
+
+import slipcli.pipeline
+from slipcli.cli import cli
+from slipcli.errors import LogFormatError
+from slipcli.report import ledger
+
+
+def _estimate_that(monkeypatch, tmp_path, action):
+    """`slipcli estimate LOG` whose pipeline runs `action` instead (a real log file)."""
+    log = tmp_path / "run.csv"
+    log.write_text("t\n0\n")
+    monkeypatch.setattr(slipcli.pipeline, "run_estimate", lambda *a, **k: action())
+    return log
+
+
+@pytest.mark.parametrize(
+    ("signum", "code", "said"),
+    [(signal.SIGINT, 130, "interrupted (SIGINT)"), (signal.SIGTERM, 143, "terminated (SIGTERM)")],
+)
+def test_a_signal_mid_command_is_one_line_and_its_exit_code(monkeypatch, tmp_path, signum,
+                                                           code, said):  # fmt: skip
+    before = {s: signal.getsignal(s) for s in (signal.SIGINT, signal.SIGTERM)}
+    log = _estimate_that(monkeypatch, tmp_path, lambda: os.kill(os.getpid(), signum))
+    result = CliRunner().invoke(cli, ["estimate", str(log)])
+    assert result.exit_code == code
+    assert result.output == (
+        f"Error: {said}; unfinished outputs were removed, earlier outputs kept;"
+        " nothing new was written\n"
+    )
+    assert {s: signal.getsignal(s) for s in before} == before  # handlers put back
+
+
+def test_an_interrupt_names_what_was_finished_and_what_could_not_be_removed(monkeypatch, tmp_path):
+    def partly_done():
+        ledger.COMPLETED.append(tmp_path / "a.slipcli")
+        ledger.LEFT_BEHIND.append(tmp_path / ".b.tmp")
+        raise KeyboardInterrupt
+
+    log = _estimate_that(monkeypatch, tmp_path, partly_done)
+    result = CliRunner().invoke(cli, ["estimate", str(log)])
+    assert result.exit_code == 130
+    assert result.output == (
+        f"Error: interrupted (SIGINT); could not remove {tmp_path / '.b.tmp'}; finished before"
+        f" the interrupt: {tmp_path / 'a.slipcli'}\n"
+    )
+
+
+def test_debug_shows_the_error_itself(monkeypatch, tmp_path):
+    def fails():
+        raise LogFormatError("run.csv: row 3: not a number")
+
+    log = _estimate_that(monkeypatch, tmp_path, fails)
+    plain = CliRunner().invoke(cli, ["estimate", str(log)])
+    assert plain.exit_code == LogFormatError.exit_code
+    assert plain.output == "Error: run.csv: row 3: not a number\n"
+    debug = CliRunner().invoke(cli, ["--debug", "estimate", str(log)])
+    assert isinstance(debug.exception, LogFormatError)  # raised, with its traceback
+
+
+def test_a_bug_is_one_line_and_debug_raises_it(monkeypatch, tmp_path):
+    def bug():
+        raise ZeroDivisionError("float division by zero")
+
+    log = _estimate_that(monkeypatch, tmp_path, bug)
+    plain = CliRunner().invoke(cli, ["estimate", str(log)])
+    assert plain.exit_code == 1
+    assert plain.output == (
+        "Error: internal error: ZeroDivisionError: float division by zero (rerun with --debug"
+        " for details)\n"
+    )
+    debug = CliRunner().invoke(cli, ["--debug", "estimate", str(log)])
+    assert isinstance(debug.exception, ZeroDivisionError)
