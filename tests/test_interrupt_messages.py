@@ -81,3 +81,27 @@ def test_a_bug_is_one_line_and_debug_raises_it(monkeypatch, tmp_path):
     )
     debug = CliRunner().invoke(cli, ["--debug", "estimate", str(log)])
     assert isinstance(debug.exception, ZeroDivisionError)
+
+
+@pytest.mark.parametrize(("code", "exits_at_once"), [(130, True), (143, True), (2, False)])
+def test_the_console_script_skips_teardown_only_after_an_interrupt(monkeypatch, code,
+                                                                 exits_at_once):  # fmt: skip
+    """main(): after SIGINT/SIGTERM (130, 143) it leaves through os._exit (no interpreter
+    teardown); any other exit is an ordinary SystemExit."""
+    import slipcli.cli as cli_package
+
+    class Exited(Exception):
+        pass
+
+    def fake_exit(status):
+        raise Exited(status)
+
+    def command(prog_name):
+        raise SystemExit(code)
+
+    monkeypatch.setattr(cli_package, "cli", command)
+    monkeypatch.setattr(cli_package.os, "_exit", fake_exit)
+    expected = Exited if exits_at_once else SystemExit
+    with pytest.raises(expected) as info:
+        cli_package.main()
+    assert info.value.args[0] == code
