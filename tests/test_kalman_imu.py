@@ -45,9 +45,11 @@ def test_the_imu_helps_with_dense_vo(method, bound):
     assert "imu_accel_mps2_per_rthz" in est.noise  # the level used is reported
 
 
-@pytest.mark.parametrize(("method", "bound"), [(Method.KALMAN, 0.95), (Method.SMOOTHED, 0.65)])
+@pytest.mark.parametrize(("method", "bound"), [(Method.KALMAN, 0.95), (Method.SMOOTHED, 0.75)])
 def test_the_imu_helps_on_firm_ground_with_vo_every_5_s(method, bound):
-    """VO every 5 s on concrete: measured kalman 2.7 -> 2.4 mm, smoothed 2.6 -> 1.4 mm."""
+    """VO every 5 s on concrete: measured kalman 2.7 -> 2.4 mm, smoothed 2.6 -> 1.4 mm;
+    since kalman's shrunk slip prior and frame prior (branch kalman) kalman 2.0 -> 1.6 mm,
+    smoothed 1.3 -> 0.86 mm (0.66x: the gain without the IMU took part of the IMU's)."""
     without, with_imu, _ = _with_and_without(
         method, scenario="stop_and_go", seed=3, vo_rate_hz=0.2, terrain="concrete"
     )

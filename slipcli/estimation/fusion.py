@@ -40,6 +40,9 @@ from slipcli.robot import NoiseSettings
 PRIOR_DECADES = {"vo_std_m": 0.3}
 PRIOR_DEFAULT_DECADES = 1.0
 NO_SLIP_PRIOR_STD = 0.01  # the slip ratio's prior std where VO cannot tell it: lean on the wheels
+SLIP_START_SHARE = 0.2  # the share of the log's slip ratio by which the start's may differ
+SLIP_PRIOR_FLOOR = 0.001  # the slip ratio prior's least std (1 mm a metre; 0.002 let 20 mm VO
+# noise pull kalman 3 mm off the wheels on concrete, own-paper-con-2Hz-20mm 3.2 -> 2.1 mm)
 SLIP_TIME_S = 10.0  # the time over which the slip ratio is taken to change by its size
 
 
@@ -108,9 +111,15 @@ def fit_levels(
 
 def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     """(mean, std) of the slip ratio's prior from the log: VO against wheel odometry at
-    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares; the std is half the
-    mean's size plus twice what VO noise (vo_std_m) leaves over the distance driven, at least
-    0.002. seg: the segments (kalman.make_segments).
+    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares, with the slope's
+    standard error se (the residual scatter, at least vo_std_m, over the distance's
+    spread). Shrunk towards no slip by what VO can show (empirical Bayes: a slip of spread
+    tau^2 = max(lambda^2 - se^2, 0) seen through noise se, weight w = tau^2 / (tau^2 +
+    se^2)): mean w lambda, std SLIP_START_SHARE |w lambda| (the start's slip may differ
+    from the log's) + sqrt(w) se + SLIP_PRIOR_FLOOR. So where VO cannot show slip above
+    its noise the wheels are trusted (on concrete with 20 mm VO a fitted 0.005 +- 0.009
+    had taken 8 mm from VO noise against a true 0.0015). seg: the segments
+    (kalman.make_segments).
     """
     at = seg.vo_kind > 0
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[at]
@@ -120,7 +129,42 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
         return 0.0, NO_SLIP_PRIOR_STD
     gain = float(np.sum((wheel_x - wheel_x.mean()) * (vo_z - vo_z.mean()))) / spread**2
     lam = float(np.clip(1.0 - gain, -0.5, 0.5))
-    return lam, 0.5 * abs(lam) + vo_std_m / spread + 0.002
+    resid = vo_z - vo_z.mean() - gain * (wheel_x - wheel_x.mean())
+    scatter = max(float(np.sqrt(np.sum(resid**2) / (wheel_x.size - 2))), vo_std_m)
+    se = scatter / spread
+    tau2 = max(lam * lam - se * se, 0.0)
+    w = tau2 / (tau2 + se * se)
+    return w * lam, SLIP_START_SHARE * abs(w * lam) + np.sqrt(w) * se + SLIP_PRIOR_FLOOR
+
+
+FRAME_POSES = 5  # VO's frame offset is taken from the median over this many first poses
+
+
+def frame_prior(
+    seg: Segments, slip0: float, slip0_std: float, vo_std_m: float
+) -> tuple[float, float]:
+    """(mean, std) [m] of VO's frame offset o relative to the start position, so that no
+    single pose sets it: the median, over the first FRAME_POSES poses taken while the
+    wheels' slip uncertainty (slip0_std x distance) is within VO noise (vo_std_m), of wheel
+    odometry scaled by (1 - slip0) minus the pose (o = x - z); std 1.25 x their robust
+    scatter (at least vo_std_m) over sqrt(count). (0, 0) with fewer than 3 such poses:
+    o is then anchored by the first pose (a diffuse prior).
+
+    seg: the segments (kalman.make_segments); slip0 [-], slip0_std [-]: the slip ratio's
+    prior mean and std (slip_prior); vo_std_m: VO noise [m].
+    """
+    at = np.flatnonzero(seg.vo_kind > 0)[:FRAME_POSES]
+    wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))
+    speed = np.concatenate([[0.0], seg.wheel_end])
+    wheel_at = wheel_x[at] - seg.vo_back_s[at] * speed[at]
+    far = np.abs(wheel_at) * slip0_std > vo_std_m
+    count = int(np.argmax(far)) if far.any() else at.size  # the leading poses near the start
+    if count < 3:
+        return 0.0, 0.0
+    d = (1.0 - slip0) * wheel_at[:count] - seg.vo_z[at[:count]]
+    med = float(np.median(d))
+    spread = max(1.4826 * float(np.median(np.abs(d - med))), vo_std_m)
+    return med, 1.25 * spread / np.sqrt(count)
 
 
 def _robust_std(values: np.ndarray) -> float:
@@ -228,6 +272,10 @@ def fuse(
     if model.force_model:
         slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
         model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
+        offset, offset_std = frame_prior(tune_seg, slip0, slip0_std, guess["vo_std_m"])
+        if offset_std > 0.0:
+            model = dataclasses.replace(model, frame0_m=model.x0_m + offset,
+                                        frame0_std_m=offset_std)  # fmt: skip
     values, free = {}, []
     for field, default in guess.items():
         key = keys.get(field) if np.isfinite(default) else None  # inf: no IMU
