@@ -80,6 +80,48 @@ def test_fdr_hat_above_truth_keeps_a_moving_without_vo():
     assert est.moving[cruise].mean() > 0.98  # measured 0.985 (the start of the first cruise)
 
 
+@pytest.mark.parametrize("reference_path", [False, True])
+@pytest.mark.parametrize("terrain", ["concrete", "alumina"])
+def test_fdr_hat_above_truth_is_corrected_by_the_held_steps(terrain, reference_path):
+    """F_dr_hat 1.2x the truth (16 N), VO every 2 s: V_hat falls to 0 and is held while the
+    wheels drive, where (21) undershoots (19.2 -> 18.0 -> 16.6 N before the held-step
+    bound). The held steps' eq. (2) at V = V_w brings the second update to the truth
+    (measured 16.001 N on concrete, 15.999 N on alumina; the truth is constant)."""
+    cols = simulated(
+        scenario="paper", terrain=terrain, fdr_amplitude_n=0.0, vo_rate_hz=0.5, vo_noise_m=0.002
+    )
+    est = estimate(aligned_from(cols), robot_with_fdr(19.2), Method.B, reference=reference_path)
+    fdr = est.update_fdr_n[est.update_full]
+    assert abs(fdr[0] - 16.0) > 1.5  # the update after rest: nothing held yet
+    assert abs(fdr[1] - 16.0) < 0.02
+    assert np.all(np.abs(fdr[1:] - 16.0) < 0.25)  # measured 0.17 N at most (alumina)
+
+
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def test_held_steps_bound_fdr_hat_by_their_force(integrate):
+    """Moving at 0.1 m/s with the wheels, 15 N of force against F_dr_hat = 19.2 N: V_hat
+    decays to 0 in 0.73 s and is held; the pose at 1 s sets F_dr_hat to the held steps'
+    force, 15 N (eq. (2) at V = V_w, dV_w = 0), where (21) alone gives 17.3 N."""
+    result = integrate(_hand_problem(15.0, 0.1, [0, 999], fdr=19.2))
+    np.testing.assert_array_equal(result.update_full, [True])
+    assert result.update_fdr_n[0] == pytest.approx(15.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def test_held_steps_right_after_a_start_do_not_bound_fdr_hat(integrate):
+    """From rest, 15 N (above half of F_dr_hat = 19.2 N) for 0.5 s holds V_hat at 0 before
+    it ever moved (at a start the observer's F_x_hat lags the torque: no evidence), then
+    25 N drives it; VO agrees with x_hat. Only the update after rest acts (measured
+    19.19 N); counting the start's held steps would give 15 N."""
+    p = _hand_problem(15.0, 0.0, [0, 999], fdr=19.2)
+    force = np.where(np.arange(p.n) < 500, 15.0, 25.0)
+    x_hat = integrate(dataclasses.replace(p, force_sum_n=force, vo_index=p.vo_index[:1])).x_m
+    vo_x = np.array([0.0, x_hat[999] + 1e-4])  # 0.1 mm behind: a small correction
+    result = integrate(dataclasses.replace(p, force_sum_n=force, vo_x_m=vo_x))
+    np.testing.assert_array_equal(result.update_full, [True])
+    assert 19.0 < result.update_fdr_n[0] < 19.2
+
+
 # --- cause 2: the interval that began at rest -----------------------------------------------
 
 

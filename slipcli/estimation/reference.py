@@ -21,8 +21,9 @@ Per wheel i it carries lambda_hat^i and its mode, as eq. (16) does:
 
 V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)) unless the
 problem's `traction_bound` is off, x_hat follows eq. (17). The rest rules and the VO
-updates (eqs. 20-24, with the bounded F_dr gain and the update after rest) are those
-documented in sre.py and iso.py, written out again below.
+updates (eqs. 20-24, with the bounded F_dr gain, the update after rest and the bound of
+F_dr_hat by the held steps' eq. (2) at V = V_w) are those documented in sre.py and iso.py,
+written out again below.
 """
 
 from __future__ import annotations
@@ -124,6 +125,8 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     v_i, lam, mode = [v, v], [0.0, 0.0], [UNSET, UNSET]
     anchored, offset, last_time = False, 0.0, 0.0
     rest_at_pose, stopped, k_zero = s == 0, False, k0
+    held_impulse, held_count = 0.0, 0  # steps held at V_hat = 0 after free motion (iso.py)
+    was_free = s != 0  # V_hat > 0 in s at some step since the body left rest
     j = 0
     while j < p.vo_index.size and p.vo_index[j] < k0:
         j += 1
@@ -172,8 +175,16 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 if s * v <= 0.0:
                     v = 0.0
                     if not (pushes and d == s):
-                        s, stopped = 0, True
+                        s, stopped, was_free = 0, True, False
+                    elif was_free:
+                        # eq. (2) with the body at the wheels' speed V_w while held:
+                        # M (V_w[k] - V_w[k-1]) = drive - s dt (F_dr + b |V_w[k]|)
+                        dvw = float(wheel[k] - wheel[k - 1])
+                        held_impulse += s * (drive - m * dvw) - dt * b_v * abs(float(wheel[k]))
+                        held_count += 1
                     v_i, mode = [0.0, 0.0], [UNSET, UNSET]
+                else:
+                    was_free = True
             x = x_prev + h * (v + v_prev)  # eq. (17)
             if v == 0.0:
                 k_zero = k
@@ -198,11 +209,14 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     full = True
                 if full:
                     if s * v <= 0.0:
-                        v, s = 0.0, 0
+                        v, s, was_free = 0.0, 0, False
                     v_i, mode = [v, v], [UNSET, UNSET]  # lambda_hat[m+1,0] from (23) by (4)
+                    if held_count > 0:  # F_dr_hat[m+1] <= the held steps' resistance
+                        fdr = min(fdr, held_impulse / (held_count * dt))
                 rows.append((t_vo, dx, fdr, full))
                 x = x - dx  # eq. (24)
             last_time, rest_at_pose, stopped = t_vo, s == 0, False
+            held_impulse, held_count = 0.0, 0
             j += 1
         v_out[k], x_out[k], fdr_out[k], moving[k] = v, x, fdr, s != 0
     return MotionResult(

@@ -28,14 +28,15 @@ the driving force has the sign of V_w - V, so while the step's force drives the 
 (at least START_FORCE_SHARE F_dr_hat) and the wheels turn, it cannot outrun them: each such
 step bounds s V_hat by s V_w + still_mps (the wheel speed's resolution), where |V_w| >
 epsilon. Wheels turning against s then stop the body (a torque sign that disagrees with
-the wheels, as a real log's current did while reversing, cannot drive it on). The slip ratio estimator alone has no
-such bound; with F_dr_hat too low, V_hat overtook the wheels (negative slip under a
-pushing force) and the position ran away by dF t^2 / (2M). Only this side: the braking
-side (V >= V_w while the force brakes) lifted V_hat at the force's sign noise (coarse
-encoders make F_x_hat noisy by +-10 N) and a few ms early at the onset of braking. The
-price: while the bound holds V_hat at V_w, dx no longer grows as dF T1^2 / (2M), so the
-observer's F_dr corrections are smaller than the paper's dead-beat ones (F_dr_hat converges
-over more updates, while the position is closer to the truth; see the README).
+the wheels, as a real log's current did while reversing, cannot drive it on). The slip
+ratio estimator alone has no such bound; with F_dr_hat too low, V_hat overtook the wheels
+(negative slip under a pushing force) and the position ran away by dF t^2 / (2M). Only
+this side: the braking side (V >= V_w while the force brakes) lifted V_hat at the force's
+sign noise (coarse encoders make F_x_hat noisy by +-10 N) and a few ms early at the onset
+of braking. The price: while the bound holds V_hat at V_w, dx no longer grows as
+dF T1^2 / (2M), so the observer's F_dr corrections are smaller than the paper's dead-beat
+ones (F_dr_hat converges over more updates, while the position is closer to the truth;
+see the README).
 `MotionProblem.traction_bound = False` drops the bound (the paper's unconstrained model):
 tune-fdr fits F_dr on that physical model, the estimate the user runs keeps the bound.
 
@@ -43,7 +44,11 @@ VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pos
 x_hat (eq. 24); V_hat and F_dr_hat are corrected (iso.py) after an interval spent moving
 throughout (eqs. 20-23), or after one that began at rest and has been moving since it left
 rest (V = 0 known: `iso_update_from_rest`, over the time since V_hat was last 0);
-otherwise only x.
+otherwise only x. After such a correction, F_dr_hat[m+1] is at most the resistance that the
+interval's held steps show (`iso.held_force`): steps that held V_hat = 0 while the wheels
+drove, after V_hat had been above 0 since the body left rest. There eq. (19)'s
+dx = -s dF T1^2 / (2M) fails (x_hat stands still whatever F_dr_hat is), so (21) corrects
+F_dr_hat by a fraction of its error (measured: 19.2 -> 17.1 N against a true 16 N).
 """
 
 from __future__ import annotations
@@ -54,7 +59,12 @@ from typing import NamedTuple
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
-from slipcli.estimation.iso import FDR_GAIN_INTERVAL_S, iso_update, iso_update_from_rest
+from slipcli.estimation.iso import (
+    FDR_GAIN_INTERVAL_S,
+    held_force,
+    iso_update,
+    iso_update_from_rest,
+)
 
 # Shortest VO interval (or time moving since rest), in estimator steps, that corrects V, F_dr.
 MIN_UPDATE_STEPS = 10
@@ -229,7 +239,8 @@ def _integrate(force, wheel, p, vo, out):
     are zero, as in the reference."""
     n, n_vo, dt, mass, still = force.size, vo.index.size, p.dt_s, p.mass_kg, p.still_mps
     h = dt / 2  # the trapezoid's half step
-    hb_m = h * p.fdr_speed_ns_per_m / mass
+    b_v = p.fdr_speed_ns_per_m
+    hb_m = h * b_v / mass
     keep, gain = 1.0 - hb_m, 1.0 / (1.0 + hb_m)  # (16) with b |V| taken implicitly
     k0, v, x, fdr = p.start_index, p.v0_mps, p.x0_m, p.fdr0_n
     for k in range(k0):
@@ -241,6 +252,9 @@ def _integrate(force, wheel, p, vo, out):
     anchored, offset, last_time, count = False, 0.0, 0.0, 0
     # the interval since the last pose: at rest at that pose, stopped since, left rest at
     rest_at_pose, stopped, k_zero = s == 0, False, k0
+    # steps held at V_hat = 0 since the last pose (after free motion), the sum of their drive
+    held_drive, held_steps = 0.0, 0
+    free = s != 0  # V_hat has been above 0 since the body last left rest
     for k in range(k0, n):
         v_prev, x_prev = v, x
         if k > k0:
@@ -262,9 +276,15 @@ def _integrate(force, wheel, p, vo, out):
                 if drives and abs(wheel[k]) > p.epsilon_mps and s * (v - wheel[k]) > still:
                     v = wheel[k] + s * still  # the traction sign, eq. (5), to V_w's resolution
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
-                    v = 0.0
+                    v = 0.0  # held steps after free motion measure F_dr (module docstring)
                     if not (pushes and d == s):
-                        s, stopped = 0, True
+                        s, stopped, free = 0, True, False
+                    elif free:  # eq. (2) at V = V_w: F_dr_hat = sum F_x_hat - M dV_w/dt - b|V_w|
+                        dvw = wheel[k] - wheel[k - 1]
+                        held_drive += s * (drive - mass * dvw) - dt * b_v * abs(wheel[k])
+                        held_steps += 1
+                elif not free:
+                    free = True
             x = x_prev + h * (v + v_prev)  # eq. (17): x+ = x + T_2 (V+ + V) / 2
             if v == 0.0:
                 k_zero = k
@@ -291,12 +311,15 @@ def _integrate(force, wheel, p, vo, out):
                         )
                         full = True
                     if full and s * v <= 0.0:
-                        v, s = 0.0, 0
+                        v, s, free = 0.0, 0, False
+                if full and held_steps > 0:  # held at 0 while the wheels drove (iso.held_force)
+                    fdr = min(fdr, held_force(held_drive, held_steps, dt))
                 out.update_time_s[count], out.update_dx_m[count] = vo.time_s[j], dx
                 out.update_fdr_n[count], out.update_full[count] = fdr, full
                 count += 1
                 x -= dx  # eq. (24): x_hat[m+1,0] = x_hat[m,K] - dx
             last_time, rest_at_pose, stopped = vo.time_s[j], s == 0, False
+            held_drive, held_steps = 0.0, 0
             j += 1
         out.v_mps[k], out.x_m[k], out.fdr_n[k], out.moving[k] = v, x, fdr, s != 0
     return count
