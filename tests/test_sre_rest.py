@@ -202,6 +202,25 @@ def test_a_forward_force_cannot_drive_the_body_against_turning_wheels(integrate)
     assert free.v_mps[-1] == pytest.approx(0.5 + (20.0 - 16.0) * 0.999 / 30.6, rel=1e-3)
 
 
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def test_traction_sign_bounds_v_hat_by_wheels_creeping_below_epsilon(integrate):
+    """Wheels creeping at 2 mm/s (below eq. (4)'s epsilon = 10 mm/s, above the still
+    threshold), 17 N against F_dr_hat = 16 N, V_hat at 0.04 m/s: the bound holds V_hat at
+    V_w + still from the first step (the robot of bench run own-long-con-5s-3mm coasted at
+    0.04 m/s past wheels creeping to a stop, 40 mm in a second, while the bound began at
+    epsilon)."""
+    hand = _hand_problem(17.0, 0.04, [0])
+    creep = dataclasses.replace(
+        hand,
+        omega_l_rad_s=hand.omega_l_rad_s * 0.02,
+        omega_r_rad_s=hand.omega_r_rad_s * 0.02,
+        wheel_speed_mps=hand.wheel_speed_mps * 0.02,
+    )
+    result = integrate(creep)
+    np.testing.assert_allclose(result.v_mps[1:], 0.002 + creep.still_mps, rtol=1e-12)
+    assert result.moving.all()
+
+
 # --- the still threshold ---------------------------------------------------------------------
 
 

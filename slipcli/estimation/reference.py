@@ -169,7 +169,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 outruns = s * (v - wheel[k]) > p.still_mps
                 forward = s * drive >= START_FORCE_SHARE * fdr * dt
                 bounded = p.traction_bound and d != 0 and forward
-                if bounded and abs(wheel[k]) > p.epsilon_mps and outruns:
+                if bounded and outruns:
                     v = float(wheel[k] + s * p.still_mps)
                     v_i, mode = [v, v], [UNSET, UNSET]
                 if s * v <= 0.0:

@@ -23,20 +23,21 @@ it). While moving, a step that would reverse V_hat holds V_hat = 0 while the whe
 drive in s (an F_dr_hat above the truth cannot park a driving robot, and VO then corrects
 it), and otherwise stops the robot.
 
-The traction sign (eq. (5), F_x = mu(lambda) N with mu odd and increasing through 0):
-the driving force has the sign of V_w - V, so while the step's force drives the body in s
-(at least START_FORCE_SHARE F_dr_hat) and the wheels turn, it cannot outrun them: each such
-step bounds s V_hat by s V_w + still_mps (the wheel speed's resolution), where |V_w| >
-epsilon. Wheels turning against s then stop the body (a torque sign that disagrees with
-the wheels, as a real log's current did while reversing, cannot drive it on). The slip
-ratio estimator alone has no such bound; with F_dr_hat too low, V_hat overtook the wheels
-(negative slip under a pushing force) and the position ran away by dF t^2 / (2M). Only
-this side: the braking side (V >= V_w while the force brakes) lifted V_hat at the force's
-sign noise (coarse encoders make F_x_hat noisy by +-10 N) and a few ms early at the onset
-of braking. The price: while the bound holds V_hat at V_w, dx no longer grows as
-dF T1^2 / (2M), so the observer's F_dr corrections are smaller than the paper's dead-beat
-ones (F_dr_hat converges over more updates, while the position is closer to the truth;
-see the README).
+The traction sign (eq. (5), F_x = mu(lambda) N with mu odd and increasing through 0): the
+driving force has the sign of V_w - V, so while the step's force drives the body in s (at
+least START_FORCE_SHARE F_dr_hat) and the wheels turn, it cannot outrun them: each such
+step bounds s V_hat by s V_w + still_mps (the wheel speed's resolution), at any wheel speed
+above still_mps (an earlier floor at eq. (4)'s epsilon let V_hat coast at 0.04 m/s past
+wheels creeping to a stop at 1 mm/s: 40 mm in a second on concrete). Wheels turning against
+s then stop the body (a torque sign that disagrees with the wheels, as a real log's current
+did while reversing, cannot drive it on). The slip ratio estimator alone has no such bound;
+with F_dr_hat too low, V_hat overtook the wheels (negative slip under a pushing force) and
+the position ran away by dF t^2 / (2M). Only this side: the braking side (V >= V_w while
+the force brakes) lifted V_hat at the force's sign noise (coarse encoders make F_x_hat
+noisy by +-10 N) and a few ms early at the onset of braking. The price: while the bound
+holds V_hat at V_w, dx no longer grows as dF T1^2 / (2M), so the observer's F_dr
+corrections are smaller than the paper's dead-beat ones (F_dr_hat converges over more
+updates, while the position is closer to the truth; see the README).
 `MotionProblem.traction_bound = False` drops the bound (the paper's unconstrained model):
 tune-fdr fits F_dr on that physical model, the estimate the user runs keeps the bound.
 
@@ -154,7 +155,6 @@ class KernelParams(NamedTuple):
 
     dt_s: float  # T_2
     mass_kg: float  # M
-    epsilon_mps: float  # eq. (4)'s epsilon: |V_w| above it, the traction bound applies
     still_mps: float  # |V_w| at or below it: the wheels do not turn
     fdr_speed_ns_per_m: float  # b of F_dr_hat + b |V|
     start_index: int  # k0
@@ -204,7 +204,6 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     params = KernelParams(
         dt_s=float(p.dt_s),
         mass_kg=float(p.mass_kg),
-        epsilon_mps=float(p.epsilon_mps),
         still_mps=float(p.still_mps),
         fdr_speed_ns_per_m=float(p.fdr_speed_ns_per_m),
         start_index=int(p.start_index),
@@ -273,7 +272,7 @@ def _integrate(force, wheel, p, vo, out):
                 v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
                 # the force drives in s while the wheels turn (either way): V may not outrun V_w
                 drives = p.traction_bound and d != 0 and s * drive >= p.start_force_share * fdr * dt
-                if drives and abs(wheel[k]) > p.epsilon_mps and s * (v - wheel[k]) > still:
+                if drives and s * (v - wheel[k]) > still:
                     v = wheel[k] + s * still  # the traction sign, eq. (5), to V_w's resolution
                 if s * v <= 0.0:  # would reverse: held while the wheels drive, else stops
                     v = 0.0  # held steps after free motion measure F_dr (module docstring)
