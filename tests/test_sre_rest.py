@@ -108,6 +108,21 @@ def test_held_steps_bound_fdr_hat_by_their_force(integrate):
 
 
 @pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
+def test_only_runs_of_held_steps_bound_fdr_hat(integrate):
+    """As above, then from 0.8 s the force alternates 10 / 28.3 N every 6 steps (mean just
+    below F_dr_hat): V_hat pops up and is held for a step or two at the 10 N ends. Such
+    short runs select the low force; only the run of 71 held steps at 15 N counts (33 more
+    held steps after 0.8 s; counting every one gives 14.82 N)."""
+    p = _hand_problem(15.0, 0.1, [0, 999], fdr=19.2)
+    k = np.arange(p.n)
+    force = np.where(k < 800, 15.0, np.where((k // 6) % 2 == 0, 10.0, 28.3))
+    result = integrate(dataclasses.replace(p, force_sum_n=force))
+    np.testing.assert_array_equal(result.update_full, [True])
+    assert np.count_nonzero(result.v_mps[800:] == 0.0) == 33
+    assert result.update_fdr_n[0] == pytest.approx(15.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("integrate", [integrate_fast, integrate_reference])
 def test_held_steps_right_after_a_start_do_not_bound_fdr_hat(integrate):
     """From rest, 15 N (above half of F_dr_hat = 19.2 N) for 0.5 s holds V_hat at 0 before
     it ever moved (at a start the observer's F_x_hat lags the torque: no evidence), then

@@ -37,8 +37,11 @@ Two additions (issue 12), both in the fast path here and in the literal referenc
   from rest the observer's F_x_hat lags the torque (dfo.py) and understates the force,
   which pulled F_dr_hat low on aluminium runs (bench/bench_accuracy.py); only intervals
   that get a correction count (an interval that ends in a stop holds V_hat = 0 while the
-  motor brakes the wheels to a stop). The bound only lowers F_dr_hat: held steps never
-  occur with F_dr_hat below the force.
+  motor brakes the wheels to a stop), and only runs of at least MIN_UPDATE_STEPS held
+  steps in a row (where holding toggles with the force's noise, the held steps are the
+  low-force ones: single steps pulled F_dr_hat from 14.8 to 6.4 N against a true 16-20 N
+  on a jittered bench run). The bound only lowers F_dr_hat: held steps never occur with
+  F_dr_hat below the force.
 
 Sign convention of matrix (25): the paper's state is (V_hat - V, F_dr - F_dr_hat) (its
 first factor [[1, T1/M], [0, 1]] propagates a velocity error by +T1/M per unit of it),

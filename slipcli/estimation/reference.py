@@ -126,12 +126,14 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     anchored, offset, last_time = False, 0.0, 0.0
     rest_at_pose, stopped, k_zero = s == 0, False, k0
     held_impulse, held_count = 0.0, 0  # steps held at V_hat = 0 after free motion (iso.py)
+    run_impulse, run_count = 0.0, 0  # the current run of held steps (counts from 10 steps)
     was_free = s != 0  # V_hat > 0 in s at some step since the body left rest
     j = 0
     while j < p.vo_index.size and p.vo_index[j] < k0:
         j += 1
     for k in range(k0, n):
         v_prev, x_prev = v, x
+        held_now = False
         if k > k0:
             drive = h * (force[k] + force[k - 1])
             if wheel[k] > p.still_mps:
@@ -180,14 +182,21 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                         # eq. (2) with the body at the wheels' speed V_w while held:
                         # M (V_w[k] - V_w[k-1]) = drive - s dt (F_dr + b |V_w[k]|)
                         dvw = float(wheel[k] - wheel[k - 1])
-                        held_impulse += s * (drive - m * dvw) - dt * b_v * abs(float(wheel[k]))
-                        held_count += 1
+                        run_impulse += s * (drive - m * dvw) - dt * b_v * abs(float(wheel[k]))
+                        run_count += 1
+                        held_now = True
                     v_i, mode = [0.0, 0.0], [UNSET, UNSET]
                 else:
                     was_free = True
             x = x_prev + h * (v + v_prev)  # eq. (17)
             if v == 0.0:
                 k_zero = k
+        pose_now = j < p.vo_index.size and p.vo_index[j] == k
+        if run_count > 0 and (pose_now or not held_now):  # a run of held steps ends here
+            if run_count >= MIN_UPDATE_STEPS:
+                held_impulse += run_impulse
+                held_count += run_count
+            run_impulse, run_count = 0.0, 0
         while j < p.vo_index.size and p.vo_index[j] == k:
             w = float(p.vo_weight[j])
             x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)

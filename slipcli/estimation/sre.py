@@ -47,7 +47,8 @@ throughout (eqs. 20-23), or after one that began at rest and has been moving sin
 rest (V = 0 known: `iso_update_from_rest`, over the time since V_hat was last 0);
 otherwise only x. After such a correction, F_dr_hat[m+1] is at most the resistance that the
 interval's held steps show (`iso.held_force`): steps that held V_hat = 0 while the wheels
-drove, after V_hat had been above 0 since the body left rest. There eq. (19)'s
+drove, after V_hat had been above 0 since the body left rest, in runs of at least
+MIN_UPDATE_STEPS. There eq. (19)'s
 dx = -s dF T1^2 / (2M) fails (x_hat stands still whatever F_dr_hat is), so (21) corrects
 F_dr_hat by a fraction of its error (measured: 19.2 -> 17.1 N against a true 16 N).
 """
@@ -251,11 +252,13 @@ def _integrate(force, wheel, p, vo, out):
     anchored, offset, last_time, count = False, 0.0, 0.0, 0
     # the interval since the last pose: at rest at that pose, stopped since, left rest at
     rest_at_pose, stopped, k_zero = s == 0, False, k0
-    # steps held at V_hat = 0 since the last pose (after free motion), the sum of their drive
-    held_drive, held_steps = 0.0, 0
+    # steps held at V_hat = 0 since the last pose (after free motion), the sum of their drive:
+    # runs of at least min_update_steps (`run_*`: the current run)
+    held_drive, held_steps, run_drive, run_steps = 0.0, 0, 0.0, 0
     free = s != 0  # V_hat has been above 0 since the body last left rest
     for k in range(k0, n):
         v_prev, x_prev = v, x
+        held = False
         if k > k0:
             drive = h * (force[k] + force[k - 1])  # integral of sum F_x_hat over the step
             d = 1 if wheel[k] > still else (-1 if wheel[k] < -still else 0)  # wheels drive in d
@@ -280,13 +283,17 @@ def _integrate(force, wheel, p, vo, out):
                         s, stopped, free = 0, True, False
                     elif free:  # eq. (2) at V = V_w: F_dr_hat = sum F_x_hat - M dV_w/dt - b|V_w|
                         dvw = wheel[k] - wheel[k - 1]
-                        held_drive += s * (drive - mass * dvw) - dt * b_v * abs(wheel[k])
-                        held_steps += 1
+                        run_drive += s * (drive - mass * dvw) - dt * b_v * abs(wheel[k])
+                        run_steps, held = run_steps + 1, True
                 elif not free:
                     free = True
             x = x_prev + h * (v + v_prev)  # eq. (17): x+ = x + T_2 (V+ + V) / 2
             if v == 0.0:
                 k_zero = k
+        if run_steps > 0 and (not held or (j < n_vo and vo.index[j] == k)):
+            if run_steps >= p.min_update_steps:  # a run ends: short ones select low forces
+                held_drive, held_steps = held_drive + run_drive, held_steps + run_steps
+            run_drive, run_steps = 0.0, 0
         while j < n_vo and vo.index[j] == k:  # VO poses (Sec. IV)
             w = vo.weight[j]
             x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)  # x_hat at t_vo
