@@ -117,8 +117,10 @@ def test_report_and_overview_carry_the_health(tmp_path):
     pd.DataFrame(cols).to_csv(tmp_path / "log.csv", index=False)
     run = run_estimate(tmp_path / "log.csv", out_dir=tmp_path / "out", method="A")
     report = run.report
-    assert not report["health"]["ok"] and report["health"]["flags"]["speed"]
-    assert any("diverged" in w for w in report["warnings"])
+    # the traction bound (sre.py) keeps A on the wheels at any wheel speed, so the 8x force
+    # no longer diverges it (11 m/s before); the force check names the torque constant
+    assert not report["health"]["ok"] and report["health"]["flags"]["force"]
+    assert any("torque_constant_nm_per_a" in w for w in report["warnings"])
     image = mpimg.imread(tmp_path / "out" / "overview.png")
     top = image[: image.shape[0] // 40, :, :3]
     red = (top[..., 0] > 0.8) & (top[..., 1] < 0.3) & (top[..., 2] < 0.3)

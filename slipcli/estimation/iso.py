@@ -23,25 +23,26 @@ Two additions (issue 12), both in the fast path here and in the literal referenc
   motion is known, so dV = 0 and the whole of dx is the resistance error acting over the
   time spent moving, T_mov: dx = -s dF T_mov^2 / (2M), eq. (19) with gamma_2 = 1 and T_mov
   for T1 (gain bounded as above); V_hat takes the matching end-of-motion correction of (23).
-
 - A bound from the held steps (`held_force`): with F_dr_hat above the truth, the cruise
   force cannot keep V_hat up; it falls to 0 and is held there while the wheels still drive
   (sre.py). Those steps contribute nothing to dx's dependence on F_dr (eq. (19) assumes
-  free integration), so (21) undershoots: on a concrete run with F_dr_hat 1.2x the truth
-  it took 19.2 -> 18.2 -> 17.1 -> 16.2 N, one newton per pose, while x_hat lagged by up
-  to 0.15 m. But the held steps are evidence in their own right: the wheels turn, so the
-  body moves with them (the traction bound already keeps V <= V_w), and eq. (2) at
-  V = V_w gives F_dr = sum F_x_hat - M dV_w/dt (- b |V_w| for a speed-dependent F_dr).
-  After an update, F_dr_hat[m+1] = min((22), that mean over the interval's held steps).
-  Only steps after V_hat has been above 0 since the start of motion count: during a start
-  from rest the observer's F_x_hat lags the torque (dfo.py) and understates the force,
-  which pulled F_dr_hat low on aluminium runs (bench/bench_accuracy.py); only intervals
-  that get a correction count (an interval that ends in a stop holds V_hat = 0 while the
-  motor brakes the wheels to a stop), and only runs of at least MIN_UPDATE_STEPS held
-  steps in a row (where holding toggles with the force's noise, the held steps are the
-  low-force ones: single steps pulled F_dr_hat from 14.8 to 6.4 N against a true 16-20 N
-  on a jittered bench run). The bound only lowers F_dr_hat: held steps never occur with
-  F_dr_hat below the force.
+  free integration), so (21) undershoots: on a concrete run with F_dr_hat 1.2x the truth it
+  took 19.2 -> 18.2 -> 17.1 -> 16.2 N, one newton per pose, while x_hat lagged by up to
+  0.15 m. But the held steps are evidence in their own right: the wheels turn, so the body
+  moves with them (the traction bound already keeps V <= V_w), and eq. (2) at V = V_w gives
+  F_dr = sum F_x_hat - M dV_w/dt (- b |V_w| for a speed-dependent F_dr). After an update,
+  F_dr_hat[m+1] = min((22), that mean over the interval's held steps). Only steps after
+  V_hat has been above 0 since the start of motion count: during a start from rest the
+  observer's F_x_hat lags the torque (dfo.py) and understates the force, which pulled
+  F_dr_hat low on aluminium runs (bench/bench_accuracy.py); only intervals that get a
+  correction count (an interval that ends in a stop holds V_hat = 0 while the motor brakes
+  the wheels to a stop), only steps with |V_w| above eq. (4)'s epsilon (wheels creeping at
+  1.5 mm/s into a stop carry 11 N, below the moving F_dr: on skid_turns they pulled the
+  last F_dr_hat from 15.6 to 11.6 N), and only runs of at least MIN_UPDATE_STEPS held steps
+  in a row (where holding toggles with the force's noise, the held steps are the low-force
+  ones: single steps pulled F_dr_hat from 14.8 to 6.4 N against a true 16-20 N on a
+  jittered bench run). The bound only lowers F_dr_hat: held steps never occur with F_dr_hat
+  below the force.
 
 Sign convention of matrix (25): the paper's state is (V_hat - V, F_dr - F_dr_hat) (its
 first factor [[1, T1/M], [0, 1]] propagates a velocity error by +T1/M per unit of it),

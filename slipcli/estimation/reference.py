@@ -178,7 +178,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     v = 0.0
                     if not (pushes and d == s):
                         s, stopped, was_free = 0, True, False
-                    elif was_free:
+                    elif was_free and abs(float(wheel[k])) > p.epsilon_mps:
                         # eq. (2) with the body at the wheels' speed V_w while held:
                         # M (V_w[k] - V_w[k-1]) = drive - s dt (F_dr + b |V_w[k]|)
                         dvw = float(wheel[k] - wheel[k - 1])

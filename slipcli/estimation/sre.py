@@ -47,8 +47,8 @@ throughout (eqs. 20-23), or after one that began at rest and has been moving sin
 rest (V = 0 known: `iso_update_from_rest`, over the time since V_hat was last 0);
 otherwise only x. After such a correction, F_dr_hat[m+1] is at most the resistance that the
 interval's held steps show (`iso.held_force`): steps that held V_hat = 0 while the wheels
-drove, after V_hat had been above 0 since the body left rest, in runs of at least
-MIN_UPDATE_STEPS. There eq. (19)'s
+drove faster than eq. (4)'s epsilon, after V_hat had been above 0 since the body left
+rest, in runs of at least MIN_UPDATE_STEPS. There eq. (19)'s
 dx = -s dF T1^2 / (2M) fails (x_hat stands still whatever F_dr_hat is), so (21) corrects
 F_dr_hat by a fraction of its error (measured: 19.2 -> 17.1 N against a true 16 N).
 """
@@ -156,6 +156,7 @@ class KernelParams(NamedTuple):
 
     dt_s: float  # T_2
     mass_kg: float  # M
+    epsilon_mps: float  # eq. (4)'s epsilon: held steps count as evidence above it
     still_mps: float  # |V_w| at or below it: the wheels do not turn
     fdr_speed_ns_per_m: float  # b of F_dr_hat + b |V|
     start_index: int  # k0
@@ -205,6 +206,7 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     params = KernelParams(
         dt_s=float(p.dt_s),
         mass_kg=float(p.mass_kg),
+        epsilon_mps=float(p.epsilon_mps),
         still_mps=float(p.still_mps),
         fdr_speed_ns_per_m=float(p.fdr_speed_ns_per_m),
         start_index=int(p.start_index),
@@ -281,7 +283,8 @@ def _integrate(force, wheel, p, vo, out):
                     v = 0.0  # held steps after free motion measure F_dr (module docstring)
                     if not (pushes and d == s):
                         s, stopped, free = 0, True, False
-                    elif free:  # eq. (2) at V = V_w: F_dr_hat = sum F_x_hat - M dV_w/dt - b|V_w|
+                    elif free and abs(wheel[k]) > p.epsilon_mps:
+                        # eq. (2) at V = V_w: F_dr_hat = sum F_x_hat - M dV_w/dt - b |V_w|
                         dvw = wheel[k] - wheel[k - 1]
                         run_drive += s * (drive - mass * dvw) - dt * b_v * abs(wheel[k])
                         run_steps, held = run_steps + 1, True
