@@ -147,6 +147,7 @@ class NoiseSettings:
     baseline_accel_mps2_per_rthz: float | str = "auto"
     baseline_wheel_speed_std_mps: float | str = "auto"
     slip_walk_per_rts: float | str = "auto"
+    imu_accel_mps2_per_rthz: float | str = "auto"
 
 
 @dataclass(frozen=True)
@@ -229,7 +230,7 @@ def robot_from_mapping(data: Any, source: str, lines: dict[tuple[str, ...], int]
         fields[attr] = dataclasses.replace(current, **updates)
     robot = dataclasses.replace(base, **fields)
     try:
-        problems += _check_consistency(robot, where)
+        problems += _check_consistency(robot, where, lines)
     except ConfigError as exc:  # a check written as `raise` still reports
         problems.append(str(exc))
     if problems:

@@ -84,16 +84,14 @@ def test_the_filter_steps_in_20_ms_segments_cut_at_each_pose(monkeypatch):
     assert set(seen["bounds"].tolist()) == set(range(0, 5001, 20)) | poses  # 20 ms at 1 kHz
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="since fuse's slip-ratio state (main 3b73f29) a first pose 5 cm off costs 47 mm"
-    " rmse whatever VO_FRAME_STD_M (10 m or 1 cm): the other poses no longer outvote it",
-)
 def test_kalman_learns_vo_s_frame_from_every_pose_not_the_first_alone():
-    """VO's frame offset o has a diffuse prior (10 m) around the first pose: a first pose
-    5 cm off should be outvoted by the others. Measured before main 3b73f29: rmse 3.5 mm
-    clean, 8.7 mm with the bad first pose, 19.7 mm with the frame held to the first pose
-    (1 cm prior); after it: 2.1 mm clean, 47 mm with the bad first pose (either prior)."""
+    """VO's frame offset o: a first pose 5 cm off should be outvoted by the others.
+    Measured before main 3b73f29: rmse 3.5 mm clean, 8.7 mm with the bad first pose; after
+    it (slip-ratio state): 2.1 mm clean, 47 mm bad: o anchored on the first pose alone, and
+    process noise while standing let x take the second pose's -50 mm (and the level fit
+    explain it by a 130x white acceleration). Now (no process noise at rest, o's prior the
+    median of the first poses near the start, fusion.frame_prior): 2.1 mm clean, 5.6 mm
+    bad; with the median prior alone 5.2 mm, with the rest fix alone 14.8 mm."""
     cols = simulated(scenario="paper", seed=5)
     aligned = aligned_from(cols)
     x = aligned.vo.x_m.copy()
@@ -145,8 +143,57 @@ def test_kalman_fits_the_vo_noise_of_a_log_without_covariances():
     """noise.vo_std_m auto, and no per-pose covariance: the level is fitted around its guess
     (a prior of 0.3 decades). The simulated VO noise is 3 mm; measured fit 2.6 mm (a prior
     of 0.03 decades holds the guess, 4.6 mm). A looser prior (3 decades) fits the same 2.6
-    mm on every simulated run tried: that direction no test here can tell."""
+    mm here; the 1 mm runs below tell that direction."""
     aligned = aligned_from(simulated(scenario="paper", seed=7))
     no_cov = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, std_m=None))
     est = estimate(no_cov, Robot(), Method.KALMAN)
     assert 0.002 < est.noise["vo_std_m"] < 0.00375
+
+
+@pytest.mark.parametrize("seed", [1, 3, 7])
+def test_kalman_fits_a_1_mm_vo_noise_without_wandering_off(seed):
+    """The VO noise's prior is 0.3 decades (fusion.PRIOR_DECADES) because the innovation
+    likelihood is nearly flat in it: on 1 mm VO noise without per-pose covariances the fit
+    lands within 15 % of 1 mm (measured 0.98, 1.07, 1.05 mm for seeds 1, 3, 7); a prior of
+    3 decades lets it slide to 0.17, 0.80, 0.59 mm (and rmse 1.54 -> 1.90 mm on seed 1)."""
+    aligned = aligned_from(simulated(scenario="paper", seed=seed, vo_noise_m=0.001))
+    no_cov = dataclasses.replace(aligned, vo=dataclasses.replace(aligned.vo, std_m=None))
+    est = estimate(no_cov, Robot(), Method.KALMAN)
+    assert est.noise["vo_std_m"] == pytest.approx(0.001, rel=0.15)
+
+
+@pytest.mark.parametrize("seed", [1, 2])
+def test_smoothed_recovers_fdr_when_the_robot_file_is_14_n_off(seed):
+    """F_dr's prior std is 0.3 F_dr_hat0 (at least 1 % of M g): a robot file saying 30 N
+    on a 16 N log is corrected by the VO poses. Measured (seeds 1, 2): rmse 1.05, 1.58 mm
+    and median F_dr_hat 16.13, 16.20 N; with a 0.03 share (the 3 N floor) 2.55, 2.50 mm
+    and 16.35, 20.80 N. (With the right 16 N in the file the tighter prior does better:
+    that direction only a wrong file shows.)"""
+    aligned = aligned_from(simulated(scenario="paper", seed=seed))
+    plant = dataclasses.replace(Robot().plant, driving_resistance_n=30.0)
+    robot = dataclasses.replace(Robot(), plant=plant)
+    est = estimate(aligned, robot, Method.SMOOTHED)
+    assert _rmse_vs_truth(est, aligned) < 0.002
+    truth_fdr = np.interp(est.time_s, aligned.truth.time_s, aligned.truth.fdr_n)
+    assert np.median(est.fdr_n) == pytest.approx(np.median(truth_fdr), abs=0.3)
+
+
+def test_vo_along_the_path_where_the_wheels_stand_is_projected_on_the_heading():
+    """planar.vo_along_track: where the dead-reckoned chord between two poses is shorter
+    than MIN_CHORD_M (wheels standing: chord 0) VO's displacement is projected on the
+    heading, elsewhere on the chord and scaled to the path. With no floor (0) the standing
+    intervals divide 0 by 0. The floor's value does not matter between 1e-4 and 1e-2 m (or
+    always the heading): planar rmse within 0.1 mm on figure8, square and skid_turns."""
+    from slipcli.data import VoTrack
+    from slipcli.estimation.planar import vo_along_track
+
+    t = np.arange(201) * 0.01
+    x_wo = np.minimum(t, 1.0) * 0.1  # 0.1 m in the first second, then standing
+    yaw = np.full(t.size, 0.5)
+    along = np.array([0.0, 0.1, 0.102, 0.101])  # VO creeps 2 mm, then 1 mm back
+    vo = VoTrack(np.array([0.0, 1.0, 1.5, 2.0]), along * np.cos(0.5), along * np.sin(0.5),
+                 np.full(4, 0.5))  # fmt: skip
+    side = np.array([-np.sin(0.5), np.cos(0.5)]) * 0.003  # 3 mm across the heading: ignored
+    vo.x_m[2:] += side[0]
+    vo.y_m[2:] += side[1]
+    np.testing.assert_allclose(vo_along_track(vo, t, x_wo, yaw), along, rtol=0, atol=1e-12)

@@ -40,6 +40,9 @@ from slipcli.robot import NoiseSettings
 PRIOR_DECADES = {"vo_std_m": 0.3}
 PRIOR_DEFAULT_DECADES = 1.0
 NO_SLIP_PRIOR_STD = 0.01  # the slip ratio's prior std where VO cannot tell it: lean on the wheels
+SLIP_START_SHARE = 0.2  # the share of the log's slip ratio by which the start's may differ
+SLIP_PRIOR_FLOOR = 0.001  # the slip ratio prior's least std (1 mm a metre; 0.002 let 20 mm VO
+# noise pull kalman 3 mm off the wheels on concrete, own-paper-con-2Hz-20mm 3.2 -> 2.1 mm)
 SLIP_TIME_S = 10.0  # the time over which the slip ratio is taken to change by its size
 
 
@@ -108,9 +111,15 @@ def fit_levels(
 
 def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     """(mean, std) of the slip ratio's prior from the log: VO against wheel odometry at
-    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares; the std is half the
-    mean's size plus twice what VO noise (vo_std_m) leaves over the distance driven, at least
-    0.002. seg: the segments (kalman.make_segments).
+    the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares, with the slope's
+    standard error se (the residual scatter, at least vo_std_m, over the distance's
+    spread). Shrunk towards no slip by what VO can show (empirical Bayes: a slip of spread
+    tau^2 = max(lambda^2 - se^2, 0) seen through noise se, weight w = tau^2 / (tau^2 +
+    se^2)): mean w lambda, std SLIP_START_SHARE |w lambda| (the start's slip may differ
+    from the log's) + sqrt(w) se + SLIP_PRIOR_FLOOR. So where VO cannot show slip above
+    its noise the wheels are trusted (on concrete with 20 mm VO a fitted 0.005 +- 0.009
+    had taken 8 mm from VO noise against a true 0.0015). seg: the segments
+    (kalman.make_segments).
     """
     at = seg.vo_kind > 0
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[at]
@@ -120,7 +129,42 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
         return 0.0, NO_SLIP_PRIOR_STD
     gain = float(np.sum((wheel_x - wheel_x.mean()) * (vo_z - vo_z.mean()))) / spread**2
     lam = float(np.clip(1.0 - gain, -0.5, 0.5))
-    return lam, 0.5 * abs(lam) + vo_std_m / spread + 0.002
+    resid = vo_z - vo_z.mean() - gain * (wheel_x - wheel_x.mean())
+    scatter = max(float(np.sqrt(np.sum(resid**2) / (wheel_x.size - 2))), vo_std_m)
+    se = scatter / spread
+    tau2 = max(lam * lam - se * se, 0.0)
+    w = tau2 / (tau2 + se * se)
+    return w * lam, SLIP_START_SHARE * abs(w * lam) + np.sqrt(w) * se + SLIP_PRIOR_FLOOR
+
+
+FRAME_POSES = 5  # VO's frame offset is taken from the median over this many first poses
+
+
+def frame_prior(
+    seg: Segments, slip0: float, slip0_std: float, vo_std_m: float
+) -> tuple[float, float]:
+    """(mean, std) [m] of VO's frame offset o relative to the start position, so that no
+    single pose sets it: the median, over the first FRAME_POSES poses taken while the
+    wheels' slip uncertainty (slip0_std x distance) is within VO noise (vo_std_m), of wheel
+    odometry scaled by (1 - slip0) minus the pose (o = x - z); std 1.25 x their robust
+    scatter (at least vo_std_m) over sqrt(count). (0, 0) with fewer than 3 such poses:
+    o is then anchored by the first pose (a diffuse prior).
+
+    seg: the segments (kalman.make_segments); slip0 [-], slip0_std [-]: the slip ratio's
+    prior mean and std (slip_prior); vo_std_m: VO noise [m].
+    """
+    at = np.flatnonzero(seg.vo_kind > 0)[:FRAME_POSES]
+    wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))
+    speed = np.concatenate([[0.0], seg.wheel_end])
+    wheel_at = wheel_x[at] - seg.vo_back_s[at] * speed[at]
+    far = np.abs(wheel_at) * slip0_std > vo_std_m
+    count = int(np.argmax(far)) if far.any() else at.size  # the leading poses near the start
+    if count < 3:
+        return 0.0, 0.0
+    d = (1.0 - slip0) * wheel_at[:count] - seg.vo_z[at[:count]]
+    med = float(np.median(d))
+    spread = max(1.4826 * float(np.median(np.abs(d - med))), vo_std_m)
+    return med, 1.25 * spread / np.sqrt(count)
 
 
 def _robust_std(values: np.ndarray) -> float:
@@ -172,6 +216,7 @@ KALMAN_KEYS = {
     "slip_gain": "slip_gain",
     "zupt_std_mps": "zupt_std_mps",
     "slip_walk_per_rts": "slip_walk_per_rts",
+    "imu_accel_mps2_per_rthz": "imu_accel_mps2_per_rthz",
 }
 BASELINE_KEYS = {
     "vo_std_m": "vo_std_m",
@@ -194,6 +239,8 @@ def fuse(
     settings: NoiseSettings,
     smoothed: bool,
     filtered_too: bool = False,
+    imu_mps2: np.ndarray | None = None,
+    imu_noise_guess: float = np.inf,
 ) -> Fused:
     """Filter (or smooth) one log: levels resolved or fitted, then the whole log run.
 
@@ -202,8 +249,12 @@ def fuse(
     first pose used is the anchor). Arrays on the uniform fine grid `time_s` of step `dt_s`,
     from sample `start` on; VO at its own times `vo_time_s`, `vo_std_m` per pose 1-sigma or
     None. `model`: the filter's fixed part; `settings`: the robot's `noise` section;
-    `smoothed`: run the RTS smoother; `filtered_too`: also return the filter's trajectory.
+    `smoothed`: run the RTS smoother; `filtered_too`: also return the filter's trajectory;
+    `imu_mps2`: the IMU's dV/dt on the grid [m/s^2] (NaN where none; kalman_imu.imu_on_grid)
+    or None, `imu_noise_guess` its noise density's start [m/s^2/sqrt(Hz)] (force model only).
     """
+    if imu_mps2 is None or not model.force_model:
+        imu_mps2, imu_noise_guess = None, np.inf
     n = time_s.size
     keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
     tune_s = TUNE_MIN_S
@@ -211,15 +262,23 @@ def fuse(
         tune_s = max(tune_s, float(vo_time_s[TUNE_POSES] - time_s[0]))
     n_tune = min(n, int(round(tune_s / dt_s)) + 1)
     cut = (lambda a: a[:n_tune]) if n_tune < n else (lambda a: a)
+    imu_cut = None if imu_mps2 is None else cut(imu_mps2)
     tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
-                             cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
+                             cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S,
+                             imu_cut)  # fmt: skip
     guess = _guesses(tune_seg, model, time_s, wheel_mps, start, dt_s)
+    if imu_mps2 is not None:
+        guess["imu_accel_mps2_per_rthz"] = float(imu_noise_guess)
     if model.force_model:
         slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
         model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
+        offset, offset_std = frame_prior(tune_seg, slip0, slip0_std, guess["vo_std_m"])
+        if offset_std > 0.0:
+            model = dataclasses.replace(model, frame0_m=model.x0_m + offset,
+                                        frame0_std_m=offset_std)  # fmt: skip
     values, free = {}, []
     for field, default in guess.items():
-        key = keys.get(field)
+        key = keys.get(field) if np.isfinite(default) else None  # inf: no IMU
         if key is None:
             values[field] = default
             continue
@@ -232,13 +291,18 @@ def fuse(
     free.sort(key=lambda name: name == "vo_std_m")  # VO noise last: see fit_levels
     levels, _ = fit_levels(tune_seg, model, Levels(**values), tuple(free))
     seg = tune_seg if n_tune == n else make_segments(
-        time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S
+        time_s, dt_s, start, force_n, wheel_mps, still, vo_time_s, vo_x_m, vo_std_m, SEGMENT_S,
+        imu_mps2,
     )  # fmt: skip
     fp = forward(seg, model, levels)
-    traj = rebuild(fp, force_n, dt_s, model, smoothed, n)
-    filtered = rebuild(fp, force_n, dt_s, model, False, n) if smoothed and filtered_too else None
+    traj = rebuild(fp, force_n, dt_s, model, smoothed, n, imu_mps2)
+    filtered = None
+    if smoothed and filtered_too:
+        filtered = rebuild(fp, force_n, dt_s, model, False, n, imu_mps2)
     used = np.flatnonzero(seg.vo_kind > 0)
     noise = {key: getattr(levels, field) for field, key in keys.items()}
+    if imu_mps2 is None:
+        noise.pop("imu_accel_mps2_per_rthz", None)  # no IMU: no level to show
     return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
                  -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip
 
