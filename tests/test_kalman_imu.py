@@ -87,6 +87,24 @@ def test_a_wrong_sign_or_scale_of_the_imu_costs_accuracy(factor):
     assert wrong > 2.0 * right, (right, wrong)
 
 
+@pytest.mark.parametrize("method", [Method.KALMAN, Method.SMOOTHED])
+def test_an_auto_imu_level_needs_poses_to_be_fitted(method):
+    """The 14 s paper run with VO every 5 s has two poses besides the anchor, too few to fit
+    any level (fusion.MIN_FIT_POSES): an auto IMU level is then left out, bit for bit the
+    estimate without the IMU, and reported as off (at its guessed level the IMU raised
+    smoothed's median error on six such alumina runs from 2.3 to 5.8 mm); a level from the
+    robot file is used."""
+    aligned = aligned_from(simulated(scenario="paper", seed=0, vo_rate_hz=0.2, **IMU))
+    auto = estimate(aligned, Robot(), method)
+    plain = estimate(dataclasses.replace(aligned, imu=None), Robot(), method)
+    assert np.array_equal(auto.x_m, plain.x_m)
+    assert auto.noise["imu_accel_mps2_per_rthz"] == np.inf
+    noise = dataclasses.replace(Robot().noise, imu_accel_mps2_per_rthz=0.005)
+    fixed = estimate(aligned, dataclasses.replace(Robot(), noise=noise), method)
+    assert fixed.noise["imu_accel_mps2_per_rthz"] == 0.005
+    assert np.max(np.abs(fixed.x_m - plain.x_m)) > 1e-3
+
+
 def test_imu_on_grid_holds_each_reading_over_the_interval_it_averages():
     t = np.arange(0.0, 0.1, 0.001)
     imu = Imu(np.array([0.02, 0.04, 0.06, 0.09]), np.array([1.0, 2.0, 3.0, np.nan]),

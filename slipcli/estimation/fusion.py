@@ -76,6 +76,11 @@ def _objective(seg: Segments, model: Model, lv: Levels, start: Levels, free: tup
     return neg_log_likelihood(seg, model, lv) + penalty
 
 
+# Fewest VO poses used as measurements (not the anchor) on the tuning stretch for a fit; with
+# fewer the guesses are used, and an IMU whose level is auto is left out (fuse).
+MIN_FIT_POSES = 3
+
+
 def fit_levels(
     seg: Segments, model: Model, start: Levels, free: tuple[str, ...]
 ) -> tuple[Levels, float]:
@@ -89,7 +94,7 @@ def fit_levels(
     """
     best = start
     best_nll = _objective(seg, model, best, start, free)
-    if not free or int(np.sum(seg.vo_kind == 2)) < 3:
+    if not free or int(np.sum(seg.vo_kind == 2)) < MIN_FIT_POSES:
         return best, best_nll
     for step in (10.0, 10**0.5, 10**0.25, 10**0.125):
         for name in free:
@@ -255,6 +260,7 @@ def fuse(
     """
     if imu_mps2 is None or not model.force_model:
         imu_mps2, imu_noise_guess = None, np.inf
+    imu_off = False  # the log's IMU left out: too few poses to fit its auto level
     n = time_s.size
     keys = KALMAN_KEYS if model.force_model else BASELINE_KEYS
     tune_s = TUNE_MIN_S
@@ -276,6 +282,18 @@ def fuse(
         if offset_std > 0.0:
             model = dataclasses.replace(model, frame0_m=model.x0_m + offset,
                                         frame0_std_m=offset_std)  # fmt: skip
+    if (
+        imu_mps2 is not None
+        and settings.imu_accel_mps2_per_rthz == "auto"
+        and int(np.sum(tune_seg.vo_kind == 2)) < MIN_FIT_POSES
+    ):
+        # Too few poses to fit the IMU's level: whether it helps cannot be checked, so it is
+        # left out (on the 14 s paper run with VO every 5 s, two poses besides the anchor,
+        # the IMU at its guessed level raised smoothed's median error from 2.3 to 5.8 mm).
+        imu_mps2, imu_cut, imu_off = None, None, True
+        guess["imu_accel_mps2_per_rthz"] = np.inf
+        tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
+                                 cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
     values, free = {}, []
     for field, default in guess.items():
         key = keys.get(field) if np.isfinite(default) else None  # inf: no IMU
@@ -301,7 +319,9 @@ def fuse(
         filtered = rebuild(fp, force_n, dt_s, model, False, n, imu_mps2)
     used = np.flatnonzero(seg.vo_kind > 0)
     noise = {key: getattr(levels, field) for field, key in keys.items()}
-    if imu_mps2 is None:
+    if imu_off:
+        noise["imu_accel_mps2_per_rthz"] = np.inf  # reported as "off"
+    elif imu_mps2 is None:
         noise.pop("imu_accel_mps2_per_rthz", None)  # no IMU: no level to show
     return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
                  -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip

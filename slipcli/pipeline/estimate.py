@@ -211,7 +211,9 @@ def run_estimate(
             "rates": aligned.rates,
         }
         if est.noise:  # kalman / smoothed: the levels used (the IMU's where the log has one)
-            report["noise_levels"] = {k: float(v) for k, v in est.noise.items()}
+            report["noise_levels"] = {  # inf: the log's IMU left out (fusion.MIN_FIT_POSES)
+                k: float(v) if np.isfinite(v) else "off" for k, v in est.noise.items()
+            }
         along = tracks.along_tracks(est, aligned, baselines, truth)
         turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
         two_d = planar is not None or turning  # --tum-all writes 2-D poses
