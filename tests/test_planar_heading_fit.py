@@ -1,10 +1,7 @@
-"""The heading level fit's coarse filter (estimation.heading.coarse_inputs): on inputs that
-are constant over each segment, and with b and c constant (no random walks), the segment
-filter is the full-rate filter: without a gyro the same yaw at the poses and the same
-likelihood to rounding; with one, a segment's gyro-minus-wheels rows are all taken at its
-start, so each pose also sees the gyro of up to 20 ms after it (the full-rate filter: of one
-step): 7.8e-6 rad, 1.3 % of var(yaw) and 0.013 in -2 log L measured, against 7.7 in
--2 log L for a gyro density off by sqrt(20) (the segment's width left out of its R)."""
+"""The heading level fit's segment filter (estimation.heading_fit): with the gyro bias b and
+the wheels' scale error c constant (no random walks) it is the time base's causal heading
+filter exactly, on rates that vary (and jump) within the 20 ms segments; with the walks on,
+it is the time base's filter up to their once-per-segment steps."""
 
 from __future__ import annotations
 
@@ -12,7 +9,8 @@ import numpy as np
 import pytest
 
 from slipcli.estimation import heading
-from slipcli.estimation.heading import FIT_STEP_S, coarse_inputs, wrap
+from slipcli.estimation.heading import BIAS_PRIOR_STD, SCALE_PRIOR_STD, wrap
+from slipcli.estimation.heading_fit import segment_nll, segments
 
 LEVELS = {
     "wheel_yaw_rate_noise_rad_per_sqrt_s": 2e-3,
@@ -23,48 +21,66 @@ LEVELS = {
 }
 
 
-def _piecewise(n: int, dt: float, index: np.ndarray, rng: np.random.Generator) -> np.ndarray:
-    """A rate constant over every FIT_STEP_S block and every stretch between poses."""
-    seg = round(FIT_STEP_S / dt)
-    start = np.union1d(np.arange(0, n, seg), index)
-    values = 0.4 * np.sin(0.05 * start) + 0.02 * rng.standard_normal(start.size)
-    return np.repeat(values, np.diff(np.append(start, n)))
-
-
-@pytest.mark.parametrize(
-    ("with_gyro", "yaw_tol", "nll_tol"), [(True, 2e-5, 0.03), (False, 1e-12, 1e-9)]
-)
-def test_segment_filter_equals_full_rate_filter_on_piecewise_constant_inputs(
-    with_gyro, yaw_tol, nll_tol
-):
+def _inputs(with_gyro: bool, n: int = 3000, dt: float = 1e-3):
+    """Rates on the time base with per-sample quantization-like jumps, poses off the 20 ms
+    grid (two on one sample)."""
     rng = np.random.default_rng(3)
-    n, dt = 3000, 1e-3
-    index = np.array([0, 7, 20, 333, 334, 1210, 2047, 2999], dtype=np.int64)
-    rate = _piecewise(n, dt, index, rng)
-    turn = _piecewise(n, dt, index, rng)
-    gyro = 1.3 * rate + 0.01 + 0.002 * _piecewise(n, dt, index, rng) if with_gyro else np.zeros(1)
-    vo_yaw = wrap(np.cumsum(1.3 * rate)[index] * dt + 3.0 + 0.003 * rng.standard_normal(8))
-    fit_dt, part, fit_index = coarse_inputs(dt, rate, turn, gyro, with_gyro, index)
-    assert fit_dt.size < n / 15  # 20 ms segments plus the cuts at the poses
-    assert fit_dt.sum() == pytest.approx(n * dt, rel=1e-12)
-    full = heading._run(dt, rate, np.abs(turn), gyro, with_gyro, index, vo_yaw, LEVELS, 0.0,
-                        10.0, False)  # fmt: skip
-    coarse = heading._run(fit_dt, *part, with_gyro, fit_index, vo_yaw, LEVELS, 0.0, 10.0, False)
-    np.testing.assert_allclose(coarse[0][fit_index], full[0][index], rtol=0, atol=yaw_tol)
-    var_rtol = 0.03 if with_gyro else 1e-9  # measured 0.013 with the gyro (at 7 ms)
-    np.testing.assert_allclose(coarse[3][fit_index], full[3][index], rtol=var_rtol, atol=1e-18)
-    assert coarse[4] == pytest.approx(full[4], rel=0, abs=nll_tol)
-    assert abs(full[4]) > 1.0  # the likelihood is not trivially zero
+    t = np.arange(n) * dt
+    rate = 0.4 * np.sin(3 * t) + 0.05 * rng.choice([-1.0, 0.0, 1.0], n)
+    turn = 0.4 * np.sin(3 * t)
+    index = np.array([0, 7, 20, 333, 334, 334, 1210, 2047, 2999], dtype=np.int64)
+    vo_yaw = wrap(np.cumsum(1.3 * rate)[index] * dt + 3.0 + 0.003 * rng.standard_normal(9))
+    gyro = 1.3 * rate + 0.01 + 0.002 * rng.standard_normal(n) if with_gyro else np.zeros(1)
+    return dt, rate, turn, gyro, index, vo_yaw
 
 
-def test_segments_cut_at_every_pose_and_average_the_rates():
-    dt = 1e-3
-    rate = np.arange(50, dtype=float)
-    index = np.array([0, 5, 31], dtype=np.int64)
-    fit_dt, (r, t, _), at = coarse_inputs(dt, rate, -rate, np.zeros(1), False, index)
-    # cuts at 0, 5, 20, 31, 40: widths 5, 15, 11, 9, 10 samples
-    np.testing.assert_allclose(fit_dt, np.array([5, 15, 11, 9, 10]) * dt, rtol=1e-12)
-    np.testing.assert_array_equal(at, [0, 1, 3])
-    np.testing.assert_allclose(r, [2.0, 12.0, 25.0, 35.0, 44.5])
-    np.testing.assert_allclose(t, r)  # |turn|
-    np.testing.assert_allclose(np.sum(r * fit_dt), np.sum(rate) * dt)  # the yaw increments
+def _nll(dt, rate, turn, gyro, with_gyro, index, vo_yaw, levels, walk):
+    start, pose_segment = segments(dt, rate.size, index)
+    return segment_nll(
+        dt,
+        start,
+        rate,
+        turn,
+        gyro,
+        with_gyro,
+        levels["wheel_yaw_rate_noise_rad_per_sqrt_s"],
+        levels["wheel_yaw_rate_error_ratio"],
+        levels["gyro_noise_rad_per_sqrt_s"] ** 2,
+        walk**2,
+        levels["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
+        10.0,
+        BIAS_PRIOR_STD**2,
+        SCALE_PRIOR_STD**2,
+        pose_segment,
+        vo_yaw,
+        levels["vo_yaw_noise_rad"] ** 2,
+    )
+
+
+@pytest.mark.parametrize("with_gyro", [True, False])
+def test_segment_likelihood_is_the_time_base_filters_with_constant_bias_and_scale(with_gyro):
+    dt, rate, turn, gyro, index, vo_yaw = _inputs(with_gyro)
+    full = heading._run(dt, rate, turn, gyro, with_gyro, index, vo_yaw, LEVELS, 0.0, 10.0, False)
+    got = _nll(dt, rate, turn, gyro, with_gyro, index, vo_yaw, LEVELS, 0.0)
+    assert abs(full[4]) > 10.0
+    assert got == pytest.approx(full[4], rel=1e-9, abs=1e-9)
+    # a gyro density off by 2x: 0.24 (measured), far beyond the tolerance
+    off = dict(LEVELS, gyro_noise_rad_per_sqrt_s=2e-3)
+    if with_gyro:
+        assert abs(_nll(dt, rate, turn, gyro, with_gyro, index, vo_yaw, off, 0.0) - got) > 0.1
+
+
+@pytest.mark.parametrize(("with_gyro", "tol"), [(True, 2e-3), (False, 1e-5)])
+def test_segment_likelihood_with_random_walks_is_close_to_the_time_base_filters(with_gyro, tol):
+    """Measured: 5.1e-4 with the gyro, 1.9e-6 without, in -2 log L of about 80."""
+    dt, rate, turn, gyro, index, vo_yaw = _inputs(with_gyro)
+    levels = dict(LEVELS, wheel_yaw_scale_walk_per_sqrt_s=1e-2)
+    full = heading._run(dt, rate, turn, gyro, with_gyro, index, vo_yaw, levels, 1e-3, 10.0, False)
+    got = _nll(dt, rate, turn, gyro, with_gyro, index, vo_yaw, levels, 1e-3)
+    assert got == pytest.approx(full[4], rel=0, abs=tol)
+
+
+def test_segments_are_cut_every_20_ms_and_at_every_pose():
+    start, at = segments(1e-3, 50, np.array([0, 5, 31, 31], dtype=np.int64))
+    np.testing.assert_array_equal(start, [0, 5, 20, 31, 40])
+    np.testing.assert_array_equal(at, [0, 1, 3, 3])

@@ -36,13 +36,12 @@ the causal filter, with a log-normal prior around GUESSES (PRIOR_DECADES; the VO
 prior VO_PRIOR_DECADES around the scatter the log shows, vo_yaw_noise_guess: the likelihood
 is nearly flat in it; on a 13-pose run it alone gave 0.3 mrad for a true 2 mrad, and the
 scatter of so few poses 0.5 mrad, so such runs stay off): a coordinate search over
-log-levels on the log's start up to its FIT_POSES-th VO pose, with the filter on segments of
-FIT_STEP_S cut at every pose (coarse_inputs: the rates averaged per segment; 18x cheaper than
-the time base's steps at 1 kHz, the same likelihood up to the gyro within a segment after a
-pose). The output filter and smoother run on the time base. One set of levels suits no
-set of robots: a differential drive on concrete had its wheels' yaw 0.016 deg off over a
-run, an uncalibrated skid-steer (chi = 1 for a true 1.6) 100 deg. Without VO (or with fewer
-than MIN_FIT_POSES poses) the guesses are used.
+log-levels on the log's start up to its FIT_POSES-th VO pose, the filter stepping over 20 ms
+segments there (estimation.heading_fit; the time base's filter exactly while b and c are
+constant within a segment). The output filter and smoother run on the time base. One set of
+levels suits no set of robots: a differential drive on concrete had its wheels' yaw 0.016 deg
+off over a run, an uncalibrated skid-steer (chi = 1 for a true 1.6) 100 deg. Without VO (or
+with fewer than MIN_FIT_POSES poses) the guesses are used.
 
 `smooth=False` is the causal filter (A, B, kalman); `smooth=True` adds the Rauch-Tung-Striebel
 backward pass over the whole log (smoothed).
@@ -56,6 +55,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
+from slipcli.estimation.heading_fit import segment_nll, segments
 from slipcli.robot import HeadingSettings
 
 # Starting guesses and prior centres of the auto levels, and the prior's spread in decades.
@@ -67,13 +67,13 @@ GUESSES = {
     "wheel_yaw_scale_walk_per_sqrt_s": 1.0e-3,
 }
 SCALE_PRIOR_STD = 0.3  # the wheels' yaw-rate scale error c before any turn is seen
+BIAS_PRIOR_STD = 0.02  # the gyro's bias b [rad/s] before the first step
 PRIOR_DECADES = 2.0
 VO_PRIOR_DECADES = 0.3  # around the VO yaw noise seen in the log (vo_yaw_noise_guess)
 STRAIGHT_RAD = 0.05  # an interval between VO poses that turned less: VO noise shows alone
 FIT_POSES = 300  # auto levels are fitted on the log's start up to this VO pose
 MIN_FIT_POSES = 4  # fewer VO poses: the guesses
 STEPS_DECADES = (1.0, 0.5, 0.25, 0.125)
-FIT_STEP_S = 0.02  # the level fit's filter steps (kalman's segments); the output's are dt_s
 
 
 @dataclass(frozen=True)
@@ -190,11 +190,9 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
     smooth,
 ):
     """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
-    Without a gyro b is inert (variance 1, never measured). dt: the step k -> k+1 [s], one
-    for all (the time base) or one per step (the level fit's segments). Returns yaw, b, c,
-    var(yaw) and -2 log likelihood of the VO yaw innovations after the first pose."""
+    Without a gyro b is inert (variance 1, never measured). Returns yaw, b, c, var(yaw) and
+    -2 log likelihood of the VO yaw innovations after the first pose."""
     n = rate.shape[0]
-    every = dt.shape[0] > 1
     out = np.empty((n, 3))
     var = np.empty(n)
     m = n if smooth else 1
@@ -211,27 +209,14 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
     nll = 0.0
     j = 0
     for k in range(n):
-        step = dt[k] if every else dt[0]
         if k > 0:
-            u = _transition(
-                k - 1,
-                dt[k - 1] if every else step,
-                rate,
-                gyro,
-                has_gyro,
-                s_wheel,
-                q_gyro,
-                qb,
-                q_scale,
-                f,
-                q,
-            )
+            u = _transition(k - 1, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
             x[0] += u + f[0, 1] * x[1] + f[0, 2] * x[2]
             _predict(p, f, q)
         if has_gyro:  # g - Omega_w = b + c Omega_w + e_g - e_w
             h[0], h[1], h[2] = 0.0, 1.0, rate[k]
             inn = gyro[k] - rate[k] - x[1] - rate[k] * x[2]
-            _update(x, p, h, inn, (q_gyro + s_wheel[k]) / step, ph)
+            _update(x, p, h, inn, (q_gyro + s_wheel[k]) / dt, ph)
         h[0], h[1], h[2] = 1.0, 0.0, 0.0
         while j < vo_index.shape[0] and vo_index[j] == k:
             r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
@@ -256,8 +241,7 @@ def _heading_filter(  # noqa: PLR0913, PLR0915
     d = np.empty((3, 3))
     dx = np.empty(3)
     for k in range(n - 2, -1, -1):
-        u = _transition(k, dt[k] if every else dt[0], rate, gyro, has_gyro, s_wheel, q_gyro, qb,
-                        q_scale, f, q)  # fmt: skip
+        u = _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
         c = cov[k]
         pf[0, 0], pf[0, 1], pf[0, 2] = c[0], c[1], c[2]
         pf[1, 0], pf[1, 1], pf[1, 2] = c[1], c[3], c[4]
@@ -325,7 +309,7 @@ def _wheel_density(levels: dict[str, float], turn: np.ndarray) -> np.ndarray:
 
 def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_yaw, smooth):
     return _heading_filter(
-        np.atleast_1d(np.asarray(dt, dtype=float)),
+        dt,
         rate,
         gyro,
         has_gyro,
@@ -336,7 +320,7 @@ def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_ya
         p0_yaw,
         levels.get("gyro_noise_rad_per_sqrt_s", 1.0) ** 2,
         bias_walk**2,
-        0.02**2,
+        BIAS_PRIOR_STD**2,
         levels["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
         SCALE_PRIOR_STD**2,
         smooth,
@@ -362,33 +346,6 @@ def vo_yaw_noise_guess(
     return float(np.clip(1.4826 * mad / np.sqrt(2.0), 1e-5, 0.5))
 
 
-def coarse_inputs(
-    dt_s: float,
-    rate: np.ndarray,
-    turn: np.ndarray,
-    gyro: np.ndarray,
-    has_gyro: bool,
-    index: np.ndarray,
-) -> tuple[np.ndarray, tuple[np.ndarray, np.ndarray, np.ndarray], np.ndarray]:
-    """The level fit's inputs on segments of FIT_STEP_S, cut also at every VO pose so that each
-    pose falls on a segment's start (kalman's segments): the wheels' and the gyro's rates and
-    |turn| averaged over each segment, so that the yaw increments are summed (the noise
-    densities are per sqrt(s), so they carry over). Returns the segments' steps [s], (rate,
-    |turn|, gyro) per segment, and each pose's segment; the arguments as fit_levels'.
-    """
-    seg = max(1, round(FIT_STEP_S / dt_s))
-    if seg == 1:
-        return np.array([dt_s]), (rate, turn, gyro), index
-    start = np.union1d(np.arange(0, rate.size, seg), index)
-    width = np.diff(np.append(start, rate.size))
-
-    def mean(a: np.ndarray) -> np.ndarray:
-        return np.ascontiguousarray(np.add.reduceat(a, start) / width)
-
-    means = (mean(rate), mean(np.abs(turn)), mean(gyro) if has_gyro else gyro)
-    return width * dt_s, means, np.searchsorted(start, index).astype(np.int64)
-
-
 def fit_levels(
     dt_s: float,
     rate: np.ndarray,
@@ -409,9 +366,8 @@ def fit_levels(
         return levels
     m = min(index.size, FIT_POSES)
     n = int(index[m - 1]) + 1
-    fit_dt, part, fit_index = coarse_inputs(
-        dt_s, rate[:n], turn[:n], gyro[:n] if has_gyro else gyro, has_gyro, index[:m]
-    )
+    start, pose_segment = segments(dt_s, n, index[:m])
+    part = (rate[:n], np.ascontiguousarray(turn[:n]), gyro[:n] if has_gyro else gyro)
     walk = settings.gyro_bias_walk_rad_s_per_sqrt_s
     guesses = dict(GUESSES, vo_yaw_noise_rad=vo_yaw_noise_guess(dt_s, rate, index[:m], vo_yaw[:m]))
     levels.update((name, guesses[name]) for name in free)
@@ -422,7 +378,23 @@ def fit_levels(
 
     def objective(x: np.ndarray) -> float:
         trial = {**levels, **dict(zip(free, 10.0**x, strict=True))}
-        nll = _run(fit_dt, *part, has_gyro, fit_index, vo_yaw[:m], trial, walk, 10.0, False)[4]
+        nll = segment_nll(
+            dt_s,
+            start,
+            *part,
+            has_gyro,
+            trial["wheel_yaw_rate_noise_rad_per_sqrt_s"],
+            trial["wheel_yaw_rate_error_ratio"],
+            trial.get("gyro_noise_rad_per_sqrt_s", 1.0) ** 2,
+            walk**2,
+            trial["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
+            10.0,
+            BIAS_PRIOR_STD**2,
+            SCALE_PRIOR_STD**2,
+            pose_segment,
+            np.ascontiguousarray(vo_yaw[:m]),
+            trial["vo_yaw_noise_rad"] ** 2,
+        )
         return nll + float(np.sum(((x - centre) / spread) ** 2))
 
     x = centre.copy()
