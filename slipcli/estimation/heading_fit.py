@@ -32,8 +32,11 @@ FIT_STEP_S = 0.02  # the level fit's filter steps (kalman's segments); the outpu
 
 
 def segments(dt_s: float, n: int, index: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """The segments' first samples over n samples of step dt_s (every FIT_STEP_S and at every
-    pose in `index`, sorted) and each pose's segment."""
+    """The segments' first samples (every FIT_STEP_S and at every pose) and each pose's
+    segment.
+
+    dt_s: the time base's step; n: its samples [-]; index: the poses' samples [index], sorted.
+    """
     seg = max(1, round(FIT_STEP_S / dt_s))
     start = np.union1d(np.arange(0, n, seg), index).astype(np.int64)
     return start, np.searchsorted(start, index).astype(np.int64)
