@@ -9,6 +9,7 @@ import pytest
 from slipcli.estimation.fusion import (
     FRAME_POSES,
     SLIP_PRIOR_FLOOR,
+    SLIP_SIGNIFICANCE,
     SLIP_START_SHARE,
     frame_prior,
     slip_prior,
@@ -94,3 +95,27 @@ def test_slip_prior_keeps_a_slip_vo_shows():
     lam, std = slip_prior(_driving(0.1, 0.002, 4), 0.002)
     assert lam == pytest.approx(0.1, abs=0.001)
     assert std == pytest.approx(SLIP_START_SHARE * lam + SLIP_PRIOR_FLOOR + 5.6e-4, abs=2e-5)
+
+
+def _noiseless(slip_in_se: float, vo_std_m: float) -> tuple[Segments, float]:
+    """_driving without noise draws, slip set to slip_in_se standard errors of the fit's slope
+    (residual scatter 0, so se = vo_std_m / spread, spread = 0.15 m sqrt(770)); (seg, se)."""
+    se = vo_std_m / (0.15 * np.sqrt(770.0))
+    return _driving(slip_in_se * se, 0.0, 0), se
+
+
+def test_slip_prior_counts_a_slip_only_beyond_its_significance():
+    """A fitted slip of 2 se (what a VO noise draw gives: 0.0041 +- 0.004 for a true 0.0016 on
+    a held-out concrete run) is no slip (with 1 se counted it kept 3/4 of it); one of 4 se
+    keeps w = (16 - 9) / (16 - 9 + 1) of it, std share + sqrt(w) se + floor."""
+    assert SLIP_SIGNIFICANCE == 3.0
+    seg, se = _noiseless(2.0, 0.01)
+    lam, std = slip_prior(seg, 0.01)
+    assert lam == pytest.approx(0.0, abs=1e-12)
+    assert std == pytest.approx(SLIP_PRIOR_FLOOR, abs=1e-12)
+    seg, se = _noiseless(4.0, 0.01)
+    lam, std = slip_prior(seg, 0.01)
+    w = 7.0 / 8.0
+    assert lam == pytest.approx(w * 4.0 * se, rel=1e-9)
+    assert std == pytest.approx(SLIP_START_SHARE * lam + np.sqrt(w) * se + SLIP_PRIOR_FLOOR,
+                                rel=1e-9)  # fmt: skip

@@ -43,6 +43,8 @@ NO_SLIP_PRIOR_STD = 0.01  # the slip ratio's prior std where VO cannot tell it: 
 SLIP_START_SHARE = 0.2  # the share of the log's slip ratio by which the start's may differ
 SLIP_PRIOR_FLOOR = 0.001  # the slip ratio prior's least std (1 mm a metre; 0.002 let 20 mm VO
 # noise pull kalman 3 mm off the wheels on concrete, own-paper-con-2Hz-20mm 3.2 -> 2.1 mm)
+SLIP_SIGNIFICANCE = 3.0  # a fitted slip counts only by what exceeds this many standard errors
+# (a 2-se VO noise draw passed as slip with 1: 0.0041 +- 0.004 for a true 0.0016, seed 952)
 SLIP_TIME_S = 10.0  # the time over which the slip ratio is taken to change by its size
 
 
@@ -119,12 +121,13 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     the VO poses, x_vo = a + (1 - lambda) x_wheels by least squares, with the slope's
     standard error se (the residual scatter, at least vo_std_m, over the distance's
     spread). Shrunk towards no slip by what VO can show (empirical Bayes: a slip of spread
-    tau^2 = max(lambda^2 - se^2, 0) seen through noise se, weight w = tau^2 / (tau^2 +
-    se^2)): mean w lambda, std SLIP_START_SHARE |w lambda| (the start's slip may differ
-    from the log's) + sqrt(w) se + SLIP_PRIOR_FLOOR. So where VO cannot show slip above
-    its noise the wheels are trusted (on concrete with 20 mm VO a fitted 0.005 +- 0.009
-    had taken 8 mm from VO noise against a true 0.0015). seg: the segments
-    (kalman.make_segments).
+    tau^2 = max(lambda^2 - (SLIP_SIGNIFICANCE se)^2, 0) seen through noise se, weight
+    w = tau^2 / (tau^2 + se^2); one fitted number cannot tell its own spread, so only what
+    exceeds SLIP_SIGNIFICANCE se counts as slip): mean w lambda, std SLIP_START_SHARE
+    |w lambda| (the start's slip may differ from the log's) + sqrt(w) se + SLIP_PRIOR_FLOOR.
+    So where VO cannot show slip above its noise the wheels are trusted (on concrete with
+    20 mm VO a fitted 0.005 +- 0.009 had taken 8 mm from VO noise against a true 0.0015).
+    seg: the segments (kalman.make_segments).
     """
     at = seg.vo_kind > 0
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))[at]
@@ -137,7 +140,7 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     resid = vo_z - vo_z.mean() - gain * (wheel_x - wheel_x.mean())
     scatter = max(float(np.sqrt(np.sum(resid**2) / (wheel_x.size - 2))), vo_std_m)
     se = scatter / spread
-    tau2 = max(lam * lam - se * se, 0.0)
+    tau2 = max(lam * lam - (SLIP_SIGNIFICANCE * se) ** 2, 0.0)
     w = tau2 / (tau2 + se * se)
     return w * lam, SLIP_START_SHARE * abs(w * lam) + np.sqrt(w) * se + SLIP_PRIOR_FLOOR
 
