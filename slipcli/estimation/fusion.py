@@ -293,10 +293,9 @@ def fuse(
         # Too few poses to fit the IMU's level: whether it helps cannot be checked, so it is
         # left out (on the 14 s paper run with VO every 5 s, two poses besides the anchor,
         # the IMU at its guessed level raised smoothed's median error from 2.3 to 5.8 mm).
-        imu_mps2, imu_cut, imu_off = None, None, True
+        imu_mps2, imu_off = None, True
         guess["imu_accel_mps2_per_rthz"] = np.inf
-        tune_seg = make_segments(cut(time_s), dt_s, start, cut(force_n), cut(wheel_mps),
-                                 cut(still), vo_time_s, vo_x_m, vo_std_m, SEGMENT_S)  # fmt: skip
+        tune_seg = tune_seg._replace(imu_mean=None, imu_sum=None, imu_sum_w=None)  # no IMU
     values, free = {}, []
     for field, default in guess.items():
         key = keys.get(field) if np.isfinite(default) else None  # inf: no IMU
