@@ -414,3 +414,18 @@ def test_epoch_stamps_keep_precision(tmp_path, cols, csv_estimate):
     assert result.exit_code == 0, result.output
     tum = np.loadtxt(tmp_path / "o.tum")
     np.testing.assert_allclose(tum[:, 0] - epoch * 1e-9, cols["t"], atol=1e-6)
+
+
+@pytest.mark.parametrize("what", ["truth", "imu"])
+def test_a_chosen_truth_or_imu_topic_that_is_absent_is_refused(tmp_path, cols, what):
+    """The default truth and IMU topics are optional; one the robot file names must exist:
+    the error names the key and lists the log's topics."""
+    path = write_ros2_mcap(tmp_path / "run.mcap", cols)
+    robot_file = tmp_path / "robot.yaml"
+    robot_file.write_text(f"mcap:\n  {what}_topic: /nowhere\n")
+    with pytest.raises(
+        LogFormatError,
+        match=rf"run\.mcap: topic '/nowhere' not found \(robot file: mcap\.{what}_topic\);"
+        r" topics are: .*/joint_states",
+    ):
+        open_log(path, load_robot(robot_file))

@@ -17,7 +17,7 @@ from slipcli.logs.convert import imu_track, log_from_arrays, row_wheel_speed_mps
 from slipcli.logs.mcap_decode import Series, decode_float_arrays, decode_joint_states, decode_poses
 from slipcli.logs.mcap_imu import check_imu_channel, decode_imu
 from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions, scan
-from slipcli.logs.mcap_types import Messages, Scan
+from slipcli.logs.mcap_types import Channel, Messages, Scan
 from slipcli.robot import McapMapping, Robot
 
 
@@ -217,18 +217,28 @@ def _vo(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int) -
     return VoTrack(t[ok], v["x"][ok], np.nan_to_num(v["y"][ok]), np.nan_to_num(v["yaw"][ok]))
 
 
+def _optional_channel(
+    sc: Scan, topic: str, default_topic: str, what: str, source: str
+) -> Channel | None:
+    """The channel of `topic` (the robot file's mcap.<what>_topic) in the log `source`; None
+    when it is absent and is the default topic (an optional input), a LogFormatError naming
+    the key and the log's topics when a topic the robot file chose is absent."""
+    channel = sc.by_topic(topic)
+    if channel is None and topic != default_topic:
+        raise LogFormatError(
+            f"{source}: topic '{topic}' not found (robot file: mcap.{what}_topic);"
+            f" topics are: {sc.topic_list()}"
+        )
+    return channel
+
+
 def _truth(sc: Scan, robot: Robot, source: str, warnings: list[str], origin: int) -> Truth | None:
     mm = robot.mcap
     if not mm.truth_topic:
         return None
-    channel = sc.by_topic(mm.truth_topic)
-    if channel is None and mm.truth_topic == McapMapping().truth_topic:
-        return None  # the default truth topic is optional
+    channel = _optional_channel(sc, mm.truth_topic, McapMapping().truth_topic, "truth", source)
     if channel is None:
-        raise LogFormatError(
-            f"{source}: topic '{mm.truth_topic}' not found (robot file: mcap.truth_topic);"
-            f" topics are: {sc.topic_list()}"
-        )
+        return None
     msgs = sc.messages.get(channel.id, Messages())
     if channel.schema_name.endswith("JointState"):
         if not mm.truth_joint or mm.truth_wheel_radius_m <= 0:
@@ -268,14 +278,9 @@ def _imu(sc: Scan, robot: Robot, log: Log, warnings: list[str], origin: int) -> 
     mm = robot.mcap
     if not mm.imu_topic:
         return None
-    channel = sc.by_topic(mm.imu_topic)
-    if channel is None and mm.imu_topic == McapMapping().imu_topic:
-        return None  # the default IMU topic is optional
+    channel = _optional_channel(sc, mm.imu_topic, McapMapping().imu_topic, "imu", log.source)
     if channel is None:
-        raise LogFormatError(
-            f"{log.source}: topic '{mm.imu_topic}' not found (robot file: mcap.imu_topic);"
-            f" topics are: {sc.topic_list()}"
-        )
+        return None
     try:
         check_imu_channel(channel, "mcap.imu_topic")
     except LogFormatError as exc:
