@@ -14,7 +14,6 @@ from slipcli.data import Aligned, VoTrack
 from slipcli.errors import ConfigError
 from slipcli.estimation import kalman
 from slipcli.estimation.baselines import CAUSAL, vo_baselines
-from slipcli.estimation.fusion import slip_slope
 from slipcli.estimation.kalman import Levels, Model, Segments, forward
 from slipcli.estimation.rts import smooth
 from slipcli.estimation.run import Method, estimate
@@ -114,17 +113,16 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
         if rest:
             x, p, _, _ = update(x, p, [0, 1, 0, 0, 0], 0.0, lv.zupt_std_mps**2)
         else:
-            w = seg.wheel_end[j]  # V_w = V + (lambda + beta (s u - F_dr_hat)) V_w
-            zw = w - model.slip_per_n * (sgn * seg.mean_u[j] - x[2]) * w
-            d = zw - x[1] - w * x[3]
+            w = seg.wheel_end[j]  # V_w = V + lambda V_w
+            d = w - x[1] - w * x[3]
             r = lv.wheel_speed_std_mps**2 + lv.slip_gain**2 * d * d
-            x, p, _, _ = update(x, p, [0, 1, 0, w, 0], zw, r)
+            x, p, _, _ = update(x, p, [0, 1, 0, w, 0], w, r)
         kind = seg.vo_kind[j + 1]
         if kind:
-            ahead = model.lag_s - seg.vo_back_s[j + 1]  # x(t_vo) = x_l + (lag - back) V_l
+            back = seg.vo_back_s[j + 1]
             if kind == 1 and not framed:
-                x[4] = x[0] + ahead * x[1] - seg.vo_z[j + 1]
-            x, p, y, s = update(x, p, [1, ahead, 0, 0, -1], seg.vo_z[j + 1], lv.vo_std_m**2)
+                x[4] = x[0] - back * x[1] - seg.vo_z[j + 1]
+            x, p, y, s = update(x, p, [1, -back, 0, 0, -1], seg.vo_z[j + 1], lv.vo_std_m**2)
             nll += (np.log(s) + y * y / s) if kind == 2 or framed else 0.0
         x[2] = max(x[2], 0.0)
         ms.append(x)
@@ -133,14 +131,11 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
     return np.array(ms), np.array(ps), np.array(rests), nll
 
 
-@pytest.mark.parametrize("lagged", [False, True])
 @pytest.mark.parametrize("framed", [False, True])
 @pytest.mark.parametrize("rest_from", [None, 40])
-def test_filter_matches_textbook_kalman_filter(rest_from, framed, lagged):
+def test_filter_matches_textbook_kalman_filter(rest_from, framed):
     seg = _segments(rest_from=rest_from)
     model = dataclasses.replace(MODEL, frame0_m=0.01, frame0_std_m=0.003) if framed else MODEL
-    if lagged:  # the observer's clock and the slip curve's slope (kalman.py)
-        model = dataclasses.replace(model, lag_s=0.0105, slip_per_n=0.004)
     fp = forward(seg, model, LEVELS)
     m, p, rest, nll = _textbook(seg, model, LEVELS)
     # Means to 2e-9 of their standard deviation (measured: 1.3e-9, V held at rest by the
@@ -156,23 +151,20 @@ def test_filter_matches_textbook_kalman_filter(rest_from, framed, lagged):
     assert fp.nll == pytest.approx(nll, rel=1e-9)
 
 
-@pytest.mark.parametrize("lag_s", [0.0, 0.0105])
-def test_smoother_equals_batch_least_squares(lag_s):
+def test_smoother_equals_batch_least_squares():
     """On a linear-Gaussian problem (constant direction, no slip gain, F_dr never at 0) the
-    RTS smoother is the posterior mean and covariance of all states given all data; also
-    on the observer's clock (VO compared with x + lag V)."""
+    RTS smoother is the posterior mean and covariance of all states given all data."""
     lv = dataclasses.replace(LEVELS, slip_gain=0.0)
     seg = _segments(n_seg=60, seed=3, first_vo=0)
-    model = dataclasses.replace(MODEL, lag_s=lag_s)
-    fp = forward(seg, model, lv)
+    fp = forward(seg, MODEL, lv)
     assert (fp.sgn == 1).all() and (fp.m_f[:, 2] > 0).all()
-    m_s, p_s = smooth(fp, model)
+    m_s, p_s = smooth(fp, MODEL)
     # The joint Gaussian of all states and measurements, conditioned (no information form:
     # o has no process noise, so Q is singular).
     nb, nx = seg.bounds.size, 5
     mu = np.zeros((nb, nx))
     cov = np.zeros((nb * nx, nb * nx))
-    o0 = MODEL.x0_m + (lag_s - seg.vo_back_s[0]) * MODEL.v0_mps - seg.vo_z[0]  # first pose
+    o0 = MODEL.x0_m - seg.vo_back_s[0] * MODEL.v0_mps - seg.vo_z[0]  # o's prior: first pose
     mu[0] = [MODEL.x0_m, MODEL.v0_mps, MODEL.fdr0_n, MODEL.slip0, o0]
     cov[:nx, :nx] = np.diag([1e-12, MODEL.v0_std_mps**2, MODEL.fdr0_std_n**2,
                              MODEL.slip0_std**2, kalman.VO_FRAME_STD_M**2])  # fmt: skip
@@ -191,7 +183,7 @@ def test_smoother_equals_batch_least_squares(lag_s):
             rows.append(h), ys.append(seg.wheel_end[j - 1]), rs.append(lv.wheel_speed_std_mps**2)
         if seg.vo_kind[j]:
             h = np.zeros(nb * nx)
-            h[j * nx], h[j * nx + 1], h[j * nx + 4] = 1.0, lag_s - seg.vo_back_s[j], -1.0
+            h[j * nx], h[j * nx + 1], h[j * nx + 4] = 1.0, -seg.vo_back_s[j], -1.0
             rows.append(h), ys.append(seg.vo_z[j]), rs.append(lv.vo_std_m**2)
     hm = np.array(rows)
     gain = cov @ hm.T @ np.linalg.inv(hm @ cov @ hm.T + np.diag(rs))
@@ -239,40 +231,6 @@ def test_force_model_pays_where_vo_is_sparse():
     r = _compare(scenario="paper", seed=102, vo_rate_hz=0.2, vo_noise_m=0.004, fdr_n=16.0)
     assert r["kalman"] < 0.65 * min(r[name] for name in CAUSAL)
     assert r["smoothed"] < 0.1 * r["wheel_rts"]
-
-
-def test_the_position_is_on_the_body_clock_not_the_observers():
-    """Firm ground (slip ~0.2 %), VO 2 mm at 5 Hz: the filter's x is LPF[x], tau + dt/2 =
-    10.5 ms behind the body (kalman.py), so VO and the output take x + lag V. Measured
-    (position RMSE): kalman 0.52 mm, smoothed 0.37 mm; with the model's lag 0 (VO compared
-    with the lagged x, as before): 1.17 and 0.89 mm."""
-    cols = simulated(scenario="paper", seed=41, terrain="concrete", fdr_n=14.0,
-                     vo_rate_hz=5.0, vo_noise_m=0.002)  # fmt: skip
-    robot = robot_with_fdr(0.8 * 14.0)
-    aligned = aligned_from(cols, robot)
-    assert _rmse(estimate(aligned, robot, Method.KALMAN).x_m, aligned) < 0.75e-3
-    assert _rmse(estimate(aligned, robot, Method.SMOOTHED).x_m, aligned) < 0.55e-3
-
-
-def test_the_slip_follows_the_traction_force_on_slipping_ground():
-    """Alumina, stop and go, VO every 5 s: at each start the wheels slip more than in
-    cruise, which the slip ratio's slow walk cannot follow; the slip curve's slope beta =
-    slip0 / F_dr_hat (fusion.slip_slope) makes the wheels' ratio lambda + beta (s u - F_dr).
-    Measured: kalman 4.6 mm, smoothed 1.5 mm; with beta = 0: 8.6 and 4.5 mm."""
-    cols = simulated(scenario="stop_and_go", seed=61, vo_rate_hz=0.2, vo_noise_m=0.005,
-                     fdr_n=16.0)  # fmt: skip
-    robot = robot_with_fdr(0.8 * 16.0)
-    aligned = aligned_from(cols, robot)
-    assert _rmse(estimate(aligned, robot, Method.KALMAN).x_m, aligned) < 6.5e-3
-    assert _rmse(estimate(aligned, robot, Method.SMOOTHED).x_m, aligned) < 2.5e-3
-
-
-def test_slip_slope_is_the_slip_curves_secant_at_the_resistance():
-    model = dataclasses.replace(MODEL, fdr0_n=12.0)
-    assert slip_slope(0.09, model) == pytest.approx(0.09 / 12.0, rel=1e-12)
-    assert slip_slope(-0.02, model) == 0.0  # no slip seen: the wheels' ratio is lambda alone
-    light = dataclasses.replace(MODEL, fdr0_n=0.0)  # F_dr_hat 0: 1 % of the weight instead
-    assert slip_slope(0.05, light) == pytest.approx(0.05 / (0.01 * MASS * 9.81), rel=1e-12)
 
 
 def test_zero_velocity_update_holds_the_robot_at_rest():

@@ -35,13 +35,9 @@ def _with_and_without(method, robot=None, **run):
     return _rmse_mm(no_imu, aligned), _rmse_mm(with_imu, aligned), with_imu
 
 
-@pytest.mark.parametrize(("method", "bound"), [(Method.KALMAN, 0.8), (Method.SMOOTHED, 0.9)])
+@pytest.mark.parametrize(("method", "bound"), [(Method.KALMAN, 0.7), (Method.SMOOTHED, 0.8)])
 def test_the_imu_helps_with_dense_vo(method, bound):
-    """VO at 2 Hz on alumina (slip): measured kalman 1.84 -> 1.31 mm, smoothed 1.40 -> 1.16
-    mm. (Before the observer's clock and the slip slope (kalman.py), which the IMU runs do
-    not use yet, the runs without the IMU had 2.40 and 1.54 mm, bounds 0.7 and 0.8; the
-    runs with the IMU are unchanged to the bit. The un-lagged IMU had carried part of what
-    the lag correction now gives.)"""
+    """VO at 2 Hz on alumina (slip): measured kalman 2.4 -> 1.4 mm, smoothed 1.6 -> 1.1 mm."""
     without, with_imu, est = _with_and_without(
         method, scenario="stop_and_go", seed=508, vo_rate_hz=2.0
     )

@@ -145,16 +145,6 @@ def slip_prior(seg: Segments, vo_std_m: float) -> tuple[float, float]:
     return w * lam, SLIP_START_SHARE * abs(w * lam) + np.sqrt(w) * se + SLIP_PRIOR_FLOOR
 
 
-def slip_slope(slip0: float, model: Model) -> float:
-    """beta [1/N], the slip ratio's rise per newton of net force (kalman.py): the slip
-    curve's slope through its origin, slip0 / F_dr_hat, since in cruise the traction is the
-    resistance F_dr (eq. (2)) and the slip ratio there the log's, slip0 (slip_prior); on
-    the curve's linear part (mu = mu(lambda), eq. (5)) slip grows in proportion to traction.
-    0 where no slip is seen (slip0 <= 0). F_dr_hat at least 1 % of the weight."""
-    force = max(model.fdr0_n, 0.01 * model.mass_kg * 9.81)
-    return max(slip0, 0.0) / force
-
-
 FRAME_POSES = 5  # VO's frame offset is taken from the median over this many first poses
 
 
@@ -290,8 +280,7 @@ def fuse(
         guess["imu_accel_mps2_per_rthz"] = float(imu_noise_guess)
     if model.force_model:
         slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
-        model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std,
-                                    slip_per_n=slip_slope(slip0, model))  # fmt: skip
+        model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
         offset, offset_std = frame_prior(tune_seg, slip0, slip0_std, guess["vo_std_m"])
         if offset_std > 0.0:
             model = dataclasses.replace(model, frame0_m=model.x0_m + offset,
@@ -307,11 +296,6 @@ def fuse(
         imu_mps2, imu_off = None, True
         guess["imu_accel_mps2_per_rthz"] = np.inf
         tune_seg = tune_seg._replace(imu_mean=None, imu_sum=None, imu_sum_w=None)  # no IMU
-    if imu_mps2 is not None:
-        # With an IMU the model stays as it was before the observer's clock (kalman.py): the
-        # IMU reads the body's acceleration un-lagged, and on the observer's clock (its
-        # readings low-passed like the force) the IMU runs lost (README "IMU"); not solved.
-        model = dataclasses.replace(model, lag_s=0.0, slip_per_n=0.0)
     values, free = {}, []
     for field, default in guess.items():
         key = keys.get(field) if np.isfinite(default) else None  # inf: no IMU
@@ -331,10 +315,10 @@ def fuse(
         imu_mps2,
     )  # fmt: skip
     fp = forward(seg, model, levels)
-    traj = _unlag(rebuild(fp, force_n, dt_s, model, smoothed, n, imu_mps2), model.lag_s)
+    traj = rebuild(fp, force_n, dt_s, model, smoothed, n, imu_mps2)
     filtered = None
     if smoothed and filtered_too:
-        filtered = _unlag(rebuild(fp, force_n, dt_s, model, False, n, imu_mps2), model.lag_s)
+        filtered = rebuild(fp, force_n, dt_s, model, False, n, imu_mps2)
     used = np.flatnonzero(seg.vo_kind > 0)
     noise = {key: getattr(levels, field) for field, key in keys.items()}
     if imu_off:
@@ -343,14 +327,6 @@ def fuse(
         noise.pop("imu_accel_mps2_per_rthz", None)  # no IMU: no level to show
     return Fused(traj, noise, time_s[seg.bounds[used]] - seg.vo_back_s[used],
                  -fp.nu[used], fp.m_f[used, 2], filtered)  # fmt: skip
-
-
-def _unlag(traj: Trajectory, lag_s: float) -> Trajectory:
-    """traj with x on the body's clock: x = x_l + lag V_l (kalman.py, the observer's
-    clock; lag_s [s] = Model.lag_s). V and the standard deviations are left as they are."""
-    if lag_s == 0.0:
-        return traj
-    return dataclasses.replace(traj, x_m=traj.x_m + lag_s * traj.v_mps)
 
 
 def _guesses(

@@ -30,31 +30,13 @@ predicted: 86 MB for an hour at 20 ms, plus 43 MB smoothed), then the fine traje
 rebuilt from the segment states plus the integrated input between them; for the smoother
 the small mismatch at a segment's end (process noise) is spread linearly over the segment.
 
-The observer's clock. Every input passes the observer's low-pass 1/(tau s + 1) (eq. (1),
-dfo.py): u = LPF[sum F_x] and V_w = LPF[omega] (r/G), the speed from a backward difference of
-the angle, half a sample older. The low-pass is linear, so it commutes with eq. (2):
-M d/dt LPF[V] = LPF[sum F_x] - s F_dr. The model's x and V are therefore the body's
-x_l = LPF[x] and V_l = LPF[V], delayed by lag = tau + dt/2 (Model.lag_s; 10.5 ms for the
-paper's robot; measured: the integral of V_w trails the encoders' distance by 10.50 ms x
-V_w). VO sees the body itself, and x = x_l + tau dx_l/dt, so a pose is compared with
-x_l + lag V_l (below), and the reported position is x_l + lag V_l (fusion); V stays on the
-observer's clock, the clock of the wheel speeds the slip ratios are taken against. (With
-lag 0, VO saw the estimate tau V behind at every speed: about 3 mm at 0.3 m/s, the cause
-of `smoothed` doing worse than its own filter on firm ground with noisy VO.)
-
 Measurements (sequential scalar updates, in this order at a segment's end):
 - wheel speed V_w (mean of both wheels, eq. (3)): z = V_w = V + lambda V_w (H = [0, 1, 0,
   V_w, 0], linear given the measured V_w), variance
   sigma_w^2 + (k_slip (V_w - V_pred - lambda_pred V_w))^2, so where the wheels disagree with
   the force model (slip changing) they count less, and where they agree they count fully;
   where the force model is poor (large q_a) V follows the wheels' changes, and lambda, the
-  slow part of the slip, is held by VO. The slip also follows the traction force along the
-  slip curve (eqs. (4)-(5)): while the body accelerates the wheels slip more. So the ratio
-  measured is lambda + beta (s u - F_dr_hat) (beta = Model.slip_per_n, the slip curve's
-  slope; s u - F_dr = M a, the net force), with F_dr at its current estimate (so the wheels
-  do not move F_dr through it): z = V_w - beta (s u - F_dr_hat) V_w, same H. Without it
-  lambda, a slow walk, cannot follow the slip of each start and stop, and on alumina V_hat
-  ran 9-16 ms ahead of the body in every acceleration;
+  slow part of the slip, is held by VO;
 - at rest, instead, a zero-velocity update V = 0 at the segment's start and again at its end
   (rest: both wheels still for the whole segment, |u| <= F_dr_hat, and |V_hat| <= epsilon; a
   locked wheel sliding keeps |V_hat| up, so it is not taken for rest). At rest the body does
@@ -63,8 +45,7 @@ Measurements (sequential scalar updates, in this order at a segment's end):
   because the wheels are known to be still all through the segment: with only the end's
   update, a V_hat of a few mm/s left by the braking force model crept on through the first
   rest segment);
-- a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x + (lag - (t - t_vo)) V
-  - o (x, V on the observer's clock, above).
+- a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x - (t - t_vo) V - o.
   o's prior (Model.frame0_m, frame0_std_m) is the median over the first poses taken near
   the start (fusion.frame_prior), so that no single pose sets VO's frame; every pose is
   then a measurement and enters the likelihood. Where fewer than 3 poses are near the
@@ -233,15 +214,13 @@ def _scalar_update(m, P, h, z, r, ph):
 
 @compiled
 def _vo_update(m, P, h, ph, kind, z, back, r, par):
-    """A VO pose z = x(t_vo) - o = x + (lag - back) V - o (back = t - t_vo; lag: the
-    state's delay behind the body, Model.lag_s); kind 1: the first pose, 2: the others.
-    Returns (innovation, its variance, its -2 log-likelihood term)."""
+    """A VO pose z = x(t_vo) - o = x - back V - o (back = t - t_vo); kind 1: the first
+    pose, 2: the others. Returns (innovation, its variance, its -2 log-likelihood term)."""
     anchored = par.frame_std_m > 0.0
-    ahead = par.lag_s - back  # x(t_vo) = x_l(t_vo + lag) = x_l + (lag - back) V_l
     if kind == 1 and not anchored:  # o's prior mean from the first pose (VO's frame anchored)
-        m[4] = m[0] + ahead * m[1] - z
+        m[4] = m[0] - back * m[1] - z
     h[:] = 0.0
-    h[0], h[1], h[4] = 1.0, ahead, -1.0
+    h[0], h[1], h[4] = 1.0, -back, -1.0
     nu, s = _scalar_update(m, P, h, z, r, ph)
     if kind == 1 and not anchored:  # its innovation is 0 by construction
         return nu, s, 0.0
@@ -353,13 +332,10 @@ def _filter(seg, par, store, out):
             _scalar_update(m, P, h, 0.0, var_zupt, ph)  # ZUPT: z = V = 0
         else:
             h[1] = 1.0
-            zw = wheel_end[j]
             if force_model:
                 h[3] = wheel_end[j]  # V_w = V + lambda V_w
-                if par.slip_per_n != 0.0:  # slip lambda + beta (s u - F_dr_hat), see above
-                    zw -= par.slip_per_n * (sgn * mean_u[j] - m[2]) * wheel_end[j]
-            d = zw - m[1] - h[3] * m[3]  # R = sigma_w^2 + (k d)^2, d the innovation
-            _scalar_update(m, P, h, zw, par.var_w + par.slip2 * d * d, ph)
+            d = wheel_end[j] - m[1] - h[3] * m[3]  # R = sigma_w^2 + (k d)^2, d the innovation
+            _scalar_update(m, P, h, wheel_end[j], par.var_w + par.slip2 * d * d, ph)
         kind = vo_kind[j + 1]
         if kind > 0:
             r = vo_var[j + 1] if vo_var[j + 1] == vo_var[j + 1] else var_vo  # NaN: not given
@@ -392,8 +368,6 @@ class Model:
     slip0: float = 0.0  # the slip ratio's prior mean
     frame0_m: float = 0.0  # o's prior mean (VO's frame offset), used where frame0_std_m > 0
     frame0_std_m: float = 0.0  # o's prior std; 0: o from the first pose (diffuse prior)
-    lag_s: float = 0.0  # the inputs' delay behind the body [s]: the observer's low-pass
-    slip_per_n: float = 0.0  # beta, the slip ratio's rise per newton of net force [1/N]
 
 
 @dataclass(frozen=True)
@@ -430,8 +404,6 @@ class FilterParams(NamedTuple):
     m0: np.ndarray  # start mean
     p0: np.ndarray  # start covariance
     qi: float = np.inf  # IMU acceleration noise density^2 [m^2/s^3]; inf: no IMU
-    lag_s: float = 0.0  # the inputs' delay [s] (Model.lag_s)
-    slip_per_n: float = 0.0  # beta [1/N] (Model.slip_per_n)
 
 
 class Store(NamedTuple):
@@ -471,8 +443,6 @@ def _params(model: Model, lv: Levels) -> FilterParams:
         m0=m0,
         p0=p0,
         qi=float(lv.imu_accel_mps2_per_rthz) ** 2,
-        lag_s=float(model.lag_s),
-        slip_per_n=float(model.slip_per_n),
     )
 
 

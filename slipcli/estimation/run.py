@@ -372,8 +372,6 @@ def _fused(
         fdr0_std_n=max(0.3 * fdr0, 0.01 * plant.mass_kg * 9.81),
         slip0_std=NO_SLIP_PRIOR_STD,  # fusion: from VO against the wheels where it can
         rest_speed_mps=est.epsilon_mps,
-        # x and V lag the body by the observer's low-pass plus half a sample (kalman.py)
-        lag_s=aligned.filter_tau_s + 0.5 * aligned.dt_s,
     )
     k0 = problem.start_index
     imu = imu_on_grid(aligned.time_s, aligned.imu)  # the IMU's dV/dt (kalman_imu), or None
