@@ -49,13 +49,12 @@ backward pass over the whole log (smoothed).
 
 from __future__ import annotations
 
-import math
 from dataclasses import dataclass, field
 
 import numpy as np
 
-from slipcli.estimation.compiled import compiled
 from slipcli.estimation.heading_fit import segment_nll, segments
+from slipcli.estimation.heading_kernel import heading_filter
 from slipcli.robot import HeadingSettings
 
 # Starting guesses and prior centres of the auto levels, and the prior's spread in decades.
@@ -110,183 +109,6 @@ def wrap(angle: np.ndarray | float) -> np.ndarray | float:
     return (np.asarray(angle) + np.pi) % (2 * np.pi) - np.pi
 
 
-@compiled
-def _wrap(a):
-    return (a + math.pi) % (2 * math.pi) - math.pi
-
-
-@compiled
-def _sym_inv(p, out):
-    """The inverse of a symmetric 3x3 `p` into `out` (cofactors)."""
-    c00 = p[1, 1] * p[2, 2] - p[1, 2] * p[1, 2]
-    c01 = p[0, 2] * p[1, 2] - p[0, 1] * p[2, 2]
-    c02 = p[0, 1] * p[1, 2] - p[0, 2] * p[1, 1]
-    c11 = p[0, 0] * p[2, 2] - p[0, 2] * p[0, 2]
-    c12 = p[0, 1] * p[0, 2] - p[0, 0] * p[1, 2]
-    c22 = p[0, 0] * p[1, 1] - p[0, 1] * p[0, 1]
-    det = p[0, 0] * c00 + p[0, 1] * c01 + p[0, 2] * c02
-    out[0, 0], out[0, 1], out[0, 2] = c00 / det, c01 / det, c02 / det
-    out[1, 0], out[1, 1], out[1, 2] = c01 / det, c11 / det, c12 / det
-    out[2, 0], out[2, 1], out[2, 2] = c02 / det, c12 / det, c22 / det
-
-
-@compiled
-def _predict(p, f, q):
-    """p <- f p f' + diag(q) in place, for f = I except its first row (1, f01, f02)."""
-    f01, f02 = f[0, 1], f[0, 2]
-    p01 = p[0, 1] + f01 * p[1, 1] + f02 * p[1, 2]
-    p02 = p[0, 2] + f01 * p[1, 2] + f02 * p[2, 2]
-    p[0, 0] += f01 * (p[0, 1] + p01) + f02 * (p[0, 2] + p02) + q[0]
-    p[0, 1] = p[1, 0] = p01
-    p[0, 2] = p[2, 0] = p02
-    p[1, 1] += q[1]
-    p[2, 2] += q[2]
-
-
-@compiled
-def _update(x, p, h, inn, r, ph):
-    """Scalar measurement with row h, innovation inn, noise r: x, p in place; returns the
-    innovation variance."""
-    for i in range(3):
-        ph[i] = p[i, 0] * h[0] + p[i, 1] * h[1] + p[i, 2] * h[2]
-    s = h[0] * ph[0] + h[1] * ph[1] + h[2] * ph[2] + r
-    for i in range(3):
-        x[i] += ph[i] / s * inn
-    for i in range(3):
-        for j in range(3):
-            p[i, j] -= ph[i] * ph[j] / s
-    return s
-
-
-@compiled
-def _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, q_bias, q_scale, f, q):
-    """F, diag(Q) and the input u of step k -> k+1 (module docstring): yaw' = w_g (g - b)
-    + w_w (1 + c) Omega_w; without a gyro w_g = 0."""
-    sw = s_wheel[k]
-    wg = sw / (q_gyro + sw) if has_gyro else 0.0
-    ww = 1.0 - wg
-    f[0, 1], f[0, 2] = -wg * dt, ww * rate[k] * dt
-    q[0] = (wg * q_gyro if has_gyro else sw) * dt
-    q[1], q[2] = q_bias * dt, q_scale * dt
-    return ((wg * gyro[k] if has_gyro else 0.0) + ww * rate[k]) * dt
-
-
-@compiled
-def _heading_filter(  # noqa: PLR0913, PLR0915
-    dt,
-    rate,
-    gyro,
-    has_gyro,
-    s_wheel,
-    vo_index,
-    vo_yaw,
-    r_vo,
-    p0_yaw,
-    q_gyro,
-    q_bias,
-    p0_bias,
-    q_scale,
-    p0_scale,
-    smooth,
-):
-    """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
-    Without a gyro b is inert (variance 1, never measured). Returns yaw, b, c, var(yaw) and
-    -2 log likelihood of the VO yaw innovations after the first pose."""
-    n = rate.shape[0]
-    out = np.empty((n, 3))
-    var = np.empty(n)
-    m = n if smooth else 1
-    cov = np.empty((m, 6))  # filtered covariance: 00 01 02 11 12 22
-    x = np.zeros(3)
-    p = np.zeros((3, 3))
-    p[0, 0], p[1, 1], p[2, 2] = p0_yaw, p0_bias if has_gyro else 1.0, p0_scale
-    qb = q_bias if has_gyro else 0.0
-    f = np.eye(3)
-    q = np.zeros(3)
-    h = np.zeros(3)
-    tmp = np.empty((3, 3))
-    ph = np.empty(3)
-    nll = 0.0
-    j = 0
-    for k in range(n):
-        if k > 0:
-            u = _transition(k - 1, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
-            x[0] += u + f[0, 1] * x[1] + f[0, 2] * x[2]
-            _predict(p, f, q)
-        if has_gyro:  # g - Omega_w = b + c Omega_w + e_g - e_w
-            h[0], h[1], h[2] = 0.0, 1.0, rate[k]
-            inn = gyro[k] - rate[k] - x[1] - rate[k] * x[2]
-            _update(x, p, h, inn, (q_gyro + s_wheel[k]) / dt, ph)
-        h[0], h[1], h[2] = 1.0, 0.0, 0.0
-        while j < vo_index.shape[0] and vo_index[j] == k:
-            r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
-            inn = _wrap(vo_yaw[j] - x[0])
-            s = _update(x, p, h, inn, r, ph)
-            if j > 0:
-                nll += math.log(s) + inn * inn / s
-            j += 1
-        out[k, 0], out[k, 1], out[k, 2] = x[0], x[1], x[2]
-        var[k] = p[0, 0]
-        if smooth:
-            cov[k, 0], cov[k, 1], cov[k, 2] = p[0, 0], p[0, 1], p[0, 2]
-            cov[k, 3], cov[k, 4], cov[k, 5] = p[1, 1], p[1, 2], p[2, 2]
-    if not smooth:
-        return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), var, nll
-    # Rauch-Tung-Striebel, in place: x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1),
-    # P_s,k = P_f,k + C (P_s,k+1 - P_p,k+1) C', C = P_f,k F' P_p,k+1^-1.
-    pf = np.empty((3, 3))
-    pp = np.empty((3, 3))
-    ipp = np.empty((3, 3))
-    gain = np.empty((3, 3))
-    d = np.empty((3, 3))
-    dx = np.empty(3)
-    for k in range(n - 2, -1, -1):
-        u = _transition(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, f, q)
-        c = cov[k]
-        pf[0, 0], pf[0, 1], pf[0, 2] = c[0], c[1], c[2]
-        pf[1, 0], pf[1, 1], pf[1, 2] = c[1], c[3], c[4]
-        pf[2, 0], pf[2, 1], pf[2, 2] = c[2], c[4], c[5]
-        for a in range(3):
-            for b in range(3):
-                pp[a, b] = pf[a, b]
-        _predict(pp, f, q)
-        _sym_inv(pp, ipp)
-        for a in range(3):  # tmp = P_f F'
-            for b in range(3):
-                tmp[a, b] = pf[a, 0] * f[b, 0] + pf[a, 1] * f[b, 1] + pf[a, 2] * f[b, 2]
-        for a in range(3):
-            for b in range(3):
-                gain[a, b] = tmp[a, 0] * ipp[0, b] + tmp[a, 1] * ipp[1, b] + tmp[a, 2] * ipp[2, b]
-        xp0 = out[k, 0] + u + f[0, 1] * out[k, 1] + f[0, 2] * out[k, 2]
-        dx[0], dx[1], dx[2] = (
-            out[k + 1, 0] - xp0,
-            out[k + 1, 1] - out[k, 1],
-            out[k + 1, 2] - out[k, 2],
-        )
-        for a in range(3):
-            out[k, a] += gain[a, 0] * dx[0] + gain[a, 1] * dx[1] + gain[a, 2] * dx[2]
-        s = cov[k + 1]
-        d[0, 0], d[0, 1], d[0, 2] = s[0] - pp[0, 0], s[1] - pp[0, 1], s[2] - pp[0, 2]
-        d[1, 1], d[1, 2], d[2, 2] = s[3] - pp[1, 1], s[4] - pp[1, 2], s[5] - pp[2, 2]
-        d[1, 0], d[2, 0], d[2, 1] = d[0, 1], d[0, 2], d[1, 2]
-        for a in range(3):  # tmp = C D
-            for b in range(3):
-                tmp[a, b] = gain[a, 0] * d[0, b] + gain[a, 1] * d[1, b] + gain[a, 2] * d[2, b]
-        for a in range(3):
-            for b in range(a, 3):
-                pf[a, b] += tmp[a, 0] * gain[b, 0] + tmp[a, 1] * gain[b, 1] + tmp[a, 2] * gain[b, 2]
-        c[0], c[1], c[2], c[3], c[4], c[5] = (
-            pf[0, 0],
-            pf[0, 1],
-            pf[0, 2],
-            pf[1, 1],
-            pf[1, 2],
-            pf[2, 2],
-        )
-        var[k] = pf[0, 0]
-    return out[:, 0].copy(), out[:, 1].copy(), out[:, 2].copy(), var, nll
-
-
 def _levels(settings: HeadingSettings, has_gyro: bool) -> tuple[dict[str, float], list[str]]:
     """The robot file's levels (guesses where auto) and the names of the auto ones."""
     names = list(GUESSES) if has_gyro else [n for n in GUESSES if not n.startswith("gyro")]
@@ -308,7 +130,10 @@ def _wheel_density(levels: dict[str, float], turn: np.ndarray) -> np.ndarray:
 
 
 def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_yaw, smooth):
-    return _heading_filter(
+    n = rate.shape[0]
+    yaw, bias, scale, var = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
+    cov = np.empty((n if smooth else 1, 6))
+    nll = heading_filter(
         dt,
         rate,
         gyro,
@@ -324,7 +149,13 @@ def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_ya
         levels["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
         SCALE_PRIOR_STD**2,
         smooth,
+        yaw,
+        bias,
+        scale,
+        var,
+        cov,
     )
+    return yaw, bias, scale, var, nll
 
 
 def vo_yaw_noise_guess(
@@ -450,5 +281,5 @@ def estimate_heading(
     p0 = 10.0 if has_vo else 0.0
     inputs = (rate, turn, gyro, has_gyro, index, vo_yaw)
     yaw, bias, scale, var, _ = _run(dt_s, *inputs, levels, walk, p0, smooth)
-    std = np.sqrt(np.maximum(var, 0.0))
+    std = np.sqrt(np.maximum(var, 0.0, out=var), out=var)
     return HeadingResult(yaw, std, bias if has_gyro else None, levels, scale)

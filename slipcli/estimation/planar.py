@@ -40,6 +40,7 @@ from slipcli.estimation.heading import (
     wheel_yaw_rate,
     wrap,
 )
+from slipcli.estimation.planar_kernel import interp_sorted, reckon, y_std_causal
 from slipcli.robot import Robot
 
 MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the heading
@@ -93,27 +94,9 @@ def dead_reckon(
     along_m: the distance along the path; yaw_rad: the heading, on the same samples;
     x0_m, y0_m: the start position.
     """
-    return _reckon(
-        np.ascontiguousarray(along_m, dtype=float),
-        np.ascontiguousarray(yaw_rad, dtype=float),
-        float(x0_m),
-        float(y0_m),
-    )
-
-
-@compiled
-def _reckon(along, yaw, x0, y0):
-    n = along.shape[0]
-    x, y = np.empty(n), np.empty(n)
-    x[0], y[0] = x0, y0
-    for k in range(1, n):
-        ds = along[k] - along[k - 1]
-        if ds == 0.0:
-            x[k], y[k] = x[k - 1], y[k - 1]
-            continue
-        mid = 0.5 * (yaw[k] + yaw[k - 1])
-        x[k] = x[k - 1] + ds * math.cos(mid)
-        y[k] = y[k - 1] + ds * math.sin(mid)
+    along = np.ascontiguousarray(along_m, dtype=float)
+    x, y, path = np.empty(along.size), np.empty(along.size), np.empty(along.size)
+    reckon(along, np.ascontiguousarray(yaw_rad, dtype=float), float(x0_m), float(y0_m), x, y, path)
     return x, y
 
 
@@ -242,21 +225,26 @@ def correct_to_vo(
     if smooth:
         u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
         ui = np.interp(vo.time_s, time_s, u)
-        return x + np.interp(u, ui, ox), y + np.interp(u, ui, oy)
-    return _hold_offsets(time_s, vo.time_s, ox, oy, x, y)
+        out = np.empty((2, u.size))
+        interp_sorted(u, ui, np.stack((ox, oy)), out)  # np.interp(u, ui, ox), ... of oy
+        dx, dy = out
+        dx += x
+        dy += y
+        return dx, dy
+    xo, yo = np.empty(time_s.size), np.empty(time_s.size)
+    _hold_offsets(time_s, vo.time_s, ox, oy, x, y, xo, yo)
+    return xo, yo
 
 
 @compiled
-def _hold_offsets(time_s, vo_time, ox, oy, x, y):
-    """x, y plus the latest pose's offset (the first pose's before it)."""
+def _hold_offsets(time_s, vo_time, ox, oy, x, y, xo, yo):
+    """Into xo, yo: x, y plus the latest pose's offset (the first pose's before it)."""
     n, m = time_s.shape[0], vo_time.shape[0]
-    xo, yo = np.empty(n), np.empty(n)
     j = 0
     for k in range(n):
         while j + 1 < m and vo_time[j + 1] <= time_s[k]:
             j += 1
         xo[k], yo[k] = x[k] + ox[j], y[k] + oy[j]
-    return xo, yo
 
 
 def y_std(
@@ -287,13 +275,14 @@ def y_std(
     _, _, pa, pb, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, smooth)
     if smooth:
         u = path_m + 1e-3 * time_s
-        return np.sqrt(np.interp(u, np.interp(t, time_s, u), pc))
-    j = np.maximum(np.searchsorted(t, time_s, side="right") - 1, 0)
-    grow = (h.drift_ratio * np.abs(path_m - s_i[j])) ** 2
-    sn, cs = np.sin(yaw_i[j]), np.cos(yaw_i[j])
-    across = sn * sn * pa[j] - 2.0 * sn * cs * pb[j] + cs * cs * pc[j] + grow
-    sy, cy = np.sin(yaw), np.cos(yaw)
-    return np.sqrt(sy * sy * along_std_m**2 + cy * cy * across)
+        var = np.empty((1, u.size))
+        interp_sorted(u, np.interp(t, time_s, u), pc[np.newaxis], var)
+        return np.sqrt(var[0], out=var[0])
+    sn, cs = np.sin(yaw_i), np.cos(yaw_i)  # per pose; then per sample, with the drift since:
+    across = sn * sn * pa - 2.0 * sn * cs * pb + cs * cs * pc
+    out = np.empty(time_s.size)
+    y_std_causal(time_s, t, s_i, across, path_m, yaw, along_std_m, h.drift_ratio, out)
+    return out
 
 
 def anchor_to(
@@ -363,11 +352,12 @@ def planar_layer(
     """
     t = aligned.time_s
     yaw = heading.yaw_rad
-    x, y = dead_reckon(along_m, yaw)
+    along = np.ascontiguousarray(along_m, dtype=float)
+    x, y, path = np.empty(along.size), np.empty(along.size), np.empty(along.size)
+    reckon(along, np.ascontiguousarray(yaw, dtype=float), 0.0, 0.0, x, y, path)
     vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
     std = None
     if vo is not None:
-        path = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(along_m)))))
         if along_std_m is not None:
             std = y_std(vo, t, x, y, yaw, path, robot, smooth, along_std_m)
         x, y = correct_to_vo(vo, t, x, y, yaw, path, robot, smooth)

@@ -1,0 +1,206 @@
+"""The heading filter's compiled loop on the time base (estimation.heading): the Kalman filter
+and Rauch-Tung-Striebel smoother on [yaw, gyro bias b, wheel-rate scale error c]. numba, no
+files.
+
+The state and the symmetric covariance are kept in scalars (x0..x2; p00, p01, p02, p11, p12,
+p22), not in 3x3 arrays: the arrays' loads and stores on every step were most of the loop's
+time (0.22 s of an hour's causal filter, 0.66 s with the smoother). Every product and sum is
+taken in the order the array form took it, terms with a zero or unit factor included, so
+the results are bit-identical to it (tests/test_speed.py keeps the array form as the
+reference); the covariance stays exactly symmetric in either form, which is what lets six
+numbers stand for nine.
+"""
+
+from __future__ import annotations
+
+import math
+
+from slipcli.estimation.compiled import compiled
+
+
+@compiled
+def wrap_angle(a):
+    """An angle [rad] in [-pi, pi)."""
+    return (a + math.pi) % (2 * math.pi) - math.pi
+
+
+@compiled
+def _update(x0, x1, x2, p00, p01, p02, p11, p12, p22, h0, h1, h2, inn, r):  # noqa: PLR0913
+    """A scalar measurement (row h, innovation inn, noise r): x = x + K inn, P = P - K S K'
+    with K = P h' / S, S = h P h' + r. Returns the new x, P and S."""
+    ph0 = p00 * h0 + p01 * h1 + p02 * h2  # P h'
+    ph1 = p01 * h0 + p11 * h1 + p12 * h2
+    ph2 = p02 * h0 + p12 * h1 + p22 * h2
+    s = h0 * ph0 + h1 * ph1 + h2 * ph2 + r  # S = h P h' + R
+    x0 += ph0 / s * inn
+    x1 += ph1 / s * inn
+    x2 += ph2 / s * inn
+    p00 -= ph0 * ph0 / s
+    p01 -= ph0 * ph1 / s
+    p02 -= ph0 * ph2 / s
+    p11 -= ph1 * ph1 / s
+    p12 -= ph1 * ph2 / s
+    p22 -= ph2 * ph2 / s
+    return x0, x1, x2, p00, p01, p02, p11, p12, p22, s
+
+
+@compiled
+def _step(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, q_bias, q_scale):
+    """Step k -> k+1 (estimation.heading's docstring): yaw' = w_g (g - b) + w_w (1 + c)
+    Omega_w, without a gyro w_g = 0. Returns F's first row (f01, f02), diag(Q) and the input
+    u: x0+ = x0 + u + f01 b + f02 c."""
+    sw = s_wheel[k]
+    wg = sw / (q_gyro + sw) if has_gyro else 0.0
+    ww = 1.0 - wg
+    f01, f02 = -wg * dt, ww * rate[k] * dt
+    q0 = (wg * q_gyro if has_gyro else sw) * dt
+    u = ((wg * gyro[k] if has_gyro else 0.0) + ww * rate[k]) * dt
+    return f01, f02, q0, q_bias * dt, q_scale * dt, u
+
+
+@compiled
+def _predict(p00, p01, p02, p11, p12, p22, f01, f02, q0, q1, q2):
+    """P = F P F' + diag(Q) for F = I except its first row (1, f01, f02)."""
+    n01 = p01 + f01 * p11 + f02 * p12
+    n02 = p02 + f01 * p12 + f02 * p22
+    p00 += f01 * (p01 + n01) + f02 * (p02 + n02) + q0
+    return p00, n01, n02, p11 + q1, p12, p22 + q2
+
+
+@compiled
+def heading_filter(  # noqa: PLR0913, PLR0915
+    dt,
+    rate,
+    gyro,
+    has_gyro,
+    s_wheel,
+    vo_index,
+    vo_yaw,
+    r_vo,
+    p0_yaw,
+    q_gyro,
+    q_bias,
+    p0_bias,
+    q_scale,
+    p0_scale,
+    smooth,
+    yaw,
+    bias,
+    scale,
+    var,
+    cov,
+):
+    """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
+    Without a gyro b is inert (variance 1, never measured). Fills yaw, b (`bias`), c
+    (`scale`) and var(yaw), one per sample, and returns -2 log likelihood of the VO yaw
+    innovations after the first pose. `cov` (n x 6 when smooth, else unused) holds the
+    filtered covariance for the smoother. The outputs come from the caller: numpy's large
+    allocations are backed by huge pages, numba's are not (7000 page faults per hour-long
+    array against 500)."""
+    n = rate.shape[0]
+    x0 = x1 = x2 = 0.0
+    p00, p01, p02 = p0_yaw, 0.0, 0.0
+    p11, p12, p22 = (p0_bias if has_gyro else 1.0), 0.0, p0_scale
+    qb = q_bias if has_gyro else 0.0
+    nll = 0.0
+    j = 0
+    for k in range(n):
+        if k > 0:
+            f01, f02, q0, q1, q2, u = _step(k - 1, dt, rate, gyro, has_gyro, s_wheel, q_gyro,
+                                            qb, q_scale)  # fmt: skip
+            x0 += u + f01 * x1 + f02 * x2  # x = F x + u
+            p00, p01, p02, p11, p12, p22 = _predict(p00, p01, p02, p11, p12, p22, f01, f02,
+                                                    q0, q1, q2)  # fmt: skip
+        if has_gyro:  # g - Omega_w = b + c Omega_w + e_g - e_w
+            r = rate[k]
+            inn = gyro[k] - r - x1 - r * x2
+            x0, x1, x2, p00, p01, p02, p11, p12, p22, _ = _update(
+                x0, x1, x2, p00, p01, p02, p11, p12, p22, 0.0, 1.0, r, inn,
+                (q_gyro + s_wheel[k]) / dt,
+            )  # fmt: skip
+        while j < vo_index.shape[0] and vo_index[j] == k:
+            r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
+            inn = wrap_angle(vo_yaw[j] - x0)
+            x0, x1, x2, p00, p01, p02, p11, p12, p22, s = _update(
+                x0, x1, x2, p00, p01, p02, p11, p12, p22, 1.0, 0.0, 0.0, inn, r
+            )
+            if j > 0:
+                nll += math.log(s) + inn * inn / s
+            j += 1
+        yaw[k], bias[k], scale[k], var[k] = x0, x1, x2, p00
+        if smooth:  # filtered covariance: 00 01 02 11 12 22
+            c = cov[k]
+            c[0], c[1], c[2], c[3], c[4], c[5] = p00, p01, p02, p11, p12, p22
+    if smooth:
+        _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale,
+                var)  # fmt: skip
+    return nll
+
+
+@compiled
+def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale, var):  # noqa: PLR0913, PLR0915
+    """Rauch-Tung-Striebel backward pass in place of the filtered yaw, bias, scale and var:
+    x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1), P_s,k = P_f,k + C (P_s,k+1 - P_p,k+1) C',
+    C = P_f,k F' P_p,k+1^-1 (`cov` holds P_f on entry, P_s on return)."""
+    n = yaw.shape[0]
+    for k in range(n - 2, -1, -1):
+        f01, f02, q0, q1, q2, u = _step(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb,
+                                        q_scale)  # fmt: skip
+        c = cov[k]
+        f00, f01_, f02_, f11, f12, f22 = c[0], c[1], c[2], c[3], c[4], c[5]  # P_f
+        a00, a01, a02, a11, a12, a22 = _predict(f00, f01_, f02_, f11, f12, f22, f01, f02,
+                                                q0, q1, q2)  # P_p  # fmt: skip
+        # P_p^-1 by cofactors
+        c00 = a11 * a22 - a12 * a12
+        c01 = a02 * a12 - a01 * a22
+        c02 = a01 * a12 - a02 * a11
+        c11 = a00 * a22 - a02 * a02
+        c12 = a01 * a02 - a00 * a12
+        c22 = a00 * a11 - a01 * a01
+        det = a00 * c00 + a01 * c01 + a02 * c02
+        i00, i01, i02 = c00 / det, c01 / det, c02 / det
+        i11, i12, i22 = c11 / det, c12 / det, c22 / det
+        # T = P_f F' (F = I but its first row (1, f01, f02)); T's column 0 is P_f F's row 0
+        t00 = f00 * 1.0 + f01_ * f01 + f02_ * f02
+        t10 = f01_ * 1.0 + f11 * f01 + f12 * f02
+        t20 = f02_ * 1.0 + f12 * f01 + f22 * f02
+        t01 = f00 * 0.0 + f01_ * 1.0 + f02_ * 0.0
+        t11 = f01_ * 0.0 + f11 * 1.0 + f12 * 0.0
+        t21 = f02_ * 0.0 + f12 * 1.0 + f22 * 0.0
+        t02 = f00 * 0.0 + f01_ * 0.0 + f02_ * 1.0
+        t12 = f01_ * 0.0 + f11 * 0.0 + f12 * 1.0
+        t22 = f02_ * 0.0 + f12 * 0.0 + f22 * 1.0
+        g00 = t00 * i00 + t01 * i01 + t02 * i02  # C = T P_p^-1
+        g01 = t00 * i01 + t01 * i11 + t02 * i12
+        g02 = t00 * i02 + t01 * i12 + t02 * i22
+        g10 = t10 * i00 + t11 * i01 + t12 * i02
+        g11 = t10 * i01 + t11 * i11 + t12 * i12
+        g12 = t10 * i02 + t11 * i12 + t12 * i22
+        g20 = t20 * i00 + t21 * i01 + t22 * i02
+        g21 = t20 * i01 + t21 * i11 + t22 * i12
+        g22 = t20 * i02 + t21 * i12 + t22 * i22
+        xp0 = yaw[k] + u + f01 * bias[k] + f02 * scale[k]
+        d0, d1, d2 = yaw[k + 1] - xp0, bias[k + 1] - bias[k], scale[k + 1] - scale[k]
+        y0 = yaw[k] + (g00 * d0 + g01 * d1 + g02 * d2)
+        y1 = bias[k] + (g10 * d0 + g11 * d1 + g12 * d2)
+        y2 = scale[k] + (g20 * d0 + g21 * d1 + g22 * d2)
+        yaw[k], bias[k], scale[k] = y0, y1, y2
+        s = cov[k + 1]  # D = P_s,k+1 - P_p,k+1
+        d00, d01, d02 = s[0] - a00, s[1] - a01, s[2] - a02
+        d11, d12, d22 = s[3] - a11, s[4] - a12, s[5] - a22
+        e00 = g00 * d00 + g01 * d01 + g02 * d02  # E = C D
+        e01 = g00 * d01 + g01 * d11 + g02 * d12
+        e02 = g00 * d02 + g01 * d12 + g02 * d22
+        e11 = g10 * d01 + g11 * d11 + g12 * d12
+        e12 = g10 * d02 + g11 * d12 + g12 * d22
+        e10 = g10 * d00 + g11 * d01 + g12 * d02
+        e20 = g20 * d00 + g21 * d01 + g22 * d02
+        e21 = g20 * d01 + g21 * d11 + g22 * d12
+        e22 = g20 * d02 + g21 * d12 + g22 * d22
+        c[0] = f00 + (e00 * g00 + e01 * g01 + e02 * g02)  # P_s = P_f + E C'
+        c[1] = f01_ + (e00 * g10 + e01 * g11 + e02 * g12)
+        c[2] = f02_ + (e00 * g20 + e01 * g21 + e02 * g22)
+        c[3] = f11 + (e10 * g10 + e11 * g11 + e12 * g12)
+        c[4] = f12 + (e10 * g20 + e11 * g21 + e12 * g22)
+        c[5] = f22 + (e20 * g20 + e21 * g21 + e22 * g22)
+        var[k] = c[0]
