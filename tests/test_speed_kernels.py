@@ -12,8 +12,15 @@ import numpy as np
 import pytest
 from numba import njit
 
+from slipcli.estimation.dfo import QUANTUM_FLOOR_RAD, encoder_quantum_rad
+from slipcli.estimation.heading import step_rate
 from slipcli.estimation.heading_kernel import heading_filter
-from slipcli.estimation.planar_kernel import interp_sorted, reckon, y_std_causal
+from slipcli.estimation.planar_kernel import (
+    interp_sorted,
+    reckon,
+    wheel_step_rate,
+    y_std_causal,
+)
 
 
 # --- the former array-form heading kernel (estimation/heading.py before the scalar form) ---
@@ -296,3 +303,26 @@ def test_interp_sorted_is_np_interp():
     one = np.empty((1, x.size))  # a single knot
     interp_sorted(x, xp[:1], fp[:1, :1], one)
     assert np.array_equal(one[0], np.interp(x, xp[:1], fp[0, :1]))
+
+
+def test_wheel_step_rate_is_step_rate_of_wheel_yaw():
+    rng = np.random.default_rng(8)
+    angle_l = np.cumsum(rng.normal(0.01, 0.01, 5000)) + 3.0
+    angle_r = np.cumsum(rng.normal(0.012, 0.01, 5000)) - 1.0
+    scale = 0.05 / (1.3 * 0.4)
+    ref = step_rate(((angle_r - angle_r[0]) - (angle_l - angle_l[0])) * scale, 1e-3)
+    out = np.empty(angle_l.size)
+    wheel_step_rate(angle_l, angle_r, scale, 1e-3, out)
+    assert np.array_equal(out, ref)
+
+
+def test_encoder_quantum_is_the_smallest_step_numpy_finds():
+    rng = np.random.default_rng(9)
+    angles = (np.round(np.cumsum(rng.normal(0, 0.01, 4000)), 3), np.cumsum(rng.random(4000)))
+    angles[0][100] = np.nan  # NaN steps are not steps
+    ref = min(
+        float(np.min(steps[steps > QUANTUM_FLOOR_RAD]))
+        for steps in (np.abs(np.diff(a)) for a in angles)
+    )
+    assert encoder_quantum_rad(angles, 0.0) == ref
+    assert encoder_quantum_rad((np.zeros(10),), 0.0) == QUANTUM_FLOOR_RAD

@@ -63,11 +63,20 @@ def encoder_quantum_rad(angles_rad: tuple[np.ndarray, ...], counts_quantum_rad: 
         return float(counts_quantum_rad)
     smallest = np.inf
     for angle in angles_rad:
-        steps = np.abs(np.diff(angle))
-        steps = steps[steps > QUANTUM_FLOOR_RAD]
-        if steps.size:
-            smallest = min(smallest, float(np.min(steps)))
+        smallest = min(smallest, _smallest_step(np.ascontiguousarray(angle, dtype=float),
+                                                QUANTUM_FLOOR_RAD))  # fmt: skip
     return QUANTUM_FLOOR_RAD if not np.isfinite(smallest) else smallest
+
+
+@compiled
+def _smallest_step(angle, floor):
+    """The smallest |angle[k+1] - angle[k]| above `floor` (inf if none), in one pass."""
+    smallest = np.inf
+    for k in range(angle.shape[0] - 1):
+        step = abs(angle[k + 1] - angle[k])
+        if floor < step < smallest:
+            smallest = step
+    return smallest
 
 
 def still_speed_mps(quantum_rad: float, tau_s: float, r_over_g_m: float) -> float:

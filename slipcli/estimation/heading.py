@@ -53,7 +53,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from slipcli.estimation.heading_fit import segment_nll, segments
+from slipcli.estimation.heading_fit import segment_filter, segment_sums, segments
 from slipcli.estimation.heading_kernel import heading_filter
 from slipcli.robot import HeadingSettings
 
@@ -207,16 +207,23 @@ def fit_levels(
         [VO_PRIOR_DECADES if n == "vo_yaw_noise_rad" else PRIOR_DECADES for n in free]
     )
 
+    sums: dict[tuple[float, float, float], np.ndarray] = {}  # by (a, k, S_g): segment_sums
+
     def objective(x: np.ndarray) -> float:
         trial = {**levels, **dict(zip(free, 10.0**x, strict=True))}
-        nll = segment_nll(
-            dt_s,
-            start,
-            *part,
+        floor = trial["wheel_yaw_rate_noise_rad_per_sqrt_s"]
+        ratio = trial["wheel_yaw_rate_error_ratio"]
+        q_gyro = trial.get("gyro_noise_rad_per_sqrt_s", 1.0) ** 2
+        key = (floor, ratio, q_gyro)
+        found = sums.pop(key, None)  # a step in the VO noise or the scale walk reuses them
+        if found is None:
+            found = segment_sums(dt_s, start, *part, has_gyro, floor, ratio, q_gyro)
+            if len(sums) >= 4:  # the latest few (the best's among them), 1-2 MB each
+                sums.pop(next(iter(sums)))
+        sums[key] = found
+        nll = segment_filter(
+            found,
             has_gyro,
-            trial["wheel_yaw_rate_noise_rad_per_sqrt_s"],
-            trial["wheel_yaw_rate_error_ratio"],
-            trial.get("gyro_noise_rad_per_sqrt_s", 1.0) ** 2,
             walk**2,
             trial["wheel_yaw_scale_walk_per_sqrt_s"] ** 2,
             10.0,

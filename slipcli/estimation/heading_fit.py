@@ -59,50 +59,62 @@ def _row(x, p, h0, h1, h2, inn, r):
     return s
 
 
-@compiled
-def segment_nll(  # noqa: PLR0913, PLR0915
-    dt,
-    start,
-    rate,
-    turn,
-    gyro,
-    has_gyro,
-    wheel_floor,
-    wheel_ratio,
-    q_gyro,
-    q_bias,
-    q_scale,
-    p0_yaw,
-    p0_bias,
-    p0_scale,
-    pose_segment,
-    vo_yaw,
-    r_vo,
-):
+def segment_nll(  # noqa: PLR0913
+    dt: float,
+    start: np.ndarray,
+    rate: np.ndarray,
+    turn: np.ndarray,
+    gyro: np.ndarray,
+    has_gyro: bool,
+    wheel_floor: float,
+    wheel_ratio: float,
+    q_gyro: float,
+    q_bias: float,
+    q_scale: float,
+    p0_yaw: float,
+    p0_bias: float,
+    p0_scale: float,
+    pose_segment: np.ndarray,
+    vo_yaw: np.ndarray,
+    r_vo: float,
+) -> float:
     """-2 log L of the VO yaw innovations after the first pose (module docstring) of the
     heading filter on [yaw, b, c]: dt the time base's step, start the segments' first samples,
     rate Omega_w, turn the rate that scales S_w = (wheel_floor + wheel_ratio |turn|)^2, gyro
     (used when has_gyro), the densities q_* and prior variances p0_* as the time base's
-    filter has them, each pose's segment and yaw, r_vo VO's yaw variance."""
+    filter has them, each pose's segment and yaw, r_vo VO's yaw variance. The per-sample sums
+    (segment_sums) depend on S_w and S_g only, so a fit that changes other levels reuses
+    them (estimation.heading.fit_levels)."""
+    sums = segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio, q_gyro)
+    return segment_filter(sums, has_gyro, q_bias, q_scale, p0_yaw, p0_bias, p0_scale,
+                          pose_segment, vo_yaw, r_vo)  # fmt: skip
+
+
+def segment_sums(  # noqa: PLR0913
+    dt: float,
+    start: np.ndarray,
+    rate: np.ndarray,
+    turn: np.ndarray,
+    gyro: np.ndarray,
+    has_gyro: bool,
+    wheel_floor: float,
+    wheel_ratio: float,
+    q_gyro: float,
+) -> np.ndarray:
+    """Per segment (rows) the inputs of segment_filter: the prediction over it (u, F01, F02,
+    q_yaw, its width) and the gyro rows before its start (L' (b, c) = L^-1 i: l11, l21, v1,
+    whether c is seen apart from b, l22, its right-hand side). Parameters as segment_nll's."""
+    out = np.empty((start.shape[0], 11))
+    _segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio, q_gyro, out)
+    return out
+
+
+@compiled
+def _segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio, q_gyro, out):
     n = rate.shape[0]
     nseg = start.shape[0]
-    x = np.zeros(3)
-    p = np.zeros((3, 3))
-    p[0, 0], p[1, 1], p[2, 2] = p0_yaw, p0_bias if has_gyro else 1.0, p0_scale
-    qb = q_bias if has_gyro else 0.0
-    u = f01 = f02 = q0 = width = 0.0
-    nll = 0.0
-    j = 0
     for i in range(nseg):
-        if i > 0:  # predict over segment i - 1
-            x[0] += u + f01 * x[1] + f02 * x[2]
-            p01 = p[0, 1] + f01 * p[1, 1] + f02 * p[1, 2]
-            p02 = p[0, 2] + f01 * p[1, 2] + f02 * p[2, 2]
-            p[0, 0] += f01 * (p[0, 1] + p01) + f02 * (p[0, 2] + p02) + q0
-            p[0, 1] = p[1, 0] = p01
-            p[0, 2] = p[2, 0] = p02
-            p[1, 1] += qb * width
-            p[2, 2] += q_scale * width
+        o = out[i]
         if has_gyro:  # rows of the samples after the previous segment's start up to this one's
             ibb = ibc = icc = ib = ic = 0.0
             for k in range(start[i - 1] + 1 if i > 0 else 0, start[i] + 1):
@@ -118,17 +130,12 @@ def segment_nll(  # noqa: PLR0913, PLR0915
             l11 = math.sqrt(ibb)
             l21 = ibc / l11
             v1 = ib / l11
-            _row(x, p, 0.0, l11, l21, v1 - l11 * x[1] - l21 * x[2], 1.0)
+            o[5], o[6], o[7] = l11, l21, v1
             l22sq = icc - l21 * l21
-            if l22sq > 1e-12 * icc:  # c seen apart from b (the rate varied)
+            o[8] = 1.0 if l22sq > 1e-12 * icc else 0.0  # c seen apart from b (the rate varied)
+            if o[8] > 0.0:
                 l22 = math.sqrt(l22sq)
-                _row(x, p, 0.0, 0.0, l22, (ic - l21 * v1) / l22 - l22 * x[2], 1.0)
-        while j < pose_segment.shape[0] and pose_segment[j] == i:
-            inn = (vo_yaw[j] - x[0] + math.pi) % (2 * math.pi) - math.pi
-            s = _row(x, p, 1.0, 0.0, 0.0, inn, r_vo if j > 0 else 0.0)  # first pose: VO's frame
-            if j > 0:
-                nll += math.log(s) + inn * inn / s
-            j += 1
+                o[9], o[10] = l22, (ic - l21 * v1) / l22
         end = start[i + 1] if i + 1 < nseg else n
         u = f01 = f02 = q0 = 0.0
         for k in range(start[i], end):  # the sums of segment i's steps
@@ -140,6 +147,54 @@ def segment_nll(  # noqa: PLR0913, PLR0915
             f01 -= wg
             f02 += ww * rate[k]
             q0 += wg * q_gyro if has_gyro else sw
-        u, f01, f02, q0 = u * dt, f01 * dt, f02 * dt, q0 * dt
-        width = (end - start[i]) * dt
+        o[0], o[1], o[2], o[3] = u * dt, f01 * dt, f02 * dt, q0 * dt
+        o[4] = (end - start[i]) * dt
+
+
+@compiled
+def segment_filter(  # noqa: PLR0913
+    sums,
+    has_gyro,
+    q_bias,
+    q_scale,
+    p0_yaw,
+    p0_bias,
+    p0_scale,
+    pose_segment,
+    vo_yaw,
+    r_vo,
+):
+    """-2 log L of segment_nll from the segments' `sums` (segment_sums)."""
+    nseg = sums.shape[0]
+    x = np.zeros(3)
+    p = np.zeros((3, 3))
+    p[0, 0], p[1, 1], p[2, 2] = p0_yaw, p0_bias if has_gyro else 1.0, p0_scale
+    qb = q_bias if has_gyro else 0.0
+    nll = 0.0
+    j = 0
+    for i in range(nseg):
+        if i > 0:  # predict over segment i - 1
+            o = sums[i - 1]
+            u, f01, f02, q0, width = o[0], o[1], o[2], o[3], o[4]
+            x[0] += u + f01 * x[1] + f02 * x[2]
+            p01 = p[0, 1] + f01 * p[1, 1] + f02 * p[1, 2]
+            p02 = p[0, 2] + f01 * p[1, 2] + f02 * p[2, 2]
+            p[0, 0] += f01 * (p[0, 1] + p01) + f02 * (p[0, 2] + p02) + q0
+            p[0, 1] = p[1, 0] = p01
+            p[0, 2] = p[2, 0] = p02
+            p[1, 1] += qb * width
+            p[2, 2] += q_scale * width
+        if has_gyro:  # the gyro-minus-wheels rows as two unit-noise rows
+            o = sums[i]
+            l11, l21, v1 = o[5], o[6], o[7]
+            _row(x, p, 0.0, l11, l21, v1 - l11 * x[1] - l21 * x[2], 1.0)
+            if o[8] > 0.0:
+                l22 = o[9]
+                _row(x, p, 0.0, 0.0, l22, o[10] - l22 * x[2], 1.0)
+        while j < pose_segment.shape[0] and pose_segment[j] == i:
+            inn = (vo_yaw[j] - x[0] + math.pi) % (2 * math.pi) - math.pi
+            s = _row(x, p, 1.0, 0.0, 0.0, inn, r_vo if j > 0 else 0.0)  # first pose: VO's frame
+            if j > 0:
+                nll += math.log(s) + inn * inn / s
+            j += 1
     return nll

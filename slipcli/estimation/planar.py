@@ -40,7 +40,12 @@ from slipcli.estimation.heading import (
     wheel_yaw_rate,
     wrap,
 )
-from slipcli.estimation.planar_kernel import interp_sorted, reckon, y_std_causal
+from slipcli.estimation.planar_kernel import (
+    interp_sorted,
+    reckon,
+    wheel_step_rate,
+    y_std_causal,
+)
 from slipcli.robot import Robot
 
 MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the heading
@@ -220,20 +225,42 @@ def correct_to_vo(
     heading [rad]; path_m: the distance travelled; robot: its `heading` section sets the
     offsets' noise; smooth: smoothed (offline) rather than causal.
     """
+    if smooth:
+        return _smoothed_to_vo(vo, time_s, x, y, yaw, path_m, robot, with_std=False)[:2]
     h = robot.heading
     ox, oy = _offsets(vo, time_s, x, y, yaw, path_m, h.vo_position_noise_m, h.drift_ratio, smooth)
-    if smooth:
-        u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
-        ui = np.interp(vo.time_s, time_s, u)
-        out = np.empty((2, u.size))
-        interp_sorted(u, ui, np.stack((ox, oy)), out)  # np.interp(u, ui, ox), ... of oy
-        dx, dy = out
-        dx += x
-        dy += y
-        return dx, dy
     xo, yo = np.empty(time_s.size), np.empty(time_s.size)
     _hold_offsets(time_s, vo.time_s, ox, oy, x, y, xo, yo)
     return xo, yo
+
+
+def _smoothed_to_vo(
+    vo: VoTrack,
+    time_s: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    yaw: np.ndarray,
+    path_m: np.ndarray,
+    robot: Robot,
+    with_std: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """correct_to_vo and (`with_std`) y_std of the smoothed layer in one pass: the offsets and
+    their across variance interpolated in distance travelled together (one walk over the
+    time base instead of three), from one offset filter run (the two ran the same one).
+    Parameters as correct_to_vo's."""
+    h = robot.heading
+    t = vo.time_s
+    rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
+    yaw_i = np.interp(t, time_s, yaw)
+    q = (h.drift_ratio * np.abs(np.diff(np.interp(t, time_s, path_m)))) ** 2 + 1e-12
+    ox, oy, _, _, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, True)
+    u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
+    rows = np.stack((ox, oy, pc) if with_std else (ox, oy))
+    out = np.empty((rows.shape[0], u.size))
+    interp_sorted(u, np.interp(t, time_s, u), rows, out)  # np.interp(u, ui, row) per row
+    out[0] += x
+    out[1] += y
+    return out[0], out[1], (np.sqrt(out[2], out=out[2]) if with_std else None)
 
 
 @compiled
@@ -266,6 +293,8 @@ def y_std(
     vo: the poses; time_s: the time base; x, y: the track [m]; yaw: its heading [rad];
     path_m: the distance travelled; robot: its `heading` section (noise, drift_ratio).
     """
+    if smooth:
+        return _smoothed_to_vo(vo, time_s, x, y, yaw, path_m, robot, with_std=True)[2]
     h = robot.heading
     t = vo.time_s
     rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
@@ -273,11 +302,6 @@ def y_std(
     s_i = np.interp(t, time_s, path_m)
     q = (h.drift_ratio * np.abs(np.diff(s_i))) ** 2 + 1e-12
     _, _, pa, pb, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, smooth)
-    if smooth:
-        u = path_m + 1e-3 * time_s
-        var = np.empty((1, u.size))
-        interp_sorted(u, np.interp(t, time_s, u), pc[np.newaxis], var)
-        return np.sqrt(var[0], out=var[0])
     sn, cs = np.sin(yaw_i), np.cos(yaw_i)  # per pose; then per sample, with the drift since:
     across = sn * sn * pa - 2.0 * sn * cs * pb + cs * cs * pc
     out = np.empty(time_s.size)
@@ -321,7 +345,7 @@ def heading_of(
     vo = vo_in_span(aligned.vo, aligned.time_s, 0) if fused_vo else None
     return estimate_heading(
         aligned.dt_s,
-        step_rate(wheel_yaw(aligned, robot), aligned.dt_s),
+        _wheel_rate(aligned, robot),
         robot.heading,
         gyro_rad_s=gyro_on_grid(aligned),
         vo_index=None if vo is None else vo_index(vo, aligned.time_s),
@@ -329,6 +353,19 @@ def heading_of(
         turn_rate_rad_s=smooth_rate,
         smooth=smooth,
     )
+
+
+def _wheel_rate(aligned: Aligned, robot: Robot) -> np.ndarray:
+    """step_rate(wheel_yaw(aligned, robot), dt) in one pass (the same numbers)."""
+    if aligned.n < 2:
+        return step_rate(wheel_yaw(aligned, robot), aligned.dt_s)
+    p = robot.plant
+    out = np.empty(aligned.n)
+    wheel_step_rate(np.ascontiguousarray(aligned.angle_l_rad, dtype=float),
+                    np.ascontiguousarray(aligned.angle_r_rad, dtype=float),
+                    p.r_over_g_m / (p.track_width_factor * p.track_width_m),
+                    float(aligned.dt_s), out)  # fmt: skip
+    return out
 
 
 def planar_layer(
@@ -357,7 +394,9 @@ def planar_layer(
     reckon(along, np.ascontiguousarray(yaw, dtype=float), 0.0, 0.0, x, y, path)
     vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
     std = None
-    if vo is not None:
+    if vo is not None and smooth:
+        x, y, std = _smoothed_to_vo(vo, t, x, y, yaw, path, robot, along_std_m is not None)
+    elif vo is not None:
         if along_std_m is not None:
             std = y_std(vo, t, x, y, yaw, path, robot, smooth, along_std_m)
         x, y = correct_to_vo(vo, t, x, y, yaw, path, robot, smooth)

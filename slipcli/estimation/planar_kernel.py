@@ -102,3 +102,18 @@ def interp_sorted(x, xp, fp, out):
                 if math.isnan(r) and fp[i, j] == fp[i, j + 1]:
                     r = fp[i, j]
             out[i, k] = r
+
+
+@compiled
+def wheel_step_rate(angle_l, angle_r, scale, dt, out):
+    """Into `out`: the step rate (estimation.heading.step_rate) of wheel odometry's yaw
+    ((angle_r - angle_r[0]) - (angle_l - angle_l[0])) scale (estimation.planar.wheel_yaw), the
+    last step's repeated; at least two samples."""
+    n = angle_l.shape[0]
+    l0, r0 = angle_l[0], angle_r[0]
+    prev = ((angle_r[0] - r0) - (angle_l[0] - l0)) * scale
+    for k in range(n - 1):
+        yaw = ((angle_r[k + 1] - r0) - (angle_l[k + 1] - l0)) * scale
+        out[k] = (yaw - prev) / dt
+        prev = yaw
+    out[n - 1] = out[n - 2]
