@@ -15,6 +15,7 @@ from numba import njit
 from slipcli.estimation.dfo import QUANTUM_FLOOR_RAD, encoder_quantum_rad
 from slipcli.estimation.heading import step_rate
 from slipcli.estimation.heading_kernel import heading_filter
+from slipcli.estimation.planar import _reckoned_at, dead_reckon
 from slipcli.estimation.planar_kernel import (
     interp_sorted,
     reckon,
@@ -326,3 +327,16 @@ def test_encoder_quantum_is_the_smallest_step_numpy_finds():
     )
     assert encoder_quantum_rad(angles, 0.0) == ref
     assert encoder_quantum_rad((np.zeros(10),), 0.0) == QUANTUM_FLOOR_RAD
+
+
+def test_reckoned_at_is_np_interp_of_the_whole_track():
+    rng = np.random.default_rng(10)
+    n = 20_000
+    time_s = np.arange(n) * 1e-3
+    along = np.cumsum(np.where(rng.random(n) < 0.2, 0.0, rng.uniform(0.0, 1e-3, n)))
+    yaw = np.cumsum(rng.normal(0.0, 1e-3, n))
+    times = np.sort(np.concatenate([rng.uniform(-1.0, 21.0, 300), time_s[[0, 5, 999, n - 1]]]))
+    x, y = dead_reckon(along, yaw)
+    px, py = _reckoned_at(times, time_s, along, yaw)
+    assert np.array_equal(px, np.interp(times, time_s, x))
+    assert np.array_equal(py, np.interp(times, time_s, y))

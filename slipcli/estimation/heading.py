@@ -54,7 +54,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from slipcli.estimation.heading_fit import segment_filter, segment_sums, segments
-from slipcli.estimation.heading_kernel import heading_filter
+from slipcli.estimation.heading_kernel import heading_filter, wheel_density
 from slipcli.robot import HeadingSettings
 
 # Starting guesses and prior centres of the auto levels, and the prior's spread in decades.
@@ -126,7 +126,9 @@ def _levels(settings: HeadingSettings, has_gyro: bool) -> tuple[dict[str, float]
 def _wheel_density(levels: dict[str, float], turn: np.ndarray) -> np.ndarray:
     """S_w = (a + k |Omega|)^2 (module docstring)."""
     a, k = levels["wheel_yaw_rate_noise_rad_per_sqrt_s"], levels["wheel_yaw_rate_error_ratio"]
-    return np.ascontiguousarray((a + k * np.abs(turn)) ** 2, dtype=float)
+    out = np.empty(turn.size)
+    wheel_density(np.ascontiguousarray(turn, dtype=float), float(a), float(k), out)
+    return out
 
 
 def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_yaw, smooth):

@@ -25,6 +25,14 @@ def wrap_angle(a):
 
 
 @compiled
+def wheel_density(turn, floor, ratio, out):
+    """Into `out`: S_w = (floor + ratio |turn|)^2 per sample (estimation.heading), in one pass."""
+    for k in range(turn.shape[0]):
+        sw = floor + ratio * abs(turn[k])
+        out[k] = sw * sw
+
+
+@compiled
 def _update(x0, x1, x2, p00, p01, p02, p11, p12, p22, h0, h1, h2, inn, r):  # noqa: PLR0913
     """A scalar measurement (row h, innovation inn, noise r): x = x + K inn, P = P - K S K'
     with K = P h' / S, S = h P h' + r. Returns the new x, P and S."""
@@ -141,8 +149,10 @@ def heading_filter(  # noqa: PLR0913, PLR0915
 def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale, var):  # noqa: PLR0913, PLR0915
     """Rauch-Tung-Striebel backward pass in place of the filtered yaw, bias, scale and var:
     x_s,k = x_f,k + C (x_s,k+1 - x_p,k+1), P_s,k = P_f,k + C (P_s,k+1 - P_p,k+1) C',
-    C = P_f,k F' P_p,k+1^-1 (`cov` holds P_f on entry, P_s on return)."""
+    C = P_f,k F' P_p,k+1^-1 (`cov` holds P_f; P_s,k+1 is carried from step to step)."""
     n = yaw.shape[0]
+    last = cov[n - 1]  # P_s at the end is P_f
+    s0, s1, s2, s3, s4, s5 = last[0], last[1], last[2], last[3], last[4], last[5]
     for k in range(n - 2, -1, -1):
         f01, f02, q0, q1, q2, u = _step(k, dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb,
                                         q_scale)  # fmt: skip
@@ -185,9 +195,8 @@ def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bi
         y1 = bias[k] + (g10 * d0 + g11 * d1 + g12 * d2)
         y2 = scale[k] + (g20 * d0 + g21 * d1 + g22 * d2)
         yaw[k], bias[k], scale[k] = y0, y1, y2
-        s = cov[k + 1]  # D = P_s,k+1 - P_p,k+1
-        d00, d01, d02 = s[0] - a00, s[1] - a01, s[2] - a02
-        d11, d12, d22 = s[3] - a11, s[4] - a12, s[5] - a22
+        d00, d01, d02 = s0 - a00, s1 - a01, s2 - a02  # D = P_s,k+1 - P_p,k+1
+        d11, d12, d22 = s3 - a11, s4 - a12, s5 - a22
         e00 = g00 * d00 + g01 * d01 + g02 * d02  # E = C D
         e01 = g00 * d01 + g01 * d11 + g02 * d12
         e02 = g00 * d02 + g01 * d12 + g02 * d22
@@ -197,10 +206,10 @@ def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bi
         e20 = g20 * d00 + g21 * d01 + g22 * d02
         e21 = g20 * d01 + g21 * d11 + g22 * d12
         e22 = g20 * d02 + g21 * d12 + g22 * d22
-        c[0] = f00 + (e00 * g00 + e01 * g01 + e02 * g02)  # P_s = P_f + E C'
-        c[1] = f01_ + (e00 * g10 + e01 * g11 + e02 * g12)
-        c[2] = f02_ + (e00 * g20 + e01 * g21 + e02 * g22)
-        c[3] = f11 + (e10 * g10 + e11 * g11 + e12 * g12)
-        c[4] = f12 + (e10 * g20 + e11 * g21 + e12 * g22)
-        c[5] = f22 + (e20 * g20 + e21 * g21 + e22 * g22)
-        var[k] = c[0]
+        s0 = f00 + (e00 * g00 + e01 * g01 + e02 * g02)  # P_s = P_f + E C'
+        s1 = f01_ + (e00 * g10 + e01 * g11 + e02 * g12)
+        s2 = f02_ + (e00 * g20 + e01 * g21 + e02 * g22)
+        s3 = f11 + (e10 * g10 + e11 * g11 + e12 * g12)
+        s4 = f12 + (e10 * g20 + e11 * g21 + e12 * g22)
+        s5 = f22 + (e20 * g20 + e21 * g21 + e22 * g22)
+        var[k] = s0

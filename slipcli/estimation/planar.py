@@ -43,6 +43,7 @@ from slipcli.estimation.heading import (
 from slipcli.estimation.planar_kernel import (
     interp_sorted,
     reckon,
+    reckon_at,
     wheel_step_rate,
     y_std_causal,
 )
@@ -105,6 +106,23 @@ def dead_reckon(
     return x, y
 
 
+def _reckoned_at(
+    times_s: np.ndarray, time_s: np.ndarray, along_m: np.ndarray, yaw_rad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """np.interp(times_s, time_s, x) and the same of y for (x, y) = dead_reckon(along_m,
+    yaw_rad), reckoned only at the samples that bracket `times_s` (and both ends): over
+    those knots np.interp meets the same two on each side of a time, so the numbers are the
+    same without the full-length track."""
+    n = time_s.size
+    j = np.clip(np.searchsorted(time_s, times_s, side="right") - 1, 0, n - 1)
+    take = np.unique(np.concatenate(([0, n - 1], j, np.minimum(j + 1, n - 1)))).astype(np.int64)
+    xs, ys = np.empty(take.size), np.empty(take.size)
+    reckon_at(np.ascontiguousarray(along_m, dtype=float),
+              np.ascontiguousarray(yaw_rad, dtype=float), take, xs, ys)  # fmt: skip
+    knots = time_s[take]
+    return np.interp(times_s, knots, xs), np.interp(times_s, knots, ys)
+
+
 def vo_along_track(
     vo: VoTrack, time_s: np.ndarray, x_wo_m: np.ndarray, yaw_rad: np.ndarray
 ) -> np.ndarray:
@@ -118,8 +136,7 @@ def vo_along_track(
     vo: the poses; time_s: the time base; x_wo_m: wheel odometry and yaw_rad the heading on
     it. Returns one along-track position per pose [m].
     """
-    x, y = dead_reckon(x_wo_m, yaw_rad)
-    px, py = np.interp(vo.time_s, time_s, x), np.interp(vo.time_s, time_s, y)
+    px, py = _reckoned_at(vo.time_s, time_s, x_wo_m, yaw_rad)
     s = np.interp(vo.time_s, time_s, x_wo_m)
     dx, dy, ds = np.diff(px), np.diff(py), np.diff(s)
     vx, vy = np.diff(vo.x_m), np.diff(vo.y_m)

@@ -41,6 +41,30 @@ def reckon(along, yaw, x0, y0, x, y, path):
 
 
 @compiled
+def reckon_at(along, yaw, take, xs, ys):
+    """reckon's x, y from (0, 0) at the sorted samples `take` only, into xs, ys (the loop
+    the same, without the full-length outputs)."""
+    n = along.shape[0]
+    x = y = 0.0
+    last, c, s = math.nan, 1.0, 0.0
+    i = 0
+    while i < take.shape[0] and take[i] == 0:
+        xs[i], ys[i] = x, y
+        i += 1
+    for k in range(1, n):
+        ds = along[k] - along[k - 1]
+        if ds != 0.0:
+            mid = 0.5 * (yaw[k] + yaw[k - 1])
+            if mid != last:
+                c, s, last = math.cos(mid), math.sin(mid), mid
+            x = x + ds * c
+            y = y + ds * s
+        while i < take.shape[0] and take[i] == k:
+            xs[i], ys[i] = x, y
+            i += 1
+
+
+@compiled
 def y_std_causal(time_s, pose_time, pose_path, pose_across, path, yaw, along_std, drift, out):
     """Into `out`, per sample: sqrt(sin^2(yaw) along_std^2 + cos^2(yaw) (across_j + (drift
     |path - path_j|)^2)), j the latest pose at or before it (the first before any);

@@ -21,6 +21,7 @@ import numpy as np
 from slipcli.choices import StartMode
 from slipcli.data import Aligned, VoTrack
 from slipcli.errors import LogFormatError, NoVoError
+from slipcli.estimation.compiled import compiled
 from slipcli.estimation.dfo import (
     WheelSignals,
     driving_force,
@@ -185,19 +186,35 @@ def wheel_odometry(
     """(v_wo, x_wo): the mean wheel speed [m/s] and (r/G) times the mean angle change [m],
     eq. (3), on `aligned`'s time base from the observer's `left` and `right` wheels.
     """
-    v_wo = left.wheel_speed_mps + right.wheel_speed_mps
-    v_wo *= 0.5
-    x_wo = aligned.angle_l_rad + aligned.angle_r_rad
-    x_wo -= aligned.angle_l_rad[0] + aligned.angle_r_rad[0]
-    x_wo *= 0.5 * left.r_over_g_m
+    angle_l, angle_r = aligned.angle_l_rad, aligned.angle_r_rad
+    v_wo, x_wo = np.empty(aligned.n), np.empty(aligned.n)
+    _wheel_odometry(np.ascontiguousarray(left.wheel_speed_mps, dtype=float),
+                    np.ascontiguousarray(right.wheel_speed_mps, dtype=float),
+                    np.ascontiguousarray(angle_l, dtype=float),
+                    np.ascontiguousarray(angle_r, dtype=float),
+                    float(angle_l[0] + angle_r[0]), 0.5 * left.r_over_g_m, v_wo, x_wo)  # fmt: skip
     return v_wo, x_wo
 
 
-def _vo_along(
-    aligned: Aligned, robot: Robot, left: WheelSignals, right: WheelSignals, heading: HeadingResult
-) -> np.ndarray:
-    """VO positions along the path for B (estimation.planar.vo_along_track) on `heading`."""
-    _, x_wo = wheel_odometry(aligned, left, right)
+@compiled
+def _wheel_odometry(v_l, v_r, angle_l, angle_r, angle0, scale, v_wo, x_wo):
+    """wheel_odometry's loop: v_wo = (v_l + v_r) 0.5, x_wo = ((angle_l + angle_r) - angle0)
+    scale, in one pass."""
+    for k in range(v_l.shape[0]):
+        v_wo[k] = (v_l[k] + v_r[k]) * 0.5
+        x_wo[k] = (angle_l[k] + angle_r[k] - angle0) * scale
+
+
+@compiled
+def _still(v_l, v_r, floor_l, floor_r, out):
+    """Both wheels still: |v_l| <= floor_l and |v_r| <= floor_r, per sample."""
+    for k in range(v_l.shape[0]):
+        out[k] = abs(v_l[k]) <= floor_l and abs(v_r[k]) <= floor_r
+
+
+def _vo_along(aligned: Aligned, x_wo: np.ndarray, heading: HeadingResult) -> np.ndarray:
+    """VO positions along the path for B (estimation.planar.vo_along_track) on `heading`, from
+    wheel odometry `x_wo`."""
     return vo_along_track(aligned.vo, aligned.time_s, x_wo, heading.yaw_rad)
 
 
@@ -207,21 +224,21 @@ def build_problem(
     method: Method,
     wheels: tuple[WheelSignals, WheelSignals] | None = None,
     heading: HeadingResult | None = None,
+    odometry: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> MotionProblem:
     """Set up the integration from the observer's outputs (run here unless given); B's VO
     along the path uses `heading` (the causal one of estimation.planar, made here unless
     given).
 
     aligned: the log; robot: plant and estimator settings; method: A or B (B adds the VO
-    poses); wheels: the observer's (left, right) outputs, or None to run it here.
+    poses); wheels: the observer's (left, right) outputs, or None to run it here; odometry:
+    `wheel_odometry`'s (v_wo, x_wo) of those wheels, or None to compute it here.
     """
     plant, est = robot.plant, robot.estimator
     left, right = observe(aligned, robot) if wheels is None else wheels
+    v_wo, x_wo = wheel_odometry(aligned, left, right) if odometry is None else odometry
     c = plant.r_over_g_m
     v_wo0 = 0.5 * float(left.wheel_speed_mps[0] + right.wheel_speed_mps[0])
-    v_wo = None
-    if est.start == "wheel_speed":
-        v_wo = 0.5 * (left.wheel_speed_mps + right.wheel_speed_mps)
     k0, v0 = _start(v_wo0, v_wo, robot, aligned.source)
     angle_l, angle_r = aligned.angle_l_rad, aligned.angle_r_rad
     x0 = 0.5 * c * float(angle_l[k0] + angle_r[k0] - angle_l[0] - angle_r[0])
@@ -238,7 +255,7 @@ def build_problem(
         if heading is None:
             speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
             heading = heading_of(aligned, robot, *speeds, fused_vo=True, smooth=False)
-        along = _vo_along(aligned, robot, left, right, heading)
+        along = _vo_along(aligned, x_wo, heading)
         keep = (vo.time_s >= t[k0]) & (vo.time_s <= t[-1])
         vo_time, vo_x = vo.time_s[keep], along[keep]
         if vo_time.size < 2:
@@ -281,7 +298,7 @@ def build_problem(
         vo_weight=vo_weight,
         vo_time_s=vo_time,
         vo_x_m=vo_x,
-        wheel_speed_mps=0.5 * (left.wheel_speed_mps + right.wheel_speed_mps),
+        wheel_speed_mps=v_wo,  # 0.5 (V_w,l + V_w,r)
         still_mps=left.still_mps,
     )
 
@@ -301,8 +318,9 @@ def estimate(
     heading = heading_of(aligned, robot, *speeds, fused_vo=fused, smooth=smooth)
     kalman = method in (Method.KALMAN, Method.SMOOTHED)
     # kalman / smoothed take the VO poses as measurements of their own, not B's updates
-    problem = build_problem(aligned, robot, Method.A if kalman else method, (left, right), heading)
     v_wo, x_wo = wheel_odometry(aligned, left, right)
+    problem = build_problem(aligned, robot, Method.A if kalman else method, (left, right), heading,
+                            (v_wo, x_wo))  # fmt: skip
     extra: dict[str, Any] = {}
     if kalman:
         result, extra = _fused(aligned, robot, method, problem, left, right, v_wo, x_wo, heading)
@@ -356,7 +374,8 @@ def _fused(
     # Zero-velocity update where both wheels are still: the observer's encoder-resolution
     # threshold, but never below ZUPT_MIN_MPS (creep that slow moves the body < 1 mm/s).
     floor_l, floor_r = max(left.still_mps, ZUPT_MIN_MPS), max(right.still_mps, ZUPT_MIN_MPS)
-    still = (np.abs(left.wheel_speed_mps) <= floor_l) & (np.abs(right.wheel_speed_mps) <= floor_r)
+    still = np.empty(aligned.n, dtype=np.bool_)
+    _still(left.wheel_speed_mps, right.wheel_speed_mps, float(floor_l), float(floor_r), still)
     vo = aligned.vo
     vo_t, vo_x, vo_std = np.zeros(0), np.zeros(0), None
     if vo is not None and vo.time_s.size >= 2:
