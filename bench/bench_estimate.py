@@ -3,13 +3,18 @@ baselines), ratio to the literal reference, the compiled loops' load time in a f
 process, and `slipcli estimate` end to end on a one-hour 1 kHz CSV (time, peak memory).
 
 Run: python bench/bench_estimate.py [--repeat 5] [--skip-e2e] [--split]
-(--split: only where B, kalman and smoothed spend estimate()'s CPU, callee by callee)
+(--split: only where B, kalman and smoothed spend estimate()'s CPU, callee by callee: thread
+CPU of one estimate(aligned, robot, method) call from aligned arrays, warm (compiled loops
+loaded, the log already aligned), user and system time apart; the system part is the
+kernel's page faults on fresh memory, which on this VM cost from 7 to 60 us each and so
+vary from run to run far more than the user part)
 Prints medians; the machine is shared and noisy.
 """
 
 from __future__ import annotations
 
 import argparse
+import resource
 import statistics
 import subprocess
 import sys
@@ -99,16 +104,21 @@ def split(aligned, robot, method: Method, repeat: int) -> None:
         runs = []
         for _ in range(repeat):
             spent.clear()
-            cpu = time.thread_time()
+            cpu, use = time.thread_time(), resource.getrusage(resource.RUSAGE_THREAD)
             run.estimate(aligned, robot, method)
-            runs.append((time.thread_time() - cpu, dict(spent)))
+            end = resource.getrusage(resource.RUSAGE_THREAD)
+            kernel, faults = end.ru_stime - use.ru_stime, end.ru_minflt - use.ru_minflt
+            runs.append((time.thread_time() - cpu, dict(spent), kernel, faults))
     finally:
         for module, name, inner in saved:
             setattr(module, name, inner)
-    total, parts = sorted(runs, key=lambda r: r[0])[len(runs) // 2]
+    total, parts, kernel, faults = sorted(runs, key=lambda r: r[0])[len(runs) // 2]
     n = aligned.n
     rate = n / total / 1e6
-    print(f"{method.value}: estimate() {total:.3f} s CPU, {rate:.1f} M samples/s; split:")
+    print(
+        f"{method.value}: estimate() {total:.3f} s CPU ({total - kernel:.3f} user + {kernel:.3f}"
+        f" system: {faults} page faults), {rate:.1f} M samples/s; split:"
+    )
     for _, _, label in PARTS:
         if label in parts:
             print(f"  {label}: {parts[label]:.3f} s ({100 * parts[label] / total:.0f} %)")

@@ -59,25 +59,26 @@ def _row(x, p, h0, h1, h2, inn, r):
     return s
 
 
+@compiled
 def segment_nll(  # noqa: PLR0913
-    dt: float,
-    start: np.ndarray,
-    rate: np.ndarray,
-    turn: np.ndarray,
-    gyro: np.ndarray,
-    has_gyro: bool,
-    wheel_floor: float,
-    wheel_ratio: float,
-    q_gyro: float,
-    q_bias: float,
-    q_scale: float,
-    p0_yaw: float,
-    p0_bias: float,
-    p0_scale: float,
-    pose_segment: np.ndarray,
-    vo_yaw: np.ndarray,
-    r_vo: float,
-) -> float:
+    dt,
+    start,
+    rate,
+    turn,
+    gyro,
+    has_gyro,
+    wheel_floor,
+    wheel_ratio,
+    q_gyro,
+    q_bias,
+    q_scale,
+    p0_yaw,
+    p0_bias,
+    p0_scale,
+    pose_segment,
+    vo_yaw,
+    r_vo,
+):
     """-2 log L of the VO yaw innovations after the first pose (module docstring) of the
     heading filter on [yaw, b, c]: dt the time base's step, start the segments' first samples,
     rate Omega_w, turn the rate that scales S_w = (wheel_floor + wheel_ratio |turn|)^2, gyro
@@ -90,17 +91,8 @@ def segment_nll(  # noqa: PLR0913
                           pose_segment, vo_yaw, r_vo)  # fmt: skip
 
 
-def segment_sums(  # noqa: PLR0913
-    dt: float,
-    start: np.ndarray,
-    rate: np.ndarray,
-    turn: np.ndarray,
-    gyro: np.ndarray,
-    has_gyro: bool,
-    wheel_floor: float,
-    wheel_ratio: float,
-    q_gyro: float,
-) -> np.ndarray:
+@compiled
+def segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio, q_gyro):
     """Per segment (rows) the inputs of segment_filter: the prediction over it (u, F01, F02,
     q_yaw, its width) and the gyro rows before its start (L' (b, c) = L^-1 i: l11, l21, v1,
     whether c is seen apart from b, l22, its right-hand side). Parameters as segment_nll's."""

@@ -231,8 +231,8 @@ def build_problem(
     given).
 
     aligned: the log; robot: plant and estimator settings; method: A or B (B adds the VO
-    poses); wheels: the observer's (left, right) outputs, or None to run it here; odometry:
-    `wheel_odometry`'s (v_wo, x_wo) of those wheels, or None to compute it here.
+    poses); wheels: the observer's (left, right) outputs, or None to run it here;
+    odometry: `wheel_odometry`'s (v_wo [m/s], x_wo [m]) of those wheels, or None for here.
     """
     plant, est = robot.plant, robot.estimator
     left, right = observe(aligned, robot) if wheels is None else wheels
