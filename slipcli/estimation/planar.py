@@ -40,6 +40,13 @@ from slipcli.estimation.heading import (
     wheel_yaw_rate,
     wrap,
 )
+from slipcli.estimation.planar_kernel import (
+    interp_sorted,
+    reckon,
+    reckon_at,
+    wheel_step_rate,
+    y_std_causal,
+)
 from slipcli.robot import Robot
 
 MIN_CHORD_M = 1e-4  # below this the wheels' path gives no direction: use the heading
@@ -93,28 +100,27 @@ def dead_reckon(
     along_m: the distance along the path; yaw_rad: the heading, on the same samples;
     x0_m, y0_m: the start position.
     """
-    return _reckon(
-        np.ascontiguousarray(along_m, dtype=float),
-        np.ascontiguousarray(yaw_rad, dtype=float),
-        float(x0_m),
-        float(y0_m),
-    )
-
-
-@compiled
-def _reckon(along, yaw, x0, y0):
-    n = along.shape[0]
-    x, y = np.empty(n), np.empty(n)
-    x[0], y[0] = x0, y0
-    for k in range(1, n):
-        ds = along[k] - along[k - 1]
-        if ds == 0.0:
-            x[k], y[k] = x[k - 1], y[k - 1]
-            continue
-        mid = 0.5 * (yaw[k] + yaw[k - 1])
-        x[k] = x[k - 1] + ds * math.cos(mid)
-        y[k] = y[k - 1] + ds * math.sin(mid)
+    along = np.ascontiguousarray(along_m, dtype=float)
+    x, y, path = np.empty(along.size), np.empty(along.size), np.empty(along.size)
+    reckon(along, np.ascontiguousarray(yaw_rad, dtype=float), float(x0_m), float(y0_m), x, y, path)
     return x, y
+
+
+def _reckoned_at(
+    times_s: np.ndarray, time_s: np.ndarray, along_m: np.ndarray, yaw_rad: np.ndarray
+) -> tuple[np.ndarray, np.ndarray]:
+    """np.interp(times_s, time_s, x) and the same of y for (x, y) = dead_reckon(along_m,
+    yaw_rad), reckoned only at the samples that bracket `times_s` (and both ends): over
+    those knots np.interp meets the same two on each side of a time, so the numbers are the
+    same without the full-length track."""
+    n = time_s.size
+    j = np.clip(np.searchsorted(time_s, times_s, side="right") - 1, 0, n - 1)
+    take = np.unique(np.concatenate(([0, n - 1], j, np.minimum(j + 1, n - 1)))).astype(np.int64)
+    xs, ys = np.empty(take.size), np.empty(take.size)
+    reckon_at(np.ascontiguousarray(along_m, dtype=float),
+              np.ascontiguousarray(yaw_rad, dtype=float), take, xs, ys)  # fmt: skip
+    knots = time_s[take]
+    return np.interp(times_s, knots, xs), np.interp(times_s, knots, ys)
 
 
 def vo_along_track(
@@ -130,8 +136,7 @@ def vo_along_track(
     vo: the poses; time_s: the time base; x_wo_m: wheel odometry and yaw_rad the heading on
     it. Returns one along-track position per pose [m].
     """
-    x, y = dead_reckon(x_wo_m, yaw_rad)
-    px, py = np.interp(vo.time_s, time_s, x), np.interp(vo.time_s, time_s, y)
+    px, py = _reckoned_at(vo.time_s, time_s, x_wo_m, yaw_rad)
     s = np.interp(vo.time_s, time_s, x_wo_m)
     dx, dy, ds = np.diff(px), np.diff(py), np.diff(s)
     vx, vy = np.diff(vo.x_m), np.diff(vo.y_m)
@@ -237,26 +242,53 @@ def correct_to_vo(
     heading [rad]; path_m: the distance travelled; robot: its `heading` section sets the
     offsets' noise; smooth: smoothed (offline) rather than causal.
     """
+    if smooth:
+        return _smoothed_to_vo(vo, time_s, x, y, yaw, path_m, robot, with_std=False)[:2]
     h = robot.heading
     ox, oy = _offsets(vo, time_s, x, y, yaw, path_m, h.vo_position_noise_m, h.drift_ratio, smooth)
-    if smooth:
-        u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
-        ui = np.interp(vo.time_s, time_s, u)
-        return x + np.interp(u, ui, ox), y + np.interp(u, ui, oy)
-    return _hold_offsets(time_s, vo.time_s, ox, oy, x, y)
+    xo, yo = np.empty(time_s.size), np.empty(time_s.size)
+    _hold_offsets(time_s, vo.time_s, ox, oy, x, y, xo, yo)
+    return xo, yo
+
+
+def _smoothed_to_vo(
+    vo: VoTrack,
+    time_s: np.ndarray,
+    x: np.ndarray,
+    y: np.ndarray,
+    yaw: np.ndarray,
+    path_m: np.ndarray,
+    robot: Robot,
+    with_std: bool,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+    """correct_to_vo and (`with_std`) y_std of the smoothed layer in one pass: the offsets and
+    their across variance interpolated in distance travelled together (one walk over the
+    time base instead of three), from one offset filter run (the two ran the same one).
+    Parameters as correct_to_vo's."""
+    h = robot.heading
+    t = vo.time_s
+    rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
+    yaw_i = np.interp(t, time_s, yaw)
+    q = (h.drift_ratio * np.abs(np.diff(np.interp(t, time_s, path_m)))) ** 2 + 1e-12
+    ox, oy, _, _, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, True)
+    u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
+    rows = np.stack((ox, oy, pc) if with_std else (ox, oy))
+    out = np.empty((rows.shape[0], u.size))
+    interp_sorted(u, np.interp(t, time_s, u), rows, out)  # np.interp(u, ui, row) per row
+    out[0] += x
+    out[1] += y
+    return out[0], out[1], (np.sqrt(out[2], out=out[2]) if with_std else None)
 
 
 @compiled
-def _hold_offsets(time_s, vo_time, ox, oy, x, y):
-    """x, y plus the latest pose's offset (the first pose's before it)."""
+def _hold_offsets(time_s, vo_time, ox, oy, x, y, xo, yo):
+    """Into xo, yo: x, y plus the latest pose's offset (the first pose's before it)."""
     n, m = time_s.shape[0], vo_time.shape[0]
-    xo, yo = np.empty(n), np.empty(n)
     j = 0
     for k in range(n):
         while j + 1 < m and vo_time[j + 1] <= time_s[k]:
             j += 1
         xo[k], yo[k] = x[k] + ox[j], y[k] + oy[j]
-    return xo, yo
 
 
 def y_std(
@@ -278,6 +310,8 @@ def y_std(
     vo: the poses; time_s: the time base; x, y: the track [m]; yaw: its heading [rad];
     path_m: the distance travelled; robot: its `heading` section (noise, drift_ratio).
     """
+    if smooth:
+        return _smoothed_to_vo(vo, time_s, x, y, yaw, path_m, robot, with_std=True)[2]
     h = robot.heading
     t = vo.time_s
     rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
@@ -285,15 +319,11 @@ def y_std(
     s_i = np.interp(t, time_s, path_m)
     q = (h.drift_ratio * np.abs(np.diff(s_i))) ** 2 + 1e-12
     _, _, pa, pb, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, smooth)
-    if smooth:
-        u = path_m + 1e-3 * time_s
-        return np.sqrt(np.interp(u, np.interp(t, time_s, u), pc))
-    j = np.maximum(np.searchsorted(t, time_s, side="right") - 1, 0)
-    grow = (h.drift_ratio * np.abs(path_m - s_i[j])) ** 2
-    sn, cs = np.sin(yaw_i[j]), np.cos(yaw_i[j])
-    across = sn * sn * pa[j] - 2.0 * sn * cs * pb[j] + cs * cs * pc[j] + grow
-    sy, cy = np.sin(yaw), np.cos(yaw)
-    return np.sqrt(sy * sy * along_std_m**2 + cy * cy * across)
+    sn, cs = np.sin(yaw_i), np.cos(yaw_i)  # per pose; then per sample, with the drift since:
+    across = sn * sn * pa - 2.0 * sn * cs * pb + cs * cs * pc
+    out = np.empty(time_s.size)
+    y_std_causal(time_s, t, s_i, across, path_m, yaw, along_std_m, h.drift_ratio, out)
+    return out
 
 
 def anchor_to(
@@ -332,7 +362,7 @@ def heading_of(
     vo = vo_in_span(aligned.vo, aligned.time_s, 0) if fused_vo else None
     return estimate_heading(
         aligned.dt_s,
-        step_rate(wheel_yaw(aligned, robot), aligned.dt_s),
+        _wheel_rate(aligned, robot),
         robot.heading,
         gyro_rad_s=gyro_on_grid(aligned),
         vo_index=None if vo is None else vo_index(vo, aligned.time_s),
@@ -340,6 +370,19 @@ def heading_of(
         turn_rate_rad_s=smooth_rate,
         smooth=smooth,
     )
+
+
+def _wheel_rate(aligned: Aligned, robot: Robot) -> np.ndarray:
+    """step_rate(wheel_yaw(aligned, robot), dt) in one pass (the same numbers)."""
+    if aligned.n < 2:
+        return step_rate(wheel_yaw(aligned, robot), aligned.dt_s)
+    p = robot.plant
+    out = np.empty(aligned.n)
+    wheel_step_rate(np.ascontiguousarray(aligned.angle_l_rad, dtype=float),
+                    np.ascontiguousarray(aligned.angle_r_rad, dtype=float),
+                    p.r_over_g_m / (p.track_width_factor * p.track_width_m),
+                    float(aligned.dt_s), out)  # fmt: skip
+    return out
 
 
 def planar_layer(
@@ -363,11 +406,14 @@ def planar_layer(
     """
     t = aligned.time_s
     yaw = heading.yaw_rad
-    x, y = dead_reckon(along_m, yaw)
+    along = np.ascontiguousarray(along_m, dtype=float)
+    x, y, path = np.empty(along.size), np.empty(along.size), np.empty(along.size)
+    reckon(along, np.ascontiguousarray(yaw, dtype=float), 0.0, 0.0, x, y, path)
     vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
     std = None
-    if vo is not None:
-        path = np.concatenate(([0.0], np.cumsum(np.abs(np.diff(along_m)))))
+    if vo is not None and smooth:
+        x, y, std = _smoothed_to_vo(vo, t, x, y, yaw, path, robot, along_std_m is not None)
+    elif vo is not None:
         if along_std_m is not None:
             std = y_std(vo, t, x, y, yaw, path, robot, smooth, along_std_m)
         x, y = correct_to_vo(vo, t, x, y, yaw, path, robot, smooth)
