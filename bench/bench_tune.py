@@ -9,7 +9,11 @@ Run: python bench/bench_tune.py [--repeat 3]
 alone (F_dr 8-24 N), and F_dr jointly with the torque gain (the torque column 0.6-1.5x);
 and on how many of them the joint fit's position error is below the truth's (the fit found
 the optimum, the optimum is not the truth). `--fdr-amplitude A`: F_dr drifts +-A N (the
-simulator's default 0.5; 0: constant).
+simulator's default 0.5; 0: constant). It ends with the decomposition of the joint misses
+per parameter: the errors' median and spread across seeds against the median reported
+standard error (half-width / t quantile), and the error a Gauss-Newton step from the truth
+predicts (-H^-1 J^T r at the true parameters) against the fit's: a miss with a small
+predicted step is the error surface's shape (the valley), not noise the interval missed.
 """
 
 from __future__ import annotations
@@ -45,13 +49,17 @@ def coverage(n: int, amplitude_n: float) -> None:
 
     sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
     from conftest import aligned_from, simulated
+    from scipy.special import stdtrit
 
     from slipcli.errors import SlipError
-    from slipcli.evaluation import tune
+    from slipcli.evaluation import tune, tune_interval
     from slipcli.robot import Robot
 
     hits = {"fdr_n alone": [], "fdr_n joint": [], "torque_scale joint": []}
     below_truth = []
+    rel = {tune.FDR: [], tune.SCALE: []}  # joint fit's error / truth
+    rel_se = {tune.FDR: [], tune.SCALE: []}  # reported standard error / truth
+    rel_step = {tune.FDR: [], tune.SCALE: []}  # Gauss-Newton step from the truth / truth
     for seed in range(800, 800 + n):
         rng = np.random.default_rng(seed)
         fdr = float(rng.uniform(8, 24))
@@ -79,6 +87,14 @@ def coverage(n: int, amplitude_n: float) -> None:
             for a, b in (truths, f.params)
         ]
         below_truth.append(rms[1] < rms[0])
+        names, p0 = (tune.FDR, tune.SCALE), np.array(truths)
+        jac = tune_interval.jacobian(run, names, p0, tune_interval.steps_for(names, p0))
+        r0 = run.residual(dict(zip(names, p0, strict=True)))
+        step = -np.linalg.solve(jac.T @ jac, jac.T @ r0)
+        for i, n in enumerate(names):
+            rel[n].append((f.params[i] - p0[i]) / p0[i])
+            rel_se[n].append((f.high[i] - f.low[i]) / 2 / stdtrit(f.dof, 0.975) / p0[i])
+            rel_step[n].append(step[i] / p0[i])
         hits["fdr_n joint"].append(ok[0])
         hits["torque_scale joint"].append(ok[1])
         print(
@@ -92,6 +108,16 @@ def coverage(n: int, amplitude_n: float) -> None:
     for name, h in hits.items():
         print(f"{name}: {sum(h)} of {len(h)} intervals cover the truth")
     print(f"joint fit's error below the truth's on {sum(below_truth)} of {len(below_truth)}")
+    print("joint fit, per parameter (% of the truth; runs with |error| < 50 %):")
+    for n in rel:
+        e, se, st = (np.array(v) * 100 for v in (rel[n], rel_se[n], rel_step[n]))
+        ok = np.abs(e) < 50
+        print(
+            f"  {n}: error median {np.median(e):+.2f}, mean {np.mean(e[ok]):+.2f}, spread"
+            f" across seeds (sd) {np.std(e[ok]):.2f}; median reported se {np.median(se):.2f}"
+            f" ({np.std(e[ok]) / np.median(se):.1f}x smaller than the spread); median"
+            f" |error| / |step from the truth| {np.median(np.abs(e) / np.abs(st)):.1f}"
+        )
 
 
 def main() -> None:

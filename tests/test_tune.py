@@ -229,6 +229,38 @@ def test_interval_covers_the_truth_in_about_95_percent_of_runs():
     assert np.median(widths) < 0.05 * 16.0  # under 0.8 N wide: an interval, not a shrug
 
 
+def test_joint_interval_covers_the_truth_per_parameter():
+    """Joint F_dr + torque-gain fits on 8 unseen 40 s runs (seeds 860-867, F_dr 8-24 N,
+    torque column 0.6-1.5x; F_dr constant on even seeds, drifting +-0.5 N on odd ones): the
+    interval covers the true moving mean F_dr and the true gain on at least 7 of 8 runs
+    each, and is not vacuous. The interval before the valley's profile coordinates covered
+    4 and 6 of these 8 (its Jacobian's slope along the valley was 5.6x off); 40 seeds per
+    case: `python bench/bench_tune.py --coverage 40 [--fdr-amplitude 0]`."""
+    from conftest import aligned_from
+
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    hits, half = [], []
+    for k, seed in enumerate(range(860, 868)):
+        rng = np.random.default_rng(seed)
+        fdr = float(rng.uniform(8, 24))
+        gain = float(np.exp(rng.uniform(np.log(0.6), np.log(1.5))))
+        cols = simulated(
+            scenario="long", seed=seed, duration_s=40.0, fdr_n=fdr, fdr_amplitude_n=0.5 * (k % 2)
+        )
+        truth = np.array([_moving_mean_fdr(cols), 1.0 / gain])
+        cols["torque_l"] = cols["torque_l"] * gain
+        cols["torque_r"] = cols["torque_r"] * gain
+        run = tune.prepare("sim", aligned_from(cols), Robot(), "truth")
+        f = tune.fit([run], (tune.FDR, tune.SCALE), np.array([16.0, 1.0]))
+        hits.append((f.low <= truth) & (truth <= f.high))
+        half.append((f.high - f.low) / 2 / truth)
+    assert np.all(np.sum(hits, axis=0) >= 7)
+    # measured: median half-widths 5.2 % (F_dr) and 1.8 % (gain)
+    assert np.all(np.median(half, axis=0) < [0.10, 0.03])
+
+
 def test_torque_gain_is_calibrated_jointly_with_fdr(tmp_path):
     """A torque column 1.25x the true torque: torque_scale 0.8 +- 3 %, F_dr within 3 %."""
     cols = simulated(scenario="long", seed=1, duration_s=60.0, fdr_n=14.0)
@@ -240,7 +272,10 @@ def test_torque_gain_is_calibrated_jointly_with_fdr(tmp_path):
     fit = result.report["fit"]
     assert abs(fit["torque_scale"]["value"] - 0.8) < 0.03 * 0.8
     assert abs(fit["fdr_n"]["value"] - truth) < 0.03 * truth
-    assert abs(result.report["correlation"]["fdr_n/torque_scale"]) < 0.99
+    # the fitted values' errors go together along the F_dr / gain valley (F_dr* rises with
+    # the gain); whether the log separates them is the force balance's correlation
+    assert 0.9 < result.report["correlation"]["fdr_n/torque_scale"] < 1.0
+    assert abs(result.report["separability"]["fdr_n/torque_scale"]) < 0.99
     assert result.report["rmse_fit_m"] < 0.1 * result.report["rmse_start_m"]
     from slipcli.robot import SIGNIFICANT_DIGITS, load_robot
 
@@ -410,6 +445,9 @@ def test_block_contributions_add_up_to_the_residual():
     u = contributions(t, r, moving, edges)
     np.testing.assert_allclose(u.sum(axis=0), r - r[0], rtol=0, atol=1e-12)
     assert np.all(u[0, 80:] == u[0, 79])  # the first drive ended at rest: no carry after it
+    # a block inside a drive carries its velocity error until the drive stops (at 200), not
+    # to the end of the run (which the block holding the stop then cancelled over its rest)
+    assert np.all(u[2, 200:] == u[2, 200]) and u[2, 199] != u[2, 180]
 
 
 @pytest.mark.parametrize("scale0", [0.25, 4.0])

@@ -263,6 +263,8 @@ class Fit:
     rmse_fit_m: float
     evaluations: int
     warnings: tuple[str, ...]
+    dof: int = 0  # the interval's Student-t degrees of freedom (blocks - parameters)
+    separability: np.ndarray | None = None  # the force balance's correlation (refusals)
 
 
 def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fit:
@@ -291,8 +293,9 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
             f" {sens * 1e3:.2f} mm (rms) in {', '.join(r.name for r in runs)}"
         )
     sd = np.sqrt(np.diag(cov))
-    if best.size > 1:
-        _check_separable(runs, names, separability(runs, jacs))
+    apart = separability(runs, jacs) if best.size > 1 else None
+    if apart is not None:
+        _check_separable(runs, names, apart)
     half = stdtrit(dof, 0.975) * sd if dof >= 1 else np.full(best.size, np.nan)
     notes += _bound_notes(search, best)
     notes += _flat_notes(search, best)
@@ -309,6 +312,8 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
         rmse_fit_m=float(np.sqrt(search.objective(best))),
         evaluations=evaluations,
         warnings=tuple(notes),
+        dof=int(dof),
+        separability=apart,
     )
 
 

@@ -72,6 +72,60 @@ def jacobian(run: RunProblem, names, p: np.ndarray, steps: np.ndarray) -> np.nda
     return np.stack(cols, axis=1)
 
 
+def profile_jacobians(
+    runs: list[RunProblem], names, p: np.ndarray, jacs: list[np.ndarray], steps: np.ndarray
+) -> tuple[list[np.ndarray], np.ndarray]:
+    """Each run's Jacobian in profile coordinates, and the map back to the parameters.
+
+    Coordinates (u, theta_1, ...): F_dr = F*(theta_1, ...) + u, with F*(.) the F_dr that
+    minimises the objective for the other parameters theta_j held (the valley's floor).
+    Column 0 is d r / d F_dr (`jacs`' first column); column j the derivative along the
+    valley, d r / d theta_j + d r / d F_dr dF* / d theta_j, by central differences of
+    theta_j +- steps[j] with F_dr refitted there (two Gauss-Newton steps on F_dr alone,
+    well conditioned). The parameters' own columns are nearly parallel along the valley
+    (|correlation| 0.998-0.99996), so there a small error in either (the residual is not
+    smooth across the valley at the 2 % steps: the derivative across it changes by +-25 %
+    between steps of 0.3 % and 10 %) swamps the valley's slope (measured on a simulated
+    run: 0.24 against a directional 1.36 mm per unit); along the valley the derivative is
+    smooth (the same 1.358 for steps 0.3 % to 100 %).
+
+    runs: the runs; names: the parameters (fdr_n first); p: the fit [N, N s/m, -];
+    jacs: each run's Jacobian at p; steps: the finite-difference steps [as p].
+    Returns (the Jacobians in (u, theta_1, ...), A with d theta = A d(u, theta_1, ...)).
+    """
+    weights = [1.0 / j.shape[0] for j in jacs]
+    jf = [j[:, 0] for j in jacs]
+    curv = sum(w * float(c @ c) for w, c in zip(weights, jf, strict=True))
+
+    def refit(q: np.ndarray) -> tuple[float, list[np.ndarray]]:
+        q = q.copy()
+        for _ in range(2):
+            res = [r.residual(dict(zip(names, q, strict=True))) for r in runs]
+            grad = sum(w * float(c @ e) for w, c, e in zip(weights, jf, res, strict=True))
+            q[0] = max(q[0] - grad / curv, 0.0)
+        return q[0], [r.residual(dict(zip(names, q, strict=True))) for r in runs]
+
+    m = p.size
+    cols: list[list[np.ndarray]] = [[c] for c in jf]
+    a = np.eye(m)
+    for k in range(1, m):
+        h = steps[k]
+        up, down = p.copy(), p.copy()
+        up[k] += h
+        down[k] = max(p[k] - h, 0.0)
+        # start F_dr on the valley as the coordinate Jacobian sees it
+        slope = -sum(w * float(c @ j[:, k]) for w, c, j in zip(weights, jf, jacs, strict=True))
+        up[0] = max(p[0] + slope / curv * h, 0.0)
+        down[0] = max(p[0] - slope / curv * (p[k] - down[k]), 0.0)
+        f_up, r_up = refit(up)
+        f_down, r_down = refit(down)
+        span = up[k] - down[k]
+        a[0, k] = (f_up - f_down) / span
+        for col, ru, rd in zip(cols, r_up, r_down, strict=True):
+            col.append((ru - rd) / span)
+    return [np.stack(c, axis=1) for c in cols], a
+
+
 def blocks(time_s: np.ndarray, moving: np.ndarray) -> np.ndarray:
     """Block boundaries (point indices, first 0, last n - 1) of the points at `time_s` [s]:
     the last point at rest before each drive, and inside a drive every BLOCK_S;
@@ -103,23 +157,35 @@ def _block_scores(
 ) -> np.ndarray:
     """psi_k = sum_i J_i u_k(i) for each block k (module docstring). Block k's part u_k is
     its own change of the residual (less the velocity error it inherited) inside it, and
-    after it dx_k + dv_k (t - t_end) (the velocity error it left behind; a stop ends the
-    carry, as the next block then inherits none); sum_k u_k = r - r[0] exactly."""
+    after it dx_k + dv_k (c(t) - c(t_end)) (the velocity error it left behind), on the clock
+    c(t) = min(t, t_stop) that stops when the drive does (t_stop: the first point at rest
+    after the block's start; V_hat is 0 there, so no velocity error is carried past it);
+    sum_k u_k = r - r[0] exactly, as every block of one drive shares its t_stop.
+
+    On the clock t instead (no stop), each ramp ran to the end of the run and the block
+    holding the stop cancelled it over its rest: adjacent blocks' scores then came out
+    negatively correlated (lag-1 -0.5), which the independent-block sum counts as spread."""
     t = time_s
+    n = t.size
     rate = np.array([_slope(t, r, j) if moving[j] and j > 0 else 0.0 for j in edges])
-    # suffix sums of J and of J t: sum over i > b of J_i (t_i - t_b) = S_t(b+1) - t_b S(b+1)
-    tail = np.vstack([np.cumsum(jac[::-1], axis=0)[::-1], np.zeros((1, jac.shape[1]))])
-    tail_t = np.vstack(
-        [np.cumsum((jac * t[:, None])[::-1], axis=0)[::-1], np.zeros((1, jac.shape[1]))]
-    )
+    rest = np.flatnonzero(~moving)
+    # suffix sums of J and of J t: sum over i >= j of J_i, J_i t_i (zero past the end)
+    zero = np.zeros((1, jac.shape[1]))
+    tail = np.vstack([np.cumsum(jac[::-1], axis=0)[::-1], zero])
+    tail_t = np.vstack([np.cumsum((jac * t[:, None])[::-1], axis=0)[::-1], zero])
     out = np.empty((edges.size - 1, jac.shape[1]))
     for k in range(edges.size - 1):
         a, b = edges[k], edges[k + 1]
-        u = r[a : b + 1] - r[a] - rate[k] * (t[a : b + 1] - t[a])
+        later = rest[rest > a]
+        stop = int(later[0]) if later.size else n - 1  # the drive's stop (or the end)
+        c = np.minimum(t[a : b + 1], t[stop])
+        u = r[a : b + 1] - r[a] - rate[k] * (c - c[0])
         dv = rate[k + 1] - rate[k]
-        out[k] = (
-            jac[a : b + 1].T @ u + u[-1] * tail[b + 1] + dv * (tail_t[b + 1] - t[b] * tail[b + 1])
-        )
+        # after b: dv (min(t_i, t_stop) - c_b) = dv (t_i - c_b) up to the stop, then fixed
+        e = max(stop, b) + 1
+        ramp = (tail_t[b + 1] - tail_t[e]) - c[-1] * (tail[b + 1] - tail[e])
+        ramp = ramp + (t[stop] - c[-1] if stop > b else 0.0) * tail[e]
+        out[k] = jac[a : b + 1].T @ u + u[-1] * tail[b + 1] + dv * ramp
     return out
 
 
@@ -187,17 +253,29 @@ def covariance(runs: list[RunProblem], names, p: np.ndarray):
     """(covariance, its degrees of freedom, correlation, each run's Jacobian) of the
     parameters `names` of `runs` at the fit `p` [N, N s/m, -].
     """
-    q = dict(zip(names, p, strict=True))
     steps = steps_for(names, p)
-    jacs, scores = [], []
+    jacs = [jacobian(run, names, p, steps) for run in runs]
+    if p.size == 1:
+        return (*_sandwich(runs, names, p, jacs), jacs)
+    prof, a = profile_jacobians(runs, names, p, jacs, steps)
+    cov_u, dof, _ = _sandwich(runs, names, p, prof)
+    cov = a @ cov_u @ a.T
+    sd = np.sqrt(np.abs(np.diag(cov)))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        corr = cov / np.outer(sd, sd)
+    return cov, dof, corr, jacs
+
+
+def _sandwich(runs: list[RunProblem], names, p: np.ndarray, jacs: list[np.ndarray]):
+    """(covariance, degrees of freedom, correlation) from each run's Jacobian `jacs`."""
+    q = dict(zip(names, p, strict=True))
+    scores = []
     h = np.zeros((p.size, p.size))
-    for run in runs:
-        jac = jacobian(run, names, p, steps)
+    for run, jac in zip(runs, jacs, strict=True):
         out = run.run(q)
         r = run.residual(q, out)
         moving = np.asarray(out.moving, dtype=bool)[run.index] if run.kind != "drift" else None
         w = 1.0 / r.size  # the objective: each run's mean squared error, runs alike
-        jacs.append(jac)
         h += w * jac.T @ jac
         scores.append(w * _scores(run, r, jac, moving))
     psi = np.concatenate(scores)
@@ -207,11 +285,11 @@ def covariance(runs: list[RunProblem], names, p: np.ndarray):
     try:
         h_inv = np.linalg.inv(h)
     except np.linalg.LinAlgError:
-        return np.full((m, m), np.inf), max(dof, 0), np.ones((m, m)), jacs
+        return np.full((m, m), np.inf), max(dof, 0), np.ones((m, m))
     if dof < 1:
-        return nan, 0, nan, jacs
+        return nan, 0, nan
     cov = h_inv @ (psi.T @ psi * (psi.shape[0] / dof)) @ h_inv
     sd = np.sqrt(np.abs(np.diag(cov)))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
-    return cov, dof, corr, jacs
+    return cov, dof, corr

@@ -130,6 +130,12 @@ def run_tune(
                 for j, b in enumerate(names)
                 if j > i
             },
+            "separability": {
+                f"{a}/{b}": float(together.separability[i, j])
+                for i, a in enumerate(names)
+                for j, b in enumerate(names)
+                if j > i and together.separability is not None
+            },
             "initial": {n: float(start[i]) for i, n in enumerate(names)}
             | ({"track_width_factor": plant.track_width_factor} if chi is not None else {}),
             "rmse_start_m": together.rmse_start_m,
