@@ -24,7 +24,16 @@ Cov = H^-1 (K / (K - p)) (sum psi_k psi_k^T) H^-1, with Student-t quantiles on K
 degrees of freedom (K blocks, p parameters). A VO-fused method (B) is judged by its drift
 over each VO interval, which is local already: there u_k is the drifts inside block k.
 
-The correlation reported is the sandwich's (how the fitted values' errors go together).
+Joint fits take J in the valley's profile coordinates (`profile_jacobians`: F_dr =
+F*(others) + u, the other parameters moved along the valley with F_dr refitted) and map
+the covariance back. With J in the parameters themselves the joint intervals covered the
+truth on 23 and 26 of 40 simulated runs (F_dr, gain) and on 10 and 13 of 40 with F_dr
+constant: not a bias the data cannot show, but that J's slope along the valley was 5.6x
+off, so the Gauss-Newton step from the truth predicted a tenth of the fit's error
+(`bench/bench_tune.py --coverage` prints that ratio).
+
+The correlation reported is the sandwich's (how the fitted values' errors go together:
+along the valley, 0.99+ for F_dr and the gain).
 Whether the logs can tell the parameters apart is checked on the local force balance
 instead (`separability`): the position design J^T J is nearly singular along the F_dr /
 gain valley on every log (0.998-0.99996 on good 40 s runs), its innovations are not.
