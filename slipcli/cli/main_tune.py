@@ -113,7 +113,11 @@ def tune_fdr(
             f" started from {r['initial'][name]:.4g})"
         )
     for pair, c in r["correlation"].items():
-        lines.append(f"  correlation {pair}: {c:.3f}")
+        apart = r["separability"].get(pair)
+        lines.append(
+            f"  correlation {pair}: {c:.4f} (of the fitted values"
+            + (f"; in the force balance {apart:.3f})" if apart is not None else ")")
+        )
     for note in r["warnings"]:
         lines.append(f"  note: {note}")
     for run_ in r["runs"]:
