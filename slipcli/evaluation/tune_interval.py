@@ -28,9 +28,10 @@ Joint fits take J in the valley's profile coordinates (`profile_jacobians`: F_dr
 F*(others) + u, the other parameters moved along the valley with F_dr refitted) and map
 the covariance back. With J in the parameters themselves the joint intervals covered the
 truth on 23 and 26 of 40 simulated runs (F_dr, gain) and on 10 and 13 of 40 with F_dr
-constant: not a bias the data cannot show, but that J's slope along the valley was 5.6x
-off, so the Gauss-Newton step from the truth predicted a tenth of the fit's error
-(`bench/bench_tune.py --coverage` prints that ratio).
+constant (now 40 / 40 and 34 / 35 of 40). Mostly not a bias the data cannot show, but
+that J's slope along the valley was 5.6x off, so the Gauss-Newton step from the truth
+predicted a tenth of the fit's error (`bench/bench_tune.py --coverage` prints that ratio);
+what is left with F_dr constant is the observer's start bias (README, tune-fdr).
 
 The correlation reported is the sandwich's (how the fitted values' errors go together:
 along the valley, 0.99+ for F_dr and the gain).
