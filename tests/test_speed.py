@@ -47,6 +47,52 @@ def test_estimate_imports_neither_pandas_nor_pyplot(tmp_path) -> None:
     assert out.strip() == "[]"
 
 
+# What `slipcli info` on a table must not load: the MCAP and rosbags readers (10-20 ms), the
+# Parquet module for a CSV (20-30 ms), nor numba, pandas or matplotlib.
+_NOT_FOR_A_CSV = (
+    "slipcli.logs.mcap_info",
+    "slipcli.logs.mcap_records",
+    "slipcli.logs.mcap_decode",
+    "slipcli.logs.mcap_log",
+    "slipcli.logs.rosbags_reader",
+    "pyarrow.parquet",
+    "numba",
+    "pandas",
+    "matplotlib",
+)
+
+
+def _info_modules(log: str) -> list[str]:
+    code = (
+        "import sys\n"
+        "from slipcli.cli import main\n"
+        f"sys.argv = ['slipcli', 'info', {log!r}]\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        f"print(sorted(m for m in {_NOT_FOR_A_CSV!r} if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "duration" in done.stdout  # it did describe the log
+    return eval(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("log", ["sample_logs/paper.csv", "sample_logs/stop_and_go.csv.gz"])
+def test_info_on_a_csv_imports_no_bag_reader_nor_parquet(log: str) -> None:
+    assert _info_modules(log) == []
+
+
+def test_info_on_parquet_imports_no_bag_reader() -> None:
+    assert _info_modules("sample_logs/long.parquet") == ["pyarrow.parquet"]
+
+
+def test_info_on_an_mcap_still_loads_its_readers(tmp_path) -> None:
+    """The check can fail: an MCAP's `info` does import the modules the list names."""
+    from slipcli.pipeline import SimulateOptions, run_simulate
+
+    log = tmp_path / "run.mcap"
+    run_simulate(log, SimulateOptions(scenario="paper"))
+    assert "slipcli.logs.mcap_info" in _info_modules(str(log))
+
+
 def test_round_micro_is_numpy_round() -> None:
     from slipcli.pipeline.estimate import _round_micro
 

@@ -107,7 +107,7 @@ skip_damaged_option = click.option(
 
 
 def _read_options(skip_damaged: bool) -> Any:
-    from slipcli.logs.mcap_records import ReadOptions
+    from slipcli.logs.options import ReadOptions
 
     return ReadOptions(skip_damaged=skip_damaged)
 

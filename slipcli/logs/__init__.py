@@ -8,7 +8,7 @@ from pathlib import Path
 from slipcli.choices import TABLE_SUFFIXES
 from slipcli.data import Log
 from slipcli.errors import LogFormatError, MissingInputError
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions
 from slipcli.logs.table import read_table
 from slipcli.robot import Robot
 

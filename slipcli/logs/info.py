@@ -1,21 +1,20 @@
 """`slipcli info`: what a log holds and which part of it feeds each slipcli input.
 
 For MCAP the summary section answers at once (no chunk is read but the first one of the
-joint topic, to list its joint names); a file without a summary is scanned.
+joint topic, to list its joint names; `logs.mcap_info`); a file without a summary is
+scanned. The MCAP and rosbags readers are imported only for such logs: `info` on a table
+does not load them.
 """
 
 from __future__ import annotations
 
-import struct
-import zlib
-from dataclasses import dataclass
 from pathlib import Path
-from typing import Any, BinaryIO
+from typing import Any
 
 import numpy as np
 import pyarrow as pa
 
-from slipcli.choices import is_parquet
+from slipcli.choices import TABLE_SUFFIXES, is_parquet
 from slipcli.errors import LogFormatError, MissingInputError
 from slipcli.logs.convert import (
     _TIME_SCALE,
@@ -25,220 +24,16 @@ from slipcli.logs.convert import (
     signal_columns,
     signal_rates,
 )
-from slipcli.logs.mcap_decode import decode_joint_states
-from slipcli.logs.mcap_files import mcap_files
-from slipcli.logs.mcap_log import joint_names
-from slipcli.logs.mcap_records import (
-    DEFAULT_OPTIONS,
-    MAGIC,
-    DamagedChunkError,
-    ReadOptions,
-    scan,
-    scan_chunk,
-)
-from slipcli.logs.mcap_types import Channel
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions
 from slipcli.logs.table import column_values, csv_source
 from slipcli.robot import Robot
-
-
-@dataclass
-class _Summary:
-    """What an MCAP file's summary section says."""
-
-    start_ns: int
-    end_ns: int
-    topics: dict[str, dict[str, Any]]
-    channels: dict[int, Channel]
-    first_chunk: dict[int, int]  # channel id -> byte offset of the first chunk holding it
-
-
-_FOOTER_BYTES = 1 + 8 + 8 + 8 + 4  # op, length, summary_start, summary_offset_start, crc
-
-
-def _summary_crc_ok(f: BinaryIO, size: int) -> bool:
-    """Whether the summary section matches the Footer's CRC of it (True if the file has no
-    Footer, no summary, or no stored CRC: mcap's reader then decides)."""
-    footer_at = size - len(MAGIC) - _FOOTER_BYTES
-    if footer_at < len(MAGIC):
-        return True
-    f.seek(footer_at)
-    footer = f.read(_FOOTER_BYTES)
-    if footer[0] != 0x02 or f.read(len(MAGIC)) != MAGIC:
-        return True
-    start, _, crc = struct.unpack_from("<QQI", footer, 9)
-    if start == 0 or crc == 0:
-        return True
-    if not len(MAGIC) <= start <= footer_at:
-        return False
-    f.seek(start)
-    # the CRC covers the summary and the Footer up to its own crc field
-    return zlib.crc32(f.read(footer_at + _FOOTER_BYTES - 4 - start)) == crc
-
-
-def _mcap_summary(file: Path) -> tuple[_Summary | None, str]:
-    """The file's summary, or None and why not (no summary, or one that does not read)."""
-    from mcap.exceptions import McapError
-    from mcap.reader import make_reader
-
-    with open(file, "rb") as f:
-        if f.read(len(MAGIC)) != MAGIC:
-            raise LogFormatError(f"{file}: not an MCAP file (no MCAP magic bytes at the start)")
-        if not _summary_crc_ok(f, file.stat().st_size):
-            return None, "summary section damaged (CRC mismatch or offsets outside the file)"
-        f.seek(0)
-        try:
-            summary = make_reader(f).get_summary()
-        except (McapError, struct.error, ValueError, EOFError, OSError, MemoryError) as exc:
-            # MemoryError: mcap's reader allocates what a damaged length field says
-            return None, f"summary section unreadable ({type(exc).__name__})"
-    if summary is None or summary.statistics is None:
-        return None, "no summary section (recording cut off?)"
-    stats = summary.statistics
-    topics = {}
-    channels = {}
-    for cid, ch in summary.channels.items():
-        schema = summary.schemas.get(ch.schema_id)
-        channels[cid] = Channel.from_records(ch, schema)
-        topics[ch.topic] = {
-            "type": schema.name if schema else "",
-            "encoding": ch.message_encoding,
-            "count": int(stats.channel_message_counts.get(cid, 0)),
-        }
-    first_chunk: dict[int, int] = {}
-    for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
-        for cid in index.message_index_offsets:
-            first_chunk.setdefault(cid, index.chunk_start_offset)
-    summ = _Summary(stats.message_start_time, stats.message_end_time, topics, channels, first_chunk)
-    return summ, ""
-
-
-def _joint_names(files: list[Path], summaries: list[_Summary], topic: str) -> tuple[str, ...]:
-    """Joint names of the joint topic, from the first chunk that holds it (checked like any
-    chunk, so a damaged one is an error), or from the records of a file without chunks."""
-    for file, summary in zip(files, summaries, strict=True):
-        for cid, ch in summary.channels.items():
-            if ch.topic != topic:
-                continue
-            if cid in summary.first_chunk:
-                msgs = scan_chunk(file, summary.first_chunk[cid], summary.channels, {topic})
-            elif not summary.first_chunk and summary.topics[topic]["count"]:
-                msgs = scan(file, {topic}).messages  # no chunks: messages are plain records
-            else:
-                continue
-            if cid in msgs:
-                return decode_joint_states(ch, msgs[cid], []).names_seen
-    return ()
-
-
-def bag_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -> dict[str, Any]:
-    """`log_info` of an MCAP file or ROS 2 bag folder at `path`, mapped by `robot.mcap`: from
-    the files' summaries, or by a scan (`options`) where a file has none.
-    """
-    files = mcap_files(path)
-    read = [_mcap_summary(f) for f in files]
-    summaries = [s for s, _ in read if s is not None]
-    note = None
-    if len(summaries) == len(files):
-        topics: dict[str, dict[str, Any]] = {}
-        for s in summaries:
-            for name, t in s.topics.items():
-                entry = topics.setdefault(name, {**t, "count": 0})
-                entry["count"] += t["count"]
-        start = min(s.start_ns for s in summaries)
-        end = max(s.end_ns for s in summaries)
-        try:
-            names = _joint_names(files, summaries, robot.mcap.joint_topic)
-        except DamagedChunkError as exc:
-            if not options.skip_damaged:
-                raise
-            names, note = (), f"joint names unknown (--skip-damaged): {exc}"
-    else:
-        note = f"{next(why for s, why in read if s is None)}: scanned the whole file"
-        sc = scan(path, None, options)
-        if sc.warnings:
-            note += "; " + "; ".join(sc.warnings)
-        topics = {
-            c.topic: {
-                "type": c.schema_name,
-                "encoding": c.message_encoding,
-                "count": sc.counts.get(c.id, 0),
-            }
-            for c in sc.channels.values()
-        }
-        logs = [m.log_times_ns() for m in sc.messages.values() if m.groups]
-        start = int(min(x.min() for x in logs)) if logs else 0
-        end = int(max(x.max() for x in logs)) if logs else 0
-        ch = sc.by_topic(robot.mcap.joint_topic)
-        names = (
-            decode_joint_states(ch, sc.messages[ch.id], []).names_seen
-            if ch is not None and ch.id in sc.messages
-            else ()
-        )
-    duration = max(0.0, (end - start) * 1e-9)
-    for t in topics.values():
-        t["rate_hz"] = t["count"] / duration if duration > 0 else 0.0
-    mm = robot.mcap
-    inputs = bag_inputs(topics, names, robot)
-    return {
-        "log": str(path),
-        "kind": "ROS 2 bag" if path.is_dir() else "MCAP",
-        "files": [str(f) for f in files],
-        "start_s": start * 1e-9,
-        "end_s": end * 1e-9,
-        "duration_s": duration,
-        "topics": topics,
-        "joint_names": list(names),
-        "inputs": inputs,
-        "time_source": f"{mm.time_source} (robot file mcap.time_source)",
-        "note": note,
-    }
-
-
-def bag_inputs(
-    topics: dict[str, dict[str, Any]], names: tuple[str, ...], robot: Robot
-) -> dict[str, dict[str, Any]]:
-    """Which topic (and joint) feeds each slipcli input, and whether it is there.
-
-    topics: the bag's topics (type, count) by name; names: the joint names of the joint
-    topic; robot: its `mcap` section names the topics and joints.
-    """
-    mm = robot.mcap
-    inputs = {}
-
-    def feed(name: str, topic: str, detail: str, required: bool) -> None:
-        if not topic:
-            inputs[name] = {"source": None, "status": "not configured"}
-            return
-        present = topic in topics
-        status = "ok" if present else ("MISSING" if required else "absent (optional)")
-        inputs[name] = {"source": f"{topic} {detail}".strip(), "status": status}
-
-    for side, joints in zip(("left", "right"), joint_names(robot), strict=True):
-        joint = "', '".join(joints)  # several: positions averaged, efforts summed
-        feed(f"encoder_{side}", mm.joint_topic, f"position['{joint}'] ({mm.joint_side} side)", True)
-        if mm.joint_topic in topics and names and not set(joints) <= set(names):
-            inputs[f"encoder_{side}"]["status"] = f"MISSING joint; names are: {', '.join(names)}"
-        if mm.torque_topic:
-            feed(
-                f"torque_{side}",
-                mm.torque_topic,
-                f"data[{0 if side == 'left' else 1}] ({mm.torque_side} side)",
-                True,
-            )
-        else:
-            feed(
-                f"torque_{side}", mm.joint_topic, f"effort['{joint}'] ({mm.joint_side} side)", True
-            )
-    feed("vo", mm.vo_topic, "pose (x, y, yaw)", False)
-    feed("truth", mm.truth_topic, "", False)
-    feed("imu", mm.imu_topic, "linear_acceleration.x, angular_velocity.z", False)
-    return inputs
 
 
 def rosbag_info(path: Path, robot: Robot) -> dict[str, Any]:
     """`bag_info` for ROS 1 bags and ROS 2 sqlite3 bags at `path` (counts from the bag's
     index), mapped by `robot.mcap`.
     """
+    from slipcli.logs.mcap_info import bag_inputs
     from slipcli.logs.rosbags_reader import kind_of, rosbag_summary
 
     s = rosbag_summary(path, robot.mcap.joint_topic)
@@ -267,10 +62,11 @@ def table_info(path: Path, robot: Robot) -> dict[str, Any]:
     `path` mapped by `robot.log`.
     """
     import pyarrow.csv as pacsv
-    import pyarrow.parquet as pq
 
     m = robot.log
     if is_parquet(path.name):
+        import pyarrow.parquet as pq  # only here: a CSV's `info` does without it (20-30 ms)
+
         with pq.ParquetFile(path) as file:  # not pq.read_table: that imports pandas
             columns = file.metadata.schema.names
             wanted = [c for c in required_columns(robot) if c in columns]
@@ -377,25 +173,32 @@ def log_info(path: Path, robot: Robot, options: ReadOptions = DEFAULT_OPTIONS) -
     """A description of the log at `path` and of how the robot file (`robot`) maps it onto
     slipcli's inputs; `options` as for reading.
     """
-    from slipcli.logs import SUPPORTED, is_bag_dir
-
     path = Path(path)
     if not path.exists():
         raise MissingInputError(f"{path}: no such file")  # exit 2, as estimate's
-    from slipcli.logs.rosbags_reader import is_rosbags_input
-
-    if (path.is_file() or is_bag_dir(path)) and is_rosbags_input(path):
-        return with_dates(_with_signals(rosbag_info(path, robot), path, robot, options))
-    if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
-        return with_dates(_with_signals(bag_info(path, robot, options), path, robot, options))
-    if path.is_dir() or not path.name.lower().endswith(SUPPORTED):
-        raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
+    if path.is_dir() or not path.name.lower().endswith(TABLE_SUFFIXES):
+        return _bag_or_refusal(path, robot, options)
     try:
         return with_dates(table_info(path, robot))
     except LogFormatError:
         raise
     except (OSError, ValueError) as exc:
         raise LogFormatError(f"{path}: cannot read: {str(exc).splitlines()[0]}") from None
+
+
+def _bag_or_refusal(path: Path, robot: Robot, options: ReadOptions) -> dict[str, Any]:
+    """`log_info` of what is not a table: a bag (its readers imported here, 10-20 ms a
+    table's `info` does without), else the refusal naming what slipcli reads."""
+    from slipcli.logs import SUPPORTED, is_bag_dir
+    from slipcli.logs.rosbags_reader import is_rosbags_input
+
+    if (path.is_file() or is_bag_dir(path)) and is_rosbags_input(path):
+        return with_dates(_with_signals(rosbag_info(path, robot), path, robot, options))
+    if is_bag_dir(path) or path.name.lower().endswith(".mcap"):
+        from slipcli.logs.mcap_info import bag_info
+
+        return with_dates(_with_signals(bag_info(path, robot, options), path, robot, options))
+    raise LogFormatError(f"{path}: not a log file or ROS 2 bag ({', '.join(SUPPORTED)})")
 
 
 # A wheel logger's median step lies within these (10 kHz .. 2 Hz); outside, the time column

@@ -25,6 +25,7 @@ import numpy as np
 from slipcli.errors import LogFormatError
 from slipcli.logs.mcap_files import mcap_files
 from slipcli.logs.mcap_types import Channel, Group, Messages, Scan
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions  # noqa: F401 (also named here)
 
 MAGIC = b"\x89MCAP0\r\n"
 FOOTER_OP = 0x02
@@ -45,17 +46,6 @@ MAX_CHUNK_BYTES = 128 * 1024 * 1024
 # Decompressed bytes kept for the wanted topics, all files together: an hour of 1 kHz
 # JointState is about 0.4 GB.
 MEMORY_BUDGET_BYTES = 4 * 1024 * 1024 * 1024
-
-
-@dataclass(frozen=True)
-class ReadOptions:
-    """How to read a log. `skip_damaged`: read past chunks that fail their checks (with a
-    warning counting what was lost) instead of refusing the file."""
-
-    skip_damaged: bool = False
-
-
-DEFAULT_OPTIONS = ReadOptions()
 
 
 class DamagedChunkError(LogFormatError):

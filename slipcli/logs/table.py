@@ -17,7 +17,6 @@ from typing import BinaryIO
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 
 from slipcli.choices import is_parquet
 from slipcli.data import Log
@@ -121,6 +120,8 @@ def _read_arrow(path: Path, wanted: list[str]) -> tuple[pa.Table, list[str], str
     kind = "Parquet" if is_parquet(path.name) else "CSV"
     try:
         if is_parquet(path.name):  # ParquetFile, not read_table: that imports pandas (0.4 s)
+            import pyarrow.parquet as pq  # here: a CSV's run does without it (20-30 ms)
+
             with pq.ParquetFile(path) as file:
                 names = file.schema_arrow.names
                 return file.read(columns=[c for c in wanted if c in names]), names, None

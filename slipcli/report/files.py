@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 
 from slipcli import __version__
 from slipcli.choices import PARQUET_SUFFIXES, TABLE_SUFFIXES, table_suffix
@@ -50,6 +49,8 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     kind = table_format(path)
     table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
     if kind in PARQUET_SUFFIXES:
+        import pyarrow.parquet as pq  # here: `info` and CSV runs do without it (20-30 ms)
+
         pq.write_table(table, path, compression="zstd")
     elif kind == ".csv.gz":
         with pa.CompressedOutputStream(str(path), "gzip") as stream:
