@@ -7,11 +7,15 @@
 
 Every command runs in a fresh process; wall time and the children's CPU time (user + system)
 are printed as medians. Run: python bench/bench_e2e.py [--repeat 3] [--csv PATH]
-(--csv keeps the 449 MB log between runs; it is written there once).
+[--format parquet] (--csv keeps the 449 MB log between runs; it is written there once;
+--format: the hour's trajectory as Parquet). With a CSV trajectory it also prints the floor
+that file sets: pyarrow's CSV writer alone on the same table, against pandas' read.
 
 `--stages` prints where one end-to-end run of the one-hour CSV spends its time instead: each
-step of `run_estimate` timed in a fresh process (CPU of all threads while the step ran, and
-wall; indented rows are inside the row above them).
+step of `run_estimate` timed in a fresh process (CPU of all threads while the step ran, of
+it the kernel's, which is mostly page faults of fresh memory here; minor page faults, the
+peak RSS after the step, and wall; indented rows are inside the row above them, a step
+called several times is summed).
 """
 
 from __future__ import annotations
@@ -62,16 +66,26 @@ def short_commands(repeat: int, out: Path) -> None:
     for log in ("paper.csv", "long.parquet", "stop_and_go.csv.gz"):
         runs = [run([*SLIPCLI, "info", f"sample_logs/{log}"]) for _ in range(repeat)]
         print(_line(f"slipcli info sample_logs/{log}", runs))
+    floor = [sys.executable, "-c", "import numpy, pyarrow, click, yaml"]  # what info needs
+    print(_line("floor of info: python -c 'import numpy, pyarrow, click, yaml'",
+                [run(floor) for _ in range(repeat)]))  # fmt: skip
 
 
-def hour_ratio(csv: Path, repeat: int, out: Path) -> None:
+def hour_ratio(csv: Path, repeat: int, out: Path, trajectory_format: str = "csv") -> None:
     pandas = [sys.executable, "-c", f"import pandas; pandas.read_csv({str(csv)!r})"]
     reads, ends = [], []
     for i in range(repeat):  # alternately, so both see the same load
         reads.append(run(pandas))
-        ends.append(run([*SLIPCLI, "estimate", str(csv), "--out", str(out / f"h{i}")]))
+        command = [*SLIPCLI, "estimate", str(csv), "--out", str(out / f"h{i}")]
+        if trajectory_format != "csv":  # an older tree may not know --format
+            command += ["--format", trajectory_format]
+        ends.append(run(command))
     print(_line("pandas.read_csv of the one-hour CSV (fresh process)", reads))
-    print(_line("slipcli estimate on the same CSV, end to end", ends))
+    print(
+        _line(
+            f"slipcli estimate on the same CSV, end to end (trajectory.{trajectory_format})", ends
+        )
+    )
     ratio = statistics.median(e[0] for e in ends) / statistics.median(r[0] for r in reads)
     per_round = statistics.median(e[0] / r[0] for e, r in zip(ends, reads, strict=True))
     cpu = statistics.median(e[1] for e in ends) / statistics.median(r[1] for r in reads)
@@ -79,24 +93,59 @@ def hour_ratio(csv: Path, repeat: int, out: Path) -> None:
         f"ratio end to end / pandas.read_csv: {ratio:.2f}x wall (median of per-round ratios"
         f" {per_round:.2f}x), {cpu:.2f}x CPU; target < 3x"
     )
+    # The floor a CSV trajectory sets: pyarrow's writer alone on the same table (read back
+    # from the run's trajectory.csv; only the write is timed, inside the process)
+    trajectory = out / "h0" / "trajectory.csv"
+    if trajectory.exists():
+        code = (
+            "import time, pyarrow.csv as c\n"
+            f"t = c.read_csv({str(trajectory)!r})\n"
+            "s = time.process_time()\n"
+            f"c.write_csv(t, {str(out / 'again.csv')!r})\n"
+            "print(time.process_time() - s)\n"
+        )
+        writes = [
+            float(
+                subprocess.run(
+                    [sys.executable, "-c", code], capture_output=True, text=True, check=True
+                ).stdout
+            )  # fmt: skip
+            for _ in range(repeat)
+        ]
+        write = statistics.median(writes)
+        read = statistics.median(r[1] for r in reads)
+        print(
+            f"pyarrow's CSV writer alone on that trajectory.csv"
+            f" ({trajectory.stat().st_size / 1e6:.0f} MB): median {write:.2f} s CPU ="
+            f" {write / read:.2f}x pandas.read_csv's CPU"
+        )
 
 
 STAGES = """
-import sys, time
-start_cpu, start_wall = time.process_time(), time.perf_counter()
+import resource, sys, time
+def usage():  # user s, system s, minor page faults, peak RSS MB
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime, r.ru_stime, r.ru_minflt, r.ru_maxrss / 1024
+start_wall = time.perf_counter()
 import slipcli.cli, slipcli.pipeline.estimate as pe
-rows = [("start-up and imports (numba, matplotlib, pyarrow, slipcli)", time.process_time(),
-         time.perf_counter() - start_wall)]
+rows = {"start-up and imports (numba, matplotlib, pyarrow, slipcli)":
+        [*usage()[:3], time.perf_counter() - start_wall, 1, usage()[3]]}
 def timed(module, name, label):
     inner = getattr(module, name, None)
     if inner is None:  # an older tree (before/after comparisons)
         return
     def wrapper(*args, **kwargs):
-        cpu, wall = time.process_time(), time.perf_counter()
+        before, wall = usage(), time.perf_counter()
         try:
             return inner(*args, **kwargs)
         finally:
-            rows.append((label, time.process_time() - cpu, time.perf_counter() - wall))
+            after = usage()
+            row = rows.setdefault(label, [0.0, 0.0, 0, 0.0, 0, 0.0])
+            for i in range(3):
+                row[i] += after[i] - before[i]
+            row[3] += time.perf_counter() - wall
+            row[4] += 1
+            row[5] = after[3]
     setattr(module, name, wrapper)
 for name, label in [("open_log", "read CSV (pyarrow, SHA-256, column copies, convert)"),
         ("align", "align"), ("estimate", "estimate (method default: B)"),
@@ -105,24 +154,33 @@ for name, label in [("open_log", "read CSV (pyarrow, SHA-256, column copies, con
         ("compute_metrics", "metrics"), ("check_health", "health"),
         ("_write_trajectory", "trajectory.csv: columns rounded, then pyarrow's CSV writer"),
         ("trajectory_columns", "  trajectory columns, rounded"),
-        ("write_table", "  trajectory.csv (pyarrow)"),
+        ("write_table", "  trajectory.csv (pyarrow), whole"),
+        ("write_csv_parts", "  trajectory.csv (pyarrow), in parts (with the rounding)"),
         ("to_json", "report.json"), ("report_markdown", "report.md"), ("_plots", "plots"),
         ("overview_figure", "  overview.png")]:
     timed(pe, name, label)
 timed(pe.tracks, "along_tracks", "tracks for TUM")
-cpu, wall = time.process_time(), time.perf_counter()
+before, wall = usage(), time.perf_counter()
 pe.run_estimate(sys.argv[1], out_dir=sys.argv[2])
-rows.append(("whole run_estimate", time.process_time() - cpu, time.perf_counter() - wall))
-for label, c, w in rows:
-    print(f"| {label} | {c:.2f} | {w:.2f} |")
-print(f"| process total | {time.process_time():.2f} | {time.perf_counter() - start_wall:.2f} |")
+after = usage()
+rows["whole run_estimate"] = [*(a - b for a, b in zip(after[:3], before[:3])),
+                              time.perf_counter() - wall, 1, after[3]]
+rows["process total"] = [*after[:3], time.perf_counter() - start_wall, 1, after[3]]
+for label, (user, system, faults, wall, calls, peak) in rows.items():
+    calls = f" ({calls} calls)" if calls > 1 else ""
+    print(f"| {label}{calls} | {user + system:.2f} | {system:.2f} | {faults / 1e3:.0f} k |"
+          f" {peak:.0f} | {wall:.2f} |")
 """
 
 
 def stages(csv: Path, out: Path) -> None:
     """The stage table of one end-to-end run (fresh process, numba's cache warm)."""
     run([*SLIPCLI, "estimate", "sample_logs/paper.csv", "--out", str(out / "warm")])  # cache
-    print("| step | CPU s (all threads) | wall s |\n|---|---|---|", flush=True)
+    print(
+        "| step | CPU s (user + sys, all threads) | of it sys | page faults | peak RSS MB |"
+        " wall s |\n|---|---|---|---|---|---|",
+        flush=True,
+    )
     subprocess.run([sys.executable, "-c", STAGES, str(csv), str(out / "stages")], check=True,
                    cwd=ROOT)  # fmt: skip
 
@@ -133,6 +191,8 @@ def main() -> None:
     parser.add_argument("--csv", type=Path, default=None)
     parser.add_argument("--skip-hour", action="store_true")
     parser.add_argument("--stages", action="store_true")
+    parser.add_argument("--format", choices=("csv", "parquet"), default="csv",
+                        help="the hour's trajectory format (csv: the default output)")  # fmt: skip
     args = parser.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         out = Path(tmp)
@@ -144,7 +204,7 @@ def main() -> None:
             return
         csv = hour_csv(args.csv or out / "hour.csv")
         print(f"one-hour CSV: {csv.stat().st_size / 1e6:.0f} MB")
-        hour_ratio(csv, args.repeat, out)
+        hour_ratio(csv, args.repeat, out, args.format)
 
 
 if __name__ == "__main__":

@@ -149,6 +149,7 @@ def test_missing_parents_are_created_and_removed_again_on_failure(data, quick_pl
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(pipeline, "write_table", broken)
+    monkeypatch.setattr(pipeline, "write_csv_parts", broken)  # trajectory.csv's writer
     result = run("estimate", data / "run.csv", "--out", data.parent / "x" / "y")
     _one_line_error(result, 2, r"y: cannot write: No space left on device")
     assert not (data.parent / "x").exists()
@@ -161,6 +162,7 @@ def test_full_disk_is_a_named_error_and_leaves_nothing(data, monkeypatch):
     import slipcli.pipeline.simulate as simulate_runner
 
     monkeypatch.setattr(pipeline, "write_table", full)
+    monkeypatch.setattr(pipeline, "write_csv_parts", full)  # trajectory.csv's writer
     monkeypatch.setattr(simulate_runner, "write_table", full)
     before = sorted(p.name for p in data.iterdir())
     _one_line_error(

@@ -123,3 +123,31 @@ def test_vo_along_m_cached_per_track_and_not_shared_by_replace() -> None:
         est, planar=dataclasses.replace(est.planar, yaw_rad=est.planar.yaw_rad + 0.5)
     )
     assert not np.allclose(shifted.vo_along_m(aligned.vo), again)
+
+
+@pytest.mark.parametrize("method", ["B", "smoothed"])
+def test_trajectory_csv_written_in_parts_is_the_table_written_whole(tmp_path, monkeypatch, method):
+    """trajectory.csv made and written CSV_PART_ROWS rows at a time is byte for byte the
+    table made whole (14001 rows in parts of 1000: the last one short)."""
+    from slipcli.estimation.run import Method, estimate
+    from slipcli.evaluation.metrics import truth_on_grid
+    from slipcli.logs import open_log
+    from slipcli.logs.align import align
+    from slipcli.pipeline import estimate as pipeline
+    from slipcli.report.files import write_table
+    from slipcli.robot import load_robot
+
+    robot = load_robot(None)
+    aligned = align(open_log("sample_logs/paper.csv", robot), robot)
+    est = estimate(aligned, robot, Method(method))
+    truth = truth_on_grid(est, aligned)
+    start_ns = 1_700_000_000_123_456_789  # epoch stamps: t needs all its digits
+    whole = tmp_path / "whole.csv"
+    write_table(pipeline.trajectory_columns(est, truth, start_ns), whole)
+    monkeypatch.setattr(pipeline, "CSV_PART_ROWS", 1000)
+    parts = tmp_path / "parts.csv"
+    pipeline._write_trajectory(est, truth, start_ns, parts)
+    assert est.time_s.size % 1000 != 0
+    assert parts.read_bytes() == whole.read_bytes()
+    text = whole.read_text().splitlines()
+    assert len(text) == est.time_s.size + 1 and text[0].startswith('"t","x","v"')

@@ -34,7 +34,7 @@ from slipcli.pipeline.common import (
     provenance,
 )
 from slipcli.report import export
-from slipcli.report.files import atomic_dir, atomic_file, to_json, write_table
+from slipcli.report.files import atomic_dir, atomic_file, to_json, write_csv_parts, write_table
 from slipcli.report.markdown import report_markdown
 from slipcli.report.plots import overview_figure, path_figure
 from slipcli.robot import Robot, load_robot, render_robot, with_overrides
@@ -53,42 +53,46 @@ TURNING_RAD = 0.1  # a run whose heading spans more than this also gets path.png
 
 
 def trajectory_columns(
-    est: Estimate, truth: dict[str, np.ndarray], start_ns: int = 0
+    est: Estimate,
+    truth: dict[str, np.ndarray],
+    start_ns: int = 0,
+    rows: slice = slice(None),
 ) -> dict[str, np.ndarray]:
     """trajectory.csv: estimate, wheel odometry, truth and errors; rounded to 1 us, 1 um, 1e-6.
 
     `t` is the log's own time (its first stamp `start_ns` plus the estimator's time).
     Rounding happens here, once, so CSV and Parquet hold the same numbers. est: the
-    estimate; truth: truth signals on its time base.
+    estimate; truth: truth signals on its time base; rows: only these rows (every value is
+    made from its own row, so the parts of a table are the whole table's rows).
     """
     cols = {
-        "t": est.time_s + start_ns * 1e-9,
-        "x": est.x_m,
-        "v": est.v_mps,
-        "slip_l": est.slip_l,
-        "slip_r": est.slip_r,
-        "fdr": est.fdr_n,
-        "x_wo": est.x_wo_m,
-        "v_wo": est.v_wo_mps,
+        "t": est.time_s[rows] + start_ns * 1e-9,
+        "x": est.x_m[rows],
+        "v": est.v_mps[rows],
+        "slip_l": est.slip_l[rows],
+        "slip_r": est.slip_r[rows],
+        "fdr": est.fdr_n[rows],
+        "x_wo": est.x_wo_m[rows],
+        "v_wo": est.v_wo_mps[rows],
     }
     for name in ("x_std_m", "v_std_mps"):  # the Kalman methods' 1-sigma
         values = getattr(est, name, None)
         if values is not None:
-            cols[name.rsplit("_", 1)[0]] = values
+            cols[name.rsplit("_", 1)[0]] = values[rows]
     if "x_m" in truth:
-        cols.update(
-            gt_x=truth["x_m"], err_x=est.x_m - truth["x_m"], err_x_wo=est.x_wo_m - truth["x_m"]
-        )
+        gt_x = truth["x_m"][rows]
+        cols.update(gt_x=gt_x, err_x=cols["x"] - gt_x, err_x_wo=cols["x_wo"] - gt_x)
     if "v_mps" in truth:
-        cols.update(gt_v=truth["v_mps"], err_v=est.v_mps - truth["v_mps"])
+        cols.update(gt_v=truth["v_mps"][rows], err_v=cols["v"] - truth["v_mps"][rows])
     if est.planar is not None:
         # x, y, yaw: the planar pose (estimation.planar); s: the distance along the path that
         # the longitudinal methods estimate (and err_x, gt_x score). Straight runs: x == s.
-        cols.update(x=est.planar.x_m, y=est.planar.y_m, yaw=est.planar.yaw_rad, s=est.x_m)
-        if est.planar.y_std_m is not None:  # the Kalman methods' 1-sigma of y and yaw
-            cols.update(y_std=est.planar.y_std_m, yaw_std=est.planar.yaw_std_rad)
+        p = est.planar
+        cols.update(x=p.x_m[rows], y=p.y_m[rows], yaw=p.yaw_rad[rows], s=est.x_m[rows])
+        if p.y_std_m is not None:  # the Kalman methods' 1-sigma of y and yaw
+            cols.update(y_std=p.y_std_m[rows], yaw_std=p.yaw_std_rad[rows])
     out = {k: _round_micro(v) for k, v in cols.items()}
-    out["moving"] = est.moving.astype(np.int8)
+    out["moving"] = est.moving[rows].astype(np.int8)
     return _order(out)
 
 
@@ -108,11 +112,24 @@ def _order(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     return {**{k: cols[k] for k in head}, **{k: v for k, v in cols.items() if k not in head}}
 
 
+# trajectory.csv is made and written this many rows at a time: made whole, an hour's 17
+# rounded columns are 0.5 GB of fresh memory, and on the one-hour log their page faults
+# cost more CPU than the rounding (one part: 9 MB, its memory reused by the next).
+CSV_PART_ROWS = 1 << 16
+
+
 def _write_trajectory(
     est: Estimate, truth: dict[str, np.ndarray], start_ns: int, path: Path
 ) -> None:
-    """trajectory.csv or .parquet at `path` (trajectory_columns of est, truth, start_ns)."""
-    write_table(trajectory_columns(est, truth, start_ns), path)
+    """trajectory.csv or .parquet at `path` (trajectory_columns of est, truth, start_ns);
+    the CSV in parts of CSV_PART_ROWS rows, the same text as written whole."""
+    if path.suffix == ".parquet":
+        write_table(trajectory_columns(est, truth, start_ns), path)
+        return
+    n = est.time_s.size
+    starts = range(0, max(n, 1), CSV_PART_ROWS)  # an empty estimate: the header alone
+    parts = (trajectory_columns(est, truth, start_ns, slice(i, i + CSV_PART_ROWS)) for i in starts)
+    write_csv_parts(parts, path)
 
 
 def _plots(

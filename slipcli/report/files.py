@@ -59,6 +59,26 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
         pacsv.write_csv(table, str(path))
 
 
+def write_csv_parts(parts: Iterable[dict[str, np.ndarray]], path: Path) -> None:
+    """Write consecutive row ranges `parts` (named columns, the same names and types in
+    each) to the CSV file `path` as one table: the text `write_table` writes of them joined.
+
+    For tables made on the fly: only one part's columns are held at a time (an hour's
+    trajectory made whole is 0.5 GB of new memory, whose page faults cost more CPU than the
+    numbers it holds).
+    """
+    writer = None
+    try:
+        for columns in parts:
+            table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
+            if writer is None:
+                writer = pacsv.CSVWriter(str(path), table.schema)
+            writer.write_table(table)
+    finally:
+        if writer is not None:
+            writer.close()
+
+
 def _arrow_column(values: np.ndarray) -> pa.Array:
     """`values` as an Arrow column, NaN as null: what `pa.array(values, from_pandas=True)`
     gives. Numbers go in through their buffers (no copy): `pa.array` imports pandas for its
