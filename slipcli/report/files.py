@@ -60,8 +60,11 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
 
 
 def write_csv_parts(parts: Iterable[dict[str, np.ndarray]], path: Path) -> None:
-    """Write consecutive row ranges `parts` (named columns, the same names and types in
-    each) to the CSV file `path` as one table: the text `write_table` writes of them joined.
+    """Write consecutive row ranges `parts` to the CSV file `path` as one table: the text
+    `write_table` writes of them joined.
+
+    parts: each a dict of named columns [units in the names], the same names and types in
+    each.
 
     For tables made on the fly: only one part's columns are held at a time (an hour's
     trajectory made whole is 0.5 GB of new memory, whose page faults cost more CPU than the
