@@ -12,7 +12,7 @@ from pathlib import Path
 
 from slipcli.estimation.methods import METHOD_SETS
 from slipcli.logs import SUPPORTED, is_bag_dir, log_stem
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions
 from slipcli.report.files import is_slipcli_output
 
 

@@ -27,7 +27,7 @@ from slipcli.errors import ConfigError, NoVoError, SlipError
 from slipcli.estimation.methods import BATCH_METHODS
 from slipcli.estimation.run import load_kernels
 from slipcli.logs import SUPPORTED
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions
 from slipcli.pipeline import run_estimate
 from slipcli.report.files import MARKER, atomic_dir, atomic_file, check_target, to_json
 

@@ -25,7 +25,7 @@ from slipcli.evaluation.planar import planar_metrics, planar_tracks, planar_trut
 from slipcli.logs import open_log
 from slipcli.logs.align import align
 from slipcli.logs.mcap_files import mcap_sources
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions
 from slipcli.pipeline.common import (
     Progress,
     _check_extras,

@@ -15,7 +15,7 @@ from slipcli.errors import ConfigError
 from slipcli.estimation.run import Method, estimate
 from slipcli.logs import open_log
 from slipcli.logs.align import align
-from slipcli.logs.mcap_records import DEFAULT_OPTIONS, ReadOptions
+from slipcli.logs.options import DEFAULT_OPTIONS, ReadOptions
 from slipcli.pipeline.common import Progress, _check_extras, _quiet, default_out_dir
 from slipcli.report.files import atomic_dir, atomic_file, to_json
 from slipcli.robot import load_robot, render_robot, set_plant_values
