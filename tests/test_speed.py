@@ -47,6 +47,52 @@ def test_estimate_imports_neither_pandas_nor_pyplot(tmp_path) -> None:
     assert out.strip() == "[]"
 
 
+# What `slipcli info` on a table must not load: the MCAP and rosbags readers (10-20 ms), the
+# Parquet module for a CSV (20-30 ms), nor numba, pandas or matplotlib.
+_NOT_FOR_A_CSV = (
+    "slipcli.logs.mcap_info",
+    "slipcli.logs.mcap_records",
+    "slipcli.logs.mcap_decode",
+    "slipcli.logs.mcap_log",
+    "slipcli.logs.rosbags_reader",
+    "pyarrow.parquet",
+    "numba",
+    "pandas",
+    "matplotlib",
+)
+
+
+def _info_modules(log: str) -> list[str]:
+    code = (
+        "import sys\n"
+        "from slipcli.cli import main\n"
+        f"sys.argv = ['slipcli', 'info', {log!r}]\n"
+        "try:\n    main()\nexcept SystemExit:\n    pass\n"
+        f"print(sorted(m for m in {_NOT_FOR_A_CSV!r} if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert "duration" in done.stdout  # it did describe the log
+    return eval(done.stdout.strip().splitlines()[-1])
+
+
+@pytest.mark.parametrize("log", ["sample_logs/paper.csv", "sample_logs/stop_and_go.csv.gz"])
+def test_info_on_a_csv_imports_no_bag_reader_nor_parquet(log: str) -> None:
+    assert _info_modules(log) == []
+
+
+def test_info_on_parquet_imports_no_bag_reader() -> None:
+    assert _info_modules("sample_logs/long.parquet") == ["pyarrow.parquet"]
+
+
+def test_info_on_an_mcap_still_loads_its_readers(tmp_path) -> None:
+    """The check can fail: an MCAP's `info` does import the modules the list names."""
+    from slipcli.pipeline import SimulateOptions, run_simulate
+
+    log = tmp_path / "run.mcap"
+    run_simulate(log, SimulateOptions(scenario="paper"))
+    assert "slipcli.logs.mcap_info" in _info_modules(str(log))
+
+
 def test_round_micro_is_numpy_round() -> None:
     from slipcli.pipeline.estimate import _round_micro
 
@@ -77,3 +123,31 @@ def test_vo_along_m_cached_per_track_and_not_shared_by_replace() -> None:
         est, planar=dataclasses.replace(est.planar, yaw_rad=est.planar.yaw_rad + 0.5)
     )
     assert not np.allclose(shifted.vo_along_m(aligned.vo), again)
+
+
+@pytest.mark.parametrize("method", ["B", "smoothed"])
+def test_trajectory_csv_written_in_parts_is_the_table_written_whole(tmp_path, monkeypatch, method):
+    """trajectory.csv made and written CSV_PART_ROWS rows at a time is byte for byte the
+    table made whole (14001 rows in parts of 1000: the last one short)."""
+    from slipcli.estimation.run import Method, estimate
+    from slipcli.evaluation.metrics import truth_on_grid
+    from slipcli.logs import open_log
+    from slipcli.logs.align import align
+    from slipcli.pipeline import estimate as pipeline
+    from slipcli.report.files import write_table
+    from slipcli.robot import load_robot
+
+    robot = load_robot(None)
+    aligned = align(open_log("sample_logs/paper.csv", robot), robot)
+    est = estimate(aligned, robot, Method(method))
+    truth = truth_on_grid(est, aligned)
+    start_ns = 1_700_000_000_123_456_789  # epoch stamps: t needs all its digits
+    whole = tmp_path / "whole.csv"
+    write_table(pipeline.trajectory_columns(est, truth, start_ns), whole)
+    monkeypatch.setattr(pipeline, "CSV_PART_ROWS", 1000)
+    parts = tmp_path / "parts.csv"
+    pipeline._write_trajectory(est, truth, start_ns, parts)
+    assert est.time_s.size % 1000 != 0
+    assert parts.read_bytes() == whole.read_bytes()
+    text = whole.read_text().splitlines()
+    assert len(text) == est.time_s.size + 1 and text[0].startswith('"t","x","v"')

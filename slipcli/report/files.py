@@ -24,7 +24,6 @@ from typing import Any
 import numpy as np
 import pyarrow as pa
 import pyarrow.csv as pacsv
-import pyarrow.parquet as pq
 
 from slipcli import __version__
 from slipcli.choices import PARQUET_SUFFIXES, TABLE_SUFFIXES, table_suffix
@@ -50,12 +49,37 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     kind = table_format(path)
     table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
     if kind in PARQUET_SUFFIXES:
+        import pyarrow.parquet as pq  # here: `info` and CSV runs do without it (20-30 ms)
+
         pq.write_table(table, path, compression="zstd")
     elif kind == ".csv.gz":
         with pa.CompressedOutputStream(str(path), "gzip") as stream:
             pacsv.write_csv(table, stream)
     else:
         pacsv.write_csv(table, str(path))
+
+
+def write_csv_parts(parts: Iterable[dict[str, np.ndarray]], path: Path) -> None:
+    """Write consecutive row ranges `parts` to the CSV file `path` as one table: the text
+    `write_table` writes of them joined.
+
+    parts: each a dict of named columns [units in the names], the same names and types in
+    each.
+
+    For tables made on the fly: only one part's columns are held at a time (an hour's
+    trajectory made whole is 0.5 GB of new memory, whose page faults cost more CPU than the
+    numbers it holds).
+    """
+    writer = None
+    try:
+        for columns in parts:
+            table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
+            if writer is None:
+                writer = pacsv.CSVWriter(str(path), table.schema)
+            writer.write_table(table)
+    finally:
+        if writer is not None:
+            writer.close()
 
 
 def _arrow_column(values: np.ndarray) -> pa.Array:
