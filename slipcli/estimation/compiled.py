@@ -5,6 +5,12 @@ directory (`NUMBA_CACHE_DIR` chooses another). A read-only install whose user ha
 writable home (a locked-down container) has neither: numba then refuses `cache=True` with a
 RuntimeError at import, so the loops are compiled without a disk cache instead, once per
 process (about 2 s) rather than not at all.
+
+numba checks a cached loop against its own source file only: a compiled function it calls
+from another module is built into the cached code. Editing a helper in iso.py left
+`sre._integrate`'s cache in use (the old figures) until sre.py changed or its cache files
+(`__pycache__/sre.*.nbi`, `.nbc`) were removed (measured on an unlanded experiment). After
+editing a compiled helper, delete the callers' cache files before measuring.
 """
 
 from __future__ import annotations
