@@ -9,6 +9,15 @@ taken in the order the array form took it, terms with a zero or unit factor incl
 the results are bit-identical to it (tests/test_speed.py keeps the array form as the
 reference); the covariance stays exactly symmetric in either form, which is what lets six
 numbers stand for nine.
+
+One exception, in the smoother's T = P_f F': its columns 1 and 2 are taken from P_f without
+the former products by 0.0 (the RTS pass 0.30 -> 0.27 s on the hour log, kernel alone). A
+product by 0.0 is a zero, and adding a zero to v != 0 gives v exactly, so the two forms can
+differ only in the sign of a zero result; such a sign passes through +, - and * (and sin,
+cos, sqrt downstream) as a zero and never becomes a non-zero difference unless divided by,
+and the smoother divides only by P_p's determinant, which T does not enter. np.array_equal
+(== per element) therefore holds, which tests/test_speed_kernels.py checks, with and without
+a gyro; on the hour log even the sign bits are equal.
 """
 
 from __future__ import annotations
@@ -174,12 +183,11 @@ def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bi
         t00 = f00 * 1.0 + f01_ * f01 + f02_ * f02
         t10 = f01_ * 1.0 + f11 * f01 + f12 * f02
         t20 = f02_ * 1.0 + f12 * f01 + f22 * f02
-        t01 = f00 * 0.0 + f01_ * 1.0 + f02_ * 0.0
-        t11 = f01_ * 0.0 + f11 * 1.0 + f12 * 0.0
-        t21 = f02_ * 0.0 + f12 * 1.0 + f22 * 0.0
-        t02 = f00 * 0.0 + f01_ * 0.0 + f02_ * 1.0
-        t12 = f01_ * 0.0 + f11 * 0.0 + f12 * 1.0
-        t22 = f02_ * 0.0 + f12 * 0.0 + f22 * 1.0
+        # T's columns 1 and 2 are P_f's (F's rows 1, 2 are I's). The array form added
+        # products by 0.0 here; dropping them changes at most the sign of a zero (finite P_f:
+        # v + (+-0) = v for v != 0), which only +, -, * follow, never a division (det is
+        # P_p's), so every value stays equal (==; the module docstring)
+        t01, t11, t21, t02, t12, t22 = f01_, f11, f12, f02_, f12, f22
         g00 = t00 * i00 + t01 * i01 + t02 * i02  # C = T P_p^-1
         g01 = t00 * i01 + t01 * i11 + t02 * i12
         g02 = t00 * i02 + t01 * i12 + t02 * i22
