@@ -14,7 +14,7 @@ from numba import njit
 
 from slipcli.estimation.dfo import QUANTUM_FLOOR_RAD, encoder_quantum_rad
 from slipcli.estimation.heading import step_rate
-from slipcli.estimation.heading_kernel import heading_filter
+from slipcli.estimation.heading_kernel import _smooth, _smooth_no_gyro, heading_filter
 from slipcli.estimation.planar import _reckoned_at, dead_reckon
 from slipcli.estimation.planar_kernel import (
     interp_sorted,
@@ -340,3 +340,24 @@ def test_reckoned_at_is_np_interp_of_the_whole_track():
     px, py = _reckoned_at(times, time_s, along, yaw)
     assert np.array_equal(px, np.interp(times, time_s, x))
     assert np.array_equal(py, np.interp(times, time_s, y))
+
+
+def test_heading_smoother_without_gyro_is_the_general_one():
+    """_smooth_no_gyro (the terms that are not zeros) against _smooth, on the same filtered
+    pass: equal values (==), b left +0, on inputs with exact zero rates."""
+    n = 20_000
+    rate, gyro, s_wheel, index, vo_yaw = _inputs(n, False, 5)
+    args = (1e-3, rate, gyro, False, s_wheel, index, vo_yaw, 2e-5, 10.0, 1e-6, 0.0, 4e-4,
+            1e-6, 0.09)  # fmt: skip
+    cov = np.empty((n, 6))
+    heading_filter(*args, True, *[np.empty(n) for _ in range(4)], cov)  # fills P_f
+    filtered = [np.empty(n) for _ in range(4)]
+    heading_filter(*args, False, *filtered, np.empty((1, 6)))
+    yaw, bias, scale, var = (a.copy() for a in filtered)
+    _smooth(1e-3, rate, gyro, False, s_wheel, 1e-6, 0.0, 1e-6, cov, yaw, bias, scale, var)
+    mine = [a.copy() for a in filtered]
+    _smooth_no_gyro(1e-3, rate, s_wheel, 1e-6, cov, mine[0], mine[2], mine[3])
+    for got, want in zip(mine, (yaw, bias, scale, var), strict=True):
+        assert np.array_equal(got, want)
+    assert not np.any(mine[1]) and not np.any(np.signbit(mine[1]))  # b: +0 throughout
+    assert not np.array_equal(mine[0], filtered[0])  # the smoother did move the yaw

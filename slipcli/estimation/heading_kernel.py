@@ -148,9 +148,11 @@ def heading_filter(  # noqa: PLR0913, PLR0915
         if smooth:  # filtered covariance: 00 01 02 11 12 22
             c = cov[k]
             c[0], c[1], c[2], c[3], c[4], c[5] = p00, p01, p02, p11, p12, p22
-    if smooth:
+    if smooth and has_gyro:
         _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale,
                 var)  # fmt: skip
+    elif smooth:
+        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var)
     return nll
 
 
@@ -220,4 +222,50 @@ def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bi
         s3 = f11 + (e10 * g10 + e11 * g11 + e12 * g12)
         s4 = f12 + (e10 * g20 + e11 * g21 + e12 * g22)
         s5 = f22 + (e20 * g20 + e21 * g21 + e22 * g22)
+        var[k] = s0
+
+
+@compiled
+def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var):  # noqa: PLR0913
+    """_smooth without a gyro, on the terms that are not zeros. Then b is inert: the filter
+    keeps b = +0, P's 01 and 12 entries +0 and its 11 entry 1 exactly (F's f01 = -0.0, Q's
+    q1 = 0, every update's h = (1, 0, 0)), so in _smooth's products t10, g01, g10, g12, g21,
+    P_p's 01 and 12 are zeros, g11 is 1 and the smoothed b stays +0. Each term left out is a
+    zero (finite inputs), and a zero added to v != 0 gives v exactly, so the values kept
+    are equal (==) to _smooth's, at most the sign of a zero apart, which only +, - and *
+    see after (the one division is by det, the same non-zero number in both: here
+    a00 a22 - a02^2, there a00 (a11 a22 - a12^2) + a01 c01 + a02 (a01 a12 - a02 a11)).
+    tests/test_speed_kernels.py compares both with the array form."""
+    n = yaw.shape[0]
+    e = n - 1  # P_s at the end is P_f
+    s0, s2, s5 = cov[e, 0], cov[e, 2], cov[e, 5]
+    for k in range(n - 2, -1, -1):
+        sw = s_wheel[k]
+        f02 = 1.0 * rate[k] * dt  # _step's ww * rate * dt, ww = 1 - 0
+        q0, q2, u = sw * dt, q_scale * dt, (0.0 + 1.0 * rate[k]) * dt  # _step's q0, q2, u
+        f00, f02_, f22 = cov[k, 0], cov[k, 2], cov[k, 5]  # P_f
+        n02 = f02_ + f02 * f22  # P_p = F P_f F' + Q (_predict)
+        a00 = f00 + (f02 * (f02_ + n02) + q0)
+        a02, a22 = n02, f22 + q2
+        det = a00 * a22 - a02 * a02
+        i00, i02, i22 = a22 / det, -a02 / det, a00 / det
+        t00 = f00 + f02_ * f02  # T = P_f F'
+        t20 = f02_ + f22 * f02
+        g00 = t00 * i00 + f02_ * i02  # C = T P_p^-1
+        g02 = t00 * i02 + f02_ * i22
+        g20 = t20 * i00 + f22 * i02
+        g22 = t20 * i02 + f22 * i22
+        xp0 = yaw[k] + u + f02 * scale[k]
+        d0, d2 = yaw[k + 1] - xp0, scale[k + 1] - scale[k]
+        y0 = yaw[k] + (g00 * d0 + g02 * d2)
+        y2 = scale[k] + (g20 * d0 + g22 * d2)
+        yaw[k], scale[k] = y0, y2
+        d00, d02, d22 = s0 - a00, s2 - a02, s5 - a22  # D = P_s,k+1 - P_p,k+1
+        e00 = g00 * d00 + g02 * d02  # E = C D
+        e02 = g00 * d02 + g02 * d22
+        e20 = g20 * d00 + g22 * d02
+        e22 = g20 * d02 + g22 * d22
+        s0 = f00 + (e00 * g00 + e02 * g02)  # P_s = P_f + E C'
+        s2 = f02_ + (e00 * g20 + e02 * g22)
+        s5 = f22 + (e20 * g20 + e22 * g22)
         var[k] = s0
