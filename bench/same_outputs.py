@@ -93,9 +93,11 @@ def compare(before: Path, after: Path) -> int:
         and a[k].dtype.kind == "f"
         and not np.array_equal(np.signbit(a[k]), np.signbit(b[k]))
     ]
-    print(f"{len(both)} arrays compared; missing on one side: {missing or 'none'}")
-    print(f"unequal: {unequal or 'none'}")
-    print(f"equal, but a zero's sign differs: {sign or 'none'}")
+    print(f"{len(both)} arrays compared")
+    for label, names_ in (("missing on one side", missing), ("unequal", unequal),
+                          ("equal, but a zero's sign differs", sign)):  # fmt: skip
+        shown = ", ".join(names_[:8]) + (f" ... ({len(names_)})" if len(names_) > 8 else "")
+        print(f"{label}: {shown or 'none'}")
     return 1 if missing or unequal else 0
 
 
