@@ -60,6 +60,8 @@ MUTANTS: tuple[tuple[str, str, str, str], ...] = (
         "FDR_GAIN_INTERVAL_S = 1.0",
         "FDR_GAIN_INTERVAL_S = 2.0",
     ),
+    ("NOISE_WINDOW=5", E + "iso.py", "NOISE_WINDOW = 10", "NOISE_WINDOW = 5"),
+    ("NOISE_WINDOW=20", E + "iso.py", "NOISE_WINDOW = 10", "NOISE_WINDOW = 20"),
     (
         "QUANTUM_FLOOR_RAD=1e-5",
         E + "dfo.py",

@@ -27,13 +27,16 @@ def _errors(est, aligned):
 # Largest gaps measured between the fast path (velocity form) and the literal reference
 # (lambda_hat carried per wheel by (16)): x in m, v in m/s, F_dr after updates in N.
 # Tolerances are 3x these; a wrong sign or factor in either path is far outside them.
+# B's F_dr gap on stop_and_go grew from 1.84e-5 with the VO noise weights (iso.vo_shares):
+# a weighted reset no longer wipes the paths' O(T_2^2) x gap at each pose, and the shares
+# depend on it.
 MEASURED_GAP = {
     ("paper.csv", "A"): (2.23e-5, 1.17e-4, 0.0),
-    ("paper.csv", "B"): (2.19e-5, 1.29e-4, 6.05e-5),
+    ("paper.csv", "B"): (2.21e-5, 1.29e-4, 4.31e-5),
     ("stop_and_go.csv.gz", "A"): (2.08e-5, 6.38e-5, 0.0),
-    ("stop_and_go.csv.gz", "B"): (1.12e-5, 9.76e-5, 1.84e-5),
+    ("stop_and_go.csv.gz", "B"): (1.09e-5, 9.36e-5, 1.08e-4),
     ("long.parquet", "A"): (1.24e-6, 5.02e-7, 0.0),
-    ("long.parquet", "B"): (7.02e-8, 4.18e-7, 3.35e-6),
+    ("long.parquet", "B"): (1.66e-7, 4.44e-7, 3.68e-6),
 }
 
 

@@ -162,15 +162,19 @@ def test_interval_that_began_at_rest_corrects_fdr(fdr0, after_rest, after_three)
 
 
 def test_fdr_gain_bounded_for_short_noisy_intervals(monkeypatch):
-    """VO every 0.5 s with 20 mm noise, F_dr_hat right: the bounded gain keeps F_dr_hat
-    within 2.5 N (std 0.91 N, 2.34 N at most, measured); eq. (21)'s full 1/T1^2 gain
-    scatters it by 5.2 N."""
+    """VO every 0.5 s with 20 mm noise, F_dr_hat right, VO taken as exact (noise.vo_std_m
+    1 um: the paper's full corrections): the bounded gain keeps F_dr_hat within 2.5 N (std
+    0.91 N, 2.34 N at most, measured); eq. (21)'s full 1/T1^2 gain scatters it by 5.2 N.
+    With the log's own VO noise (auto, iso.vo_shares) the noise moves F_dr_hat less still."""
     cols = simulated(scenario="paper", fdr_amplitude_n=0.0, vo_noise_m=0.02, vo_rate_hz=2.0, seed=5)
     aligned = aligned_from(cols)
-    robot = robot_with_fdr(16.0)
+    weighted = robot_with_fdr(16.0)
+    robot = dataclasses.replace(weighted, noise=dataclasses.replace(weighted.noise, vo_std_m=1e-6))
     fast = estimate(aligned, robot, Method.B)
     fdr = fast.update_fdr_n[fast.update_full][2:]
     assert np.std(fdr) < 1.0 and np.max(np.abs(fdr - 16.0)) < 2.5
+    auto = estimate(aligned, weighted, Method.B)
+    assert np.max(np.abs(auto.update_fdr_n[auto.update_full][2:] - 16.0)) < 0.5 * np.std(fdr)
     monkeypatch.setattr(reference, "FDR_GAIN_INTERVAL_S", 0.0)
     loose = estimate(aligned, robot, Method.B, reference=True)
     assert np.std(loose.update_fdr_n[loose.update_full][2:]) > 5 * np.std(fdr)

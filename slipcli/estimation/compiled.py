@@ -7,10 +7,10 @@ RuntimeError at import, so the loops are compiled without a disk cache instead, 
 process (about 2 s) rather than not at all.
 
 numba checks a cached loop against its own source file only: a compiled function it calls
-from another module is built into the cached code. Editing a helper in iso.py left
-`sre._integrate`'s cache in use (the old figures) until sre.py changed or its cache files
-(`__pycache__/sre.*.nbi`, `.nbc`) were removed (measured on an unlanded experiment). After
-editing a compiled helper, delete the callers' cache files before measuring.
+from another module is built into the cached code. Editing `iso.vo_shares` left
+`sre._integrate`'s cache in use (the same figures) until sre.py changed or its cache files
+(`__pycache__/sre.*.nbi`, `.nbc`) were removed. Constants the loops need are therefore passed
+in at run time (`sre.KernelParams`), so that changing one takes effect.
 """
 
 from __future__ import annotations

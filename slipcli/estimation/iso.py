@@ -44,6 +44,28 @@ Two additions (issue 12), both in the fast path here and in the literal referenc
   jittered bench run). The bound only lowers F_dr_hat: held steps never occur with F_dr_hat
   below the force.
 
+VO noise weights (issue 12, cause 3; the paper takes VO as exact). With VO noise R per pose
+(`MotionProblem.vo_std_m`), eq. (24)'s hard reset puts each pose's noise into x_hat, and
+eq. (21) turns the difference of two poses' noise into an F_dr step of 2 M gamma_2 / T1^2
+times it (20 mm and T1 = 0.5 s: 3.6 N). `vo_shares` weighs both by innovation covariance
+matching, C = the mean square of an innovation over the last NOISE_WINDOW poses:
+
+- x_hat[m+1,0] = x_hat[m,K] - K_x dx with K_x = max(0, 1 - R[m+1] / C_dx): dx's mean square
+  is P + R, P being x_hat's error variance before the pose, so K_x estimates the scalar
+  Kalman gain P / (P + R);
+- eqs. (20)-(23) take K_d d in place of dx, where d = dx - r[m] is the interval's own
+  mismatch (x_hat's displacement over the interval less VO's; r[m] = (1 - K_x) dx[m] is
+  what the last pose left in x_hat) and K_d = max(0, 1 - (R[m] + R[m+1]) / C_d). Eqs.
+  (18)-(19) assume x_hat[m,0] = x_VO[m]; fed dx after a partial reset, the observer's
+  error map of (x, V, F_dr) is not stable for K_x <= 0.5 (an eigenvalue on or outside the
+  unit circle).
+  Scaling gamma_1 and gamma_2 by one K_d in (0, 1] keeps (25)'s eigenvalues inside it
+  (their product is 1 - K_d; tests/test_iso_noise.py).
+
+With exact VO (R = 0) both shares are 1 and this is the paper's observer; the bounded F_dr
+gain above stays (without it, the from-rest update's short intervals at 20 mm VO took a
+run from 11 to 62 mm).
+
 Sign convention of matrix (25): the paper's state is (V_hat - V, F_dr - F_dr_hat) (its
 first factor [[1, T1/M], [0, 1]] propagates a velocity error by +T1/M per unit of it),
 i.e. the resistance error enters as truth minus estimate. The tests measure the map of
@@ -56,6 +78,24 @@ from slipcli.estimation.compiled import compiled
 
 # Intervals shorter than this (s) correct F_dr by no more than an interval of this length would.
 FDR_GAIN_INTERVAL_S = 1.0
+# VO poses over which the innovations' mean squares are taken (vo_shares).
+NOISE_WINDOW = 10
+
+
+@compiled
+def vo_shares(
+    dx2_m2: float, mis2_m2: float, var_m2: float, var_last_m2: float
+) -> tuple[float, float]:
+    """(K_x, K_d): the share of dx = x_hat - x_VO that resets x_hat (eq. (24) weighted) and
+    the share of the interval's mismatch d that eqs. (20)-(23) take (module docstring).
+
+    dx2_m2, mis2_m2: mean squares of dx and of d over the last NOISE_WINDOW poses [m^2];
+    var_m2, var_last_m2: the VO noise variance of this pose and of the last one [m^2].
+    """
+    k_x = 1.0 if dx2_m2 <= 0.0 else max(0.0, 1.0 - var_m2 / dx2_m2)  # P / (P + R)
+    noise = var_m2 + var_last_m2  # d holds both poses' noise
+    k_d = 1.0 if mis2_m2 <= 0.0 else max(0.0, 1.0 - noise / mis2_m2)
+    return k_x, k_d
 
 
 @compiled

@@ -21,8 +21,9 @@ Per wheel i it carries lambda_hat^i and its mode, as eq. (16) does:
 
 V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)) unless the
 problem's `traction_bound` is off, x_hat follows eq. (17). The rest rules and the VO
-updates (eqs. 20-24, with the bounded F_dr gain, the update after rest and the bound of
-F_dr_hat by the held steps' eq. (2) at V = V_w) are those documented in sre.py and iso.py,
+updates (eqs. 20-24, with the bounded F_dr gain, the update after rest, the bound of
+F_dr_hat by the held steps' eq. (2) at V = V_w and the VO noise weights of x_hat's reset
+and of the mismatch the observer takes) are those documented in sre.py and iso.py,
 written out again below.
 """
 
@@ -38,6 +39,7 @@ from slipcli.estimation.sre import MotionProblem, MotionResult
 MIN_UPDATE_STEPS = 10
 START_FORCE_SHARE = 0.5
 FDR_GAIN_INTERVAL_S = 1.0
+NOISE_WINDOW = 10
 ACCELERATION, DECELERATION, UNSET = 1, -1, 0
 
 
@@ -128,6 +130,10 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     held_impulse, held_count = 0.0, 0  # steps held at V_hat = 0 after free motion (iso.py)
     run_impulse, run_count = 0.0, 0  # the current run of held steps (counts from 10 steps)
     was_free = s != 0  # V_hat > 0 in s at some step since the body left rest
+    vo_var = np.zeros(p.vo_index.size) if p.vo_std_m is None else np.asarray(p.vo_std_m) ** 2
+    left_in_x, var_before = 0.0, 0.0  # x_hat - x_VO after the last pose, its VO variance
+    dx_squares: list[float] = []  # the last NOISE_WINDOW poses' dx^2 and mismatch^2
+    mismatch_squares: list[float] = []
     j = 0
     while j < p.vo_index.size and p.vo_index[j] < k0:
         j += 1
@@ -203,16 +209,28 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
             t_vo = float(p.vo_time_s[j])
             if not anchored:
                 offset, anchored = x_at - float(p.vo_x_m[j]), True
+                var_before = float(vo_var[j])
             else:
                 dx = x_at - (float(p.vo_x_m[j]) + offset)  # x_hat[m,K] - x_VO[m+1]
+                # the interval's own mismatch: x_hat's displacement since the last pose less VO's
+                mismatch = dx - left_in_x
+                var_now = float(vo_var[j])
+                dx_squares = (dx_squares + [dx * dx])[-NOISE_WINDOW:]
+                mismatch_squares = (mismatch_squares + [mismatch * mismatch])[-NOISE_WINDOW:]
+                c_dx = sum(dx_squares) / len(dx_squares)
+                c_mis = sum(mismatch_squares) / len(mismatch_squares)
+                # covariance matching: C_dx = P + R, so P / (P + R) = 1 - R / C_dx
+                k_x = max(0.0, 1.0 - var_now / c_dx) if c_dx > 0 else 1.0
+                k_d = max(0.0, 1.0 - (var_now + var_before) / c_mis) if c_mis > 0 else 1.0
+                used = k_d * mismatch  # the model's share of the mismatch, for (20)-(23)
                 t1 = t_vo - last_time
                 t_mov = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped and not rest_at_pose and t1 >= MIN_UPDATE_STEPS * dt:
-                    v, fdr = _observer_update(dx, v, fdr, t1, m, p.gamma_1, p.gamma_2, s)
+                    v, fdr = _observer_update(used, v, fdr, t1, m, p.gamma_1, p.gamma_2, s)
                     full = True
                 elif s != 0 and not stopped and rest_at_pose and t_mov >= MIN_UPDATE_STEPS * dt:
-                    d_f = -s * 2 * m * dx / max(t_mov, FDR_GAIN_INTERVAL_S) ** 2  # (21), dV = 0
+                    d_f = -s * 2 * m * used / max(t_mov, FDR_GAIN_INTERVAL_S) ** 2  # (21), dV = 0
                     fdr = max(fdr - d_f, 0.0)  # eq. (22)
                     v = v + s * t_mov / m * d_f  # eq. (23) with dV = 0
                     full = True
@@ -223,7 +241,8 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     if held_count > 0:  # F_dr_hat[m+1] <= the held steps' resistance
                         fdr = min(fdr, held_impulse / (held_count * dt))
                 rows.append((t_vo, dx, fdr, full))
-                x = x - dx  # eq. (24)
+                x = x - k_x * dx  # eq. (24), weighted by VO's noise
+                left_in_x, var_before = (1.0 - k_x) * dx, var_now
             last_time, rest_at_pose, stopped = t_vo, s == 0, False
             held_impulse, held_count = 0.0, 0
             j += 1

@@ -29,8 +29,9 @@ from slipcli.estimation.dfo import (
     encoder_quantum_rad,
     still_speed_mps,
 )
-from slipcli.estimation.fusion import NO_SLIP_PRIOR_STD, fuse
+from slipcli.estimation.fusion import NO_SLIP_PRIOR_STD, fuse, vo_std_guess
 from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
+from slipcli.estimation.iso import NOISE_WINDOW
 from slipcli.estimation.kalman import Model
 from slipcli.estimation.kalman_imu import imu_noise_guess, imu_on_grid
 from slipcli.estimation.methods import Method
@@ -245,6 +246,7 @@ def build_problem(
     t, dt = aligned.time_s, aligned.dt_s
     empty_i, empty_f = np.zeros(0, dtype=np.int64), np.zeros(0)
     vo_index, vo_weight, vo_time, vo_x = empty_i, empty_f, empty_f, empty_f
+    vo_std = None
     if method is Method.B:
         vo = aligned.vo
         if vo is None or vo.time_s.size < 2:
@@ -266,6 +268,8 @@ def build_problem(
         vo_x = vo_x - vo_x[0]
         vo_index = np.searchsorted(t, vo_time, side="left").astype(np.int64)
         vo_weight = np.where(vo_index > 0, (vo_time - t[np.maximum(vo_index - 1, 0)]) / dt, 1.0)
+        _, x_wo = wheel_odometry(aligned, left, right)
+        vo_std = _vo_std(robot, vo, keep, vo_x, np.interp(vo_time, t, x_wo))
     force_sum = left.force_n + right.force_n
     c_turn = plant.turning_resistance_ns_per_rad
     if c_turn > 0:  # F_dr + c |Omega|: the turning part moved to the force side of eq. (2)
@@ -300,7 +304,32 @@ def build_problem(
         vo_x_m=vo_x,
         wheel_speed_mps=v_wo,  # 0.5 (V_w,l + V_w,r)
         still_mps=left.still_mps,
+        vo_std_m=vo_std,
     )
+
+
+def _vo_std(
+    robot: Robot, vo: VoTrack, keep: np.ndarray, vo_x: np.ndarray, x_wo_at_vo: np.ndarray
+) -> np.ndarray:
+    """B's VO noise per pose [m] (iso.vo_shares): the robot file's noise.vo_std_m when set;
+    else each pose's message covariance; where a pose has none, the scatter of the second
+    differences of VO minus wheel odometry (fusion.vo_std_guess, the kalman fit's start),
+    the wheels scaled by their least-squares ratio to VO there (a steady slip's share of
+    the scatter), from at least NOISE_WINDOW of them, else 0 (VO taken as exact: the
+    paper's observer). `keep`: the poses B uses, `vo_x` their positions along the path,
+    `x_wo_at_vo` wheel odometry at their times."""
+    setting = robot.noise.vo_std_m
+    if setting != "auto":
+        return np.full(vo_x.size, float(setting))
+    guess = 0.0
+    if vo_x.size >= NOISE_WINDOW + 2:
+        a, b = np.diff(vo_x, 2), np.diff(x_wo_at_vo, 2)
+        ratio = float(a @ b / (b @ b)) if b @ b > 0 else 1.0
+        guess = vo_std_guess(vo_x, ratio * x_wo_at_vo)
+    if vo.std_m is None:
+        return np.full(vo_x.size, guess)
+    std = np.asarray(vo.std_m, dtype=float)[keep]
+    return np.where(np.isfinite(std), std, guess)
 
 
 def estimate(

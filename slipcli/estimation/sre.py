@@ -42,9 +42,11 @@ updates, while the position is closer to the truth; see the README).
 tune-fdr fits F_dr on that physical model, the estimate the user runs keeps the bound.
 
 VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pose resets
-x_hat (eq. 24); V_hat and F_dr_hat are corrected (iso.py) after an interval spent moving
-throughout (eqs. 20-23), or after one that began at rest and has been moving since it left
-rest (V = 0 known: `iso_update_from_rest`, over the time since V_hat was last 0);
+x_hat (eq. 24) by the share K_x of dx that VO's noise allows, and the observer takes the
+share K_d of the interval's own mismatch (`iso.vo_shares`; both 1 with exact VO); V_hat
+and F_dr_hat are corrected (iso.py) after an interval spent moving throughout (eqs.
+20-23), or after one that began at rest and has been moving since it left rest (V = 0
+known: `iso_update_from_rest`, over the time since V_hat was last 0);
 otherwise only x. After such a correction, F_dr_hat[m+1] is at most the resistance that the
 interval's held steps show (`iso.held_force`): steps that held V_hat = 0 while the wheels
 drove faster than eq. (4)'s epsilon, after V_hat had been above 0 since the body left
@@ -63,9 +65,11 @@ import numpy as np
 from slipcli.estimation.compiled import compiled
 from slipcli.estimation.iso import (
     FDR_GAIN_INTERVAL_S,
+    NOISE_WINDOW,
     held_force,
     iso_update,
     iso_update_from_rest,
+    vo_shares,
 )
 
 # Shortest VO interval (or time moving since rest), in estimator steps, that corrects V, F_dr.
@@ -102,6 +106,9 @@ class MotionProblem:
     still_mps: float = 0.0  # |V_w| at or below this: the wheels are not turning
     # False: no traction sign bound, the paper's unconstrained eqs. (2), (16), (17) (tune-fdr)
     traction_bound: bool = True
+    # VO position noise per pose, 1-sigma [m] (iso.vo_shares); None: exact poses, the paper's
+    # hard reset (24) and full corrections (20)-(23)
+    vo_std_m: np.ndarray | None = None
 
     @property
     def n(self) -> int:
@@ -169,6 +176,7 @@ class KernelParams(NamedTuple):
     start_force_share: float  # START_FORCE_SHARE
     fdr_gain_interval_s: float  # iso.FDR_GAIN_INTERVAL_S
     traction_bound: bool  # MotionProblem.traction_bound
+    noise_window: int  # iso.NOISE_WINDOW
 
 
 class KernelVo(NamedTuple):
@@ -178,6 +186,7 @@ class KernelVo(NamedTuple):
     weight: np.ndarray  # (t_vo - t[k-1]) / T_2
     time_s: np.ndarray
     x_m: np.ndarray
+    var_m2: np.ndarray  # VO noise variance per pose (zeros: exact poses)
 
 
 class KernelOut(NamedTuple):
@@ -219,12 +228,15 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
         start_force_share=float(START_FORCE_SHARE),
         fdr_gain_interval_s=float(FDR_GAIN_INTERVAL_S),
         traction_bound=bool(p.traction_bound),
+        noise_window=NOISE_WINDOW,
     )
+    vo_var = np.zeros(n_vo) if p.vo_std_m is None else np.square(p.vo_std_m, dtype=float)
     vo = KernelVo(
         np.ascontiguousarray(p.vo_index, dtype=np.int64),
         np.ascontiguousarray(p.vo_weight, dtype=float),
         np.ascontiguousarray(p.vo_time_s, dtype=float),
         np.ascontiguousarray(p.vo_x_m, dtype=float),
+        np.ascontiguousarray(vo_var),
     )
     force = np.ascontiguousarray(p.force_sum_n, dtype=float)
     count = _integrate(force, p.wheel_speed(), params, vo, out)
@@ -258,6 +270,10 @@ def _integrate(force, wheel, p, vo, out):
     # runs of at least min_update_steps (`run_*`: the current run)
     held_drive, held_steps, run_drive, run_steps = 0.0, 0, 0.0, 0
     free = s != 0  # V_hat has been above 0 since the body last left rest
+    # VO noise weights (iso.vo_shares): x_hat - x_VO left at the last pose, that pose's VO
+    # variance, the last noise_window squares of dx and of the interval's mismatch
+    resid, var_last = 0.0, 0.0
+    dx2, mis2, n_seen = np.zeros(p.noise_window), np.zeros(p.noise_window), 0
     for k in range(k0, n):
         v_prev, x_prev = v, x
         held = False
@@ -302,21 +318,29 @@ def _integrate(force, wheel, p, vo, out):
             x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)  # x_hat at t_vo
             if not anchored:
                 offset, anchored = x_at - vo.x_m[j], True  # the first pose anchors VO's frame
+                var_last = vo.var_m2[j]
             else:
                 dx = x_at - (vo.x_m[j] + offset)  # dx = x_hat[m,K] - x_VO[m+1], Sec. IV
+                mis = dx - resid  # the interval's own mismatch: x_hat's displacement less VO's
+                var = vo.var_m2[j]
+                slot, n_seen = n_seen % p.noise_window, n_seen + 1
+                dx2[slot], mis2[slot] = dx * dx, mis * mis
+                seen = min(n_seen, p.noise_window)
+                k_x, k_d = vo_shares(np.mean(dx2[:seen]), np.mean(mis2[:seen]), var, var_last)
+                d_iso = k_d * mis  # the model's share of the mismatch, for (20)-(23)
                 interval = vo.time_s[j] - last_time  # T1
                 moved_s = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped:
                     if not rest_at_pose and interval >= p.min_update_steps * dt:
                         v, fdr = iso_update(  # eqs. (20)-(23)
-                            dx, v, fdr, interval, mass, p.gamma_1, p.gamma_2, s,
+                            d_iso, v, fdr, interval, mass, p.gamma_1, p.gamma_2, s,
                             p.fdr_gain_interval_s,
                         )  # fmt: skip
                         full = True
                     elif rest_at_pose and moved_s >= p.min_update_steps * dt:
                         v, fdr = iso_update_from_rest(  # (19), (21)-(23) with dV = 0
-                            dx, v, fdr, moved_s, mass, s, p.fdr_gain_interval_s
+                            d_iso, v, fdr, moved_s, mass, s, p.fdr_gain_interval_s
                         )
                         full = True
                     if full and s * v <= 0.0:
@@ -326,7 +350,8 @@ def _integrate(force, wheel, p, vo, out):
                 out.update_time_s[count], out.update_dx_m[count] = vo.time_s[j], dx
                 out.update_fdr_n[count], out.update_full[count] = fdr, full
                 count += 1
-                x -= dx  # eq. (24): x_hat[m+1,0] = x_hat[m,K] - dx
+                x -= k_x * dx  # eq. (24) weighted: x_hat[m+1,0] = x_hat[m,K] - K_x dx
+                resid, var_last = (1.0 - k_x) * dx, var
             last_time, rest_at_pose, stopped = vo.time_s[j], s == 0, False
             held_drive, held_steps = 0.0, 0
             j += 1
