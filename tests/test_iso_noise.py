@@ -12,7 +12,7 @@ from iso_map import error_map
 
 from slipcli.data import VoTrack
 from slipcli.estimation import sre
-from slipcli.estimation.iso import iso_update, vo_shares
+from slipcli.estimation.iso import iso_update, model_prior, vo_shares, with_prior
 from slipcli.estimation.run import Method, build_problem, estimate
 from slipcli.evaluation.metrics import truth_on_grid
 from slipcli.robot import Robot
@@ -107,3 +107,32 @@ def test_message_covariance_is_each_poses_noise():
     keep = np.isfinite(std)
     np.testing.assert_array_equal(p.vo_std_m[keep], std[keep])
     assert p.vo_std_m[3] == guess[3]
+
+
+def test_model_prior_is_the_position_error_of_a_whole_f_dr_error():
+    """P_0 = (F_dr_hat T^2 / 2M)^2: eq. (16)-(17) stepped with a force error of F_dr_hat
+    builds that position error over T (trapezoid, exact for a constant force)."""
+    fdr, t_s, dt = 17.0, 0.8, 0.001
+    v, x = 0.0, 0.0
+    for _ in range(round(t_s / dt)):
+        v_new = v + fdr / M * dt
+        x, v = x + dt * (v + v_new) / 2, v_new
+    assert np.sqrt(model_prior(fdr, t_s, M)) == pytest.approx(x, rel=1e-9)
+    assert with_prior(2e-4, 3, 6e-4) == pytest.approx((6e-4 + 3 * 2e-4) / 4, rel=1e-12)
+
+
+@pytest.mark.parametrize("seed", [3, 4, 6])
+def test_paper_scenario_with_3mm_vo_is_no_worse_than_the_hard_reset(seed):
+    """The paper's scenario on alumina, VO 3 mm at 1 Hz, true F_dr_hat (issue 12: B must not
+    lose there): without the prior P_0 the poses at rest kept K_d near 0.6 after each start
+    (measured 6.15 / 10.38 / 7.69 mm against the hard reset's 5.00 / 8.46 / 6.34); with it
+    4.99 / 8.20 / 6.27."""
+    cols = simulated(scenario="paper", seed=seed, terrain="alumina", vo_rate_hz=1, vo_noise_m=0.003)
+    aligned = aligned_from(cols)
+    robot = robot_with_fdr(16)
+    est = estimate(aligned, robot, Method.B)
+    truth = truth_on_grid(est, aligned)["x_m"]
+    hard = sre.integrate_fast(dataclasses.replace(build_problem(aligned, robot, Method.B),
+                                                  vo_std_m=None))  # fmt: skip
+    rmse, rmse_hard = (float(np.sqrt(np.mean((x - truth) ** 2))) for x in (est.x_m, hard.x_m))
+    assert rmse < 1.01 * rmse_hard

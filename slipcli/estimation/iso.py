@@ -62,6 +62,14 @@ matching, C = the mean square of an innovation over the last NOISE_WINDOW poses:
   Scaling gamma_1 and gamma_2 by one K_d in (0, 1] keeps (25)'s eigenvalues inside it
   (their product is 1 - K_d; tests/test_iso_noise.py).
 
+After an interval in which V_hat left 0, each mean square C also holds a prior worth one
+pose, C = (R + P_0 + n C_window) / (n + 1) (for d with both poses' R), P_0 being the square
+of the error eq. (17) would build over the interval (over the time moving, after rest) if
+F_dr_hat were off by its whole value (`model_prior`): where the window's poses at rest
+say the model is good but it cannot be yet (the first updates after rest, with mismatches
+of 10-17 mm on the paper's scenario while the window gave K_d 0.55-0.66), VO is trusted
+nearly fully; P_0 grows with T^4, so long intervals on slipping ground lean on VO too.
+
 With exact VO (R = 0) both shares are 1 and this is the paper's observer; the bounded F_dr
 gain above stays (without it, the from-rest update's short intervals at 20 mm VO took a
 run from 11 to 62 mm).
@@ -80,6 +88,21 @@ from slipcli.estimation.compiled import compiled
 FDR_GAIN_INTERVAL_S = 1.0
 # VO poses over which the innovations' mean squares are taken (vo_shares).
 NOISE_WINDOW = 10
+
+
+@compiled
+def model_prior(fdr_n: float, interval_s: float, mass_kg: float) -> float:
+    """P_0 [m^2]: the square of the position error eq. (17) builds over an interval of
+    interval_s moving if F_dr_hat were off by its whole value, (F_dr_hat T^2 / 2M)^2 (the
+    double integral of eq. (16)'s force error); the prior innovation variance before the
+    window knows the model (module docstring)."""
+    return (fdr_n * interval_s * interval_s / (2.0 * mass_kg)) ** 2
+
+
+@compiled
+def with_prior(mean_m2: float, seen: int, prior_m2: float) -> float:
+    """The mean square of `seen` innovations with a prior worth one of them [m^2]."""
+    return (prior_m2 + seen * mean_m2) / (1.0 + seen)
 
 
 @compiled

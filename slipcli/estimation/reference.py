@@ -134,6 +134,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     left_in_x, var_before = 0.0, 0.0  # x_hat - x_VO after the last pose, its VO variance
     dx_squares: list[float] = []  # the last NOISE_WINDOW poses' dx^2 and mismatch^2
     mismatch_squares: list[float] = []
+    moved_in = False  # V_hat off 0 at some step since the last pose
     j = 0
     while j < p.vo_index.size and p.vo_index[j] < k0:
         j += 1
@@ -195,6 +196,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 else:
                     was_free = True
             x = x_prev + h * (v + v_prev)  # eq. (17)
+            moved_in = moved_in or s != 0
             if v == 0.0:
                 k_zero = k
         pose_now = j < p.vo_index.size and p.vo_index[j] == k
@@ -217,14 +219,20 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 var_now = float(vo_var[j])
                 dx_squares = (dx_squares + [dx * dx])[-NOISE_WINDOW:]
                 mismatch_squares = (mismatch_squares + [mismatch * mismatch])[-NOISE_WINDOW:]
-                c_dx = sum(dx_squares) / len(dx_squares)
-                c_mis = sum(mismatch_squares) / len(mismatch_squares)
+                n_win = len(dx_squares)
+                c_dx = sum(dx_squares) / n_win
+                c_mis = sum(mismatch_squares) / n_win
+                t1 = t_vo - last_time
+                t_mov = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
+                if moved_in:  # a prior worth one pose: R + the model's error P_0 (iso.py)
+                    t_model = t_mov if rest_at_pose else t1
+                    p_0 = (fdr * t_model**2 / (2 * m)) ** 2  # F_dr_hat off by all of itself
+                    c_dx = (var_now + p_0 + n_win * c_dx) / (n_win + 1)
+                    c_mis = (var_now + var_before + p_0 + n_win * c_mis) / (n_win + 1)
                 # covariance matching: C_dx = P + R, so P / (P + R) = 1 - R / C_dx
                 k_x = max(0.0, 1.0 - var_now / c_dx) if c_dx > 0 else 1.0
                 k_d = max(0.0, 1.0 - (var_now + var_before) / c_mis) if c_mis > 0 else 1.0
                 used = k_d * mismatch  # the model's share of the mismatch, for (20)-(23)
-                t1 = t_vo - last_time
-                t_mov = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped and not rest_at_pose and t1 >= MIN_UPDATE_STEPS * dt:
                     v, fdr = _observer_update(used, v, fdr, t1, m, p.gamma_1, p.gamma_2, s)
@@ -244,7 +252,7 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                 x = x - k_x * dx  # eq. (24), weighted by VO's noise
                 left_in_x, var_before = (1.0 - k_x) * dx, var_now
             last_time, rest_at_pose, stopped = t_vo, s == 0, False
-            held_impulse, held_count = 0.0, 0
+            held_impulse, held_count, moved_in = 0.0, 0, False
             j += 1
         v_out[k], x_out[k], fdr_out[k], moving[k] = v, x, fdr, s != 0
     return MotionResult(

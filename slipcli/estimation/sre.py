@@ -69,7 +69,9 @@ from slipcli.estimation.iso import (
     held_force,
     iso_update,
     iso_update_from_rest,
+    model_prior,
     vo_shares,
+    with_prior,
 )
 
 # Shortest VO interval (or time moving since rest), in estimator steps, that corrects V, F_dr.
@@ -274,6 +276,7 @@ def _integrate(force, wheel, p, vo, out):
     # variance, the last noise_window squares of dx and of the interval's mismatch
     resid, var_last = 0.0, 0.0
     dx2, mis2, n_seen = np.zeros(p.noise_window), np.zeros(p.noise_window), 0
+    went = False  # V_hat was off 0 at some step of the interval since the last pose
     for k in range(k0, n):
         v_prev, x_prev = v, x
         held = False
@@ -307,6 +310,7 @@ def _integrate(force, wheel, p, vo, out):
                 elif not free:
                     free = True
             x = x_prev + h * (v + v_prev)  # eq. (17): x+ = x + T_2 (V+ + V) / 2
+            went = went or s != 0
             if v == 0.0:
                 k_zero = k
         if run_steps > 0 and (not held or (j < n_vo and vo.index[j] == k)):
@@ -323,13 +327,18 @@ def _integrate(force, wheel, p, vo, out):
                 dx = x_at - (vo.x_m[j] + offset)  # dx = x_hat[m,K] - x_VO[m+1], Sec. IV
                 mis = dx - resid  # the interval's own mismatch: x_hat's displacement less VO's
                 var = vo.var_m2[j]
+                interval = vo.time_s[j] - last_time  # T1
+                moved_s = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 slot, n_seen = n_seen % p.noise_window, n_seen + 1
                 dx2[slot], mis2[slot] = dx * dx, mis * mis
                 seen = min(n_seen, p.noise_window)
-                k_x, k_d = vo_shares(np.mean(dx2[:seen]), np.mean(mis2[:seen]), var, var_last)
+                c_dx, c_mis = np.mean(dx2[:seen]), np.mean(mis2[:seen])
+                if went:  # the model's own error over the interval, one pose's prior weight
+                    p0 = model_prior(fdr, moved_s if rest_at_pose else interval, mass)
+                    c_dx = with_prior(c_dx, seen, var + p0)
+                    c_mis = with_prior(c_mis, seen, var + var_last + p0)
+                k_x, k_d = vo_shares(c_dx, c_mis, var, var_last)
                 d_iso = k_d * mis  # the model's share of the mismatch, for (20)-(23)
-                interval = vo.time_s[j] - last_time  # T1
-                moved_s = (k - 1 - k_zero + w) * dt  # since V_hat was last 0, at t[k_zero]
                 full = False
                 if s != 0 and not stopped:
                     if not rest_at_pose and interval >= p.min_update_steps * dt:
@@ -354,6 +363,7 @@ def _integrate(force, wheel, p, vo, out):
                 resid, var_last = (1.0 - k_x) * dx, var
             last_time, rest_at_pose, stopped = vo.time_s[j], s == 0, False
             held_drive, held_steps = 0.0, 0
+            went = False
             j += 1
         out.v_mps[k], out.x_m[k], out.fdr_n[k], out.moving[k] = v, x, fdr, s != 0
     return count
