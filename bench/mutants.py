@@ -63,6 +63,12 @@ MUTANTS: tuple[tuple[str, str, str, str], ...] = (
     ("NOISE_WINDOW=5", E + "iso.py", "NOISE_WINDOW = 10", "NOISE_WINDOW = 5"),
     ("NOISE_WINDOW=20", E + "iso.py", "NOISE_WINDOW = 10", "NOISE_WINDOW = 20"),
     (
+        "no model prior",
+        E + "iso.py",
+        "return (prior_m2 + seen * mean_m2) / (1.0 + seen)",
+        "return mean_m2",
+    ),
+    (
         "QUANTUM_FLOOR_RAD=1e-5",
         E + "dfo.py",
         "QUANTUM_FLOOR_RAD = 1e-6",
