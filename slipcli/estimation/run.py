@@ -268,7 +268,6 @@ def build_problem(
         vo_x = vo_x - vo_x[0]
         vo_index = np.searchsorted(t, vo_time, side="left").astype(np.int64)
         vo_weight = np.where(vo_index > 0, (vo_time - t[np.maximum(vo_index - 1, 0)]) / dt, 1.0)
-        _, x_wo = wheel_odometry(aligned, left, right)
         vo_std = _vo_std(robot, vo, keep, vo_x, np.interp(vo_time, t, x_wo))
     force_sum = left.force_n + right.force_n
     c_turn = plant.turning_resistance_ns_per_rad
