@@ -65,6 +65,7 @@ mcap:
   imu_topic: /imu/data  # optional sensor_msgs/Imu topic: linear_acceleration.x (forward) and angular_velocity.z (yaw rate); the default is read if present; empty: none
 noise:
   vo_std_m: auto  # VO position noise, 1-sigma [m]; auto: the VO message covariance, else from the log (the scatter of VO minus wheel odometry); range 1e-06 .. 100
+  vo_delay_s: auto  # kalman: VO's stamps behind the wheels' clock (its latency) [s]; auto: from the log where it shows (VO against wheel odometry), else 0; range -1 .. 1
   accel_mps2_per_rthz: auto  # kalman: white acceleration density, the force model's error [m/s^2/sqrt(Hz)]; range 1e-06 .. 100
   fdr_walk_n_per_rts: auto  # kalman: random-walk density of F_dr [N/sqrt(s)]; range 1e-06 .. 10000
   wheel_speed_std_mps: auto  # kalman: wheel-speed measurement noise at no slip, 1-sigma [m/s]; range 1e-06 .. 10

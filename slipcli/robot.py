@@ -139,6 +139,7 @@ class NoiseSettings:
     baselines: a number, or "auto" (estimated per log from the VO innovations)."""
 
     vo_std_m: float | str = "auto"
+    vo_delay_s: float | str = "auto"
     accel_mps2_per_rthz: float | str = "auto"
     fdr_walk_n_per_rts: float | str = "auto"
     wheel_speed_std_mps: float | str = "auto"

@@ -249,6 +249,13 @@ _SCHEMA: dict[str, tuple[str, dict[str, _Key]]] = {
                 low=1e-06,
                 high=100.0,
             ),
+            "vo_delay_s": _Key(
+                "kalman: VO's stamps behind the wheels' clock (its latency) [s]; auto: from the"
+                " log where it shows (VO against wheel odometry), else 0",
+                "auto_",
+                low=-1.0,
+                high=1.0,
+            ),
             "accel_mps2_per_rthz": _Key(
                 "kalman: white acceleration density, the force model's error [m/s^2/sqrt(Hz)]",
                 "auto_pos",

@@ -118,11 +118,11 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
             r = lv.wheel_speed_std_mps**2 + lv.slip_gain**2 * d * d
             x, p, _, _ = update(x, p, [0, 1, 0, w, 0], w, r)
         kind = seg.vo_kind[j + 1]
-        if kind:
-            back = seg.vo_back_s[j + 1]
+        if kind:  # VO late by d: the pose shows x(t_vo - d) = x - (d + back) V
+            ahead = -model.vo_offset_s - seg.vo_back_s[j + 1]
             if kind == 1 and not framed:
-                x[4] = x[0] - back * x[1] - seg.vo_z[j + 1]
-            x, p, y, s = update(x, p, [1, -back, 0, 0, -1], seg.vo_z[j + 1], lv.vo_std_m**2)
+                x[4] = x[0] + ahead * x[1] - seg.vo_z[j + 1]
+            x, p, y, s = update(x, p, [1, ahead, 0, 0, -1], seg.vo_z[j + 1], lv.vo_std_m**2)
             nll += (np.log(s) + y * y / s) if kind == 2 or framed else 0.0
         x[2] = max(x[2], 0.0)
         ms.append(x)
@@ -131,11 +131,14 @@ def _textbook(seg: Segments, model: Model, lv: Levels):
     return np.array(ms), np.array(ps), np.array(rests), nll
 
 
+@pytest.mark.parametrize("clocked", [False, True])
 @pytest.mark.parametrize("framed", [False, True])
 @pytest.mark.parametrize("rest_from", [None, 40])
-def test_filter_matches_textbook_kalman_filter(rest_from, framed):
+def test_filter_matches_textbook_kalman_filter(rest_from, framed, clocked):
     seg = _segments(rest_from=rest_from)
     model = dataclasses.replace(MODEL, frame0_m=0.01, frame0_std_m=0.003) if framed else MODEL
+    if clocked:  # VO's stamps 40 ms late (kalman.py, the clocks)
+        model = dataclasses.replace(model, vo_offset_s=0.04)
     fp = forward(seg, model, LEVELS)
     m, p, rest, nll = _textbook(seg, model, LEVELS)
     # Means to 2e-9 of their standard deviation (measured: 1.3e-9, V held at rest by the
@@ -151,20 +154,23 @@ def test_filter_matches_textbook_kalman_filter(rest_from, framed):
     assert fp.nll == pytest.approx(nll, rel=1e-9)
 
 
-def test_smoother_equals_batch_least_squares():
+@pytest.mark.parametrize("ahead_s", [0.0, -0.04])
+def test_smoother_equals_batch_least_squares(ahead_s):
     """On a linear-Gaussian problem (constant direction, no slip gain, F_dr never at 0) the
-    RTS smoother is the posterior mean and covariance of all states given all data."""
+    RTS smoother is the posterior mean and covariance of all states given all data; also
+    with VO's stamps late by d (compared with x - (d + back) V: kalman.py, the clocks)."""
     lv = dataclasses.replace(LEVELS, slip_gain=0.0)
     seg = _segments(n_seg=60, seed=3, first_vo=0)
-    fp = forward(seg, MODEL, lv)
+    model = dataclasses.replace(MODEL, vo_offset_s=-ahead_s)
+    fp = forward(seg, model, lv)
     assert (fp.sgn == 1).all() and (fp.m_f[:, 2] > 0).all()
-    m_s, p_s = smooth(fp, MODEL)
+    m_s, p_s = smooth(fp, model)
     # The joint Gaussian of all states and measurements, conditioned (no information form:
     # o has no process noise, so Q is singular).
     nb, nx = seg.bounds.size, 5
     mu = np.zeros((nb, nx))
     cov = np.zeros((nb * nx, nb * nx))
-    o0 = MODEL.x0_m - seg.vo_back_s[0] * MODEL.v0_mps - seg.vo_z[0]  # o's prior: first pose
+    o0 = MODEL.x0_m + (ahead_s - seg.vo_back_s[0]) * MODEL.v0_mps - seg.vo_z[0]  # first pose
     mu[0] = [MODEL.x0_m, MODEL.v0_mps, MODEL.fdr0_n, MODEL.slip0, o0]
     cov[:nx, :nx] = np.diag([1e-12, MODEL.v0_std_mps**2, MODEL.fdr0_std_n**2,
                              MODEL.slip0_std**2, kalman.VO_FRAME_STD_M**2])  # fmt: skip
@@ -183,7 +189,7 @@ def test_smoother_equals_batch_least_squares():
             rows.append(h), ys.append(seg.wheel_end[j - 1]), rs.append(lv.wheel_speed_std_mps**2)
         if seg.vo_kind[j]:
             h = np.zeros(nb * nx)
-            h[j * nx], h[j * nx + 1], h[j * nx + 4] = 1.0, -seg.vo_back_s[j], -1.0
+            h[j * nx], h[j * nx + 1], h[j * nx + 4] = 1.0, ahead_s - seg.vo_back_s[j], -1.0
             rows.append(h), ys.append(seg.vo_z[j]), rs.append(lv.vo_std_m**2)
     hm = np.array(rows)
     gain = cov @ hm.T @ np.linalg.inv(hm @ cov @ hm.T + np.diag(rs))

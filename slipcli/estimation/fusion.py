@@ -149,7 +149,7 @@ FRAME_POSES = 5  # VO's frame offset is taken from the median over this many fir
 
 
 def frame_prior(
-    seg: Segments, slip0: float, slip0_std: float, vo_std_m: float
+    seg: Segments, slip0: float, slip0_std: float, vo_std_m: float, ahead_s: float = 0.0
 ) -> tuple[float, float]:
     """(mean, std) [m] of VO's frame offset o relative to the start position, so that no
     single pose sets it: the median, over the first FRAME_POSES poses taken while the
@@ -159,12 +159,14 @@ def frame_prior(
     o is then anchored by the first pose (a diffuse prior).
 
     seg: the segments (kalman.make_segments); slip0 [-], slip0_std [-]: the slip ratio's
-    prior mean and std (slip_prior); vo_std_m: VO noise [m].
+    prior mean and std (slip_prior); vo_std_m: VO noise [m]; ahead_s: -d [s], the wheels'
+    integrated speed taken at t_vo + ahead_s - back, where the body was when VO saw it
+    (kalman.py, the clocks).
     """
     at = np.flatnonzero(seg.vo_kind > 0)[:FRAME_POSES]
     wheel_x = np.cumsum(np.concatenate([[0.0], seg.wheel_end * seg.length_s]))
     speed = np.concatenate([[0.0], seg.wheel_end])
-    wheel_at = wheel_x[at] - seg.vo_back_s[at] * speed[at]
+    wheel_at = wheel_x[at] + (ahead_s - seg.vo_back_s[at]) * speed[at]
     far = np.abs(wheel_at) * slip0_std > vo_std_m
     count = int(np.argmax(far)) if far.any() else at.size  # the leading poses near the start
     if count < 3:
@@ -281,7 +283,8 @@ def fuse(
     if model.force_model:
         slip0, slip0_std = slip_prior(tune_seg, guess["vo_std_m"])
         model = dataclasses.replace(model, slip0=slip0, slip0_std=slip0_std)
-        offset, offset_std = frame_prior(tune_seg, slip0, slip0_std, guess["vo_std_m"])
+        offset, offset_std = frame_prior(tune_seg, slip0, slip0_std, guess["vo_std_m"],
+                                         -model.vo_offset_s)  # fmt: skip
         if offset_std > 0.0:
             model = dataclasses.replace(model, frame0_m=model.x0_m + offset,
                                         frame0_std_m=offset_std)  # fmt: skip

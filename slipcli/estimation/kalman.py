@@ -45,7 +45,8 @@ Measurements (sequential scalar updates, in this order at a segment's end):
   because the wheels are known to be still all through the segment: with only the end's
   update, a V_hat of a few mm/s left by the braking force model crept on through the first
   rest segment);
-- a VO pose at time t_vo <= t (the segment's end): z = x(t_vo) - o = x - (t - t_vo) V - o.
+- a VO pose at time t_vo <= t (the segment's end): z = x(t_vo - d) - o = x - (d + t -
+  t_vo) V - o, d how late VO's stamps are (below, "The clocks").
   o's prior (Model.frame0_m, frame0_std_m) is the median over the first poses taken near
   the start (fusion.frame_prior), so that no single pose sets VO's frame; every pose is
   then a measurement and enters the likelihood. Where fewer than 3 poses are near the
@@ -53,6 +54,12 @@ Measurements (sequential scalar updates, in this order at a segment's end):
   does) with a prior std of VO_FRAME_STD_M, and only the poses after it enter the
   likelihood.
 F_dr_hat is kept >= 0 (projected after each step).
+
+The clocks. A VO pose stamped t_vo shows the body at the wheels' time t_vo - d (d: VO's
+stamps behind the wheels' clock, its latency; Model.vo_offset_s, from the robot file or the
+log: vo_clock.py), so it is compared with x - (d + back) V. (Not compensated: every input
+passes the observer's low-pass 1/(tau s + 1), so x and V are the body's LPF[x], LPF[V],
+tau + dt/2 behind it, 10.5 ms for the paper's robot; experiments/clock.patch measures that.)
 
 Baselines reuse the same loop with no force model (`force_model=False`): s = 0, no input, no
 ZUPT, no slip state (z = V), constant wheel variance: the constant-velocity filter of wheel
@@ -214,13 +221,15 @@ def _scalar_update(m, P, h, z, r, ph):
 
 @compiled
 def _vo_update(m, P, h, ph, kind, z, back, r, par):
-    """A VO pose z = x(t_vo) - o = x - back V - o (back = t - t_vo); kind 1: the first
-    pose, 2: the others. Returns (innovation, its variance, its -2 log-likelihood term)."""
+    """A VO pose z = x(t_vo - d) - o = x + (ahead - back) V - o (back = t - t_vo, ahead =
+    par.vo_ahead_s = -d: the clocks, module docstring); kind 1: the first pose, 2: others.
+    Returns (innovation, its variance, its -2 log-likelihood term)."""
     anchored = par.frame_std_m > 0.0
+    shift = par.vo_ahead_s - back
     if kind == 1 and not anchored:  # o's prior mean from the first pose (VO's frame anchored)
-        m[4] = m[0] - back * m[1] - z
+        m[4] = m[0] + shift * m[1] - z
     h[:] = 0.0
-    h[0], h[1], h[4] = 1.0, -back, -1.0
+    h[0], h[1], h[4] = 1.0, shift, -1.0
     nu, s = _scalar_update(m, P, h, z, r, ph)
     if kind == 1 and not anchored:  # its innovation is 0 by construction
         return nu, s, 0.0
@@ -368,6 +377,7 @@ class Model:
     slip0: float = 0.0  # the slip ratio's prior mean
     frame0_m: float = 0.0  # o's prior mean (VO's frame offset), used where frame0_std_m > 0
     frame0_std_m: float = 0.0  # o's prior std; 0: o from the first pose (diffuse prior)
+    vo_offset_s: float = 0.0  # d: VO's stamps behind the wheels' clock [s] (vo_clock.py)
 
 
 @dataclass(frozen=True)
@@ -404,6 +414,7 @@ class FilterParams(NamedTuple):
     m0: np.ndarray  # start mean
     p0: np.ndarray  # start covariance
     qi: float = np.inf  # IMU acceleration noise density^2 [m^2/s^3]; inf: no IMU
+    vo_ahead_s: float = 0.0  # -d [s]: a pose is compared with x + (this - back) V
 
 
 class Store(NamedTuple):
@@ -443,6 +454,7 @@ def _params(model: Model, lv: Levels) -> FilterParams:
         m0=m0,
         p0=p0,
         qi=float(lv.imu_accel_mps2_per_rthz) ** 2,
+        vo_ahead_s=-float(model.vo_offset_s),
     )
 
 

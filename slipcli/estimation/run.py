@@ -38,6 +38,7 @@ from slipcli.estimation.methods import Method
 from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.reference import integrate_reference
 from slipcli.estimation.sre import MotionProblem, MotionResult, integrate_fast, slip_ratio
+from slipcli.estimation.vo_clock import VoClock, vo_time_offset
 from slipcli.robot import Robot
 
 ZUPT_MIN_MPS = 1e-3  # kalman/smoothed: wheels slower than this count as still (see below)
@@ -410,6 +411,15 @@ def _fused(
         vo_t, vo_std = vo.time_s, vo.std_m
         vo_x = vo_along_track(vo, aligned.time_s, x_wo, heading.yaw_rad)  # as _vo_along
     fdr0 = problem.fdr0_n
+    # The resistance as the force observer shows it, not the robot file's (which may be far
+    # off): the mean driving force while the wheels turn (starts and stops cancel, eq. (2)).
+    turning = ~still
+    fdr_log = (
+        float(np.mean(np.sign(v_wo[turning]) * problem.force_sum_n[turning]))
+        if turning.any()
+        else fdr0
+    )
+    clock = _vo_clock(robot, aligned.time_s, x_wo, vo_t, vo_x, fdr_log)
     model = Model(
         mass_kg=plant.mass_kg,
         x0_m=problem.x0_m,
@@ -419,6 +429,7 @@ def _fused(
         fdr0_std_n=max(0.3 * fdr0, 0.01 * plant.mass_kg * 9.81),
         slip0_std=NO_SLIP_PRIOR_STD,  # fusion: from VO against the wheels where it can
         rest_speed_mps=est.epsilon_mps,
+        vo_offset_s=clock.offset_s,
     )
     k0 = problem.start_index
     imu = imu_on_grid(aligned.time_s, aligned.imu)  # the IMU's dV/dt (kalman_imu), or None
@@ -437,7 +448,24 @@ def _fused(
         update_fdr_n=fused.update_fdr_n,
         update_full=np.ones(fused.update_time_s.size, dtype=bool),
     )
-    return result, {"x_std_m": tr.x_std_m, "v_std_mps": tr.v_std_mps, "noise": fused.noise}
+    noise = {**fused.noise, "vo_delay_s": clock.offset_s}
+    return result, {"x_std_m": tr.x_std_m, "v_std_mps": tr.v_std_mps, "noise": noise}
+
+
+def _vo_clock(
+    robot: Robot, time_s: np.ndarray, x_wo: np.ndarray, vo_t: np.ndarray, vo_x: np.ndarray,
+    fdr_n: float,
+) -> VoClock:  # fmt: skip
+    """VO's stamps behind the wheels' clock: the robot file's noise.vo_delay_s when set,
+    else estimated from the log (vo_clock.vo_time_offset; 0 where it cannot tell); fdr_n:
+    the resistance [N] the traction slip's share is scaled by."""
+    setting = robot.noise.vo_delay_s
+    if setting != "auto":
+        return VoClock(float(setting), np.nan, np.nan, "robot file")
+    if vo_t.size < 2:
+        return VoClock(0.0, np.nan, np.nan, "few poses")
+    std = vo_std_guess(vo_x, np.interp(vo_t, time_s, x_wo))
+    return vo_time_offset(time_s, x_wo, vo_t, vo_x, std, robot.plant.mass_kg, fdr_n)
 
 
 def load_kernels() -> None:
