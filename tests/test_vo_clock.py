@@ -104,3 +104,14 @@ def test_kalman_compensates_a_late_vo(method):
     assert as_logged.noise["vo_delay_s"] == 0.0
     assert _rmse_mm(auto.x_m, late) < 2.0
     assert _rmse_mm(as_logged.x_m, late) > 5.0
+
+
+def test_the_robot_file_sets_the_delay_and_its_range_is_checked():
+    from slipcli.robot import RobotFileError, robot_from_mapping
+
+    robot = robot_from_mapping({"noise": {"vo_delay_s": -0.05}}, "r.yaml", {})
+    assert robot.noise.vo_delay_s == -0.05
+    assert robot_from_mapping({}, "r.yaml", {}).noise.vo_delay_s == "auto"
+    for bad in (2.0, "soon"):
+        with pytest.raises(RobotFileError, match="vo_delay_s"):
+            robot_from_mapping({"noise": {"vo_delay_s": bad}}, "r.yaml", {})
