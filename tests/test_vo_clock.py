@@ -69,7 +69,7 @@ def test_no_delay_is_taken_where_there_is_none():
 def test_slip_that_follows_traction_is_not_taken_for_a_delay():
     """Alumina: at each start the wheels slip more, so VO trails them as if late (fitted 39
     ms where there is no delay); the traction slip's share (vo_clock docstring, 25 ms here)
-    keeps it from counting. Without that share it would count (39 > 3 x 4 ms)."""
+    keeps it from counting. Without that share it would count (39 > 3 x 3.5 ms)."""
     aligned, robot = _run("alumina")
     clock = _clock(aligned, robot)
     assert clock.fitted_s > 0.02  # the confound is there
@@ -94,7 +94,8 @@ def test_a_log_that_cannot_tell_gets_no_offset():
 def test_kalman_compensates_a_late_vo(method):
     """VO stamped 60 ms late on concrete: the offset estimated from the log (auto) against
     the stamps taken as logged (noise.vo_delay_s: 0). Measured: kalman 1.40 vs 9.79 mm,
-    smoothed 1.48 vs 9.52 mm; the report's levels say the offset used."""
+    smoothed 1.48 vs 9.52 mm (the same run with VO on time: 1.67 and 1.41 mm); the
+    report's levels say the offset used."""
     aligned, robot = _run("concrete")
     late = _delayed(aligned, 0.06)
     auto = estimate(late, robot, method)
