@@ -83,15 +83,22 @@ def test_a_bug_is_one_line_and_debug_raises_it(monkeypatch, tmp_path):
     assert isinstance(debug.exception, ZeroDivisionError)
 
 
-@pytest.mark.parametrize(("code", "exits_at_once"), [(130, True), (143, True), (2, False)])
-def test_the_console_script_skips_teardown_only_after_an_interrupt(monkeypatch, code,
-                                                                 exits_at_once):  # fmt: skip
-    """main(): after SIGINT/SIGTERM (130, 143) it leaves through os._exit (no interpreter
-    teardown); any other exit is an ordinary SystemExit."""
+@pytest.mark.parametrize(
+    ("code", "status", "handlers_run"),
+    [(130, 130, False), (143, 143, False), (2, 2, True), (1, 1, True), (0, 0, True),
+     (None, 0, True)],
+)  # fmt: skip
+def test_the_console_script_skips_teardown_after_every_command(monkeypatch, code, status,
+                                                               handlers_run):  # fmt: skip
+    """main(): after SIGINT/SIGTERM (130, 143) it leaves through os._exit at once; after any
+    other exit it runs the exit handlers (atexit) first, then os._exit with the command's
+    code (no interpreter teardown: 0.3-0.5 s of CPU after an estimate)."""
     import slipcli.cli as cli_package
 
     class Exited(Exception):
         pass
+
+    calls = []
 
     def fake_exit(status):
         raise Exited(status)
@@ -101,7 +108,35 @@ def test_the_console_script_skips_teardown_only_after_an_interrupt(monkeypatch, 
 
     monkeypatch.setattr(cli_package, "cli", command)
     monkeypatch.setattr(cli_package.os, "_exit", fake_exit)
-    expected = Exited if exits_at_once else SystemExit
-    with pytest.raises(expected) as info:
+    monkeypatch.setattr(cli_package.atexit, "_run_exitfuncs", lambda: calls.append("atexit"))
+    with pytest.raises(Exited) as info:
         cli_package.main()
-    assert info.value.args[0] == code
+    assert info.value.args[0] == status
+    assert calls == (["atexit"] if handlers_run else [])
+
+
+def test_the_console_script_exits_the_ordinary_way_beside_a_running_thread(monkeypatch):
+    """A thread still running when the command ends is joined as Python would (SystemExit
+    propagates), not cut off by os._exit."""
+    import threading
+
+    import slipcli.cli as cli_package
+
+    def command(prog_name):
+        raise SystemExit(0)
+
+    def no_exit(status):
+        raise AssertionError("os._exit with a thread running")
+
+    monkeypatch.setattr(cli_package, "cli", command)
+    monkeypatch.setattr(cli_package.os, "_exit", no_exit)
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        with pytest.raises(SystemExit) as info:
+            cli_package.main()
+    finally:
+        stop.set()
+        thread.join()
+    assert info.value.code == 0

@@ -64,11 +64,13 @@ _NOT_FOR_A_CSV = (
 
 def _info_modules(log: str) -> list[str]:
     code = (
-        "import sys\n"
+        "import atexit, sys\n"
         "from slipcli.cli import main\n"
         f"sys.argv = ['slipcli', 'info', {log!r}]\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        f"print(sorted(m for m in {_NOT_FOR_A_CSV!r} if m in sys.modules))\n"
+        # main() leaves through os._exit after the exit handlers: print from one
+        f"names = {_NOT_FOR_A_CSV!r}\n"
+        "atexit.register(lambda: print(sorted(m for m in names if m in sys.modules)))\n"
+        "main()\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "duration" in done.stdout  # it did describe the log
@@ -151,3 +153,29 @@ def test_trajectory_csv_written_in_parts_is_the_table_written_whole(tmp_path, mo
     assert parts.read_bytes() == whole.read_bytes()
     text = whole.read_text().splitlines()
     assert len(text) == est.time_s.size + 1 and text[0].startswith('"t","x","v"')
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "said"),
+    [(["info", "sample_logs/paper.csv"], 0, "duration"), (["info", "no/such.csv"], 2, "")],
+)
+def test_the_console_script_ends_with_its_output_code_and_exit_handlers(tmp_path, args, code,
+                                                                         said):  # fmt: skip
+    """`python -m slipcli` leaves through os._exit (cli.main): its printed output arrives
+    whole through a pipe, the exit code is the command's, and atexit handlers (coverage's
+    data, temporary files) still run."""
+    marker = tmp_path / "handler-ran"
+    prelude = (
+        "import atexit, pathlib, runpy, sys\n"
+        f"atexit.register(pathlib.Path({str(marker)!r}).write_text, 'yes')\n"
+        f"sys.argv = ['slipcli', *{args!r}]\n"
+        "runpy.run_module('slipcli', run_name='__main__')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", prelude], capture_output=True, text=True)
+    assert done.returncode == code, done.stderr
+    assert said in done.stdout
+    if code == 0:
+        assert done.stdout.endswith("\n") and len(done.stdout.splitlines()) > 10
+    else:
+        assert done.stderr.startswith("Error: ")
+    assert marker.read_text() == "yes"

@@ -8,8 +8,11 @@ completion load only click and a few small modules.
 
 from __future__ import annotations
 
+import atexit
+import contextlib
 import os
 import sys
+import threading
 
 from slipcli.cli.common import cli
 from slipcli.cli.main_batch import batch
@@ -24,8 +27,15 @@ for _command in (estimate, simulate, info, batch, tune_fdr, robot):
 
 
 def main() -> None:
-    """The `slipcli` console script: the click group, exiting at once (no interpreter
-    teardown) after an interrupt.
+    """The `slipcli` console script: the click group, then out of the process at once.
+
+    Python's teardown after a command costs more than some commands: numba's and
+    matplotlib's objects freed one by one took 0.3-0.5 s of CPU after a 3 s `estimate` of
+    sample_logs/paper.csv (bench/bench_startup.py). So once the command is done (its files
+    closed, its output printed) main() runs the exit handlers (atexit: coverage's data,
+    temporary files) and ends the process with the command's exit code, as an ordinary exit
+    would. After an interrupt (130, 143) it leaves without the exit handlers, as before.
+    A command that left a thread running (none does) exits the ordinary way, joining it.
     """
     try:
         cli(prog_name="slipcli")
@@ -33,7 +43,19 @@ def main() -> None:
         if exc.code in (130, 143):
             # Interrupted: outputs are cleaned up and the message printed; skip the
             # interpreter's teardown of numba, pandas and matplotlib (0.5-2 s on a busy machine).
-            sys.stdout.flush()
-            sys.stderr.flush()
+            _flush()
             os._exit(exc.code)
+        code = 0 if exc.code is None else exc.code
+        if isinstance(code, int) and threading.active_count() == 1:
+            _flush()
+            atexit._run_exitfuncs()  # what an ordinary exit runs first (coverage, tempfile)
+            _flush()
+            os._exit(code)
         raise
+
+
+def _flush() -> None:
+    """stdout and stderr written out; a reader that has gone away (`| head`) is ignored."""
+    for stream in (sys.stdout, sys.stderr):
+        with contextlib.suppress(OSError, ValueError):  # a closed pipe; a closed stream
+            stream.flush()
