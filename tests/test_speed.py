@@ -179,3 +179,23 @@ def test_the_console_script_ends_with_its_output_code_and_exit_handlers(tmp_path
     else:
         assert done.stderr.startswith("Error: ")
     assert marker.read_text() == "yes"
+
+
+def test_a_saved_figure_lets_go_of_its_data() -> None:
+    """plots._release (in place of fig.clear(), 40 ms of overview.png): once a figure is
+    saved, its lines and collections (each holding a copy of the data drawn) are freed at
+    once, though the figure is still referenced."""
+    import io
+    import weakref
+
+    from slipcli.report.plots import _release, _subplots
+
+    fig, (top, bottom) = _subplots(2, 1, figsize=(4, 4))
+    y = np.arange(100_000, dtype=float)
+    drawn = [weakref.ref(top.plot(y, y, label="line")[0]), weakref.ref(bottom.scatter(y, y))]
+    top.legend()
+    fig.savefig(io.BytesIO(), dpi=30)
+    assert all(ref() is not None for ref in drawn)  # the axes hold them
+    _release(fig)
+    assert all(ref() is None for ref in drawn)
+    assert not any(ax.lines or ax.collections for ax in fig.axes)

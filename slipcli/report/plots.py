@@ -60,6 +60,17 @@ def _tight_layout(fig: Figure) -> None:
     fig.set_layout_engine(None)
 
 
+def _release(fig: Figure) -> None:
+    """Drop the drawn data of a saved figure now: its lines and collections (each holds a
+    copy of what it draws: megabytes for a long log's tune curves and paths) taken off
+    their axes and freed; the rest of the figure waits for the garbage collector.
+    `fig.clear()` did the same in 40 ms for overview.png, resetting every axis it then
+    threw away; this takes under 1 ms."""
+    for ax in fig.axes:
+        for artist in [*ax.lines, *ax.collections]:
+            artist.remove()
+
+
 def _stride(n: int) -> int:
     """Every k-th point of a top-down path (2-D: no envelope), at most MAX_PATH_POINTS."""
     return max(1, n // MAX_PATH_POINTS)
@@ -206,7 +217,7 @@ def overview_figure(
             fig.text(0.5, 0.985, health_note, color="red", ha="center", va="top", fontsize=9)
         fig.savefig(path, dpi=DPI)
     finally:
-        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
+        _release(fig)
 
 
 def tune_figure(surface, fitted, errors, path: Path) -> None:
@@ -260,7 +271,7 @@ def tune_figure(surface, fitted, errors, path: Path) -> None:
         _tight_layout(fig)
         fig.savefig(path, dpi=DPI)
     finally:
-        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
+        _release(fig)
 
 
 def plot_path(
@@ -307,7 +318,7 @@ def path_figure(
         _tight_layout(fig)
         fig.savefig(path, dpi=DPI)
     finally:
-        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
+        _release(fig)
 
 
 METHOD_COLORS = {"A": "tab:orange", "B": "tab:blue", "kalman": "tab:purple", "smoothed": "tab:cyan"}
@@ -365,4 +376,4 @@ def summary_figure(rows: list[dict], path: Path) -> None:
         _tight_layout(fig)
         fig.savefig(path, dpi=DPI)
     finally:
-        fig.clear()  # drop the drawing now: a long log's lines hold megabytes
+        _release(fig)
