@@ -82,6 +82,26 @@ def test_info_on_a_csv_imports_no_bag_reader_nor_parquet(log: str) -> None:
     assert _info_modules(log) == []
 
 
+def test_info_on_a_plain_csv_takes_no_checksum_nor_gzip() -> None:
+    """hashlib (OpenSSL's set-up, 10 ms) and gzip (5 ms) are imported where used: the
+    estimate's input checksum and a .csv.gz reader."""
+    code = (
+        "import atexit, sys\n"
+        "from slipcli.cli import main\n"
+        "sys.argv = ['slipcli', 'info', sys.argv[1]]\n"
+        "names = ('hashlib', 'gzip')\n"
+        "atexit.register(lambda: print(sorted(m for m in names if m in sys.modules)))\n"
+        "main()\n"
+    )
+    for log, loaded in [
+        ("sample_logs/paper.csv", []),
+        ("sample_logs/stop_and_go.csv.gz", ["gzip"]),
+    ]:
+        done = subprocess.run([sys.executable, "-c", code, log], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        assert eval(done.stdout.strip().splitlines()[-1]) == loaded
+
+
 def test_info_on_parquet_imports_no_bag_reader() -> None:
     assert _info_modules("sample_logs/long.parquet") == ["pyarrow.parquet"]
 

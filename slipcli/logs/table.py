@@ -7,8 +7,6 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
-import gzip
-import hashlib
 import io
 import zlib
 from pathlib import Path
@@ -39,6 +37,8 @@ class _Hashing(io.RawIOBase):
     without reading the log a second time)."""
 
     def __init__(self, path: Path):
+        import hashlib  # here: `info` hashes nothing (10 ms of OpenSSL set-up)
+
         self._file = open(path, "rb")  # noqa: SIM115 (closed by close())
         self._sha256 = hashlib.sha256()
 
@@ -66,9 +66,12 @@ class _BoundedGzip(io.RawIOBase):
 
     def __init__(self, path: Path, limit: int, raw: BinaryIO | None = None):
         # `raw`: the compressed file, opened (and closed) by the caller; else opened here
+        import gzip  # here: a plain CSV does without it (5 ms)
+
         self._own = raw is None
         self._raw = open(path, "rb") if raw is None else raw  # noqa: SIM115 (closed by close())
         self._file = gzip.GzipFile(fileobj=self._raw, mode="rb")
+        self._damaged = (zlib.error, EOFError, gzip.BadGzipFile)  # what a damaged file raises
         self.path = path
         self.limit = limit
         self._total = 0
@@ -79,7 +82,7 @@ class _BoundedGzip(io.RawIOBase):
     def readinto(self, buffer) -> int:
         try:
             n = self._file.readinto(buffer)
-        except (zlib.error, EOFError, gzip.BadGzipFile) as exc:
+        except self._damaged as exc:
             raise LogFormatError(f"{self.path}: not a readable gzip file ({exc})") from None
         self._total += n
         if self._total > self.limit:
