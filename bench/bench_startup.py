@@ -5,7 +5,8 @@ Every command runs in a fresh process, the commands interleaved round by round s
 sees the same load; printed: median and fastest wall time, median CPU time (user + system
 of the child), over `--repeat` rounds (default 7), and the load average before and after
 (on the 2-core machine shared with other jobs only CPU times and same-run comparisons carry
-over; the targets are wall times on a quiet machine).
+over; the targets are wall times on a quiet machine). The floors end through os._exit, as
+slipcli's console script does (cli.main), so neither pays Python's teardown.
 
 "Warm" means numba's disk cache of the compiled loops is filled (one untimed round of
 every command first) and, with `--pyc`, Python's bytecode caches too: this machine sets
@@ -86,7 +87,8 @@ def main() -> None:
         shutil.copyfile(args.log, log)
         commands: dict[str, tuple[list[str], dict[str, str]]] = {}
         if not args.no_floors:
-            for name, code in FLOORS.items():
+            for name, code in FLOORS.items():  # ended as slipcli ends: no teardown
+                code = f"{code}\nimport os\nos._exit(0)"
                 commands[f"floor: {name}"] = ([sys.executable, "-c", code], env)
         for i, tree in enumerate(trees):
             tree_env = {**env, "PYTHONPATH": str(tree)}
