@@ -109,6 +109,8 @@ def test_the_console_script_skips_teardown_after_every_command(monkeypatch, code
     monkeypatch.setattr(cli_package, "cli", command)
     monkeypatch.setattr(cli_package.os, "_exit", fake_exit)
     monkeypatch.setattr(cli_package.atexit, "_run_exitfuncs", lambda: calls.append("atexit"))
+    # only this thread, as in the console script (earlier tests may leave threads in pytest)
+    monkeypatch.setattr(cli_package.threading, "active_count", lambda: 1)
     with pytest.raises(Exited) as info:
         cli_package.main()
     assert info.value.args[0] == status
