@@ -18,7 +18,11 @@ bytecode of every module in a temporary PYTHONPYCACHEPREFIX, not in the checkout
 (e.g. `git archive BASE | tar -x -C /tmp/base`; its numba cache is filled by the untimed
 run). The log is copied to a temporary folder first, so no output lands in the checkout.
 
-Run: python bench/bench_startup.py [--repeat 7] [--pyc] [--tree /tmp/base]
+`--stages` prints where one warm `estimate` of the log spends its CPU instead, step by step
+in one fresh process (the libraries' imports, reading, the estimate with numba's set-up,
+scoring, trajectory.csv, the plots; two steps repeated to show their own cost).
+
+Run: python bench/bench_startup.py [--repeat 7] [--pyc] [--tree /tmp/base] [--stages]
 """
 
 from __future__ import annotations
@@ -50,6 +54,47 @@ FLOORS = {
 }
 
 
+# `--stages`: one warm `estimate` of the log in a fresh process, step by step (CPU of the
+# process, user + system, at each mark; the steps of pipeline.run_estimate called one by
+# one as it calls them, the report's Markdown and JSON left out).
+STAGES = """
+import resource, sys, time
+def cpu():
+    r = resource.getrusage(resource.RUSAGE_SELF)
+    return r.ru_utime + r.ru_stime
+rows = [("interpreter start (and the site .pth hooks)", cpu())]
+def mark(name):
+    rows.append((name, cpu()))
+import numpy; mark("import numpy")
+import pyarrow, pyarrow.csv, click, yaml; mark("import pyarrow, click, yaml")
+import slipcli.cli; mark("import slipcli.cli (the click commands)")
+import numba; mark("import numba")
+import matplotlib.figure, matplotlib.backends.backend_agg; mark("import matplotlib.figure + Agg")
+import slipcli.pipeline.estimate as pe; mark("import slipcli's pipeline, estimator, report")
+from pathlib import Path
+from slipcli.robot import load_robot
+robot = load_robot(None)
+aligned = pe.align(pe.open_log(Path(sys.argv[1]), robot), robot); mark("read and align")
+est = pe.estimate(aligned, robot, None)
+mark("estimate (B): numba's CPU target set up, the kernels loaded from the cache")
+est = pe.estimate(aligned, robot, None); mark("  the same estimate again (its own CPU)")
+truth = pe.truth_on_grid(est, aligned)
+baselines = pe.baseline_tracks(est, aligned, robot)
+report = pe.compute_metrics(est, aligned, baselines, None, truth)
+health = pe.check_health(est, aligned, robot, truth)
+pe.planar_metrics(est, aligned, robot); mark("truth, baselines, metrics, health")
+out = Path(sys.argv[2]); out.mkdir(exist_ok=True)
+pe._write_trajectory(est, truth, aligned.start_ns, out / "trajectory.csv"); mark("trajectory.csv")
+pe._plots(est, aligned, robot, truth, health, out); mark("plots (overview.png)")
+pe._plots(est, aligned, robot, truth, health, out); mark("  the plots again")
+previous = 0.0
+for name, at in rows:
+    print(f"| {name} | {at - previous:.3f} |")
+    previous = at
+print(f"| total (teardown not included) | {rows[-1][1]:.3f} |")
+"""
+
+
 def _cpu() -> float:
     usage = resource.getrusage(resource.RUSAGE_CHILDREN)
     return usage.ru_utime + usage.ru_stime
@@ -74,6 +119,7 @@ def main() -> None:
                         help="another slipcli checkout to time beside this one")  # fmt: skip
     parser.add_argument("--log", type=Path, default=ROOT / "sample_logs" / "paper.csv")
     parser.add_argument("--no-floors", action="store_true", help="only the slipcli commands")
+    parser.add_argument("--stages", action="store_true", help="one estimate, step by step")
     args = parser.parse_args()
 
     env = {**os.environ, "MPLBACKEND": "Agg"}
@@ -85,6 +131,16 @@ def main() -> None:
     try:
         log = work / args.log.name
         shutil.copyfile(args.log, log)
+        if args.stages:
+            stage_env = {**env, "PYTHONPATH": str(ROOT)}
+            command = [sys.executable, "-c", STAGES, str(log), str(work / "stages")]
+            quiet = subprocess.DEVNULL  # the untimed first run fills the caches
+            subprocess.run(command, check=True, env=stage_env, cwd=work, stdout=quiet)
+            print(f"load average before: {_load()}")
+            print("| step | CPU s |\n|---|---|", flush=True)
+            subprocess.run(command, check=True, env=stage_env, cwd=work)
+            print(f"load average after: {_load()}")
+            return
         commands: dict[str, tuple[list[str], dict[str, str]]] = {}
         if not args.no_floors:
             for name, code in FLOORS.items():  # ended as slipcli ends: no teardown
