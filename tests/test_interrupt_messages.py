@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -14,6 +16,16 @@ import slipcli.pipeline
 from slipcli.cli import cli
 from slipcli.errors import LogFormatError
 from slipcli.report import ledger
+
+
+@pytest.fixture(autouse=True)
+def _gc_threshold_kept():
+    """main() sets the collector's threshold for the process: put it back after each test."""
+    import gc
+
+    before = gc.get_threshold()
+    yield
+    gc.set_threshold(*before)
 
 
 def _estimate_that(monkeypatch, tmp_path, action):
@@ -142,3 +154,29 @@ def test_the_console_script_exits_the_ordinary_way_beside_a_running_thread(monke
         stop.set()
         thread.join()
     assert info.value.code == 0
+
+
+def test_the_console_script_collects_garbage_less_often_and_the_library_as_python_does(
+    monkeypatch,
+):
+    """main() sets the young generation's threshold to GC_YOUNG_THRESHOLD (0.2 s of
+    collections less in a short estimate); importing slipcli.cli changes nothing."""
+    import gc
+
+    import slipcli.cli as cli_package
+
+    code = "import gc; a = gc.get_threshold(); import slipcli.cli; print(a == gc.get_threshold())"
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert fresh.stdout.strip() == "True"  # importing slipcli.cli leaves the threshold alone
+    before = gc.get_threshold()
+    seen = []
+
+    def command(prog_name):
+        seen.append(gc.get_threshold())
+        raise SystemExit(3)
+
+    monkeypatch.setattr(cli_package, "cli", command)
+    monkeypatch.setattr(cli_package.threading, "active_count", lambda: 2)  # exits by raising
+    with pytest.raises(SystemExit):
+        cli_package.main()
+    assert seen == [(cli_package.GC_YOUNG_THRESHOLD, *before[1:])]

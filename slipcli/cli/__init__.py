@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import atexit
 import contextlib
+import gc
 import os
 import sys
 import threading
@@ -26,6 +27,16 @@ for _command in (estimate, simulate, info, batch, tune_fdr, robot):
     cli.add_command(_command)
 
 
+# The garbage collector's young generation is collected after this many new objects in the
+# console script (Python's default: 700). A command's start-up builds about 170 000
+# long-lived objects the collector tracks (numba's typing tables, matplotlib's and scipy's
+# modules): at 700 the
+# collector ran about 420 times during `estimate sample_logs/paper.csv`, three of them over
+# the whole heap, 0.27 s of CPU; at 50000, 5 times, 0.07 s. Garbage in cycles waits longer
+# (a few MB at most); the data of a drawn figure is freed without the collector.
+GC_YOUNG_THRESHOLD = 50_000
+
+
 def main() -> None:
     """The `slipcli` console script: the click group, then out of the process at once.
 
@@ -36,7 +47,9 @@ def main() -> None:
     temporary files) and ends the process with the command's exit code, as an ordinary exit
     would. After an interrupt (130, 143) it leaves without the exit handlers, as before.
     A command that left a thread running (none does) exits the ordinary way, joining it.
+    The garbage collector runs less often in the console script (GC_YOUNG_THRESHOLD).
     """
+    gc.set_threshold(GC_YOUNG_THRESHOLD, *gc.get_threshold()[1:])
     try:
         cli(prog_name="slipcli")
     except SystemExit as exc:
