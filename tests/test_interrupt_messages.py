@@ -6,6 +6,8 @@ from __future__ import annotations
 
 import os
 import signal
+import subprocess
+import sys
 
 import pytest
 from click.testing import CliRunner
@@ -14,6 +16,16 @@ import slipcli.pipeline
 from slipcli.cli import cli
 from slipcli.errors import LogFormatError
 from slipcli.report import ledger
+
+
+@pytest.fixture(autouse=True)
+def _gc_threshold_kept():
+    """main() sets the collector's threshold for the process: put it back after each test."""
+    import gc
+
+    before = gc.get_threshold()
+    yield
+    gc.set_threshold(*before)
 
 
 def _estimate_that(monkeypatch, tmp_path, action):
@@ -83,15 +95,22 @@ def test_a_bug_is_one_line_and_debug_raises_it(monkeypatch, tmp_path):
     assert isinstance(debug.exception, ZeroDivisionError)
 
 
-@pytest.mark.parametrize(("code", "exits_at_once"), [(130, True), (143, True), (2, False)])
-def test_the_console_script_skips_teardown_only_after_an_interrupt(monkeypatch, code,
-                                                                 exits_at_once):  # fmt: skip
-    """main(): after SIGINT/SIGTERM (130, 143) it leaves through os._exit (no interpreter
-    teardown); any other exit is an ordinary SystemExit."""
+@pytest.mark.parametrize(
+    ("code", "status", "handlers_run"),
+    [(130, 130, False), (143, 143, False), (2, 2, True), (1, 1, True), (0, 0, True),
+     (None, 0, True)],
+)  # fmt: skip
+def test_the_console_script_skips_teardown_after_every_command(monkeypatch, code, status,
+                                                               handlers_run):  # fmt: skip
+    """main(): after SIGINT/SIGTERM (130, 143) it leaves through os._exit at once; after any
+    other exit it runs the exit handlers (atexit) first, then os._exit with the command's
+    code (no interpreter teardown: 0.3-0.5 s of CPU after an estimate)."""
     import slipcli.cli as cli_package
 
     class Exited(Exception):
         pass
+
+    calls = []
 
     def fake_exit(status):
         raise Exited(status)
@@ -101,7 +120,63 @@ def test_the_console_script_skips_teardown_only_after_an_interrupt(monkeypatch, 
 
     monkeypatch.setattr(cli_package, "cli", command)
     monkeypatch.setattr(cli_package.os, "_exit", fake_exit)
-    expected = Exited if exits_at_once else SystemExit
-    with pytest.raises(expected) as info:
+    monkeypatch.setattr(cli_package.atexit, "_run_exitfuncs", lambda: calls.append("atexit"))
+    # only this thread, as in the console script (earlier tests may leave threads in pytest)
+    monkeypatch.setattr(cli_package.threading, "active_count", lambda: 1)
+    with pytest.raises(Exited) as info:
         cli_package.main()
-    assert info.value.args[0] == code
+    assert info.value.args[0] == status
+    assert calls == (["atexit"] if handlers_run else [])
+
+
+def test_the_console_script_exits_the_ordinary_way_beside_a_running_thread(monkeypatch):
+    """A thread still running when the command ends is joined as Python would (SystemExit
+    propagates), not cut off by os._exit."""
+    import threading
+
+    import slipcli.cli as cli_package
+
+    def command(prog_name):
+        raise SystemExit(0)
+
+    def no_exit(status):
+        raise AssertionError("os._exit with a thread running")
+
+    monkeypatch.setattr(cli_package, "cli", command)
+    monkeypatch.setattr(cli_package.os, "_exit", no_exit)
+    stop = threading.Event()
+    thread = threading.Thread(target=stop.wait)
+    thread.start()
+    try:
+        with pytest.raises(SystemExit) as info:
+            cli_package.main()
+    finally:
+        stop.set()
+        thread.join()
+    assert info.value.code == 0
+
+
+def test_the_console_script_collects_garbage_less_often_and_the_library_as_python_does(
+    monkeypatch,
+):
+    """main() sets the young generation's threshold to GC_YOUNG_THRESHOLD (0.2 s of
+    collections less in a short estimate); importing slipcli.cli changes nothing."""
+    import gc
+
+    import slipcli.cli as cli_package
+
+    code = "import gc; a = gc.get_threshold(); import slipcli.cli; print(a == gc.get_threshold())"
+    fresh = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True)
+    assert fresh.stdout.strip() == "True"  # importing slipcli.cli leaves the threshold alone
+    before = gc.get_threshold()
+    seen = []
+
+    def command(prog_name):
+        seen.append(gc.get_threshold())
+        raise SystemExit(3)
+
+    monkeypatch.setattr(cli_package, "cli", command)
+    monkeypatch.setattr(cli_package.threading, "active_count", lambda: 2)  # exits by raising
+    with pytest.raises(SystemExit):
+        cli_package.main()
+    assert seen == [(cli_package.GC_YOUNG_THRESHOLD, *before[1:])]

@@ -64,11 +64,13 @@ _NOT_FOR_A_CSV = (
 
 def _info_modules(log: str) -> list[str]:
     code = (
-        "import sys\n"
+        "import atexit, sys\n"
         "from slipcli.cli import main\n"
         f"sys.argv = ['slipcli', 'info', {log!r}]\n"
-        "try:\n    main()\nexcept SystemExit:\n    pass\n"
-        f"print(sorted(m for m in {_NOT_FOR_A_CSV!r} if m in sys.modules))\n"
+        # main() leaves through os._exit after the exit handlers: print from one
+        f"names = {_NOT_FOR_A_CSV!r}\n"
+        "atexit.register(lambda: print(sorted(m for m in names if m in sys.modules)))\n"
+        "main()\n"
     )
     done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
     assert "duration" in done.stdout  # it did describe the log
@@ -78,6 +80,26 @@ def _info_modules(log: str) -> list[str]:
 @pytest.mark.parametrize("log", ["sample_logs/paper.csv", "sample_logs/stop_and_go.csv.gz"])
 def test_info_on_a_csv_imports_no_bag_reader_nor_parquet(log: str) -> None:
     assert _info_modules(log) == []
+
+
+def test_info_on_a_plain_csv_takes_no_checksum_nor_gzip() -> None:
+    """hashlib (OpenSSL's set-up, 10 ms) and gzip (5 ms) are imported where used: the
+    estimate's input checksum and a .csv.gz reader."""
+    code = (
+        "import atexit, sys\n"
+        "from slipcli.cli import main\n"
+        "sys.argv = ['slipcli', 'info', sys.argv[1]]\n"
+        "names = ('hashlib', 'gzip')\n"
+        "atexit.register(lambda: print(sorted(m for m in names if m in sys.modules)))\n"
+        "main()\n"
+    )
+    for log, loaded in [
+        ("sample_logs/paper.csv", []),
+        ("sample_logs/stop_and_go.csv.gz", ["gzip"]),
+    ]:
+        done = subprocess.run([sys.executable, "-c", code, log], capture_output=True, text=True)
+        assert done.returncode == 0, done.stderr
+        assert eval(done.stdout.strip().splitlines()[-1]) == loaded
 
 
 def test_info_on_parquet_imports_no_bag_reader() -> None:
@@ -151,3 +173,49 @@ def test_trajectory_csv_written_in_parts_is_the_table_written_whole(tmp_path, mo
     assert parts.read_bytes() == whole.read_bytes()
     text = whole.read_text().splitlines()
     assert len(text) == est.time_s.size + 1 and text[0].startswith('"t","x","v"')
+
+
+@pytest.mark.parametrize(
+    ("args", "code", "said"),
+    [(["info", "sample_logs/paper.csv"], 0, "duration"), (["info", "no/such.csv"], 2, "")],
+)
+def test_the_console_script_ends_with_its_output_code_and_exit_handlers(tmp_path, args, code,
+                                                                         said):  # fmt: skip
+    """`python -m slipcli` leaves through os._exit (cli.main): its printed output arrives
+    whole through a pipe, the exit code is the command's, and atexit handlers (coverage's
+    data, temporary files) still run."""
+    marker = tmp_path / "handler-ran"
+    prelude = (
+        "import atexit, pathlib, runpy, sys\n"
+        f"atexit.register(pathlib.Path({str(marker)!r}).write_text, 'yes')\n"
+        f"sys.argv = ['slipcli', *{args!r}]\n"
+        "runpy.run_module('slipcli', run_name='__main__')\n"
+    )
+    done = subprocess.run([sys.executable, "-c", prelude], capture_output=True, text=True)
+    assert done.returncode == code, done.stderr
+    assert said in done.stdout
+    if code == 0:
+        assert done.stdout.endswith("\n") and len(done.stdout.splitlines()) > 10
+    else:
+        assert done.stderr.startswith("Error: ")
+    assert marker.read_text() == "yes"
+
+
+def test_a_saved_figure_lets_go_of_its_data() -> None:
+    """plots._release (in place of fig.clear(), 40 ms of overview.png): once a figure is
+    saved, its lines and collections (each holding a copy of the data drawn) are freed at
+    once, though the figure is still referenced."""
+    import io
+    import weakref
+
+    from slipcli.report.plots import _release, _subplots
+
+    fig, (top, bottom) = _subplots(2, 1, figsize=(4, 4))
+    y = np.arange(100_000, dtype=float)
+    drawn = [weakref.ref(top.plot(y, y, label="line")[0]), weakref.ref(bottom.scatter(y, y))]
+    top.legend()
+    fig.savefig(io.BytesIO(), dpi=30)
+    assert all(ref() is not None for ref in drawn)  # the axes hold them
+    _release(fig)
+    assert all(ref() is None for ref in drawn)
+    assert not any(ax.lines or ax.collections for ax in fig.axes)
