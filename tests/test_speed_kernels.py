@@ -222,11 +222,19 @@ def test_heading_kernel_is_the_array_form_bit_for_bit(with_gyro, smooth):
     args = (1e-3, rate, gyro, with_gyro, s_wheel, index, vo_yaw, 2e-5, 10.0, 1e-6,
             1e-8 if with_gyro else 0.0, 4e-4, 1e-6, 0.09, smooth)  # fmt: skip
     ref = _heading_filter(*args)
-    out = [np.empty(n) for _ in range(4)]
-    nll = heading_filter(*args, *out, np.empty((n if smooth else 1, 6)))
-    for mine, theirs in zip(out, ref[:4], strict=True):
-        assert np.array_equal(mine, theirs)
-    assert nll == ref[4]
+    # without a gyro: P_f's 02 and 22 only (n x 2), and b not written (inert, +0)
+    layouts = [6] if with_gyro else [2, 6]
+    for width in layouts:
+        out = [np.empty(n) for _ in range(4)]
+        out[1] = np.empty(n if with_gyro else 1)
+        nll = heading_filter(*args, *out, np.empty((n if smooth else 1, width)))
+        for i, (mine, theirs) in enumerate(zip(out, ref[:4], strict=True)):
+            if i == 1 and not with_gyro:
+                assert not np.any(theirs) and not np.any(np.signbit(theirs))  # b: +0
+                continue
+            assert np.array_equal(mine, theirs)
+            assert np.array_equal(np.signbit(mine), np.signbit(theirs))
+        assert nll == ref[4]
     assert out[0].min() < math.pi < out[0].max()  # the inputs turn past pi (VO yaw wraps)
 
 
@@ -298,12 +306,23 @@ def test_interp_sorted_is_np_interp():
     fp[2, 40] = fp[2, 41] = np.inf
     x = np.sort(np.concatenate([rng.uniform(-1.0, 11.0, 5000), xp, [xp[-1]] * 3]))
     out = np.empty((3, x.size))
-    interp_sorted(x, xp, fp, out)
+    interp_sorted(x, xp, fp, out, 0)
     for row in range(3):
         assert np.array_equal(out[row], np.interp(x, xp, fp[row]), equal_nan=True)
     one = np.empty((1, x.size))  # a single knot
-    interp_sorted(x, xp[:1], fp[:1, :1], one)
+    interp_sorted(x, xp[:1], fp[:1, :1], one, 0)
     assert np.array_equal(one[0], np.interp(x, xp[:1], fp[0, :1]))
+    # onto: the first rows added onto what out holds (the smoothed planar layer's x, y)
+    base = rng.normal(0.0, 5.0, (3, x.size))
+    base[0, :10] = -0.0
+    onto = base.copy()
+    interp_sorted(x, xp, fp, onto, 2)
+    for row in range(2):
+        want = np.interp(x, xp, fp[row])
+        want += base[row]  # the former form: out[row] = interp, then out[row] += x
+        assert np.array_equal(onto[row], want, equal_nan=True)
+        assert np.array_equal(np.signbit(onto[row]), np.signbit(want))
+    assert np.array_equal(onto[2], np.interp(x, xp, fp[2]), equal_nan=True)
 
 
 def test_wheel_step_rate_is_step_rate_of_wheel_yaw():
@@ -349,15 +368,23 @@ def test_heading_smoother_without_gyro_is_the_general_one():
     rate, gyro, s_wheel, index, vo_yaw = _inputs(n, False, 5)
     args = (1e-3, rate, gyro, False, s_wheel, index, vo_yaw, 2e-5, 10.0, 1e-6, 0.0, 4e-4,
             1e-6, 0.09)  # fmt: skip
-    cov = np.empty((n, 6))
+    cov = np.empty((n, 6))  # all six entries of P_f, as _smooth needs
     heading_filter(*args, True, *[np.empty(n) for _ in range(4)], cov)  # fills P_f
     filtered = [np.empty(n) for _ in range(4)]
+    filtered[1][:] = 0.0  # b, not written without a gyro: +0, as the former kernel left it
     heading_filter(*args, False, *filtered, np.empty((1, 6)))
+    assert not np.any(cov[:, [1, 4]]) and np.all(cov[:, 3] == 1.0)  # b inert in P_f
+    assert np.array_equal(cov[:, 0], filtered[3])  # P_f's 00 is the filtered var
     yaw, bias, scale, var = (a.copy() for a in filtered)
     _smooth(1e-3, rate, gyro, False, s_wheel, 1e-6, 0.0, 1e-6, cov, yaw, bias, scale, var)
     mine = [a.copy() for a in filtered]
-    _smooth_no_gyro(1e-3, rate, s_wheel, 1e-6, cov, mine[0], mine[2], mine[3])
+    _smooth_no_gyro(1e-3, rate, s_wheel, 1e-6, cov, 2, 5, mine[0], mine[2], mine[3])
     for got, want in zip(mine, (yaw, bias, scale, var), strict=True):
+        assert np.array_equal(got, want)
+    narrow = [a.copy() for a in filtered]  # the n x 2 layout (02, 22) gives the same
+    _smooth_no_gyro(1e-3, rate, s_wheel, 1e-6, np.ascontiguousarray(cov[:, [2, 5]]), 0, 1,
+                    narrow[0], narrow[2], narrow[3])  # fmt: skip
+    for got, want in zip(narrow, mine, strict=True):
         assert np.array_equal(got, want)
     assert not np.any(mine[1]) and not np.any(np.signbit(mine[1]))  # b: +0 throughout
     assert not np.array_equal(mine[0], filtered[0])  # the smoother did move the yaw

@@ -133,8 +133,9 @@ def _wheel_density(levels: dict[str, float], turn: np.ndarray) -> np.ndarray:
 
 def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_yaw, smooth):
     n = rate.shape[0]
-    yaw, bias, scale, var = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    cov = np.empty((n if smooth else 1, 6))
+    yaw, scale, var = np.empty(n), np.empty(n), np.empty(n)
+    bias = np.empty(n if has_gyro else 1)  # without a gyro b is inert (+0) and not written
+    cov = np.empty((n if smooth else 1, 6 if has_gyro else 2))  # heading_filter's layouts
     nll = heading_filter(
         dt,
         rate,

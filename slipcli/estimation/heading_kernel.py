@@ -110,15 +110,18 @@ def heading_filter(  # noqa: PLR0913, PLR0915
     """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
     Without a gyro b is inert (variance 1, never measured). Fills yaw, b (`bias`), c
     (`scale`) and var(yaw), one per sample, and returns -2 log likelihood of the VO yaw
-    innovations after the first pose. `cov` (n x 6 when smooth, else unused) holds the
-    filtered covariance for the smoother. The outputs come from the caller: numpy's large
-    allocations are backed by huge pages, numba's are not (7000 page faults per hour-long
-    array against 500)."""
+    innovations after the first pose. `cov` (smooth, else unused) holds the filtered
+    covariance for the smoother: n x 6 (00 01 02 11 12 22), or without a gyro n x 2 (02, 22:
+    b is inert, its entries +0, 1, +0 throughout, and 00 is `var`'s), which is 115 MB less
+    fresh memory on the hour log. Without a gyro `bias` is not written (b = +0, inert; it may
+    have one element). The outputs come from the caller: numpy's large allocations are backed
+    by huge pages, numba's are not (7000 page faults per hour-long array against 500)."""
     n = rate.shape[0]
     x0 = x1 = x2 = 0.0
     p00, p01, p02 = p0_yaw, 0.0, 0.0
     p11, p12, p22 = (p0_bias if has_gyro else 1.0), 0.0, p0_scale
     qb = q_bias if has_gyro else 0.0
+    wide = cov.shape[1] == 6  # all six of P (a gyro needs them), else 02 and 22
     nll = 0.0
     j = 0
     for k in range(n):
@@ -144,15 +147,21 @@ def heading_filter(  # noqa: PLR0913, PLR0915
             if j > 0:
                 nll += math.log(s) + inn * inn / s
             j += 1
-        yaw[k], bias[k], scale[k], var[k] = x0, x1, x2, p00
-        if smooth:  # filtered covariance: 00 01 02 11 12 22
+        yaw[k], scale[k], var[k] = x0, x2, p00
+        if has_gyro:
+            bias[k] = x1
+        if smooth and wide:  # filtered covariance: 00 01 02 11 12 22
             c = cov[k]
             c[0], c[1], c[2], c[3], c[4], c[5] = p00, p01, p02, p11, p12, p22
+        elif smooth:  # without a gyro: 02, 22 (00 is var[k])
+            c = cov[k]
+            c[0], c[1] = p02, p22
     if smooth and has_gyro:
         _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale,
                 var)  # fmt: skip
     elif smooth:
-        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var)
+        col02, col22 = (2, 5) if wide else (0, 1)
+        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, col02, col22, yaw, scale, var)
     return nll
 
 
@@ -226,7 +235,7 @@ def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bi
 
 
 @compiled
-def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var):  # noqa: PLR0913
+def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, col02, col22, yaw, scale, var):  # noqa: PLR0913
     """_smooth without a gyro, on the terms that are not zeros. Then b is inert: the filter
     keeps b = +0, P's 01 and 12 entries +0 and its 11 entry 1 exactly (F's f01 = -0.0, Q's
     q1 = 0, every update's h = (1, 0, 0)), so in _smooth's products t10, g01, g10, g12, g21,
@@ -235,15 +244,17 @@ def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var):  # noqa: 
     are equal (==) to _smooth's, at most the sign of a zero apart, which only +, - and *
     see after (the one division is by det, the same non-zero number in both: here
     a00 a22 - a02^2, there a00 (a11 a22 - a12^2) + a01 c01 + a02 (a01 a12 - a02 a11)).
-    tests/test_speed_kernels.py compares both with the array form."""
+    tests/test_speed_kernels.py compares both with the array form. P_f's 02 and 22 are
+    `cov`'s columns col02 and col22 (heading_filter's n x 6 or n x 2 layout), its 00 the
+    filtered var[k] (read before the smoothed one is written there)."""
     n = yaw.shape[0]
     e = n - 1  # P_s at the end is P_f
-    s0, s2, s5 = cov[e, 0], cov[e, 2], cov[e, 5]
+    s0, s2, s5 = var[e], cov[e, col02], cov[e, col22]
     for k in range(n - 2, -1, -1):
         sw = s_wheel[k]
         f02 = 1.0 * rate[k] * dt  # _step's ww * rate * dt, ww = 1 - 0
         q0, q2, u = sw * dt, q_scale * dt, (0.0 + 1.0 * rate[k]) * dt  # _step's q0, q2, u
-        f00, f02_, f22 = cov[k, 0], cov[k, 2], cov[k, 5]  # P_f
+        f00, f02_, f22 = var[k], cov[k, col02], cov[k, col22]  # P_f
         n02 = f02_ + f02 * f22  # P_p = F P_f F' + Q (_predict)
         a00 = f00 + (f02 * (f02_ + n02) + q0)
         a02, a22 = n02, f22 + q2

@@ -243,7 +243,8 @@ def correct_to_vo(
     offsets' noise; smooth: smoothed (offline) rather than causal.
     """
     if smooth:
-        return _smoothed_to_vo(vo, time_s, x, y, yaw, path_m, robot, with_std=False)[:2]
+        xy = np.stack((x, y))
+        return _smoothed_to_vo(vo, time_s, xy, yaw, path_m, robot, with_std=False)[:2]
     h = robot.heading
     ox, oy = _offsets(vo, time_s, x, y, yaw, path_m, h.vo_position_noise_m, h.drift_ratio, smooth)
     xo, yo = np.empty(time_s.size), np.empty(time_s.size)
@@ -254,8 +255,7 @@ def correct_to_vo(
 def _smoothed_to_vo(
     vo: VoTrack,
     time_s: np.ndarray,
-    x: np.ndarray,
-    y: np.ndarray,
+    xy: np.ndarray,
     yaw: np.ndarray,
     path_m: np.ndarray,
     robot: Robot,
@@ -264,20 +264,20 @@ def _smoothed_to_vo(
     """correct_to_vo and (`with_std`) y_std of the smoothed layer in one pass: the offsets and
     their across variance interpolated in distance travelled together (one walk over the
     time base instead of three), from one offset filter run (the two ran the same one).
-    Parameters as correct_to_vo's."""
+    `xy`: rows x, y (the dead-reckoned track), corrected in place, and with `with_std` a third
+    row that receives y_std; the rest as correct_to_vo's. Returns x, y, y_std (xy's rows)."""
     h = robot.heading
     t = vo.time_s
+    x, y = xy[0], xy[1]
     rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
     yaw_i = np.interp(t, time_s, yaw)
     q = (h.drift_ratio * np.abs(np.diff(np.interp(t, time_s, path_m)))) ** 2 + 1e-12
     ox, oy, _, _, pc = _offset_filter(rx, ry, yaw_i, q, h.vo_position_noise_m**2, True)
-    u = path_m + 1e-3 * time_s  # distance, strictly increasing (standing: by time)
+    u = np.multiply(time_s, 1e-3)  # distance, strictly increasing (standing: by time):
+    u = np.add(u, path_m, out=u)  # path_m + 1e-3 time_s, without a second temporary
     rows = np.stack((ox, oy, pc) if with_std else (ox, oy))
-    out = np.empty((rows.shape[0], u.size))
-    interp_sorted(u, np.interp(t, time_s, u), rows, out)  # np.interp(u, ui, row) per row
-    out[0] += x
-    out[1] += y
-    return out[0], out[1], (np.sqrt(out[2], out=out[2]) if with_std else None)
+    interp_sorted(u, np.interp(t, time_s, u), rows, xy, 2)  # x, y += np.interp(u, ui, row)
+    return x, y, (np.sqrt(xy[2], out=xy[2]) if with_std else None)
 
 
 @compiled
@@ -311,7 +311,8 @@ def y_std(
     path_m: the distance travelled; robot: its `heading` section (noise, drift_ratio).
     """
     if smooth:
-        return _smoothed_to_vo(vo, time_s, x, y, yaw, path_m, robot, with_std=True)[2]
+        xy = np.stack((x, y, np.empty(x.size)))
+        return _smoothed_to_vo(vo, time_s, xy, yaw, path_m, robot, with_std=True)[2]
     h = robot.heading
     t = vo.time_s
     rx, ry = vo.x_m - np.interp(t, time_s, x), vo.y_m - np.interp(t, time_s, y)
@@ -407,12 +408,14 @@ def planar_layer(
     t = aligned.time_s
     yaw = heading.yaw_rad
     along = np.ascontiguousarray(along_m, dtype=float)
-    x, y, path = np.empty(along.size), np.empty(along.size), np.empty(along.size)
-    reckon(along, np.ascontiguousarray(yaw, dtype=float), 0.0, 0.0, x, y, path)
     vo = vo_in_span(aligned.vo, t, start_index) if fused_vo else None
+    smoothed_std = vo is not None and smooth and along_std_m is not None
+    xy = np.empty((3 if smoothed_std else 2, along.size))  # x, y [, y_std]: filled in place
+    x, y, path = xy[0], xy[1], np.empty(along.size)
+    reckon(along, np.ascontiguousarray(yaw, dtype=float), 0.0, 0.0, x, y, path)
     std = None
     if vo is not None and smooth:
-        x, y, std = _smoothed_to_vo(vo, t, x, y, yaw, path, robot, along_std_m is not None)
+        x, y, std = _smoothed_to_vo(vo, t, xy, yaw, path, robot, smoothed_std)
     elif vo is not None:
         if along_std_m is not None:
             std = y_std(vo, t, x, y, yaw, path, robot, smooth, along_std_m)

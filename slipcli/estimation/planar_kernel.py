@@ -85,11 +85,13 @@ def y_std_causal(time_s, pose_time, pose_path, pose_across, path, yaw, along_std
 
 
 @compiled
-def interp_sorted(x, xp, fp, out):
+def interp_sorted(x, xp, fp, out, onto):
     """out[i] = np.interp(x, xp, fp[i]) for each row i of `fp`, for a non-decreasing `x` (one walk
     instead of a binary search per sample and row); numpy's rules kept: fp's ends outside
     xp, the value at an exact knot, the slopes taken once per knot interval (as numpy does
-    for fewer knots than samples), the NaN fallbacks."""
+    for fewer knots than samples), the NaN fallbacks. The first `onto` rows are added onto
+    what `out` holds instead (out[i] += np.interp(...): the same sum, a + b = b + a, without
+    a temporary per row)."""
     n, m, rows = x.shape[0], xp.shape[0], fp.shape[0]
     slopes = np.empty((rows, max(m - 1, 0)))
     for i in range(rows):
@@ -101,15 +103,15 @@ def interp_sorted(x, xp, fp, out):
         v = x[k]
         if math.isnan(v):
             for i in range(rows):
-                out[i, k] = v
+                _put(out, i, k, v, onto)
             continue
         if v < xp[0]:
             for i in range(rows):
-                out[i, k] = fp[i, 0]
+                _put(out, i, k, fp[i, 0], onto)
             continue
         if v >= xp[m - 1]:  # above: the right end; at it: its value
             for i in range(rows):
-                out[i, k] = fp[i, m - 1]
+                _put(out, i, k, fp[i, m - 1], onto)
             continue
         while xp[j + 1] <= v:
             j += 1
@@ -117,7 +119,7 @@ def interp_sorted(x, xp, fp, out):
             j -= 1
         for i in range(rows):
             if xp[j] == v:
-                out[i, k] = fp[i, j]
+                _put(out, i, k, fp[i, j], onto)
                 continue
             slope = slopes[i, j]
             r = slope * (v - xp[j]) + fp[i, j]
@@ -125,7 +127,16 @@ def interp_sorted(x, xp, fp, out):
                 r = slope * (v - xp[j + 1]) + fp[i, j + 1]
                 if math.isnan(r) and fp[i, j] == fp[i, j + 1]:
                     r = fp[i, j]
-            out[i, k] = r
+            _put(out, i, k, r, onto)
+
+
+@compiled
+def _put(out, i, k, value, onto):
+    """out[i, k] = value, or out[i, k] += value for the first `onto` rows."""
+    if i < onto:
+        out[i, k] += value
+    else:
+        out[i, k] = value
 
 
 @compiled

@@ -20,25 +20,34 @@ from dataclasses import dataclass
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
-from slipcli.estimation.kalman import Model, N, Pass, transition
+from slipcli.estimation.kalman import Model, N, Pass
 
 
 @compiled
 def _cholesky_solve(a, b, low, out):
     """out = a^-1 b for a symmetric positive definite a (Cholesky, in place of low)."""
-    for i in range(N):
-        for k in range(i + 1):
+    for k in range(N):  # column by column: below the diagonal, independent divisions
+        acc = a[k, k]
+        for c in range(k):
+            acc -= low[k, c] * low[k, c]
+        low[k, k] = np.sqrt(max(acc, 1e-300))
+        for i in range(k + 1, N):
             acc = a[i, k]
             for c in range(k):
                 acc -= low[i, c] * low[k, c]
-            low[i, k] = np.sqrt(max(acc, 1e-300)) if i == k else acc / low[k, k]
-    for col in range(b.shape[1]):
-        for i in range(N):  # L y = b
+            low[i, k] = acc / low[k, k]
+    # Row by row, all columns at once: each entry's operations and their order are a
+    # column-by-column solve's, but the columns' divisions are independent of each other
+    # and overlap (the column-by-column order chained them).
+    cols = b.shape[1]
+    for i in range(N):  # L y = b
+        for col in range(cols):
             acc = b[i, col]
             for c in range(i):
                 acc -= low[i, c] * out[c, col]
             out[i, col] = acc / low[i, i]
-        for i in range(N - 1, -1, -1):  # L' x = y
+    for i in range(N - 1, -1, -1):  # L' x = y
+        for col in range(cols):
             acc = out[i, col]
             for c in range(i + 1, N):
                 acc -= low[c, i] * out[c, col]
@@ -48,40 +57,55 @@ def _cholesky_solve(a, b, low, out):
 @compiled
 def _smooth(length, sgn, imu_w, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s):
     """Rauch-Tung-Striebel backward pass over the stored segment states (F_dr's part of the
-    transition scaled by the force model's share 1 - imu_w, as in the filter: kalman_imu)."""
+    transition scaled by the force model's share 1 - imu_w, as in the filter: kalman_imu).
+
+    F is the identity but for F01, F02, F12 (kalman.transition; the process noise is not
+    needed here), so F P_f is taken on those terms only: row 0 is P_f's rows 0 + F01 row 1 +
+    F02 row 2, row 1 is row 1 + F12 row 2, rows 2-4 are P_f's. The general product added
+    terms with a factor 0.0 (a zero, finite P_f) and multiplied by 1.0; leaving them out
+    changes at most the sign of a zero sum (v + (+-0) = v for v != 0), which the Cholesky
+    solve (it divides by P_p's factor only), the sums and products after it carry as a
+    zero: every value is equal (==; tests/test_speed_kernels_kalman.py holds the former form,
+    with kalman.transition: a change to F there fails it).
+    P_s,k+1 - P_p,k+1 is taken once per entry (it was taken once per row of C)."""
     nb = m_f.shape[0]
     m_s[nb - 1] = m_f[nb - 1]
     p_s[nb - 1] = p_f[nb - 1]
-    phi, q = np.zeros((N, N)), np.zeros((N, N))
     fp, gain_t, low, tmp = np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N)), np.zeros((N, N))
+    dp = np.zeros((N, N))
     dm = np.zeros(N)
     for j in range(nb - 2, -1, -1):
-        transition(phi, q, length[j], sgn[j] * (1.0 - imu_w[j]), mass, 0.0, 0.0, 0.0)
-        for a in range(N):  # F P
-            for b in range(N):
-                acc = 0.0
-                for c in range(N):
-                    acc += phi[a, c] * p_f[j, c, b]
-                fp[a, b] = acc
+        t = length[j]
+        c = -(sgn[j] * (1.0 - imu_w[j])) / mass  # transition's F01, F02, F12 (its sgn, t)
+        t01, t02, t12 = t, c * t * t / 2.0, c * t
+        pf = p_f[j]
+        for b in range(N):  # F P on F's non-zero terms, in the general product's order
+            fp[0, b] = ((0.0 + pf[0, b]) + t01 * pf[1, b]) + t02 * pf[2, b]
+            fp[1, b] = (0.0 + pf[1, b]) + t12 * pf[2, b]
+            for a in range(2, N):
+                fp[a, b] = 0.0 + pf[a, b]
         _cholesky_solve(p_p[j + 1], fp, low, gain_t)  # C' = Pp^-1 F P, C = P F' Pp^-1
         for a in range(N):
             dm[a] = m_s[j + 1, a] - m_p[j + 1, a]
         for a in range(N):  # xs = x + C (xs+ - xp+)
             acc = m_f[j, a]
-            for c in range(N):
-                acc += gain_t[c, a] * dm[c]
+            for c_ in range(N):
+                acc += gain_t[c_, a] * dm[c_]
             m_s[j, a] = acc
-        for a in range(N):  # Ps = P + C (Ps+ - Pp+) C'
+        for a in range(N):  # D = Ps+ - Pp+
+            for b in range(N):
+                dp[a, b] = p_s[j + 1, a, b] - p_p[j + 1, a, b]
+        for a in range(N):  # Ps = P + C D C'
             for b in range(N):
                 acc = 0.0
-                for c in range(N):
-                    acc += gain_t[c, a] * (p_s[j + 1, c, b] - p_p[j + 1, c, b])
+                for c_ in range(N):
+                    acc += gain_t[c_, a] * dp[c_, b]
                 tmp[a, b] = acc
         for a in range(N):
             for b in range(N):
-                acc = p_f[j, a, b]
-                for c in range(N):
-                    acc += tmp[a, c] * gain_t[c, b]
+                acc = pf[a, b]
+                for c_ in range(N):
+                    acc += tmp[a, c_] * gain_t[c_, b]
                 p_s[j, a, b] = acc
         if force_model and m_s[j, 2] < 0.0:
             m_s[j, 2] = 0.0  # F_dr >= 0
@@ -160,9 +184,12 @@ def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: 
         p_b = fp.p_p.copy()
         p_b[-1] = fp.p_f[-1]
         m_b, m_end, p_a = fp.m_f, fp.m_f, fp.p_f
-    x, v, f = np.zeros(n), np.zeros(n), np.zeros(n)
-    xs, vs = np.zeros(n), np.zeros(n)
     bounds = fp.seg.bounds
+    # _rebuild fills every sample from bounds[0] on; before it (the estimator's start) zeros.
+    # np.empty, not np.zeros: from memory glibc kept, calloc would clear 5 x 29 MB an hour.
+    x, v, f, xs, vs = (np.empty(n) for _ in range(5))
+    for a in (x, v, f, xs, vs):
+        a[: bounds[0]] = 0.0
     imu = np.zeros(n) if imu_mps2 is None else np.nan_to_num(imu_mps2, nan=0.0)
     args = (np.ascontiguousarray(force_n, dtype=float), imu, fp.imu_w, bounds, float(dt_s),
             float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
