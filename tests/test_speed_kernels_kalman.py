@@ -9,9 +9,20 @@ import numpy as np
 import pytest
 from numba import njit
 
-from slipcli.estimation.kalman import Levels, Model, Segments, forward, transition
+from slipcli.estimation.kalman import (
+    Levels,
+    Model,
+    Segments,
+    Store,
+    _filter,
+    _params,
+    _with_imu,
+    forward,
+    transition,
+)
 from slipcli.estimation.kalman import N as KN
 from slipcli.estimation.rts import _smooth as _kalman_smooth
+from slipcli.estimation.rts import rebuild
 
 
 # --- the 5x5 RTS smoother of kalman (estimation.rts._smooth) before F P on F's non-zeros ---
@@ -121,3 +132,30 @@ def test_kalman_smoother_is_the_general_product_form(force_model):
     (m_new, p_new), (m_old, p_old) = outs
     assert np.array_equal(m_new, m_old) and np.array_equal(p_new, p_old)
     assert not np.array_equal(m_new, fp.m_f)  # the smoother moved the states
+
+
+@pytest.mark.parametrize("force_model", [True, False])
+def test_filter_writes_every_stored_entry(force_model):
+    """kalman.forward and rts.rebuild take np.empty for what the loops fill: every entry is
+    written (the stores start as NaN here; only m_p[0], p_p[0] stay NaN), so uninitialised
+    memory never reaches an output."""
+    fp, model = _kalman_pass(force_model, 5)
+    nb = fp.seg.bounds.size
+    store = Store(np.full((nb, KN), np.nan), np.full((nb, KN, KN), np.nan),
+                  np.full((nb, KN), np.nan), np.full((nb, KN, KN), np.nan),
+                  np.full(nb - 1, np.nan), np.ones(nb - 1, dtype=np.bool_),
+                  np.full(nb, np.nan), np.full(nb, np.nan), np.full(nb - 1, np.nan))  # fmt: skip
+    levels = Levels(0.005, 0.05, 0.3, 0.004, 0.7 if force_model else 0.0, 0.001, 0.01)
+    _filter(_with_imu(fp.seg), _params(model, levels), True, store)
+    for got, want in zip(store[:5], (fp.m_f, fp.p_f, fp.m_p, fp.p_p, fp.sgn), strict=True):
+        assert np.array_equal(got, want, equal_nan=True)
+    assert np.isnan(store.m_p[0]).all() and not np.isnan(store.m_p[1:]).any()
+    assert not np.isnan(store.m_f).any() and not np.isnan(store.p_f).any()
+    assert np.array_equal(store.rest, fp.rest) and force_model == fp.rest.any()
+    traj = rebuild(fp, np.linspace(10.0, 20.0, int(fp.seg.bounds[-1]) + 1), 1e-3, model,
+                   False, int(fp.seg.bounds[-1]) + 1)  # fmt: skip
+    for a in (traj.x_m, traj.v_mps, traj.fdr_n, traj.x_std_m, traj.v_std_mps):
+        assert np.isfinite(a).all()
+    lengths = np.diff(fp.seg.bounds)
+    assert np.array_equal(traj.rest[:-1], np.repeat(fp.rest, lengths))  # the former form
+    assert traj.rest[-1] == fp.rest[-1]

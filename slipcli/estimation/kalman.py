@@ -457,10 +457,12 @@ def neg_log_likelihood(seg: Segments, model: Model, lv: Levels) -> float:
 def forward(seg: Segments, model: Model, lv: Levels) -> Pass:
     """The filter over seg with model and lv, storing what the smoother and the rebuild need."""
     nb = seg.bounds.size
-    m_f, m_p = np.zeros((nb, N)), np.zeros((nb, N))
-    p_f, p_p = np.zeros((nb, N, N)), np.zeros((nb, N, N))
+    # _filter writes every entry but these NaNs (np.empty: calloc would clear 88 MB an hour
+    # where glibc reuses freed memory)
+    m_f, m_p = np.empty((nb, N)), np.empty((nb, N))
+    p_f, p_p = np.empty((nb, N, N)), np.empty((nb, N, N))
     m_p[0], p_p[0] = np.nan, np.nan
-    sgn, rest = np.zeros(nb - 1), np.zeros(nb - 1, dtype=np.bool_)
+    sgn, rest = np.empty(nb - 1), np.empty(nb - 1, dtype=np.bool_)
     nu, s = np.full(nb, np.nan), np.full(nb, np.nan)
     imu_w = np.zeros(nb - 1)
     store = Store(m_f, p_f, m_p, p_p, sgn, rest, nu, s, imu_w)

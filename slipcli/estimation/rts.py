@@ -113,14 +113,17 @@ def _smooth(length, sgn, imu_w, mass, force_model, m_f, p_f, m_p, p_p, m_s, p_s)
 
 @compiled
 def _rebuild(u, imu, imu_w, bounds, dt, mass, force_model, sgn, rest, m_b, m_end, p_a, p_b,
-             blend, x_out, v_out, f_out, xs_out, vs_out, j0, j1):  # fmt: skip
+             p_last, blend, x_out, v_out, f_out, xs_out, vs_out, rest_out, j0, j1):  # fmt: skip
     """The fine trajectory: each segment propagated from its start state m_b[j] with the
     fine input (eqs. (2), (17); shared with the IMU's acceleration `imu` in the ratio imu_w[j],
     kalman_imu); with `blend`, the mismatch with m_end[j + 1] at the
     segment's end is spread linearly over it. Standard deviations are interpolated
-    linearly from p_a[j] (start) to p_b[j + 1] (end). Segments j0..j1 - 1."""
+    linearly from p_a[j] (start) to p_b[j + 1] (end; at the last boundary `p_last` instead).
+    rest_out[k] = rest[j] over segment j. Segments j0..j1 - 1."""
+    last = bounds.size - 1
     for j in range(j0, j1):
         b, e = bounds[j], bounds[j + 1]
+        pb = p_last if j + 1 == last else p_b[j + 1]
         x, v, f = m_b[j, 0], m_b[j, 1], m_b[j, 2]
         w_imu = imu_w[j]
         for k in range(b, e):
@@ -133,19 +136,22 @@ def _rebuild(u, imu, imu_w, bounds, dt, mass, force_model, sgn, rest, m_b, m_end
             x += dt * v + 0.5 * dt * dt * a  # eq. (17)
             v += dt * a  # eq. (2)
         dx, dv = m_end[j + 1, 0] - x, m_end[j + 1, 1] - v
-        sx0, sx1 = np.sqrt(p_a[j, 0, 0]), np.sqrt(p_b[j + 1, 0, 0])
-        sv0, sv1 = np.sqrt(p_a[j, 1, 1]), np.sqrt(p_b[j + 1, 1, 1])
+        sx0, sx1 = np.sqrt(p_a[j, 0, 0]), np.sqrt(pb[0, 0])
+        sv0, sv1 = np.sqrt(p_a[j, 1, 1]), np.sqrt(pb[1, 1])
+        resting = rest[j]
         for k in range(b, e):
+            rest_out[k] = resting
             w = (k - b) / (e - b)
             if blend:
                 x_out[k] += w * dx
                 v_out[k] += w * dv
             xs_out[k] = sx0 + w * (sx1 - sx0)
             vs_out[k] = sv0 + w * (sv1 - sv0)
-    if j1 == bounds.size - 1:
+    if j1 == last:
         n = bounds[-1]
         x_out[n], v_out[n], f_out[n] = m_end[-1, 0], m_end[-1, 1], m_end[-1, 2]
-        xs_out[n], vs_out[n] = np.sqrt(p_b[-1, 0, 0]), np.sqrt(p_b[-1, 1, 1])
+        xs_out[n], vs_out[n] = np.sqrt(p_last[0, 0]), np.sqrt(p_last[1, 1])
+        rest_out[n] = rest[last - 1] if last > 0 else False
 
 
 def smooth(fp: Pass, model: Model) -> tuple[np.ndarray, np.ndarray]:
@@ -179,24 +185,19 @@ def rebuild(fp: Pass, force_n: np.ndarray, dt_s: float, model: Model, smoothed: 
     """
     if smoothed:
         m_s, p_s = smooth(fp, model)
-        m_b, m_end, p_a, p_b = m_s, m_s, p_s, p_s
-    else:
-        p_b = fp.p_p.copy()
-        p_b[-1] = fp.p_f[-1]
-        m_b, m_end, p_a = fp.m_f, fp.m_f, fp.p_f
+        m_b, m_end, p_a, p_b, p_last = m_s, m_s, p_s, p_s, p_s[-1]
+    else:  # the prediction's covariance at each segment's end, the filter's at the last
+        m_b, m_end, p_a, p_b, p_last = fp.m_f, fp.m_f, fp.p_f, fp.p_p, fp.p_f[-1]
     bounds = fp.seg.bounds
     # _rebuild fills every sample from bounds[0] on; before it (the estimator's start) zeros.
     # np.empty, not np.zeros: from memory glibc kept, calloc would clear 5 x 29 MB an hour.
     x, v, f, xs, vs = (np.empty(n) for _ in range(5))
-    for a in (x, v, f, xs, vs):
-        a[: bounds[0]] = 0.0
+    rest = np.empty(n, dtype=np.bool_)
+    for a in (x, v, f, xs, vs, rest):
+        a[: bounds[0]] = 0
     imu = np.zeros(n) if imu_mps2 is None else np.nan_to_num(imu_mps2, nan=0.0)
     args = (np.ascontiguousarray(force_n, dtype=float), imu, fp.imu_w, bounds, float(dt_s),
             float(model.mass_kg), bool(model.force_model), fp.sgn, fp.rest, m_b, m_end,
-            p_a, p_b, bool(smoothed), x, v, f, xs, vs)  # fmt: skip
+            p_a, p_b, p_last, bool(smoothed), x, v, f, xs, vs, rest)  # fmt: skip
     _rebuild(*args, 0, bounds.size - 1)
-    rest = np.zeros(n, dtype=np.bool_)
-    lengths = np.diff(bounds)
-    rest[bounds[0] : bounds[-1]] = np.repeat(fp.rest, lengths)
-    rest[bounds[-1]] = fp.rest[-1] if fp.rest.size else False
     return Trajectory(x, v, f, xs, vs, rest)
