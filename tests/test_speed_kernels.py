@@ -14,7 +14,13 @@ from numba import njit
 
 from slipcli.estimation.dfo import QUANTUM_FLOOR_RAD, encoder_quantum_rad
 from slipcli.estimation.heading import step_rate
-from slipcli.estimation.heading_kernel import _smooth, _smooth_no_gyro, heading_filter
+from slipcli.estimation.heading_kernel import (
+    _filter,
+    _filter_no_gyro,
+    _smooth,
+    _smooth_no_gyro,
+    heading_filter,
+)
 from slipcli.estimation.planar import _reckoned_at, dead_reckon
 from slipcli.estimation.planar_kernel import (
     interp_sorted,
@@ -388,3 +394,30 @@ def test_heading_smoother_without_gyro_is_the_general_one():
         assert np.array_equal(got, want)
     assert not np.any(mine[1]) and not np.any(np.signbit(mine[1]))  # b: +0 throughout
     assert not np.array_equal(mine[0], filtered[0])  # the smoother did move the yaw
+
+
+@pytest.mark.parametrize("width", [2, 6])
+def test_heading_filter_without_gyro_is_the_general_loop(width):
+    """_filter_no_gyro (b's part as constants) against _filter with has_gyro False: equal
+    values and sign bits, the filtered covariance in either layout, on inputs with exact zero
+    rates and two poses on one sample; and the general loop's b, P01, P11, P12 are the
+    constants the specialised one assumes."""
+    n = 20_000
+    rate, gyro, s_wheel, index, vo_yaw = _inputs(n, False, 9)
+    head = (1e-3, rate, gyro, False, s_wheel, index, vo_yaw, 2e-5, 10.0, 1e-6, 0.0, 4e-4,
+            1e-6, 0.09, True)  # fmt: skip
+    general = [np.empty(n) for _ in range(4)]
+    cov6 = np.empty((n, 6))
+    nll = _filter(*head, *general, cov6)
+    cov = np.empty((n, width))
+    mine = [np.empty(n) for _ in range(3)]
+    nll2 = _filter_no_gyro(1e-3, rate, gyro, s_wheel, index, vo_yaw, 2e-5, 10.0, 1e-6, 1e-6,
+                           0.09, True, *mine, cov)  # fmt: skip
+    assert nll2 == nll
+    for got, want in zip(mine, (general[0], general[2], general[3]), strict=True):
+        assert np.array_equal(got, want)
+        assert np.array_equal(np.signbit(got), np.signbit(want))
+    want_cov = cov6 if width == 6 else cov6[:, [2, 5]]
+    assert np.array_equal(cov, want_cov) and np.array_equal(np.signbit(cov), np.signbit(want_cov))
+    assert not np.any(cov6[:, [1, 4]]) and not np.any(np.signbit(cov6[:, [1, 4]]))
+    assert np.all(cov6[:, 3] == 1.0)

@@ -116,6 +116,29 @@ def heading_filter(  # noqa: PLR0913, PLR0915
     fresh memory on the hour log. Without a gyro `bias` is not written (b = +0, inert; it may
     have one element). The outputs come from the caller: numpy's large allocations are backed
     by huge pages, numba's are not (7000 page faults per hour-long array against 500)."""
+    if has_gyro:
+        nll = _filter(dt, rate, gyro, has_gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw,
+                      q_gyro, q_bias, p0_bias, q_scale, p0_scale, smooth, yaw, bias, scale, var,
+                      cov)  # fmt: skip
+        if smooth:
+            _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, q_bias, q_scale, cov, yaw, bias,
+                    scale, var)  # fmt: skip
+        return nll
+    nll = _filter_no_gyro(dt, rate, gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw, q_gyro,
+                          q_scale, p0_scale, smooth, yaw, scale, var, cov)  # fmt: skip
+    if smooth:
+        col02, col22 = (2, 5) if cov.shape[1] == 6 else (0, 1)
+        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, col02, col22, yaw, scale, var)
+    return nll
+
+
+@compiled
+def _filter(  # noqa: PLR0913, PLR0915
+    dt, rate, gyro, has_gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw, q_gyro, q_bias, p0_bias,
+    q_scale, p0_scale, smooth, yaw, bias, scale, var, cov,
+):  # fmt: skip
+    """heading_filter's forward pass in general (with or without a gyro; heading_filter takes
+    it with one): fills yaw, b (with a gyro), c, var and (smooth) `cov`; returns -2 log L."""
     n = rate.shape[0]
     x0 = x1 = x2 = 0.0
     p00, p01, p02 = p0_yaw, 0.0, 0.0
@@ -156,12 +179,51 @@ def heading_filter(  # noqa: PLR0913, PLR0915
         elif smooth:  # without a gyro: 02, 22 (00 is var[k])
             c = cov[k]
             c[0], c[1] = p02, p22
-    if smooth and has_gyro:
-        _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale,
-                var)  # fmt: skip
-    elif smooth:
-        col02, col22 = (2, 5) if wide else (0, 1)
-        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, col02, col22, yaw, scale, var)
+    return nll
+
+
+@compiled
+def _filter_no_gyro(  # noqa: PLR0913
+    dt, rate, gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw, q_gyro, q_scale, p0_scale, smooth,
+    yaw, scale, var, cov,
+):  # fmt: skip
+    """_filter without a gyro, b's part held as the constants it is: b = +0, P's 01 and 12
+    +0 and 11 exactly 1 throughout (F's f01 = -0.0, Q's q1 = 0.0 dt = +0, every update's h =
+    (1, 0, 0); each new value of those four, worked out from the constants, is the constant
+    again: e.g. 01 <- +0 + (-0.0)(1) + f02 (+0) = +0, 11 <- 1 + 0 = 1, and the update's
+    +0 - ph0 (+0) / S = +0 for S > 0). The same helpers run with those constants in place of
+    the four variables, so every other product and sum is the general loop's, in its order;
+    the compiler folds only what is exact (x * 1.0, x + (-0.0)), and drops the four, which
+    nothing else reads: the hour's causal filter 0.046 -> 0.012 s, same values and signs
+    (tests/test_speed_kernels.py checks it against _filter and the array form)."""
+    n = rate.shape[0]
+    x0 = x2 = 0.0
+    p00, p02, p22 = p0_yaw, 0.0, p0_scale
+    wide = cov.shape[1] == 6
+    nll = 0.0
+    j = 0
+    for k in range(n):
+        if k > 0:
+            f01, f02, q0, q1, q2, u = _step(k - 1, dt, rate, gyro, False, s_wheel, q_gyro, 0.0,
+                                            q_scale)  # fmt: skip
+            x0 += u + f01 * 0.0 + f02 * x2  # x = F x + u, b = +0
+            p00, _, p02, _, _, p22 = _predict(p00, 0.0, p02, 1.0, 0.0, p22, f01, f02, q0, q1, q2)
+        while j < vo_index.shape[0] and vo_index[j] == k:
+            r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
+            inn = wrap_angle(vo_yaw[j] - x0)
+            x0, _, x2, p00, _, p02, _, _, p22, s = _update(
+                x0, 0.0, x2, p00, 0.0, p02, 1.0, 0.0, p22, 1.0, 0.0, 0.0, inn, r
+            )
+            if j > 0:
+                nll += math.log(s) + inn * inn / s
+            j += 1
+        yaw[k], scale[k], var[k] = x0, x2, p00
+        if smooth and wide:  # _filter's layouts
+            c = cov[k]
+            c[0], c[1], c[2], c[3], c[4], c[5] = p00, 0.0, p02, 1.0, 0.0, p22
+        elif smooth:
+            c = cov[k]
+            c[0], c[1] = p02, p22
     return nll
 
 
