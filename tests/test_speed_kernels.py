@@ -13,7 +13,13 @@ import pytest
 from numba import njit
 
 from slipcli.estimation.dfo import QUANTUM_FLOOR_RAD, encoder_quantum_rad
-from slipcli.estimation.heading import step_rate
+from slipcli.estimation.heading import STRAIGHT_RAD, step_rate, vo_yaw_noise_guess, wrap
+from slipcli.estimation.heading_fit import (
+    _segment_sums,
+    _segment_sums_no_gyro,
+    segment_sums,
+    segments,
+)
 from slipcli.estimation.heading_kernel import (
     _filter,
     _filter_no_gyro,
@@ -421,3 +427,50 @@ def test_heading_filter_without_gyro_is_the_general_loop(width):
     assert np.array_equal(cov, want_cov) and np.array_equal(np.signbit(cov), np.signbit(want_cov))
     assert not np.any(cov6[:, [1, 4]]) and not np.any(np.signbit(cov6[:, [1, 4]]))
     assert np.all(cov6[:, 3] == 1.0)
+
+
+def test_vo_yaw_noise_guess_sums_only_the_rates_it_needs():
+    """The wheels' yaw at the poses from the rates before the last pose: the former whole-log
+    cumsum's numbers (a running sum's prefix), bit for bit."""
+    rng = np.random.default_rng(12)
+    n, dt = 50_000, 1e-3
+    rate = rng.normal(0.0, 0.3, n)
+    index = np.sort(rng.choice(np.arange(n // 2), size=300, replace=False)).astype(np.int64)
+    psi_whole = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt))[index]
+    last = int(index[-1])
+    psi_part = np.concatenate(([0.0], np.cumsum(rate[:last]) * dt))[index]
+    assert np.array_equal(psi_part, psi_whole)
+    vo_yaw = psi_whole + rng.normal(0.0, 3e-3, index.size)
+
+    def former(dt_s, rate, index, vo_yaw):  # heading.vo_yaw_noise_guess before
+        psi = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt_s))[index]
+        wheel = np.diff(psi)
+        d = wrap(np.diff(vo_yaw) - wheel)
+        straight = np.abs(wheel) < STRAIGHT_RAD
+        if np.count_nonzero(straight) >= 3:
+            d = d[straight]
+        mad = float(np.median(np.abs(d - np.median(d)))) if d.size else 0.0
+        return float(np.clip(1.4826 * mad / np.sqrt(2.0), 1e-5, 0.5))
+
+    assert vo_yaw_noise_guess(dt, rate, index, vo_yaw) == former(dt, rate, index, vo_yaw)
+    one = index[:1]
+    assert vo_yaw_noise_guess(dt, rate, one, vo_yaw[:1]) == former(dt, rate, one, vo_yaw[:1])
+
+
+def test_heading_fit_sums_without_gyro_are_the_general_loops():
+    """heading_fit's per-segment sums without a gyro (w_g = 0.0 written in) against the
+    general loop with has_gyro False: columns 0-4 equal, sign bits too, on rates with exact
+    zeros (0.0 + r keeps -0.0 from becoming a sum's sign)."""
+    n = 20_000
+    rate, _, _, index, _ = _inputs(n, False, 13)
+    rate[100:140] = -0.0
+    turn = rate * 0.9 + 0.01
+    start, _ = segments(1e-3, n, index)
+    want = np.empty((start.size, 11))
+    _segment_sums(1e-3, start, rate, turn, np.zeros(1), False, 2e-3, 0.05, 1e-6, want)
+    got = np.empty((start.size, 11))
+    _segment_sums_no_gyro(1e-3, start, rate, turn, 2e-3, 0.05, got)
+    assert np.array_equal(got[:, :5], want[:, :5])
+    assert np.array_equal(np.signbit(got[:, :5]), np.signbit(want[:, :5]))
+    assert np.array_equal(segment_sums(1e-3, start, rate, turn, np.zeros(1), False, 2e-3, 0.05,
+                                       1e-6)[:, :5], want[:, :5])  # fmt: skip

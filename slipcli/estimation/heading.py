@@ -170,7 +170,11 @@ def vo_yaw_noise_guess(
     dt_s: the time base's step; rate: the wheels' yaw rate on it [rad/s]; index: the pose
     samples [index]; vo_yaw: the poses' yaw [rad].
     """
-    psi = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt_s))[index]
+    # the wheels' yaw at the poses: only the rates before the last pose's sample are summed
+    # (a running sum's prefix is the prefix's running sum: the same numbers; the whole hour's
+    # cumsum and its two copies were 0.02 s and 87 MB for the first FIT_POSES poses)
+    last = int(index[-1]) if index.size else 0
+    psi = np.concatenate(([0.0], np.cumsum(rate[:last]) * dt_s))[index]
     wheel = np.diff(psi)
     d = wrap(np.diff(vo_yaw) - wheel)
     straight = np.abs(wheel) < STRAIGHT_RAD

@@ -97,8 +97,38 @@ def segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio
     q_yaw, its width) and the gyro rows before its start (L' (b, c) = L^-1 i: l11, l21, v1,
     whether c is seen apart from b, l22, its right-hand side). Parameters as segment_nll's."""
     out = np.empty((start.shape[0], 11))
-    _segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio, q_gyro, out)
+    if has_gyro:
+        _segment_sums(dt, start, rate, turn, gyro, has_gyro, wheel_floor, wheel_ratio, q_gyro,
+                      out)  # fmt: skip
+    else:
+        _segment_sums_no_gyro(dt, start, rate, turn, wheel_floor, wheel_ratio, out)
     return out
+
+
+@compiled
+def _segment_sums_no_gyro(dt, start, rate, turn, wheel_floor, wheel_ratio, out):
+    """_segment_sums without a gyro: its loop with has_gyro False and w_g = 0.0 written in
+    (w_w = 1.0 - 0.0), each expression otherwise as there, so the compiler folds only exact
+    operations (1.0 * r = r, f01 - 0.0 = f01) and keeps 0.0 + r: the same sums (the gyro
+    rows, columns 5-10, are not written; segment_filter reads them only with a gyro). The
+    fit's sums an hour: 36 calls, 0.025 -> 0.019 s."""
+    n = rate.shape[0]
+    nseg = start.shape[0]
+    for i in range(nseg):
+        o = out[i]
+        end = start[i + 1] if i + 1 < nseg else n
+        u = f01 = f02 = q0 = 0.0
+        for k in range(start[i], end):  # the sums of segment i's steps
+            sw = wheel_floor + wheel_ratio * abs(turn[k])
+            sw *= sw
+            wg = 0.0
+            ww = 1.0 - wg
+            u += 0.0 + ww * rate[k]
+            f01 -= wg
+            f02 += ww * rate[k]
+            q0 += sw
+        o[0], o[1], o[2], o[3] = u * dt, f01 * dt, f02 * dt, q0 * dt
+        o[4] = (end - start[i]) * dt
 
 
 @compiled
