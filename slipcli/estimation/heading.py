@@ -133,8 +133,9 @@ def _wheel_density(levels: dict[str, float], turn: np.ndarray) -> np.ndarray:
 
 def _run(dt, rate, turn, gyro, has_gyro, index, vo_yaw, levels, bias_walk, p0_yaw, smooth):
     n = rate.shape[0]
-    yaw, bias, scale, var = np.empty(n), np.empty(n), np.empty(n), np.empty(n)
-    cov = np.empty((n if smooth else 1, 6))
+    yaw, scale, var = np.empty(n), np.empty(n), np.empty(n)
+    bias = np.empty(n if has_gyro else 1)  # without a gyro b is inert (+0) and not written
+    cov = np.empty((n if smooth else 1, 6 if has_gyro else 2))  # heading_filter's layouts
     nll = heading_filter(
         dt,
         rate,
@@ -169,7 +170,11 @@ def vo_yaw_noise_guess(
     dt_s: the time base's step; rate: the wheels' yaw rate on it [rad/s]; index: the pose
     samples [index]; vo_yaw: the poses' yaw [rad].
     """
-    psi = np.concatenate(([0.0], np.cumsum(rate[:-1]) * dt_s))[index]
+    # the wheels' yaw at the poses: only the rates before the last pose's sample are summed
+    # (a running sum's prefix is the prefix's running sum: the same numbers; the whole hour's
+    # cumsum and its two copies were 0.02 s and 87 MB for the first FIT_POSES poses)
+    last = int(index[-1]) if index.size else 0
+    psi = np.concatenate(([0.0], np.cumsum(rate[:last]) * dt_s))[index]
     wheel = np.diff(psi)
     d = wrap(np.diff(vo_yaw) - wheel)
     straight = np.abs(wheel) < STRAIGHT_RAD

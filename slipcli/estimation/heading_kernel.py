@@ -110,15 +110,41 @@ def heading_filter(  # noqa: PLR0913, PLR0915
     """Kalman filter (and RTS smoother) on [yaw, gyro bias b, wheel-rate scale error c].
     Without a gyro b is inert (variance 1, never measured). Fills yaw, b (`bias`), c
     (`scale`) and var(yaw), one per sample, and returns -2 log likelihood of the VO yaw
-    innovations after the first pose. `cov` (n x 6 when smooth, else unused) holds the
-    filtered covariance for the smoother. The outputs come from the caller: numpy's large
-    allocations are backed by huge pages, numba's are not (7000 page faults per hour-long
-    array against 500)."""
+    innovations after the first pose. `cov` (smooth, else unused) holds the filtered
+    covariance for the smoother: n x 6 (00 01 02 11 12 22), or without a gyro n x 2 (02, 22:
+    b is inert, its entries +0, 1, +0 throughout, and 00 is `var`'s), which is 115 MB less
+    fresh memory on the hour log. Without a gyro `bias` is not written (b = +0, inert; it may
+    have one element). The outputs come from the caller: numpy's large allocations are backed
+    by huge pages, numba's are not (7000 page faults per hour-long array against 500)."""
+    if has_gyro:
+        nll = _filter(dt, rate, gyro, has_gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw,
+                      q_gyro, q_bias, p0_bias, q_scale, p0_scale, smooth, yaw, bias, scale, var,
+                      cov)  # fmt: skip
+        if smooth:
+            _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, q_bias, q_scale, cov, yaw, bias,
+                    scale, var)  # fmt: skip
+        return nll
+    nll = _filter_no_gyro(dt, rate, gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw, q_gyro,
+                          q_scale, p0_scale, smooth, yaw, scale, var, cov)  # fmt: skip
+    if smooth:
+        col02, col22 = (2, 5) if cov.shape[1] == 6 else (0, 1)
+        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, col02, col22, yaw, scale, var)
+    return nll
+
+
+@compiled
+def _filter(  # noqa: PLR0913, PLR0915
+    dt, rate, gyro, has_gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw, q_gyro, q_bias, p0_bias,
+    q_scale, p0_scale, smooth, yaw, bias, scale, var, cov,
+):  # fmt: skip
+    """heading_filter's forward pass in general (with or without a gyro; heading_filter takes
+    it with one): fills yaw, b (with a gyro), c, var and (smooth) `cov`; returns -2 log L."""
     n = rate.shape[0]
     x0 = x1 = x2 = 0.0
     p00, p01, p02 = p0_yaw, 0.0, 0.0
     p11, p12, p22 = (p0_bias if has_gyro else 1.0), 0.0, p0_scale
     qb = q_bias if has_gyro else 0.0
+    wide = cov.shape[1] == 6  # all six of P (a gyro needs them), else 02 and 22
     nll = 0.0
     j = 0
     for k in range(n):
@@ -144,15 +170,60 @@ def heading_filter(  # noqa: PLR0913, PLR0915
             if j > 0:
                 nll += math.log(s) + inn * inn / s
             j += 1
-        yaw[k], bias[k], scale[k], var[k] = x0, x1, x2, p00
-        if smooth:  # filtered covariance: 00 01 02 11 12 22
+        yaw[k], scale[k], var[k] = x0, x2, p00
+        if has_gyro:
+            bias[k] = x1
+        if smooth and wide:  # filtered covariance: 00 01 02 11 12 22
             c = cov[k]
             c[0], c[1], c[2], c[3], c[4], c[5] = p00, p01, p02, p11, p12, p22
-    if smooth and has_gyro:
-        _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bias, scale,
-                var)  # fmt: skip
-    elif smooth:
-        _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var)
+        elif smooth:  # without a gyro: 02, 22 (00 is var[k])
+            c = cov[k]
+            c[0], c[1] = p02, p22
+    return nll
+
+
+@compiled
+def _filter_no_gyro(  # noqa: PLR0913
+    dt, rate, gyro, s_wheel, vo_index, vo_yaw, r_vo, p0_yaw, q_gyro, q_scale, p0_scale, smooth,
+    yaw, scale, var, cov,
+):  # fmt: skip
+    """_filter without a gyro, b's part held as the constants it is: b = +0, P's 01 and 12
+    +0 and 11 exactly 1 throughout (F's f01 = -0.0, Q's q1 = 0.0 dt = +0, every update's h =
+    (1, 0, 0); each new value of those four, worked out from the constants, is the constant
+    again: e.g. 01 <- +0 + (-0.0)(1) + f02 (+0) = +0, 11 <- 1 + 0 = 1, and the update's
+    +0 - ph0 (+0) / S = +0 for S > 0). The same helpers run with those constants in place of
+    the four variables, so every other product and sum is the general loop's, in its order;
+    the compiler folds only what is exact (x * 1.0, x + (-0.0)), and drops the four, which
+    nothing else reads: the hour's causal filter 0.046 -> 0.012 s, same values and signs
+    (tests/test_speed_kernels.py checks it against _filter and the array form)."""
+    n = rate.shape[0]
+    x0 = x2 = 0.0
+    p00, p02, p22 = p0_yaw, 0.0, p0_scale
+    wide = cov.shape[1] == 6
+    nll = 0.0
+    j = 0
+    for k in range(n):
+        if k > 0:
+            f01, f02, q0, q1, q2, u = _step(k - 1, dt, rate, gyro, False, s_wheel, q_gyro, 0.0,
+                                            q_scale)  # fmt: skip
+            x0 += u + f01 * 0.0 + f02 * x2  # x = F x + u, b = +0
+            p00, _, p02, _, _, p22 = _predict(p00, 0.0, p02, 1.0, 0.0, p22, f01, f02, q0, q1, q2)
+        while j < vo_index.shape[0] and vo_index[j] == k:
+            r = r_vo if j > 0 else 0.0  # the first pose is VO's frame: exact
+            inn = wrap_angle(vo_yaw[j] - x0)
+            x0, _, x2, p00, _, p02, _, _, p22, s = _update(
+                x0, 0.0, x2, p00, 0.0, p02, 1.0, 0.0, p22, 1.0, 0.0, 0.0, inn, r
+            )
+            if j > 0:
+                nll += math.log(s) + inn * inn / s
+            j += 1
+        yaw[k], scale[k], var[k] = x0, x2, p00
+        if smooth and wide:  # _filter's layouts
+            c = cov[k]
+            c[0], c[1], c[2], c[3], c[4], c[5] = p00, 0.0, p02, 1.0, 0.0, p22
+        elif smooth:
+            c = cov[k]
+            c[0], c[1] = p02, p22
     return nll
 
 
@@ -226,7 +297,7 @@ def _smooth(dt, rate, gyro, has_gyro, s_wheel, q_gyro, qb, q_scale, cov, yaw, bi
 
 
 @compiled
-def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var):  # noqa: PLR0913
+def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, col02, col22, yaw, scale, var):  # noqa: PLR0913
     """_smooth without a gyro, on the terms that are not zeros. Then b is inert: the filter
     keeps b = +0, P's 01 and 12 entries +0 and its 11 entry 1 exactly (F's f01 = -0.0, Q's
     q1 = 0, every update's h = (1, 0, 0)), so in _smooth's products t10, g01, g10, g12, g21,
@@ -235,15 +306,17 @@ def _smooth_no_gyro(dt, rate, s_wheel, q_scale, cov, yaw, scale, var):  # noqa: 
     are equal (==) to _smooth's, at most the sign of a zero apart, which only +, - and *
     see after (the one division is by det, the same non-zero number in both: here
     a00 a22 - a02^2, there a00 (a11 a22 - a12^2) + a01 c01 + a02 (a01 a12 - a02 a11)).
-    tests/test_speed_kernels.py compares both with the array form."""
+    tests/test_speed_kernels.py compares both with the array form. P_f's 02 and 22 are
+    `cov`'s columns col02 and col22 (heading_filter's n x 6 or n x 2 layout), its 00 the
+    filtered var[k] (read before the smoothed one is written there)."""
     n = yaw.shape[0]
     e = n - 1  # P_s at the end is P_f
-    s0, s2, s5 = cov[e, 0], cov[e, 2], cov[e, 5]
+    s0, s2, s5 = var[e], cov[e, col02], cov[e, col22]
     for k in range(n - 2, -1, -1):
         sw = s_wheel[k]
         f02 = 1.0 * rate[k] * dt  # _step's ww * rate * dt, ww = 1 - 0
         q0, q2, u = sw * dt, q_scale * dt, (0.0 + 1.0 * rate[k]) * dt  # _step's q0, q2, u
-        f00, f02_, f22 = cov[k, 0], cov[k, 2], cov[k, 5]  # P_f
+        f00, f02_, f22 = var[k], cov[k, col02], cov[k, col22]  # P_f
         n02 = f02_ + f02 * f22  # P_p = F P_f F' + Q (_predict)
         a00 = f00 + (f02 * (f02_ + n02) + q0)
         a02, a22 = n02, f22 + q2
