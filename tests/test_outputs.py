@@ -145,7 +145,7 @@ def test_missing_parents_are_created_and_removed_again_on_failure(data, quick_pl
     assert run("estimate", data / "run.csv", "--out", out).exit_code == 0
     assert (out / "report.json").is_file()
 
-    def broken(*args):
+    def broken(*args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     monkeypatch.setattr(pipeline, "write_table", broken)
@@ -156,7 +156,7 @@ def test_missing_parents_are_created_and_removed_again_on_failure(data, quick_pl
 
 
 def test_full_disk_is_a_named_error_and_leaves_nothing(data, monkeypatch):
-    def full(*args):
+    def full(*args, **kwargs):
         raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
 
     import slipcli.pipeline.simulate as simulate_runner
@@ -298,6 +298,8 @@ def _alive(pid: int) -> bool:
     [
         ("estimate", "pipeline.estimate.open_log", signal.SIGTERM, 143, "terminated (SIGTERM)"),
         ("estimate", "pipeline.estimate.open_log", signal.SIGINT, 130, "interrupted (SIGINT)"),
+        # the plots hang while trajectory.csv is written on its thread
+        ("estimate", "pipeline.estimate._plots", signal.SIGINT, 130, "interrupted (SIGINT)"),
         ("tune-fdr", "pipeline.tune.open_log", signal.SIGTERM, 143, "terminated (SIGTERM)"),
         (
             "simulate",

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import dataclasses
+import os
+import threading
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -34,6 +36,7 @@ from slipcli.pipeline.common import (
     provenance,
 )
 from slipcli.report import export
+from slipcli.report.background import in_background
 from slipcli.report.files import atomic_dir, atomic_file, to_json, write_csv_parts, write_table
 from slipcli.report.markdown import report_markdown
 from slipcli.report.plots import overview_figure, path_figure
@@ -116,20 +119,39 @@ def _order(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 # rounded columns are 0.5 GB of fresh memory, and on the one-hour log their page faults
 # cost more CPU than the rounding (one part: 9 MB, its memory reused by the next).
 CSV_PART_ROWS = 1 << 16
+# pyarrow's writer formats this many parts at once (it releases the GIL): formatting the
+# numbers is most of an hour log's writing (6-7 s of CPU for 3.6 M rows).
+MAX_WRITE_THREADS = 4
+
+
+def _write_threads() -> int:
+    """How many parts of a long trajectory.csv to format at once: the CPUs this process may
+    use, at most MAX_WRITE_THREADS."""
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    return max(1, min(MAX_WRITE_THREADS, cpus))
 
 
 def _write_trajectory(
-    est: Estimate, truth: dict[str, np.ndarray], start_ns: int, path: Path
+    est: Estimate,
+    truth: dict[str, np.ndarray],
+    start_ns: int,
+    path: Path,
+    stop: threading.Event | None = None,
 ) -> None:
     """trajectory.csv or .parquet at `path` (trajectory_columns of est, truth, start_ns);
-    the CSV in parts of CSV_PART_ROWS rows, the same text as written whole."""
+    the CSV in parts of CSV_PART_ROWS rows, the same text as written whole, several parts
+    formatted at once when there are several. stop: as for write_csv_parts."""
     if path.suffix == ".parquet":
         write_table(trajectory_columns(est, truth, start_ns), path)
         return
     n = est.time_s.size
     starts = range(0, max(n, 1), CSV_PART_ROWS)  # an empty estimate: the header alone
     parts = (trajectory_columns(est, truth, start_ns, slice(i, i + CSV_PART_ROWS)) for i in starts)
-    write_csv_parts(parts, path)
+    threads = _write_threads() if len(starts) > 1 else 1
+    write_csv_parts(parts, path, threads=threads, stop=stop)
 
 
 def _plots(
@@ -209,43 +231,50 @@ def run_estimate(
         est = estimate(aligned, robot, None if method is None else Method(method))
         progress("evaluating")
         truth = truth_on_grid(est, aligned)  # once: 0.3 s of interpolation on an hour's log
-        baselines = baseline_tracks(est, aligned, robot)
-        report = compute_metrics(est, aligned, baselines, withheld, truth)
-        if "holdout" in report:
-            report["holdout"]["every"] = holdout_vo
-            report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
-        health = check_health(est, aligned, robot, truth)
-        planar = planar_metrics(est, aligned, robot)
-        if planar is not None:
-            report["planar"] = planar
-        report = {
-            "log": str(log_path),
-            "start_time_s": aligned.start_ns * 1e-9,
-            **provenance(log_path, robot, log.sha256),
-            **report,
-            "warnings": list(aligned.warnings) + list(health.warnings),
-            "health": health.to_dict(),
-            "rates": aligned.rates,
-        }
-        if est.noise:  # kalman / smoothed: the levels used (the IMU's where the log has one)
-            report["noise_levels"] = {  # inf: the log's IMU left out (fusion.MIN_FIT_POSES)
-                k: float(v) if np.isfinite(v) else "off" for k, v in est.noise.items()
+        trajectory = tmp / f"trajectory.{trajectory_format}"
+        start_ns, on_grid = aligned.start_ns, dict(truth)  # what the writer reads, fixed now
+
+        def write_trajectory(stop: threading.Event) -> None:
+            _write_trajectory(est, on_grid, start_ns, trajectory, stop)
+
+        # trajectory.csv is written on a thread while the scoring, reports and plots run:
+        # formatting its numbers is most of a long log's writing and leaves the GIL free
+        with in_background(write_trajectory):
+            baselines = baseline_tracks(est, aligned, robot)
+            report = compute_metrics(est, aligned, baselines, withheld, truth)
+            if "holdout" in report:
+                report["holdout"]["every"] = holdout_vo
+                report["holdout"]["withheld_time_s"] = withheld.time_s.tolist()
+            health = check_health(est, aligned, robot, truth)
+            planar = planar_metrics(est, aligned, robot)
+            if planar is not None:
+                report["planar"] = planar
+            report = {
+                "log": str(log_path),
+                "start_time_s": aligned.start_ns * 1e-9,
+                **provenance(log_path, robot, log.sha256),
+                **report,
+                "warnings": list(aligned.warnings) + list(health.warnings),
+                "health": health.to_dict(),
+                "rates": aligned.rates,
             }
-        along = tracks.along_tracks(est, aligned, baselines, truth)
-        turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
-        two_d = planar is not None or turning  # --tum-all writes 2-D poses
-        planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
-        report["tum"] = tracks.tum_block(est, along, planar_files)
-        report["robot_yaml"] = render_robot(robot)
-        progress("writing")
-        # trajectory.csv on a thread beside the scoring and plots was measured: no wall time
-        # saved on the shared 2-core machine and 1-2 s more system CPU (page faults), so not
-        _write_trajectory(est, truth, aligned.start_ns, tmp / f"trajectory.{trajectory_format}")
-        (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
-        markdown = report_markdown(report)  # a log name not in UTF-8: backslash escapes
-        (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
-        progress("plotting")
-        _plots(est, aligned, robot, truth, health, tmp)
+            if est.noise:  # kalman / smoothed: the levels used (the IMU's where the log has one)
+                report["noise_levels"] = {  # inf: the log's IMU left out (fusion.MIN_FIT_POSES)
+                    k: float(v) if np.isfinite(v) else "off" for k, v in est.noise.items()
+                }
+            along = tracks.along_tracks(est, aligned, baselines, truth)
+            turning = est.planar is not None and np.ptp(est.planar.yaw_rad) > TURNING_RAD
+            two_d = planar is not None or turning  # --tum-all writes 2-D poses
+            planar_files = tracks.planar_tum_tracks(est, aligned, robot) if two_d else None
+            report["tum"] = tracks.tum_block(est, along, planar_files)
+            report["robot_yaml"] = render_robot(robot)
+            progress("writing")
+            (tmp / "report.json").write_text(to_json(report), encoding="utf-8")
+            markdown = report_markdown(report)  # a log name not in UTF-8: backslash escapes
+            (tmp / "report.md").write_text(markdown, encoding="utf-8", errors="backslashreplace")
+            progress("plotting")
+            _plots(est, aligned, robot, truth, health, tmp)
+        # the exports only once trajectory.csv is written: a failed run leaves none of them
         if mcap_out is not None:
             with atomic_file(Path(mcap_out), force, inputs) as part:
                 export.write_mcap(est, part, aligned.start_ns, copy_from=sources)
