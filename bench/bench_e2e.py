@@ -15,7 +15,9 @@ that file sets: pyarrow's CSV writer alone on the same table, against pandas' re
 step of `run_estimate` timed in a fresh process (CPU of all threads while the step ran, of
 it the kernel's, which is mostly page faults of fresh memory here; minor page faults, the
 peak RSS after the step, and wall; indented rows are inside the row above them, a step
-called several times is summed).
+called several times is summed). trajectory.csv is written on a thread beside the steps from
+the baselines to the plots, so those rows' CPU includes the writer's share meanwhile and its
+own row is its thread's wall time.
 """
 
 from __future__ import annotations
@@ -128,6 +130,11 @@ def usage():  # user s, system s, minor page faults, peak RSS MB
     return r.ru_utime, r.ru_stime, r.ru_minflt, r.ru_maxrss / 1024
 start_wall = time.perf_counter()
 import slipcli.cli, slipcli.pipeline.estimate as pe
+try:  # what `slipcli estimate` sets before it reads (an older tree has no slipcli.memory)
+    from slipcli.memory import keep_freed_memory
+    keep_freed_memory()
+except ImportError:
+    pass
 rows = {"start-up and imports (numba, matplotlib, pyarrow, slipcli)":
         [*usage()[:3], time.perf_counter() - start_wall, 1, usage()[3]]}
 def timed(module, name, label):

@@ -143,9 +143,11 @@ def estimate(
 
         slipcli estimate sample_logs/paper.csv --method B --fdr 14
     """
+    from slipcli.memory import keep_freed_memory
     from slipcli.pipeline import run_estimate
     from slipcli.report.files import to_json
 
+    keep_freed_memory()  # a long log's arrays reuse freed pages (slipcli.memory)
     with _progress(log) as progress:
         run = run_estimate(
             log,
