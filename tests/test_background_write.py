@@ -1,6 +1,6 @@
-"""trajectory.csv formatted on several threads and written beside the scoring and plots
-(issue 17): the same bytes as written on one thread, and a failure or Ctrl-C meanwhile
-stops the writer before the unfinished output folder is removed."""
+"""trajectory.csv written on a thread beside the scoring, reports and plots (issue 17): the
+same bytes as the table written whole, and a failure or Ctrl-C meanwhile stops the writer
+before the unfinished output folder is removed."""
 
 from __future__ import annotations
 
@@ -35,18 +35,16 @@ def _parts(columns: dict[str, np.ndarray], size: int):
 
 
 @pytest.mark.parametrize("rows", [0, 1, 999, 1000, 5001])
-@pytest.mark.parametrize("threads", [2, 3])
-def test_parts_formatted_on_threads_are_the_table_written_whole(tmp_path, rows, threads):
+def test_parts_are_the_table_written_whole(tmp_path, rows):
     columns = _columns(rows)
     whole, parts = tmp_path / "whole.csv", tmp_path / "parts.csv"
     write_table(columns, whole)
-    write_csv_parts(_parts(columns, 1000), parts, threads=threads)
+    write_csv_parts(_parts(columns, 1000), parts)
     assert parts.read_bytes() == whole.read_bytes()
     assert whole.read_text().splitlines()[0] == '"t","x","tiny","moving"'
 
 
-@pytest.mark.parametrize("threads", [1, 2])
-def test_a_set_stop_ends_the_writing(tmp_path, threads):
+def test_a_set_stop_ends_the_writing(tmp_path):
     stop = threading.Event()
     made = []
 
@@ -58,8 +56,8 @@ def test_a_set_stop_ends_the_writing(tmp_path, threads):
             yield part
 
     with pytest.raises(Stopped):
-        write_csv_parts(parts(), tmp_path / "parts.csv", threads=threads, stop=stop)
-    assert len(made) < 20
+        write_csv_parts(parts(), tmp_path / "parts.csv", stop)
+    assert len(made) == 4  # the part made as it was set is not written, nor any after
 
 
 def test_the_block_waits_for_the_work_and_raises_its_error():

@@ -3,7 +3,6 @@
 from __future__ import annotations
 
 import dataclasses
-import os
 import threading
 from dataclasses import dataclass
 from pathlib import Path
@@ -119,19 +118,6 @@ def _order(cols: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
 # rounded columns are 0.5 GB of fresh memory, and on the one-hour log their page faults
 # cost more CPU than the rounding (one part: 9 MB, its memory reused by the next).
 CSV_PART_ROWS = 1 << 16
-# pyarrow's writer formats this many parts at once (it releases the GIL): formatting the
-# numbers is most of an hour log's writing (6-7 s of CPU for 3.6 M rows).
-MAX_WRITE_THREADS = 4
-
-
-def _write_threads() -> int:
-    """How many parts of a long trajectory.csv to format at once: the CPUs this process may
-    use, at most MAX_WRITE_THREADS."""
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    return max(1, min(MAX_WRITE_THREADS, cpus))
 
 
 def _write_trajectory(
@@ -142,16 +128,15 @@ def _write_trajectory(
     stop: threading.Event | None = None,
 ) -> None:
     """trajectory.csv or .parquet at `path` (trajectory_columns of est, truth, start_ns);
-    the CSV in parts of CSV_PART_ROWS rows, the same text as written whole, several parts
-    formatted at once when there are several. stop: as for write_csv_parts."""
+    the CSV in parts of CSV_PART_ROWS rows, the same text as written whole. stop: as for
+    write_csv_parts."""
     if path.suffix == ".parquet":
         write_table(trajectory_columns(est, truth, start_ns), path)
         return
     n = est.time_s.size
     starts = range(0, max(n, 1), CSV_PART_ROWS)  # an empty estimate: the header alone
     parts = (trajectory_columns(est, truth, start_ns, slice(i, i + CSV_PART_ROWS)) for i in starts)
-    threads = _write_threads() if len(starts) > 1 else 1
-    write_csv_parts(parts, path, threads=threads, stop=stop)
+    write_csv_parts(parts, path, stop)
 
 
 def _plots(

@@ -8,7 +8,6 @@ wrote: a folder carrying the `.slipcli-output` marker that lists its files.
 
 from __future__ import annotations
 
-import collections
 import contextlib
 import errno
 import json
@@ -62,28 +61,19 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
 
 
 def write_csv_parts(
-    parts: Iterable[dict[str, np.ndarray]],
-    path: Path,
-    *,
-    threads: int = 1,
-    stop: threading.Event | None = None,
+    parts: Iterable[dict[str, np.ndarray]], path: Path, stop: threading.Event | None = None
 ) -> None:
     """Write consecutive row ranges `parts` to the CSV file `path` as one table: the text
     `write_table` writes of them joined.
 
     parts: each a dict of named columns [units in the names], the same names and types in
-    each. threads: how many parts pyarrow's writer formats at once (it releases the GIL),
-    each into memory, written to the file in order; 1: one at a time, straight to the file.
-    stop: once set, writing ends after the part in hand with `Stopped` (a caller that failed
-    meanwhile discards the file).
+    each. stop: once set, writing ends before the next part with `background.Stopped` (for
+    a writer on a thread whose caller failed meanwhile and discards the file).
 
-    For tables made on the fly: only a few parts' columns are held at a time (an hour's
+    For tables made on the fly: only one part's columns are held at a time (an hour's
     trajectory made whole is 0.5 GB of new memory, whose page faults cost more CPU than the
     numbers it holds).
     """
-    if threads > 1:
-        _write_csv_threaded(parts, path, threads, stop)
-        return
     writer = None
     try:
         for columns in parts:
@@ -99,41 +89,6 @@ def write_csv_parts(
 
 def _arrow_table(columns: dict[str, np.ndarray]) -> pa.Table:
     return pa.table({k: _arrow_column(v) for k, v in columns.items()})
-
-
-# Formatted parts go into memory from the system allocator: pyarrow's default pool hands
-# each freed part's pages back to the OS and faults them in again for the next one.
-_PART_POOL = pa.system_memory_pool()
-
-
-def _csv_text(columns: dict[str, np.ndarray], header: bool) -> pa.Buffer:
-    """One part of a CSV table as pyarrow's writer formats it (`header`: with the header)."""
-    sink = pa.BufferOutputStream(_PART_POOL)
-    pacsv.write_csv(_arrow_table(columns), sink, pacsv.WriteOptions(include_header=header))
-    return sink.getvalue()
-
-
-def _write_csv_threaded(
-    parts: Iterable[dict[str, np.ndarray]], path: Path, threads: int, stop: threading.Event | None
-) -> None:
-    """write_csv_parts with `threads` parts formatted at once; at most 2 x threads parts
-    are held (formatted or in the making) at a time."""
-    from concurrent.futures import ThreadPoolExecutor  # here: a short run does without it
-
-    pending: collections.deque = collections.deque()
-    with open(path, "wb") as file, ThreadPoolExecutor(threads, "slipcli-csv") as pool:
-        try:
-            for i, columns in enumerate(parts):
-                check_stop(stop)
-                pending.append(pool.submit(_csv_text, columns, i == 0))
-                if len(pending) >= 2 * threads:
-                    file.write(pending.popleft().result())
-            while pending:
-                check_stop(stop)
-                file.write(pending.popleft().result())
-        finally:
-            for future in pending:  # failed or stopped: no more formatting
-                future.cancel()
 
 
 def _arrow_column(values: np.ndarray) -> pa.Array:
