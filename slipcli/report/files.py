@@ -28,6 +28,7 @@ import pyarrow.csv as pacsv
 from slipcli import __version__
 from slipcli.choices import PARQUET_SUFFIXES, TABLE_SUFFIXES, table_suffix
 from slipcli.errors import OutputError, SlipError
+from slipcli.report.background import check_stop
 from slipcli.report.ledger import COMPLETED, LEFT_BEHIND
 
 TABLE_FORMATS = TABLE_SUFFIXES  # what logs.table reads (slipcli.choices)
@@ -47,7 +48,7 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
     columns: by name [units in the names].
     """
     kind = table_format(path)
-    table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
+    table = _arrow_table(columns)
     if kind in PARQUET_SUFFIXES:
         import pyarrow.parquet as pq  # here: `info` and CSV runs do without it (20-30 ms)
 
@@ -59,12 +60,15 @@ def write_table(columns: dict[str, np.ndarray], path: Path) -> None:
         pacsv.write_csv(table, str(path))
 
 
-def write_csv_parts(parts: Iterable[dict[str, np.ndarray]], path: Path) -> None:
+def write_csv_parts(
+    parts: Iterable[dict[str, np.ndarray]], path: Path, stop: threading.Event | None = None
+) -> None:
     """Write consecutive row ranges `parts` to the CSV file `path` as one table: the text
     `write_table` writes of them joined.
 
     parts: each a dict of named columns [units in the names], the same names and types in
-    each.
+    each. stop: once set, writing ends before the next part with `background.Stopped` (for
+    a writer on a thread whose caller failed meanwhile and discards the file).
 
     For tables made on the fly: only one part's columns are held at a time (an hour's
     trajectory made whole is 0.5 GB of new memory, whose page faults cost more CPU than the
@@ -73,13 +77,18 @@ def write_csv_parts(parts: Iterable[dict[str, np.ndarray]], path: Path) -> None:
     writer = None
     try:
         for columns in parts:
-            table = pa.table({k: _arrow_column(v) for k, v in columns.items()})
+            check_stop(stop)
+            table = _arrow_table(columns)
             if writer is None:
                 writer = pacsv.CSVWriter(str(path), table.schema)
             writer.write_table(table)
     finally:
         if writer is not None:
             writer.close()
+
+
+def _arrow_table(columns: dict[str, np.ndarray]) -> pa.Table:
+    return pa.table({k: _arrow_column(v) for k, v in columns.items()})
 
 
 def _arrow_column(values: np.ndarray) -> pa.Array:
