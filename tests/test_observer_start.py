@@ -62,3 +62,33 @@ def test_observer_impulse_lags_by_tau_times_the_traction_force_only():
     estimated = np.sum(problem.force_sum_n[k0:k1]) * dt
     assert np.all(np.abs(gt_v[int(2.5 / dt) : k1]) > 0.05)
     assert 0.0 <= true_impulse - estimated <= tau * fdr * 1.1
+
+
+def _cruise_errors_mps(cols, problem) -> np.ndarray:
+    """V_hat - V 1.5 s after each start of the simulated body that is still moving then."""
+    out = integrate_fast(problem)
+    t = cols["t"]
+    moving = np.abs(cols["gt_v"]) > 1e-3
+    starts = np.flatnonzero(moving[1:] & ~moving[:-1]) + 1
+    later = starts + int(1.5 / (t[1] - t[0]))
+    ok = [k for k, j in zip(starts, later, strict=True) if j < t.size and moving[k:j].all()]
+    j = np.array(ok) + int(1.5 / (t[1] - t[0]))
+    return out.v_mps[j] - cols["gt_v"][j]
+
+
+def test_resistance_in_the_observers_phase_keeps_v_hat_at_cruise():
+    """Five stop_and_go ramps from rest on alumina, constant 14 N, A at the true F_dr (bound
+    off): with the resistance through the observer's low-pass (MotionProblem.lag_s, sre.py)
+    V_hat is within 0.75 mm/s of V 1.5 s into each drive (measured 0.23-0.64); with s F_dr_hat
+    unfiltered (lag_s = 0) it is 0.82-1.01 mm/s off on every one."""
+    cols = simulated(scenario="stop_and_go", seed=3, fdr_n=14.0, fdr_amplitude_n=0.0)
+    robot = with_overrides(Robot(), driving_resistance_n=14.0)
+    problem = dataclasses.replace(
+        build_problem(aligned_from(cols), robot, Method.A), traction_bound=False
+    )
+    assert problem.lag_s == pytest.approx(0.01)
+    phased = _cruise_errors_mps(cols, problem)
+    unfiltered = _cruise_errors_mps(cols, dataclasses.replace(problem, lag_s=0.0))
+    assert phased.size == unfiltered.size == 5
+    assert np.max(np.abs(phased)) < 0.75e-3
+    assert np.min(np.abs(unfiltered)) > 0.8e-3
