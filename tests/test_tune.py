@@ -450,6 +450,24 @@ def test_block_contributions_add_up_to_the_residual():
     assert np.all(u[2, 200:] == u[2, 200]) and u[2, 199] != u[2, 180]
 
 
+def test_score_spread_takes_the_lag_one_terms_within_each_run():
+    """Adjacent blocks' scores: a velocity error left by one block is taken back by the next
+    (negative lag-1 correlation), so the spread of their sum is less than the independent
+    sum of squares; Newey-West with one lag (weight 1/2) counts that, within a run only."""
+    from slipcli.evaluation.tune_interval import score_spread
+
+    alternating = np.array([[1.0], [-1.0], [1.0], [-1.0]])
+    assert score_spread([alternating])[0, 0] == pytest.approx(4.0 - 0.5 * 2 * 3)
+    # two runs: no cross term between the last block of one and the first of the next
+    assert score_spread([alternating[:2], alternating[2:]])[0, 0] == pytest.approx(2 * 1.0)
+    rng = np.random.default_rng(3)
+    psi = rng.normal(size=(50, 2))
+    spread = score_spread([psi])
+    assert np.all(np.linalg.eigvalsh(spread) > 0)  # Bartlett's weights: positive definite
+    cross = psi[1:].T @ psi[:-1]
+    np.testing.assert_allclose(spread, psi.T @ psi + 0.5 * (cross + cross.T))
+
+
 @pytest.mark.parametrize("scale0", [0.25, 4.0])
 def test_joint_fit_finds_the_same_optimum_from_far_starts(tmp_path, scale0):
     """The outer scan's grid moves with the start (start / 10 .. start * 10, 1.78x steps);

@@ -18,10 +18,11 @@ The sandwich measures the fit itself: theta_hat - theta = H^-1 J^T r with H = J^
 the Jacobian of the residual r at the fit). r is split exactly into the contributions u_k
 of consecutive blocks k (each drive from rest to rest, longer drives cut every BLOCK_S):
 a block's position change, and after it the velocity error it left behind, carried as a
-ramp until the robot next stops (telescoping: sum_k u_k = r). Blocks are taken as
-independent; the score contributions psi_k = J^T u_k give
-Cov = H^-1 (K / (K - p)) (sum psi_k psi_k^T) H^-1, with Student-t quantiles on K - p
-degrees of freedom (K blocks, p parameters). A VO-fused method (B) is judged by its drift
+ramp until the robot next stops (telescoping: sum_k u_k = r). The score contributions
+psi_k = J^T u_k give Cov = H^-1 (K / (K - p)) S H^-1, S the spread of their sum with
+adjacent blocks' lag-1 terms (`score_spread`: a block's velocity error is the next one's
+to take back, so they are not independent), with Student-t quantiles on K - p degrees of
+freedom (K blocks, p parameters). A VO-fused method (B) is judged by its drift
 over each VO interval, which is local already: there u_k is the drifts inside block k.
 
 Joint fits take J in the valley's profile coordinates (`profile_jacobians`: F_dr =
@@ -276,6 +277,29 @@ def covariance(runs: list[RunProblem], names, p: np.ndarray):
     return cov, dof, corr, jacs
 
 
+def score_spread(scores: list[np.ndarray]) -> np.ndarray:
+    """The covariance of the score sum, sum over blocks of psi_k psi_k^T plus the
+    lag-1 cross terms of adjacent blocks of the same run with Bartlett's weight 1/2
+    (Newey-West with one lag: positive semi-definite); `scores` holds each run's psi_k
+    (blocks x parameters).
+
+    Adjacent blocks are not independent: the velocity error that block k leaves (its ramp
+    to the next stop) is the one block k+1 inherits and removes, so with a drifting F_dr
+    their scores are negatively correlated (lag-1 correlation -0.53 median over 40 runs of
+    `bench_tune.py --coverage`, -0.10 with F_dr constant) and the independent-block sum
+    overstated the spread: median |error| / se 0.44 where 0.67 is right (40 of 40 covered,
+    intervals ~1.5x too wide). With the lag-1 terms 0.70 (39 of 40); longer lags (2, 3)
+    went to 0.85-0.91 and 36-37 of 40, narrower than the errors.
+    """
+    out = 0.0
+    for psi in scores:
+        out = out + psi.T @ psi
+        if psi.shape[0] > 1:
+            cross = psi[1:].T @ psi[:-1]
+            out = out + 0.5 * (cross + cross.T)
+    return np.asarray(out)
+
+
 def _sandwich(runs: list[RunProblem], names, p: np.ndarray, jacs: list[np.ndarray]):
     """(covariance, degrees of freedom, correlation) from each run's Jacobian `jacs`."""
     q = dict(zip(names, p, strict=True))
@@ -288,9 +312,9 @@ def _sandwich(runs: list[RunProblem], names, p: np.ndarray, jacs: list[np.ndarra
         w = 1.0 / r.size  # the objective: each run's mean squared error, runs alike
         h += w * jac.T @ jac
         scores.append(w * _scores(run, r, jac, moving))
-    psi = np.concatenate(scores)
     m = p.size
-    dof = psi.shape[0] - m
+    blocks_in_all = sum(len(sc) for sc in scores)
+    dof = blocks_in_all - m
     nan = np.full((m, m), np.nan)
     try:
         h_inv = np.linalg.inv(h)
@@ -298,7 +322,7 @@ def _sandwich(runs: list[RunProblem], names, p: np.ndarray, jacs: list[np.ndarra
         return np.full((m, m), np.inf), max(dof, 0), np.ones((m, m))
     if dof < 1:
         return nan, 0, nan
-    cov = h_inv @ (psi.T @ psi * (psi.shape[0] / dof)) @ h_inv
+    cov = h_inv @ (score_spread(scores) * (blocks_in_all / dof)) @ h_inv
     sd = np.sqrt(np.abs(np.diag(cov)))
     with np.errstate(invalid="ignore", divide="ignore"):
         corr = cov / np.outer(sd, sd)
