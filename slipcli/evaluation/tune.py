@@ -45,6 +45,7 @@ from slipcli.evaluation.tune_search import (  # noqa: F401 (re-exported)
     FDR,
     MAX_CORRELATION,
     SCALE,
+    SEARCH_XATOL,
     SPEED,
     TURN,
     UNITS,
@@ -301,6 +302,11 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
     if apart is not None:
         _check_separable(runs, names, apart)
     half = stdtrit(dof, 0.975) * sd if dof >= 1 else np.full(best.size, np.nan)
+    # plus where the search stops: Brent locates the optimum to SEARCH_XATOL (relative; F_dr
+    # at least 1e-4 N). With F_dr constant a fit of F_dr alone is that exact (median error
+    # 0.009 %, intervals from 0.005 %), and intervals without it missed by less than that
+    # (13.99969 N the top for a true 14, the fit 0.002 % low: 4 of 40 coverage runs)
+    half = half + SEARCH_XATOL * np.maximum(np.abs(best), np.eye(1, best.size)[0])
     notes += _bound_notes(search, best)
     notes += _flat_notes(search, best)
     notes += _valley_notes(search, best)

@@ -25,6 +25,7 @@ FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surfa
 WEAK_RISE = 10.0
 GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
 SEED_SPAN = 0.1  # the affine seed's bracket: log gain +- 0.1 (about +- 10 %)
+SEARCH_XATOL = 1e-4  # Brent's final tolerance, relative: F_dr to 1e-4 max(1, F_dr) N
 COARSE_XATOL = 0.02  # each basin first to 2 % of a grid step (~1 % in gain), the best then finer
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
 TURN = "turning_resistance_ns_per_rad"  # c in F_dr + c |yaw rate| (tune_turning.py)
@@ -72,7 +73,7 @@ class _Search:
             lambda f: self.objective(full(f)),
             bounds=(lo, hi),
             method="bounded",
-            options={"xatol": 1e-4 * max(1.0, grid[i])},
+            options={"xatol": SEARCH_XATOL * max(1.0, grid[i])},
         )
         best = full(float(res.x)) if res.fun < values[i] else full(float(grid[i]))
         return self.objective(best), best
