@@ -88,15 +88,11 @@ def test_no_phantom_force_where_the_simulated_robot_rests(stop_and_go):
     f_paper = paper[0].force_n + paper[1].force_n
     assert np.max(np.abs(f_paper[rest])) > 20.0  # the phantom force is there without the band
     assert np.max(np.abs(f_band[rest])) < np.min(cols["gt_fdr"])
-    # where the wheels have turned faster than the band for 10 tau, eq. (1) is unchanged:
-    # the friction term is low-passed like T (dfo), so the band's friction is remembered
-    # for a few tau after the wheel leaves it (up to 0.01 N here), e^-10 of it after 10 tau
+    # where the wheels turn faster than the band, eq. (1) is unchanged, to the bit
     for b, p in zip(banded, paper, strict=True):
         turning = np.abs(b.wheel_speed_mps) > b.creep_mps
-        settled = np.convolve(turning, np.ones(100), mode="full")[: turning.size] == 100
-        assert settled.mean() > 0.5
-        np.testing.assert_allclose(b.force_n[settled], p.force_n[settled], rtol=0, atol=1e-5)
-        assert np.max(np.abs(b.force_n[turning & ~settled] - p.force_n[turning & ~settled])) < 0.02
+        assert turning.mean() > 0.5
+        np.testing.assert_array_equal(b.force_n[turning], p.force_n[turning])
 
 
 def test_compiled_observer_matches_literal_loop_in_the_creep_band(stop_and_go):

@@ -2,29 +2,16 @@
 
 Symbols: T motor torque, omega motor speed, J, B, T_fr of Table I (motor side), r/G.
 
-    F_x_hat = (G/r) * (LPF[T] - J d/dt LPF[omega] - B LPF[omega] - LPF[T_f])
+    F_x_hat = (G/r) * (LPF[T] - J d/dt LPF[omega] - B LPF[omega] - T_fr sgn(LPF[omega]))
 
-One first-order low-pass of time constant tau on every term, so all terms share a phase
-and F_x_hat = LPF[F_x] when the model holds; LPF[omega] is the pseudo-derivative
-s/(tau s + 1) of the encoder angle, and by the Tustin identity (filters.py)
-d/dt LPF[omega] = (omega_raw - LPF[omega]) / tau, with omega_raw the backward difference of
-the angle (the first sample repeating the second). T_f is the friction torque at each
-sample: T_fr sgn(LPF[omega]) while the wheel turns, static or creep friction (below) while
-it is still or creeps, from the torque T of that sample.
-
-The friction term goes through the same low-pass (Fig. 4 draws T_fr sgn(omega) unfiltered).
-Unfiltered, it did not share LPF[T]'s phase: at a torque step from rest the full T_fr
-appeared at once (static friction clamped the *filtered* residual, which passes T_fr within
-a millisecond) while LPF[T] took tau to rise, so the integral of sum F_x_hat lagged the
-true impulse by tau (sum T G/r - the friction's share), not by tau sum F_x: measured on a
-simulated start (F_dr 8.2 N, torque step at 1 s), 0.30 N s, Estimation A at the true F_dr
-9.7 mm/s low for the whole drive and leaving rest 7 ms after the body (at 5.9 mm/s). With
-T_f low-passed: 0.036 N s (1.2 mm/s), leaving rest with the body (tests/test_observer_start.py).
+One first-order low-pass of time constant tau on every input, so all terms share a phase;
+LPF[omega] is the pseudo-derivative s/(tau s + 1) of the encoder angle, and by the Tustin
+identity (filters.py) d/dt LPF[omega] = (omega_raw - LPF[omega]) / tau, with omega_raw the
+backward difference of the angle (the first sample repeating the second).
 
 At standstill sgn(omega) is undefined: the Coulomb term is then static friction of unknown
 size up to T_fr. While the wheel is still (|V_w| <= still_mps) the observer takes the
-smallest force consistent with the data: static friction holds up to T_fr of the torque
-(T_f = T clipped to +-T_fr, so LPF[T] - LPF[T_f] = 0 at rest below T_fr).
+smallest force consistent with the data: static friction absorbs up to T_fr of the torque.
 
 Real friction is not T_fr sgn(omega) at creep speeds either: below a transition speed
 (Stribeck; the simulator's T_fr tanh(omega / 0.5 rad/s)) it is partial, of a size the
@@ -34,16 +21,11 @@ cause 5). So in the creep band still_mps < |V_w| <= creep_mps (creep_mps = (r/G)
 plant.coulomb_creep_rad_s, 2.4 mm/s for the paper's robot, where the simulator's friction
 has reached 99.5 % of T_fr) the observer takes the smallest friction consistent with the
 data again, now knowing its sign: friction opposes the turning, so it is the value in
-[0, T_fr] sgn(omega) nearest the torque T (a wheel starting from rest), or, once the wheel
-has turned beyond the band since it was last still (a stop), LPF[T_f] is at once the value
-nearest the filtered residual (F_x_hat = 0 for a creeping wheel whose residual lies in
-that range). The braking force's filtered tail after a stop (-5.8 N over 30 ms on
-concrete) has no body motion left to act on; fed to kalman it moved the noise levels that
-kalman fits per log to another optimum (bench_accuracy sg-con-1Hz-20mm 1.5 -> 4.1 mm).
-Above the band, and whenever the torque exceeds T_fr in the direction of turning, this is
-the paper's eq. (1). `still_mps` alone is what the rest rules of the integrators use ("the
-wheels turn"); plant.coulomb_creep_rad_s = 0 gives the paper's full T_fr sgn(omega) down
-to the still threshold.
+[0, T_fr] sgn(omega) nearest the residual torque (F_x_hat = 0 for a creeping wheel whose
+residual lies in that range). Above the band, and whenever the residual exceeds T_fr in
+the direction of turning, this is the paper's eq. (1). `still_mps` alone is what the rest
+rules of the integrators use ("the wheels turn"); plant.coulomb_creep_rad_s = 0 gives the
+paper's full T_fr sgn(omega) down to the still threshold.
 
 The still threshold `still_speed_mps` is the speed resolution of LPF[omega]: one encoder
 quantum q per filter time constant, (r/G) q / tau. A single count in one sample raises
@@ -181,8 +163,6 @@ def _observe(torque, angle, p, speed_out, force_out):
     n, dt, rate, coulomb = angle.size, p.dt_s, 1.0 / p.tau_s, p.coulomb_nm
     raw_prev = (angle[1] - angle[0]) / dt if n > 1 else 0.0  # omega_raw[0] repeats [1]
     omega, torque_f, torque_prev = raw_prev, torque[0], torque[0]
-    friction, kick_prev = 0.0, 0.0  # LPF[T_f] and its last input
-    turned = False  # the wheel turned beyond the creep band since it was last still
     for k in range(n):
         raw = (angle[k] - angle[k - 1]) / dt if k else raw_prev  # omega_raw, backward difference
         omega = p.alpha * omega + p.beta * (raw + raw_prev)  # LPF[omega_raw]
@@ -190,24 +170,16 @@ def _observe(torque, angle, p, speed_out, force_out):
         omega_dot = (raw - omega) * rate  # d/dt LPF[omega] = (omega_raw - LPF[omega]) / tau
         # eq. (1): LPF[T] - J d/dt LPF[omega] - B LPF[omega], before the Coulomb term
         residual = torque_f - p.inertia_kgm2 * omega_dot - p.viscous_nms_per_rad * omega
-        # the friction torque T_f (dfo docstring), low-passed like T except in the creep band
-        # after turning, where it is the filtered residual's nearest value at once
-        if abs(omega) <= p.still_rad_s:  # still: static friction up to T_fr holds T
-            kick = min(max(torque[k], -coulomb), coulomb)
-            turned = False
+        if abs(omega) <= p.still_rad_s:  # still: static friction up to T_fr absorbs torque
+            friction = min(max(residual, -coulomb), coulomb)
         elif abs(omega) <= p.creep_rad_s:  # creep band: partial friction, against the turning
-            low, high = (0.0, coulomb) if omega > 0 else (-coulomb, 0.0)
-            kick = min(max(residual if turned else torque[k], low), high)
+            friction = (
+                min(max(residual, 0.0), coulomb) if omega > 0 else max(min(residual, 0.0), -coulomb)
+            )
         else:
-            kick = coulomb if omega > 0 else -coulomb  # T_fr sgn(LPF[omega])
-            turned = True
-        if k == 0 or (turned and abs(omega) <= p.creep_rad_s):
-            friction = kick  # (kick_prev = kick: the filter restarts from it, in steady state)
-        else:
-            friction = p.alpha * friction + p.beta * (kick + kick_prev)  # LPF[T_f]
-        kick_prev = kick
+            friction = coulomb if omega > 0 else -coulomb  # T_fr sgn(LPF[omega])
         speed_out[k] = p.r_over_g_m * omega  # V_w, eq. (3)
-        force_out[k] = (residual - friction) / p.r_over_g_m  # F_x_hat = (G/r)(... - LPF[T_f])
+        force_out[k] = (residual - friction) / p.r_over_g_m  # F_x_hat = (G/r)(... - T_fr sgn)
         raw_prev, torque_prev = raw, torque[k]
 
 
@@ -231,32 +203,20 @@ def driving_force_reference(
     omega, omega_dot, force = np.zeros(n), np.zeros(n), np.zeros(n)
     raw_prev = (angle_rad[1] - angle_rad[0]) / dt_s if n > 1 else 0.0
     w, lt, torque_prev = raw_prev, float(torque_nm[0]), float(torque_nm[0])
-    friction, kick_prev, turned = 0.0, 0.0, False
     for k in range(n):
         raw = (angle_rad[k] - angle_rad[k - 1]) / dt_s if k else raw_prev
         w = alpha * w + beta * (raw + raw_prev)  # LPF[omega_raw]
         lt = alpha * lt + beta * (torque_nm[k] + torque_prev)  # LPF[T]
         w_dot = (raw - w) / tau_s
         residual = lt - plant.inertia_kgm2 * w_dot - plant.viscous_nms_per_rad * w
-        tq, t_fr = float(torque_nm[k]), plant.coulomb_nm
-        creeping = abs(w) <= max(still_mps, creep_mps) / plant.r_over_g_m
-        if abs(w) <= still_mps / plant.r_over_g_m:  # static: the torque it holds, <= T_fr
-            kick = min(max(tq, -t_fr), t_fr)
-            turned = False
-        elif creeping:
-            # the friction of a turning wheel opposes the turning, of unknown size <= T_fr:
-            # after turning, nearest the filtered residual (at once); else nearest T
-            low, high = (0.0, t_fr) if w > 0 else (-t_fr, 0.0)
-            kick = min(max(residual if turned else tq, low), high)
+        if abs(w) <= still_mps / plant.r_over_g_m:
+            friction = min(max(residual, -plant.coulomb_nm), plant.coulomb_nm)
+        elif abs(w) <= max(still_mps, creep_mps) / plant.r_over_g_m:
+            # the friction of a turning wheel opposes the turning, of unknown size <= T_fr
+            low, high = (0.0, plant.coulomb_nm) if w > 0 else (-plant.coulomb_nm, 0.0)
+            friction = min(max(residual, low), high)
         else:
-            kick = t_fr * (1.0 if w > 0 else -1.0)
-            turned = True
-        # the friction torque through the same low-pass as T and omega (eq. (1) in one phase)
-        if k == 0 or (turned and creeping):
-            friction = kick
-        else:
-            friction = alpha * friction + beta * (kick + kick_prev)
-        kick_prev = kick
+            friction = plant.coulomb_nm * (1.0 if w > 0 else -1.0)
         omega[k], omega_dot[k] = w, w_dot
         force[k] = (residual - friction) / plant.r_over_g_m
         raw_prev, torque_prev = raw, float(torque_nm[k])

@@ -19,9 +19,6 @@ Per wheel i it carries lambda_hat^i and its mode, as eq. (16) does:
   turns against the motion, or F_dr depends on speed (b != 0, not in the paper), lambda
   is singular or undefined: that wheel steps M dV/dt = sum F_x_hat - s F_dr by (16).
 
-With `lag_s` > 0 the resistance s F_dr_hat in (7), (12) and the velocity form is
-LPF[static part] + F_dr_hat LPF[s] (sre.py: the resistance in the observer's phase).
-
 V_hat is the mean over the wheels, bounded by the traction sign (eq. (5)) unless the
 problem's `traction_bound` is off, x_hat follows eq. (17). The rest rules and the VO
 updates (eqs. 20-24, with the bounded F_dr gain, the update after rest, the bound of
@@ -68,11 +65,10 @@ def _lambda_from_v(mode: int, v_w: float, v: float) -> float:
 
 
 def _wheel_step(
-    lam: float, mode: int, k: int, v_i: float, p: MotionProblem, omega, omega_dot, s: int, res
+    lam: float, mode: int, k: int, v_i: float, p: MotionProblem, omega, omega_dot, s: int, fdr
 ) -> tuple[float, float, int] | None:
     """One wheel's (lambda_hat[k], V_hat^i[k], mode) by (16) of (7) or (12); None where
-    the lambda form cannot be used this step (eq. (4) at epsilon, or a negative root).
-    res: the resistance s F_dr_hat at samples k - 1 and k (low-passed when p.lag_s > 0)."""
+    the lambda form cannot be used this step (eq. (4) at epsilon, or a negative root)."""
     c, m, h, eps = p.r_over_g_m, p.mass_kg, p.dt_s / 2, p.epsilon_mps
     v_w_prev, v_w = c * omega[k - 1], c * omega[k]
     if not (s * v_w_prev > eps and s * v_w > eps and s * v_i > eps):
@@ -82,8 +78,8 @@ def _wheel_step(
         lam = _lambda_from_v(new_mode, v_w_prev, v_i)
     a_prev = omega_dot[k - 1] / omega[k - 1]
     a = omega_dot[k] / omega[k]
-    b_prev = (p.force_sum_n[k - 1] - res[0]) / (m * c * omega[k - 1])
-    b = (p.force_sum_n[k] - res[1]) / (m * c * omega[k])
+    b_prev = (p.force_sum_n[k - 1] - s * fdr) / (m * c * omega[k - 1])
+    b = (p.force_sum_n[k] - s * fdr) / (m * c * omega[k])
     if new_mode == ACCELERATION:
         # lam[k] = lam[k-1] + h ((1 - lam[k]) a[k] - b[k] + (1 - lam[k-1]) a[k-1] - b[k-1])
         lam_new = (lam + h * (a - b + (1 - lam) * a_prev - b_prev)) / (1 + h * a)
@@ -128,12 +124,6 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
     k0 = p.start_index
     v, x, fdr = float(p.v0_mps), float(p.x0_m), float(p.fdr0_n)
     s = 1 if v > 0 else (-1 if v < 0 else 0)
-    # the resistance through the observer's low-pass (sre.py), y[k] = a y[k-1] + c (u[k] +
-    # u[k-1]): LPF[static part] + F_dr_hat LPF[s], the static part the force while at rest
-    tau = float(p.lag_s)
-    lag_a, lag_c = (2 * tau - dt) / (2 * tau + dt), dt / (2 * tau + dt)
-    static_y, static_u = (0.0, 0.0) if s != 0 else (float(force[k0]), float(force[k0]))
-    dir_y, dir_u = float(s), float(s)
     v_i, lam, mode = [v, v], [0.0, 0.0], [UNSET, UNSET]
     anchored, offset, last_time = False, 0.0, 0.0
     rest_at_pose, stopped, k_zero = s == 0, False, k0
@@ -160,34 +150,25 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
             else:
                 d = 0
             pushes = d != 0 and d * drive >= START_FORCE_SHARE * fdr * dt
-            direction = s if s != 0 else d
-            if s == 0:
-                static_y = static_u = float(force[k - 1])
-                dir_y = dir_u = 0.0
-            static_new = lag_a * static_y + lag_c * (0.0 + static_u)
-            dir_new = lag_a * dir_y + lag_c * (direction + dir_u)
-            if tau > 0:  # the resistance at k - 1 and k
-                pair = (static_y + fdr * dir_y, static_new + fdr * dir_new)
-            else:
-                pair = (direction * fdr, direction * fdr)
-            resist = h * (pair[0] + pair[1])  # the step's integral of s F_dr_hat
             if s == 0:
                 v = 0.0
                 if pushes:
                     s = d
                     # M (V[k] - 0) = drive - s F_dr dt - h b V[k], not below 0
-                    v = d * max(d * (drive - resist), 0.0) / (m + h * b_v)
+                    v = d * max(d * drive - fdr * dt, 0.0) / (m + h * b_v)
                 v_i, mode = [v, v], [UNSET, UNSET]
             else:
                 for i in (0, 1):
                     step = None
                     if b_v == 0.0:
                         step = _wheel_step(
-                            lam[i], mode[i], k, v_i[i], p, omegas[i], omega_dots[i], s, pair
+                            lam[i], mode[i], k, v_i[i], p, omegas[i], omega_dots[i], s, fdr
                         )
                     if step is None:
                         # M (V[k] - V[k-1]) = drive - s dt F_dr - h b (V[k] + V[k-1])
-                        v_i[i] = (m * v_i[i] - h * b_v * v_i[i] + drive - resist) / (m + h * b_v)
+                        v_i[i] = (m * v_i[i] - h * b_v * v_i[i] + drive - s * dt * fdr) / (
+                            m + h * b_v
+                        )
                         mode[i] = UNSET
                     else:
                         lam[i], v_i[i], mode[i] = step
@@ -214,11 +195,6 @@ def integrate_reference(p: MotionProblem) -> MotionResult:
                     v_i, mode = [0.0, 0.0], [UNSET, UNSET]
                 else:
                     was_free = True
-            if s != 0 and (v != 0.0 or held_now):  # moving, or held while the wheels drive
-                static_y, static_u, dir_y, dir_u = static_new, 0.0, dir_new, float(s)
-            else:  # at rest, or held at 0 with the wheels slow: the body rests, R is static
-                static_y = static_u = float(force[k])
-                dir_y = dir_u = 0.0
             x = x_prev + h * (v + v_prev)  # eq. (17)
             moved_in = moved_in or s != 0
             if v == 0.0:

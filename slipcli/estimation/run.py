@@ -304,7 +304,6 @@ def build_problem(
         wheel_speed_mps=v_wo,  # 0.5 (V_w,l + V_w,r)
         still_mps=left.still_mps,
         vo_std_m=vo_std,
-        lag_s=aligned.filter_tau_s,  # F_dr_hat through the observer's low-pass (sre.py)
     )
 
 

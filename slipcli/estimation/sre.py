@@ -41,27 +41,6 @@ updates, while the position is closer to the truth; see the README).
 `MotionProblem.traction_bound = False` drops the bound (the paper's unconstrained model):
 tune-fdr fits F_dr on that physical model, the estimate the user runs keeps the bound.
 
-The resistance in the observer's phase (not in the paper): sum F_x_hat is LPF[sum F_x]
-(dfo.py), so eq. (2) is integrated for LPF[V]: M d/dt LPF[V] = LPF[sum F_x] - LPF[R], R the
-resistance, which is the static friction holding the body at rest (R = sum F_x there) and
-s F_dr while it moves. The kernel takes LPF[R] = LPF[static part] + F_dr_hat LPF[s]
-(`MotionProblem.lag_s` = tau; F_dr_hat outside the filter, so an update of it acts at once,
-as eqs. (20)-(23) assume). Subtracted unfiltered (the paper's s F_dr_hat), the resistance
-switched on a tau before the filtered force that overcomes it, and V_hat kept that deficit
-to the next stop: after the observer's friction fix, torque steps from rest at the true
-F_dr left V_hat 1.9-3.6 mm/s low 1.5 s into the drive (seeds 870-875), with LPF[R]
-1.0-2.2 mm/s; on stop_and_go ramps 0.8-1.0 -> 0.15-0.45 mm/s (alumina), 1.8-2.0 ->
-1.2-1.5 (concrete). Held at V = 0 with the wheels slow (a start, the end of a drive) the
-body rests and R is static; held while the wheels drive on faster than epsilon (the held
-steps above: F_dr_hat above the truth, the body moving with the wheels) F_dr_hat acts on
-(static there too, the held-step bound lost its evidence: 16.66 N for a true 16 after two
-updates). Static at every held step but those, the position error of A at the true
-values on 40 s runs was 2-5 mm rms, with R filtered through them 10 mm. x_hat is LPF[x],
-behind x by tau V (1-3 mm at 0.1-0.3 m/s); reporting x_hat + tau V_hat broke the
-observer's dead-beat pair of updates (eqs. (18)-(19) have no such term: 16.03 N after two
-updates for a true 16), so it is not added (tune-fdr's residual adds it). `lag_s` = 0 is
-the paper's unfiltered eq. (2).
-
 VO updates (Sec. IV): the first pose anchors VO's frame to x_hat; each later pose resets
 x_hat (eq. 24) by the share K_x of dx that VO's noise allows, and the observer takes the
 share K_d of the interval's own mismatch (`iso.vo_shares`; both 1 with exact VO); V_hat
@@ -84,7 +63,6 @@ from typing import NamedTuple
 import numpy as np
 
 from slipcli.estimation.compiled import compiled
-from slipcli.estimation.filters import tustin_lowpass
 from slipcli.estimation.iso import (
     FDR_GAIN_INTERVAL_S,
     NOISE_WINDOW,
@@ -133,9 +111,6 @@ class MotionProblem:
     # VO position noise per pose, 1-sigma [m] (iso.vo_shares); None: exact poses, the paper's
     # hard reset (24) and full corrections (20)-(23)
     vo_std_m: np.ndarray | None = None
-    # the observer's low-pass time constant [s]: F_dr_hat enters eq. (2) through the same
-    # LPF as sum F_x_hat (module docstring); 0: unfiltered, the paper's eq. (2)
-    lag_s: float = 0.0
 
     @property
     def n(self) -> int:
@@ -204,9 +179,6 @@ class KernelParams(NamedTuple):
     fdr_gain_interval_s: float  # iso.FDR_GAIN_INTERVAL_S
     traction_bound: bool  # MotionProblem.traction_bound
     noise_window: int  # iso.NOISE_WINDOW
-    lag_s: float  # MotionProblem.lag_s: tau of LPF[s F_dr_hat] (0: unfiltered)
-    lag_alpha: float  # its Tustin coefficients (filters.tustin_lowpass)
-    lag_beta: float
 
 
 class KernelVo(NamedTuple):
@@ -240,7 +212,6 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
     the rest rules and VO updates of the module docstring; `p` holds the problem.
     """
     n, n_vo = p.n, p.vo_index.size
-    alpha, beta = tustin_lowpass(p.dt_s, p.lag_s) if p.lag_s > 0 else (0.0, 0.0)
     per_sample, per_update = (np.empty(n) for _ in range(3)), (np.empty(n_vo) for _ in range(3))
     out = KernelOut(*per_sample, np.empty(n, dtype=bool), *per_update, np.empty(n_vo, dtype=bool))
     params = KernelParams(
@@ -260,9 +231,6 @@ def integrate_fast(p: MotionProblem) -> MotionResult:
         fdr_gain_interval_s=float(FDR_GAIN_INTERVAL_S),
         traction_bound=bool(p.traction_bound),
         noise_window=NOISE_WINDOW,
-        lag_s=float(p.lag_s),
-        lag_alpha=float(alpha),
-        lag_beta=float(beta),
     )
     vo_var = np.zeros(n_vo) if p.vo_std_m is None else np.square(p.vo_std_m, dtype=float)
     vo = KernelVo(
@@ -291,14 +259,9 @@ def _integrate(force, wheel, p, vo, out):
     hb_m = h * b_v / mass
     keep, gain = 1.0 - hb_m, 1.0 / (1.0 + hb_m)  # (16) with b |V| taken implicitly
     k0, v, x, fdr = p.start_index, p.v0_mps, p.x0_m, p.fdr0_n
-    filtered = p.lag_s > 0
     for k in range(k0):
         out.v_mps[k], out.x_m[k], out.fdr_n[k], out.moving[k] = 0.0, 0.0, 0.0, False
     s = 1 if v > 0 else (-1 if v < 0 else 0)  # direction of motion, 0 at rest
-    # LPF[resistance] = LPF[static part] + F_dr_hat LPF[s] (module docstring): each filter's
-    # value at the last sample and its input then
-    stat_f, stat_in, dir_f, dir_in = (0.0, 0.0, float(s), float(s)) if s != 0 else (
-        force[k0], force[k0], 0.0, 0.0)  # fmt: skip
     j = 0
     while j < n_vo and vo.index[j] < k0:
         j += 1
@@ -321,23 +284,16 @@ def _integrate(force, wheel, p, vo, out):
             drive = h * (force[k] + force[k - 1])  # integral of sum F_x_hat over the step
             d = 1 if wheel[k] > still else (-1 if wheel[k] < -still else 0)  # wheels drive in d
             pushes = d != 0 and d * drive >= p.start_force_share * fdr * dt
-            e = s if s != 0 else d  # the direction of motion over this step
-            if s == 0:  # at rest (also after an update that stopped it): static resistance
-                stat_f, stat_in, dir_f, dir_in = force[k - 1], force[k - 1], 0.0, 0.0
-            stat_new = p.lag_alpha * stat_f + p.lag_beta * stat_in  # its input is 0 now
-            dir_new = p.lag_alpha * dir_f + p.lag_beta * (e + dir_in)
-            # T_2 times the step's mean of LPF[resistance] (unfiltered: T_2 s F_dr_hat)
-            resist = h * (stat_new + stat_f + fdr * (dir_new + dir_f)) if filtered else dt * e * fdr
             if s == 0:  # at rest: leave only in the direction the wheels drive
                 if pushes:
                     s = d
-                    # (16) from V = 0: M V+ = d max(d (drive - resist), 0)
-                    v = d * max(d * (drive - resist), 0.0) / mass * gain
+                    # (16) from V = 0: M V+ = d max(d drive - F_dr_hat T_2, 0)
+                    v = d * max(d * drive - fdr * dt, 0.0) / mass * gain
                 else:
                     v = 0.0
             else:
                 # (16): M (V+ - V) = drive - s T_2 (F_dr_hat + b (|V+| + |V|) / 2)
-                v = (v_prev * keep + (drive - resist) / mass) * gain
+                v = (v_prev * keep + (drive - dt * s * fdr) / mass) * gain
                 # the force drives in s while the wheels turn (either way): V may not outrun V_w
                 drives = p.traction_bound and d != 0 and s * drive >= p.start_force_share * fdr * dt
                 if drives and s * (v - wheel[k]) > still:
@@ -353,10 +309,6 @@ def _integrate(force, wheel, p, vo, out):
                         run_steps, held = run_steps + 1, True
                 elif not free:
                     free = True
-            if s != 0 and (v != 0.0 or held):  # moving, or held while the wheels drive on
-                stat_f, stat_in, dir_f, dir_in = stat_new, 0.0, dir_new, float(s)
-            else:  # at rest, or held at 0 with the wheels slow: the body rests, R is static
-                stat_f, stat_in, dir_f, dir_in = force[k], force[k], 0.0, 0.0
             x = x_prev + h * (v + v_prev)  # eq. (17): x+ = x + T_2 (V+ + V) / 2
             went = went or s != 0
             if v == 0.0:
@@ -367,7 +319,7 @@ def _integrate(force, wheel, p, vo, out):
             run_drive, run_steps = 0.0, 0
         while j < n_vo and vo.index[j] == k:  # VO poses (Sec. IV)
             w = vo.weight[j]
-            x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)  # x_f at t_vo
+            x_at = x if w >= 1.0 else x_prev + w * (x - x_prev)  # x_hat at t_vo
             if not anchored:
                 offset, anchored = x_at - vo.x_m[j], True  # the first pose anchors VO's frame
                 var_last = vo.var_m2[j]

@@ -167,11 +167,7 @@ class RunProblem:
         out = self.run(params) if outcome is None else outcome
         if self.kind == "drift":
             return np.asarray(out.update_dx_m, dtype=float)
-        # the estimator's x_hat is LPF[x] (sre.py), x = LPF[x] + tau LPF[V]: compared with
-        # the reference as x (at the true values on 40 s runs, seeds 804/811/830: 3.7, 2.1,
-        # 5.0 mm rms against 4.3, 3.4, 6.2 mm for x_hat itself)
-        lag = self.run.aligned.filter_tau_s
-        x = out.x_m[self.index] + lag * out.v_mps[self.index]
+        x = out.x_m[self.index]
         if self.kind == "relative":
             x = x - x[0]
         return x - self.ref_x_m
@@ -303,9 +299,9 @@ def fit(runs: list[RunProblem], names: tuple[str, ...], start: np.ndarray) -> Fi
         _check_separable(runs, names, apart)
     half = stdtrit(dof, 0.975) * sd if dof >= 1 else np.full(best.size, np.nan)
     # plus where the search stops: Brent locates the optimum to SEARCH_XATOL (relative; F_dr
-    # at least 1e-4 N). With F_dr constant a fit of F_dr alone is that exact (median error
-    # 0.009 %, intervals from 0.005 %), and intervals without it missed by less than that
-    # (13.99969 N the top for a true 14, the fit 0.002 % low: 4 of 40 coverage runs)
+    # at least 1e-4 N). With experiments/interval2-observer-phase.patch a constant-F_dr fit
+    # of F_dr alone was that exact (median error 0.009 %, intervals from 0.005 %), and the
+    # intervals missed by less than that (13.99969 N the top for a true 14: 4 of 40 runs)
     half = half + SEARCH_XATOL * np.maximum(np.abs(best), np.eye(1, best.size)[0])
     notes += _bound_notes(search, best)
     notes += _flat_notes(search, best)

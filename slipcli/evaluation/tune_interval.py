@@ -285,11 +285,12 @@ def score_spread(scores: list[np.ndarray]) -> np.ndarray:
 
     Adjacent blocks are not independent: the velocity error that block k leaves (its ramp
     to the next stop) is the one block k+1 inherits and removes, so with a drifting F_dr
-    their scores are negatively correlated (lag-1 correlation -0.53 median over 40 runs of
-    `bench_tune.py --coverage`, -0.10 with F_dr constant) and the independent-block sum
-    overstated the spread: median |error| / se 0.44 where 0.67 is right (40 of 40 covered,
-    intervals ~1.5x too wide). With the lag-1 terms 0.70 (39 of 40); longer lags (2, 3)
-    went to 0.85-0.91 and 36-37 of 40, narrower than the errors.
+    their scores are negatively correlated (lag-1 correlation -0.53 median over the 40
+    drifting runs of `bench_tune.py --coverage`, -0.2 with F_dr constant) and the
+    independent-block sum overstated the spread (README "tune-fdr" for the figures). Measured
+    on the fits of experiments/interval2-observer-phase.patch: median |error| / se 0.44 where
+    0.67 is right, with the lag-1 terms 0.70; longer lags (2, 3) 0.85-0.91 and 36-37 of 40
+    covered, narrower than the errors.
     """
     out = 0.0
     for psi in scores:
