@@ -280,8 +280,8 @@ def covariance(runs: list[RunProblem], names, p: np.ndarray):
 def score_spread(scores: list[np.ndarray]) -> np.ndarray:
     """The covariance of the score sum, sum over blocks of psi_k psi_k^T plus the
     lag-1 cross terms of adjacent blocks of the same run with Bartlett's weight 1/2
-    (Newey-West with one lag: positive semi-definite); `scores` holds each run's psi_k
-    (blocks x parameters).
+    (Newey-West with one lag: positive semi-definite).
+    scores: each run's psi_k [m^2 / parameter unit] (blocks x parameters).
 
     Adjacent blocks are not independent: the velocity error that block k leaves (its ramp
     to the next stop) is the one block k+1 inherits and removes, so with a drifting F_dr
