@@ -100,15 +100,21 @@ def test_an_interrupt_while_trajectory_csv_is_written_leaves_no_output(tmp_path,
     part in hand, and only then is the unfinished folder removed."""
     made = []
     original = pipeline.trajectory_columns
+    plots_began = threading.Event()
 
     def slow_part(*args, **kwargs):
         made.append(1)
+        if len(made) == 3:
+            # Hold the writer mid-file until the plots run, however long the scoring before
+            # them takes on a loaded machine (unheld, 141 parts could finish first).
+            plots_began.wait(60)
         time.sleep(0.02)
         return original(*args, **kwargs)
 
     def interrupted_plots(*args):
         while len(made) < 3:  # the writer is under way
             time.sleep(0.01)
+        plots_began.set()
         raise KeyboardInterrupt
 
     monkeypatch.setattr(pipeline, "CSV_PART_ROWS", 100)  # 141 parts of paper.csv
