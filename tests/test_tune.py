@@ -547,21 +547,21 @@ def skid_tune(tmp_path_factory):
     return result, tmp
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="c's interval misses here: 7.25 [5.0, 9.5] for a true 10 (the block split that"
-    " ended each ramp at the end of the run gave [-1.6, 16.1]); on 10 single skid_turns runs"
-    " (seeds 852-861) c is covered on 7 of 10 before and after that change: not understood",
-)
 def test_turning_resistance_interval_covers_the_truth(skid_tune):
+    """c's interval covers the true 10 N s/rad. It missed while the turning term took the
+    wheels' yaw rate Omega_w at the one fitted chi: the body turns at 0.83-0.87 Omega_w on
+    arcs (where the resistance acts) and 1.25 Omega_w in place, so c came out 7.25
+    [5.1, 9.4]; on the gyro's rate (estimation.turning) 9.28 [7.56, 11.00]. On 10 single
+    skid_turns runs (seeds 852-861) c is covered 9/10 (before 6/10; the miss, seed 853,
+    11.02 [10.57, 11.47], also misses with the simulator's exact yaw rate)."""
     fit = skid_tune[0].report["fit"]["turning_resistance_ns_per_rad"]
     assert fit["low_95"] <= 10.0 <= fit["high_95"], fit
+    assert abs(fit["value"] - 10.0) < 1.5, fit
 
 
 def test_turning_fits_fdr_and_turning_resistance_with_intervals(skid_tune):
     """Two skid-steer runs (simulated c_turn 10 N s/rad, F_dr 14 N) against VO: the F_dr
-    interval covers the truth (measured: F_dr 14.17 [13.65, 14.69] N; c 7.25 N s/rad, its
-    interval in the xfail test above: one minute of turns determines c only roughly),
+    interval covers the truth (measured: F_dr 14.02 [13.74, 14.30] N; c in the test above),
     --write writes chi and c."""
     result, tmp_path = skid_tune
     fit = result.report["fit"]

@@ -30,7 +30,7 @@ from slipcli.estimation.dfo import (
     still_speed_mps,
 )
 from slipcli.estimation.fusion import NO_SLIP_PRIOR_STD, fuse, vo_std_guess
-from slipcli.estimation.heading import HeadingResult, wheel_yaw_rate
+from slipcli.estimation.heading import HeadingResult
 from slipcli.estimation.iso import NOISE_WINDOW
 from slipcli.estimation.kalman import Model
 from slipcli.estimation.kalman_imu import imu_noise_guess, imu_on_grid
@@ -38,6 +38,7 @@ from slipcli.estimation.methods import Method
 from slipcli.estimation.planar import Planar, heading_of, planar_layer, vo_along_track
 from slipcli.estimation.reference import integrate_reference
 from slipcli.estimation.sre import MotionProblem, MotionResult, integrate_fast, slip_ratio
+from slipcli.estimation.turning import turn_rate_rad_s
 from slipcli.estimation.vo_clock import VoClock, vo_time_offset
 from slipcli.robot import Robot
 
@@ -273,14 +274,10 @@ def build_problem(
     force_sum = left.force_n + right.force_n
     c_turn = plant.turning_resistance_ns_per_rad
     if c_turn > 0:  # F_dr + c |Omega|: the turning part moved to the force side of eq. (2)
-        rate = wheel_yaw_rate(
-            left.wheel_speed_mps,
-            right.wheel_speed_mps,
-            plant.track_width_m,
-            plant.track_width_factor,
-        )
-        v_w = 0.5 * (left.wheel_speed_mps + right.wheel_speed_mps)
-        force_sum = force_sum - c_turn * np.abs(rate) * np.sign(v_w)
+        speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+        if heading is None and aligned.imu is not None:  # the gyro's bias (estimation.turning)
+            heading = heading_of(aligned, robot, *speeds, fused_vo=method is Method.B, smooth=False)
+        force_sum = force_sum - c_turn * turn_rate_rad_s(aligned, robot, *speeds, heading)
     return MotionProblem(
         dt_s=dt,
         mass_kg=plant.mass_kg,

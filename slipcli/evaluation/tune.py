@@ -92,7 +92,7 @@ class _Integrated:
     def turn_force(self) -> np.ndarray:
         """d(force sum)/dc of the turning resistance (tune_turning.turn_force_per_coeff)."""
         if self._turn is None:
-            self._turn = turn_force_per_coeff(self.aligned, self.robot)
+            self._turn = turn_force_per_coeff(self.aligned, self.robot, self.method)
         return self._turn
 
     def top_yaw_rate_rad_s(self) -> float:

@@ -7,11 +7,13 @@ of the reference (truth yaw, or VO yaw, every ~INTERVAL_S), the wheels' yaw chan
 chi = 1, a, against the reference's, b; a = chi b, least squares chi = sum ab / sum b^2.
 Its interval: a sandwich (sum b^2 e^2 / (sum b^2)^2, e = a - chi b, times n / (n - 1))
 with t quantiles on n - 1 degrees of freedom; intervals are taken as independent (each
-interval's yaw error is that interval's slip and skid). On the force balance chi and c
-appear only as c / chi (c |Omega_w| = (c / chi) |V_w,r - V_w,l| / W), so chi must come from
-the heading, and then c is a parameter of the position fit like F_dr's speed coefficient
-(tune.py): the force the estimator integrates is sum F_x_hat - c |Omega_w| sgn V_w
-(estimation.run.build_problem), linear in c.
+interval's yaw error is that interval's slip and skid). Without a gyro chi and c appear on
+the force balance only as c / chi (c |Omega_w| = (c / chi) |V_w,r - V_w,l| / W), so chi must
+come from the heading, and then c is a parameter of the position fit like F_dr's speed coefficient
+(tune.py): the force the estimator integrates is sum F_x_hat - c |Omega| sgn V_w
+(estimation.run.build_problem), linear in c, with Omega the gyro's yaw rate when the log has
+a gyro (estimation.turning: the body's; Omega_w at one chi is 18 % high on arcs), else
+Omega_w.
 """
 
 from __future__ import annotations
@@ -25,9 +27,10 @@ from scipy.special import stdtrit
 from slipcli.choices import TuneReference
 from slipcli.data import Aligned
 from slipcli.errors import LogFormatError
-from slipcli.estimation.heading import wheel_yaw_rate
-from slipcli.estimation.planar import wheel_yaw
+from slipcli.estimation.methods import Method
+from slipcli.estimation.planar import heading_of, wheel_yaw
 from slipcli.estimation.run import observe
+from slipcli.estimation.turning import turn_rate_rad_s
 from slipcli.robot import Robot
 
 INTERVAL_S = 1.0  # truth yaw is compared over intervals of this (VO: between its poses)
@@ -108,12 +111,15 @@ def fit_track_width_factor(
     return ChiFit(chi, chi - half, chi + half, n, turned)
 
 
-def turn_force_per_coeff(aligned: Aligned, robot: Robot) -> np.ndarray:
-    """d(force sum)/dc: -|Omega_w| sgn V_w on the time base of `aligned`, at the robot's chi
-    (what build_problem subtracts per N s/rad of turning resistance).
+def turn_force_per_coeff(aligned: Aligned, robot: Robot, method: Method) -> np.ndarray:
+    """d(force sum)/dc: -|Omega| sgn V_w on the time base of `aligned`, Omega the gyro's
+    (less `method`'s heading bias estimate) when the log has one, else the wheels' at the
+    robot's chi (what build_problem subtracts per N s/rad of turning resistance;
+    estimation.turning).
     """
     left, right = observe(aligned, robot)
-    p = robot.plant
-    v_l, v_r = left.wheel_speed_mps, right.wheel_speed_mps
-    rate = wheel_yaw_rate(v_l, v_r, p.track_width_m, p.track_width_factor)
-    return -np.abs(rate) * np.sign(0.5 * (v_l + v_r))
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    heading = None
+    if aligned.imu is not None:
+        heading = heading_of(aligned, robot, *speeds, fused_vo=method is Method.B, smooth=False)
+    return -turn_rate_rad_s(aligned, robot, *speeds, heading)
