@@ -231,7 +231,8 @@ def test_vo_along_track_is_the_arc_on_a_circle():
 def test_turning_resistance_is_not_read_as_fdr():
     """skid_turns with its c_turn = 10 N s/rad and its ICR factor (about 1.6, measured in
     test_slip_makes_arcs_wider...) in the robot file: B's F_dr_hat is the straight F_dr
-    (measured 15.6 N for 16 N); without c_turn, B reads turning as F_dr (measured 17.0 N)."""
+    (measured 15.99 N for 16 N, 15.56 N while c took the wheels' yaw rate instead of the
+    gyro's); without c_turn, B reads turning as F_dr (measured 17.0 N)."""
     cols = simulated(scenario="skid_turns", seed=3, fdr_amplitude_n=0.0)
     a = aligned_from(cols)
     plain = estimate(a, Robot(), Method.B)

@@ -535,6 +535,35 @@ def test_track_width_factor_minimises_the_heading_error():
     assert chi.low < chi.value < chi.high and chi.high - chi.low < 0.2
 
 
+def test_turning_term_takes_the_body_yaw_rate_from_the_gyro():
+    """The turning resistance acts on the body's yaw rate (sim.planar). On a skid-steer run
+    with chi fitted on the truth's heading, the wheels' rate at that chi is 18 % high where
+    the robot drives (measured 1.184x; the body turns faster than Omega_w in place), the
+    gyro's less the heading's bias within 5 % (measured 1.003x)."""
+    from conftest import aligned_from
+
+    from slipcli.estimation.planar import heading_of
+    from slipcli.estimation.run import observe
+    from slipcli.estimation.turning import turn_rate_rad_s
+    from slipcli.evaluation.tune_turning import fit_track_width_factor, robot_with_chi
+    from slipcli.robot import Robot
+
+    cols = simulated(scenario="skid_turns", seed=850, fdr_n=14.0, fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    chi = fit_track_width_factor([("sim", aligned)], Robot(), "truth").value
+    robot = robot_with_chi(Robot(), chi)
+    left, right = observe(aligned, robot)
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    heading = heading_of(aligned, robot, *speeds, fused_vo=False, smooth=False)
+    t = aligned.time_s
+    body = np.abs(np.interp(t, cols["t"], np.gradient(np.unwrap(cols["gt_yaw"]), cols["t"])))
+    driving = np.abs(np.interp(t, cols["t"], cols["gt_v"])) > 0.05
+    gyro = np.abs(turn_rate_rad_s(aligned, robot, *speeds, heading))
+    wheels = np.abs(turn_rate_rad_s(aligned, robot, *speeds, None))
+    assert np.sum(gyro[driving]) / np.sum(body[driving]) == pytest.approx(1.0, abs=0.05)
+    assert np.sum(wheels[driving]) / np.sum(body[driving]) > 1.15
+
+
 @pytest.fixture(scope="module")
 def skid_tune(tmp_path_factory):
     """tune-fdr --turning on two skid-steer runs (c_turn 10 N s/rad, F_dr 14 N) against VO."""
