@@ -96,7 +96,8 @@ class _Integrated:
         return self._turn
 
     def top_yaw_rate_rad_s(self) -> float:
-        """The wheels' top yaw rate (99th percentile of |Omega_w|)."""
+        """The turning term's top yaw rate (99th percentile of |Omega|: the gyro's, else the
+        wheels' Omega_w; estimation.turning)."""
         return float(np.percentile(np.abs(self.turn_force()), 99))
 
     def problem(self, scale: float):
