@@ -10,7 +10,8 @@ both): the body turned at 0.83-0.87 Omega_w on arcs and at 1.25 Omega_w in place
 arcs, where the resistance acts, c |Omega_w| was 18 % too large and tune-fdr --turning fitted
 c 7.25 [5.1, 9.4] N s/rad for a true 10 (9.28 [7.56, 11.00] on the gyro's rate). So with a
 gyro the rate is the gyro's less the heading filter's bias estimate (estimation.heading);
-without one, the wheels' Omega_w. numpy only.
+without one, the wheels' Omega_w and its bias (the same runs without the gyro: c 6.99
+[4.84, 9.14]). numpy only.
 """
 
 from __future__ import annotations
