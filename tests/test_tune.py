@@ -535,6 +535,35 @@ def test_track_width_factor_minimises_the_heading_error():
     assert chi.low < chi.value < chi.high and chi.high - chi.low < 0.2
 
 
+def test_turning_term_takes_the_body_yaw_rate_from_the_gyro():
+    """The turning resistance acts on the body's yaw rate (sim.planar). On a skid-steer run
+    with chi fitted on the truth's heading, the wheels' rate at that chi is 18 % high where
+    the robot drives (measured 1.184x; the body turns faster than Omega_w in place), the
+    gyro's less the heading's bias within 5 % (measured 1.003x)."""
+    from conftest import aligned_from
+
+    from slipcli.estimation.planar import heading_of
+    from slipcli.estimation.run import observe
+    from slipcli.estimation.turning import turn_rate_rad_s
+    from slipcli.evaluation.tune_turning import fit_track_width_factor, robot_with_chi
+    from slipcli.robot import Robot
+
+    cols = simulated(scenario="skid_turns", seed=850, fdr_n=14.0, fdr_amplitude_n=0.0)
+    aligned = aligned_from(cols)
+    chi = fit_track_width_factor([("sim", aligned)], Robot(), "truth").value
+    robot = robot_with_chi(Robot(), chi)
+    left, right = observe(aligned, robot)
+    speeds = (left.wheel_speed_mps, right.wheel_speed_mps)
+    heading = heading_of(aligned, robot, *speeds, fused_vo=False, smooth=False)
+    t = aligned.time_s
+    body = np.abs(np.interp(t, cols["t"], np.gradient(np.unwrap(cols["gt_yaw"]), cols["t"])))
+    driving = np.abs(np.interp(t, cols["t"], cols["gt_v"])) > 0.05
+    gyro = np.abs(turn_rate_rad_s(aligned, robot, *speeds, heading))
+    wheels = np.abs(turn_rate_rad_s(aligned, robot, *speeds, None))
+    assert np.sum(gyro[driving]) / np.sum(body[driving]) == pytest.approx(1.0, abs=0.05)
+    assert np.sum(wheels[driving]) / np.sum(body[driving]) > 1.15
+
+
 @pytest.fixture(scope="module")
 def skid_tune(tmp_path_factory):
     """tune-fdr --turning on two skid-steer runs (c_turn 10 N s/rad, F_dr 14 N) against VO."""
@@ -547,21 +576,21 @@ def skid_tune(tmp_path_factory):
     return result, tmp
 
 
-@pytest.mark.xfail(
-    strict=True,
-    reason="c's interval misses here: 7.25 [5.0, 9.5] for a true 10 (the block split that"
-    " ended each ramp at the end of the run gave [-1.6, 16.1]); on 10 single skid_turns runs"
-    " (seeds 852-861) c is covered on 7 of 10 before and after that change: not understood",
-)
 def test_turning_resistance_interval_covers_the_truth(skid_tune):
+    """c's interval covers the true 10 N s/rad. It missed while the turning term took the
+    wheels' yaw rate Omega_w at the one fitted chi: the body turns at 0.83-0.87 Omega_w on
+    arcs (where the resistance acts) and 1.25 Omega_w in place, so c came out 7.25
+    [5.1, 9.4]; on the gyro's rate (estimation.turning) 9.28 [7.56, 11.00]. On 10 single
+    skid_turns runs (seeds 852-861) c is covered 9/10 (before 6/10; the miss, seed 853,
+    11.02 [10.57, 11.47], also misses with the simulator's exact yaw rate)."""
     fit = skid_tune[0].report["fit"]["turning_resistance_ns_per_rad"]
     assert fit["low_95"] <= 10.0 <= fit["high_95"], fit
+    assert abs(fit["value"] - 10.0) < 1.5, fit
 
 
 def test_turning_fits_fdr_and_turning_resistance_with_intervals(skid_tune):
     """Two skid-steer runs (simulated c_turn 10 N s/rad, F_dr 14 N) against VO: the F_dr
-    interval covers the truth (measured: F_dr 14.17 [13.65, 14.69] N; c 7.25 N s/rad, its
-    interval in the xfail test above: one minute of turns determines c only roughly),
+    interval covers the truth (measured: F_dr 14.02 [13.74, 14.30] N; c in the test above),
     --write writes chi and c."""
     result, tmp_path = skid_tune
     fit = result.report["fit"]

@@ -92,11 +92,12 @@ class _Integrated:
     def turn_force(self) -> np.ndarray:
         """d(force sum)/dc of the turning resistance (tune_turning.turn_force_per_coeff)."""
         if self._turn is None:
-            self._turn = turn_force_per_coeff(self.aligned, self.robot)
+            self._turn = turn_force_per_coeff(self.aligned, self.robot, self.method)
         return self._turn
 
     def top_yaw_rate_rad_s(self) -> float:
-        """The wheels' top yaw rate (99th percentile of |Omega_w|)."""
+        """The turning term's top yaw rate (99th percentile of |Omega|: the gyro's, else the
+        wheels' Omega_w; estimation.turning)."""
         return float(np.percentile(np.abs(self.turn_force()), 99))
 
     def problem(self, scale: float):
