@@ -34,8 +34,10 @@ def turn_rate_rad_s(
     """|Omega| sgn V_w [rad/s] on the time base of `aligned`: what the force sum loses per
     N s/rad of turning resistance (module docstring).
 
-    v_l_mps, v_r_mps: the observer's wheel surface speeds V_w; heading: the estimator's
-    heading (its gyro bias is used), or None to use the wheels' rate.
+    aligned: the log on its sample grid (its gyro column, if any); robot: the robot file
+    (track width W [m] and factor chi for the wheels' rate); v_l_mps, v_r_mps: the
+    observer's wheel surface speeds V_w [m/s]; heading: the estimator's heading (its gyro
+    bias [rad/s] is used), or None to use the wheels' rate.
     """
     gyro = gyro_on_grid(aligned)
     if gyro is not None and heading is not None and heading.gyro_bias_rad_s is not None:
