@@ -616,3 +616,30 @@ def test_joint_fit_finds_a_basin_between_two_gain_grid_points():
     f = tune.fit([run], (tune.FDR, tune.SCALE), np.array([16.0, 1.0]))
     assert abs(f.params[1] * gain - 1.0) < 0.01
     assert abs(f.params[0] - truth) < 0.03 * truth
+
+
+def test_joint_fit_finds_a_narrow_basin_inside_the_scan_bracket():
+    """Seed 827 of bench_tune --coverage, F_dr constant (21.07 N, torque column 1.046x): the
+    profile in the gain is a V +-3-5 % wide around the truth (6 mm rms) with plateaus beside
+    it (116 mm at the scan point 1.0, 130 mm above); Brent over the scan point's bracket
+    0.56 .. 1.78 ended on the plateau (1.27) and the fit kept the scan point: F_dr 23.96 N,
+    gain 1.0, 116 mm rms where the truth gives 38 mm. The affine seed (0.914, 4 % off, its
+    own profile 172 mm) lies in the basin; its bracket is searched now."""
+    from conftest import aligned_from
+
+    from slipcli.evaluation import tune
+    from slipcli.robot import Robot
+
+    rng = np.random.default_rng(827)
+    fdr = float(rng.uniform(8, 24))
+    gain = float(np.exp(rng.uniform(np.log(0.6), np.log(1.5))))
+    cols = simulated(scenario="long", seed=827, duration_s=40.0, fdr_n=fdr, fdr_amplitude_n=0.0)
+    truth = _moving_mean_fdr(cols)
+    cols["torque_l"] = cols["torque_l"] * gain
+    cols["torque_r"] = cols["torque_r"] * gain
+    run = tune.prepare("sim", aligned_from(cols), Robot(), "truth")
+    f = tune.fit([run], (tune.FDR, tune.SCALE), np.array([16.0, 1.0]))
+    at_truth = run.residual({tune.FDR: truth, tune.SCALE: 1.0 / gain})
+    assert f.rmse_fit_m < float(np.sqrt(np.mean(at_truth**2)))
+    assert abs(f.params[1] * gain - 1.0) < 0.01
+    assert abs(f.params[0] - truth) < 0.01 * truth

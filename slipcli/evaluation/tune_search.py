@@ -24,9 +24,8 @@ FLAT_CHANGE = 0.01  # RMSE changing < 1 % for a 10 % parameter change: the surfa
 # 2-15 % in torque_scale and 10-50 % in F_dr, while those rising more were within 1.3 % / 4 %.
 WEAK_RISE = 10.0
 GRID_F, GRID_SCALE, GRID_SPEED = 16, 9, 7
-SEED_SPAN = 0.1  # the affine seed's bracket: log gain +- 0.1 (about +- 10 %)
+SEED_SPAN = 0.1  # the affine seed's bracket: log gain +- 0.1 (about +- 10 %; _refine_1d)
 SEARCH_XATOL = 1e-4  # Brent's final tolerance, relative: F_dr to 1e-4 max(1, F_dr) N
-COARSE_XATOL = 0.02  # each basin first to 2 % of a grid step (~1 % in gain), the best then finer
 FDR, SPEED, SCALE = "fdr_n", "speed_coeff_ns_per_m", "torque_scale"
 TURN = "turning_resistance_ns_per_rad"  # c in F_dr + c |yaw rate| (tune_turning.py)
 UNITS = {FDR: "N", SPEED: "N s/m", SCALE: "", TURN: "N s/rad"}
@@ -127,52 +126,50 @@ class _Search:
         return min(candidates, key=lambda c: c[0])[1]
 
     def _refine_1d(self, axis, scores: np.ndarray, prof, decode, seed=None) -> np.ndarray:
-        """Brent inside the best scan point's bracket and, when it lies outside and beats
-        that point, around the affine seed (`gain_seed`): the truth's basin can fall between
-        two grid points 1.78x apart (measured: the profile 1.50 and 0.45 m rms at 1.0 and
-        1.78, 0.17 m between, the scan's minimum 0.41 m at 5.6); with two basins each to
-        COARSE_XATOL first, the better then refined."""
+        """Brent around the affine seed (`gain_seed`) and inside the best scan point's
+        bracket; the lowest of them and the scan point wins. The truth's basin in the gain is
+        narrow (the profile V-shaped, +-3-9 % wide, plateaus beside it) against the scan's
+        1.78x steps, so it can fall between two grid points (seed 818: the profile 1.50 and
+        0.45 m rms at 1.0 and 1.78, 0.17 m between, the scan's minimum 0.41 m at 5.6), and
+        Brent over a bracket of 3.2x that holds it can end on a plateau's local minimum
+        (seeds 809, 827, 831 of bench_tune --coverage: 96-365 mm rms where the truth's basin
+        is 4-29 mm). The seed was 1-4 % off the truth there, inside the basin, while its own
+        profile can be above the scan point's (827: 172 against 96 mm): so its bracket is
+        always searched. When that bracket lies inside the scan point's and beats the point,
+        it is that bracket's basin, and the wide Brent is not run."""
         grid = axis[0]
-        n = grid.size
-        lows = [int(np.argmin(scores))]
-        brackets = [(grid[max(i - 1, 0)], grid[min(i + 1, n - 1)]) for i in lows]
-        if seed is not None and grid[0] < np.log(seed) < grid[-1]:
-            u = float(np.log(seed))
-            outside = not any(lo <= u <= hi for lo, hi in brackets)  # else Brent goes there
-            if outside and prof(np.array([u])) < scores[lows[0]]:  # a better basin
-                brackets.append((u - SEED_SPAN, u + SEED_SPAN))
-        step = grid[1] - grid[0]
-        if len(brackets) == 1:  # one basin: straight to the fine tolerance
+        n, step = grid.size, grid[1] - grid[0]
+        i = int(np.argmin(scores))
+        wide = (grid[max(i - 1, 0)], grid[min(i + 1, n - 1)])
+
+        def brent(bounds: tuple[float, float]) -> tuple[float, float]:
             res = optimize.minimize_scalar(
                 lambda u: prof(np.array([u])),
-                bounds=brackets[0],
+                bounds=bounds,
                 method="bounded",
                 options={"xatol": 1e-4 * step},
             )
-            i = lows[0]
-            u = grid[i] if scores[i] <= res.fun else res.x
-            return self.profile(decode(np.array([u])))[1]
-        coarse = []  # (mse, u) of each bracket at COARSE_XATOL, then the best one refined
-        for (lo, hi), start in zip(brackets, [*lows, None], strict=False):
-            res = optimize.minimize_scalar(
-                lambda u: prof(np.array([u])),
-                bounds=(lo, hi),
-                method="bounded",
-                options={"xatol": COARSE_XATOL * step},
-            )
-            at_grid = start is not None and scores[start] <= res.fun
-            coarse.append((scores[start], grid[start]) if at_grid else (res.fun, res.x))
-        _, u0 = min(coarse)
-        width = 3 * COARSE_XATOL * step
-        res = optimize.minimize_scalar(
-            lambda u: prof(np.array([u])),
-            bounds=(max(grid[0], u0 - width), min(grid[-1], u0 + width)),
-            method="bounded",
-            options={"xatol": 1e-4 * step},
-        )
-        u = res.x if res.fun < prof(np.array([u0])) else u0
-        best = self.profile(decode(np.array([u])))
-        return best[1]
+            return float(res.fun), float(res.x)
+
+        found = [(float(scores[i]), float(grid[i])), brent(wide)]  # (mse, u)
+        if seed is not None and grid[0] < np.log(seed) < grid[-1]:
+            u = float(np.log(seed))
+            m = [prof(np.array([u + k * SEED_SPAN / 2])) for k in (-1, 0, 1)]
+            if min(*m, _vertex_mse(m)) < min(found)[0]:  # a deeper basin around the seed
+                found.append(brent((max(grid[0], u - SEED_SPAN), min(grid[-1], u + SEED_SPAN))))
+        _, u = min(found)
+        return self.profile(decode(np.array([u])))[1]
+
+
+def _vertex_mse(m: list[float]) -> float:
+    """The minimum of the parabola through MSEs m at u - h, u, u + h when it is a basin's
+    (MSE = a + k (u - u*)^2, a >= 0, k > 0, u* within u +- 2h), else inf."""
+    curve = m[0] - 2 * m[1] + m[2]
+    if curve <= 0:
+        return np.inf
+    t = (m[0] - m[2]) / (2 * curve)  # the vertex, in steps h from u
+    low = m[1] - curve * t**2 / 2
+    return low if low >= 0 and abs(t) <= 2 else np.inf
 
 
 def _integrate_moving(f: np.ndarray, moving: np.ndarray, dt: float) -> np.ndarray:
