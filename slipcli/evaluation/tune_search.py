@@ -126,17 +126,20 @@ class _Search:
         return min(candidates, key=lambda c: c[0])[1]
 
     def _refine_1d(self, axis, scores: np.ndarray, prof, decode, seed=None) -> np.ndarray:
-        """Brent around the affine seed (`gain_seed`) and inside the best scan point's
-        bracket; the lowest of them and the scan point wins. The truth's basin in the gain is
-        narrow (the profile V-shaped, +-3-9 % wide, plateaus beside it) against the scan's
-        1.78x steps, so it can fall between two grid points (seed 818: the profile 1.50 and
-        0.45 m rms at 1.0 and 1.78, 0.17 m between, the scan's minimum 0.41 m at 5.6), and
-        Brent over a bracket of 3.2x that holds it can end on a plateau's local minimum
-        (seeds 809, 827, 831 of bench_tune --coverage: 96-365 mm rms where the truth's basin
-        is 4-29 mm). The seed was 1-4 % off the truth there, inside the basin, while its own
-        profile can be above the scan point's (827: 172 against 96 mm): so its bracket is
-        always searched. When that bracket lies inside the scan point's and beats the point,
-        it is that bracket's basin, and the wide Brent is not run."""
+        """Brent inside the best scan point's bracket and around the affine seed
+        (`gain_seed`); the lowest of them and the scan point wins. The truth's basin in the
+        gain is narrow against the scan's 1.78x steps (the profile's RMSE V-shaped, +-3-9 %
+        wide, plateaus beside it), so it can fall between two grid points (seed 818: the
+        profile 1.50 and 0.45 m rms at 1.0 and 1.78, 0.17 m between, the scan's minimum
+        0.41 m at 5.6), and Brent over the 3.2x bracket that holds it can end on a plateau's
+        local minimum (seeds 809, 827, 831 of bench_tune --coverage: 96-365 mm rms where the
+        truth's basin is 4-29 mm). The seed was 1-4 % off the truth there, inside the basin,
+        while its own profile can be above the scan point's (827: 172 against 96 mm). Its
+        bracket (+-SEED_SPAN) costs as much as the wide Brent, so it is searched when the
+        profile at the seed and +-SEED_SPAN / 2, or the parabola's minimum through them (the
+        MSE of a basin is quadratic: `_vertex_mse`), is below the best found (on the
+        10-minute bench log the seed sits 31 % off, where F_dr's profile is 0 N, and is
+        not searched)."""
         grid = axis[0]
         n, step = grid.size, grid[1] - grid[0]
         i = int(np.argmin(scores))
