@@ -137,9 +137,9 @@ class _Search:
         while its own profile can be above the scan point's (827: 172 against 96 mm). Its
         bracket (+-SEED_SPAN) costs as much as the wide Brent, so it is searched when the
         profile at the seed and +-SEED_SPAN / 2, or the parabola's minimum through them (the
-        MSE of a basin is quadratic: `_vertex_mse`), is below the best found (on the
-        10-minute bench log the seed sits 31 % off, where F_dr's profile is 0 N, and is
-        not searched)."""
+        MSE of a basin is quadratic: `_vertex_mse`), is below the best found; not when F_dr's
+        profile at the seed sits on a bound (on the 10-minute bench log the seed is 31 % off,
+        where the best F_dr is 0 N: the drive there never matches the reference)."""
         grid = axis[0]
         n, step = grid.size, grid[1] - grid[0]
         i = int(np.argmin(scores))
@@ -157,9 +157,16 @@ class _Search:
         found = [(float(scores[i]), float(grid[i])), brent(wide)]  # (mse, u)
         if seed is not None and grid[0] < np.log(seed) < grid[-1]:
             u = float(np.log(seed))
-            m = [prof(np.array([u + k * SEED_SPAN / 2])) for k in (-1, 0, 1)]
-            if min(*m, _vertex_mse(m)) < min(found)[0]:  # a deeper basin around the seed
-                found.append(brent((max(grid[0], u - SEED_SPAN), min(grid[-1], u + SEED_SPAN))))
+            at_seed, p = self.profile(decode(np.array([u])))
+            if 0.0 < p[0] < self.fdr_high(self.scale_of(p)):  # F_dr on a bound: no basin
+                m = [
+                    prof(np.array([u - SEED_SPAN / 2])),
+                    at_seed,
+                    prof(np.array([u + SEED_SPAN / 2])),
+                ]
+                if min(*m, _vertex_mse(m)) < min(found)[0]:  # a deeper basin around the seed
+                    near = (max(grid[0], u - SEED_SPAN), min(grid[-1], u + SEED_SPAN))
+                    found.append(brent(near))
         _, u = min(found)
         return self.profile(decode(np.array([u])))[1]
 
